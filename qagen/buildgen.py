@@ -20,16 +20,16 @@ from operator import attrgetter
 from pathlib import Path
 from typing import Any
 
-import orjson
+import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from tqdm.auto import tqdm
 
-from .episode import NAV_ACTIONS, Episode, EpisodeError
+from .episode import Episode, EpisodeError
 from .generate import episode_rng, generate_qas
 from .ingest import IngestRow, episodes_path, read_episodes
-from .questions import EpisodeFacts, Step, episode_facts
+from .questions import QA, EpisodeFacts, Step, episode_facts
 from .schema import CATEGORY, QA_ARROW_SCHEMA, SUMMARY_QTYPES
 from .visibility import Visibility, load_visibility
 
@@ -44,15 +44,6 @@ class SplitEpisodes:
     split: str
     usable: list[tuple[Episode, Visibility, EpisodeFacts]] = field(default_factory=list)
     excluded: list[dict[str, str]] = field(default_factory=list)
-
-
-def _light_episode(data: bytes) -> Episode:
-    # Questions never read object poses or toggles (the replay tables hold what was seen);
-    # skipping them saves a third of the load time of a full train build.
-    d = orjson.loads(data)
-    d["object_poses"], d["object_toggles"] = [], []
-    d["low_actions"] = [a for a in d["low_actions"] if a["action"] not in NAV_ACTIONS]
-    return Episode.from_dict(d)
 
 
 def load_rows(split: str, rows: list[IngestRow], vis: dict[str, Visibility],
@@ -76,7 +67,7 @@ def load_rows(split: str, rows: list[IngestRow], vis: dict[str, Visibility],
             excl(f"replay: {v.reason}")
             continue
         try:
-            ep = _light_episode(r.episode)
+            ep = r.load_qa_view()
             facts = episode_facts(ep, v.known_types)
         except EpisodeError as e:
             excl(f"generate: {e.reason}")
@@ -115,17 +106,20 @@ class GenParams:
 
 
 _EPISODE_COLS = ("split", "episode_id", "task_path", "scene", "task_type")
-_QA_COLS = ("qtype", "question", "answer", "choices", "objects", "high_idx", "annotation_idx")
-_qa_values = attrgetter(*_QA_COLS)  # one call per row instead of seven attribute loads and appends
+_episode_values = attrgetter(*_EPISODE_COLS)
 
 
 def _batch(split: str, usable: list, g: GenParams) -> pa.RecordBatch:
     """The rows of some episodes of a split (sorted by id), sorted by question_id within each
-    episode: the batch is in question_id order but for odd ids, which the parent checks."""
+    episode: the batch is in question_id order but for odd ids, which the parent checks.
+
+    A row's question columns are its :class:`QA` (a tuple in column order); the episode's
+    columns are one value per episode, repeated in Arrow."""
     hold, pool = g.holdout.get(split, set()), g.pools[split]
-    ep_cols: dict[str, list] = {c: [] for c in _EPISODE_COLS}
+    episodes: list[tuple] = []
+    counts: list[int] = []
     qids: list[str] = []
-    vals: list[tuple] = []
+    qas_all: list[QA] = []
     for ep, vis, facts in usable:
         eid = ep.episode_id
         qas = generate_qas(ep, vis, episode_rng(g.seed, eid), g.max_per_type, priors=g.priors, pool=pool,
@@ -133,15 +127,20 @@ def _batch(split: str, usable: list, g: GenParams) -> pa.RecordBatch:
         if eid in hold or ep.task_path in hold:
             qas = [(k, q) for k, q in qas if q.qtype not in SUMMARY_QTYPES]
         rows = sorted((f"{eid}/{q.qtype}/{k:02d}", q) for k, q in qas)
-        for c, v in ep_cols.items():
-            v += [getattr(ep, c)] * len(rows)
+        episodes.append(_episode_values(ep))
+        counts.append(len(rows))
         qids += [qid for qid, _ in rows]
-        vals += [_qa_values(q) for _, q in rows]
-    cols = dict(zip(_QA_COLS, map(list, zip(*vals, strict=True)), strict=True)) if vals else \
-        {c: [] for c in _QA_COLS}
-    cols.update(ep_cols, question_id=qids)
+        qas_all += [q for _, q in rows]
+    which = pa.array(np.repeat(np.arange(len(episodes), dtype=np.int64), counts))
+    ep_cols = list(zip(*episodes, strict=True)) if episodes else [()] * len(_EPISODE_COLS)
+    qa_cols = list(zip(*qas_all, strict=True)) if qas_all else [()] * len(QA._fields)
+    cols: dict[str, Any] = {c: pa.array(v, pa.string()).take(which) for c, v in zip(_EPISODE_COLS, ep_cols,
+                                                                                   strict=True)}
+    cols.update(zip(QA._fields, qa_cols, strict=True))
+    cols["question_id"] = qids
     cols["category"] = [CATEGORY[q] for q in cols["qtype"]]
-    return pa.RecordBatch.from_pydict(cols, schema=QA_ARROW_SCHEMA)
+    return pa.RecordBatch.from_arrays([c if isinstance(c := cols[f.name], pa.Array) else pa.array(c, f.type)
+                                       for f in QA_ARROW_SCHEMA], schema=QA_ARROW_SCHEMA)
 
 
 class Slice:
@@ -154,7 +153,7 @@ class Slice:
     def load(self) -> dict[str, tuple[list[Digest], list[dict[str, str]]]]:
         out = {}
         for split, pos in self.positions.items():
-            rows = read_episodes(self.replay, split, pos)
+            rows = read_episodes(self.replay, split, pos, qa_view=True)
             vis = load_visibility(self.replay, split, [r.episode_id for r in rows])
             se = load_rows(split, rows, vis)
             self.usable[split] = se.usable

@@ -8,7 +8,7 @@ quarantined with its reason instead of failing the run.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import orjson
@@ -106,6 +106,12 @@ class Episode:
     def steps(self) -> tuple[HighStep, ...]:
         """Plan steps that are actions (NoOp/End removed)."""
         return tuple(h for h in self.high_pddl if h.action != "NoOp")
+
+    def qa_view(self) -> Episode:
+        """The episode as question generation reads it: no object poses or toggles, and only
+        the low actions that are not navigation (what was seen comes from the replay tables)."""
+        return replace(self, object_poses=(), object_toggles=(),
+                       low_actions=tuple(a for a in self.low_actions if a.action not in NAV_ACTIONS))
 
     # -- serialisation -------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:

@@ -3,6 +3,8 @@
 Later stages read ``<dir>/episodes/<split>.parquet`` (a few MB) instead of re-parsing
 1.4 GB of JSON. Each row holds the trimmed, checked :class:`~qagen.episode.Episode` as
 JSON, or, for a trajectory that failed its checks, status ``quarantined`` and the reason.
+Beside it, ``qa_view`` holds :meth:`Episode.qa_view` (no poses, no navigation): a quarter
+of the bytes, and all that ``qagen build`` decodes.
 """
 
 from __future__ import annotations
@@ -29,9 +31,10 @@ EPISODES_SCHEMA = pa.schema(
         ("reason", pa.string()),
         ("source", pa.string()),
         ("episode", pa.binary()),  # Episode.to_json(), null when quarantined
+    ("qa_view", pa.binary()),  # Episode.qa_view().to_json(), null when quarantined
     ]
 )
-INGEST_VERSION = "1"
+INGEST_VERSION = "2"
 
 
 @dataclass(frozen=True)
@@ -43,11 +46,18 @@ class IngestRow:
     status: str
     reason: str
     source: str
-    episode: bytes | None
+    episode: bytes | None  # None when quarantined, or not read (read_episodes(qa_view=True))
+    qa_view: bytes | None = None
 
     def load(self) -> Episode:
         assert self.episode is not None, "quarantined rows carry no episode"
         return Episode.from_json(self.episode)
+
+    def load_qa_view(self) -> Episode:
+        data = self.qa_view
+        if data is None:  # a row made by hand: derive the view
+            return self.load().qa_view()
+        return Episode.from_json(data)
 
 
 def _row(raw) -> IngestRow:
@@ -56,7 +66,8 @@ def _row(raw) -> IngestRow:
     except EpisodeError as e:
         tid = raw.task_path.rsplit("/", 1)[-1]
         return IngestRow(tid, raw.split, raw.task_path, "", "quarantined", e.reason, raw.source, None)
-    return IngestRow(ep.episode_id, ep.split, ep.task_path, ep.scene, "ok", "", raw.source, ep.to_json())
+    return IngestRow(ep.episode_id, ep.split, ep.task_path, ep.scene, "ok", "", raw.source, ep.to_json(),
+                     ep.qa_view().to_json())
 
 
 def ingest_split(source: AlfredSource, split: str, progress: bool = True) -> list[IngestRow]:
@@ -84,12 +95,17 @@ def _mark_duplicates(rows: list[IngestRow]) -> None:
                 f"task_id: duplicate of {rows[seen[r.episode_id]].task_path}",
                 r.source,
                 None,
+                None,
             )
         else:
             seen[r.episode_id] = i
 
 
-def _table(rows: list[IngestRow]) -> pa.Table:
+def episodes_table(rows: list[IngestRow]) -> pa.Table:
+    """The episodes table of some rows (``qa_view`` derived where a row lacks it)."""
+    rows = [r if r.qa_view is not None or r.episode is None else
+            IngestRow(*(getattr(r, n) for n in EPISODES_SCHEMA.names[:-1]), r.load().qa_view().to_json())
+            for r in rows]
     cols = {name: [getattr(r, name) for r in rows] for name in EPISODES_SCHEMA.names}
     return pa.table(cols, schema=EPISODES_SCHEMA)
 
@@ -117,24 +133,36 @@ def ingest(
             out[split] = path
             continue
         rows = ingest_split(src, split, progress)
-        write_parquet(path, _table(rows))
+        write_parquet(path, episodes_table(rows))
         write_json(stamp_path, stamp)
         out[split] = path
     return out
 
 
-def read_episodes(work_dir: str | Path, split: str, rows: Sequence[int] | None = None) -> list[IngestRow]:
+def read_episodes(work_dir: str | Path, split: str, rows: Sequence[int] | None = None,
+                  qa_view: bool = False) -> list[IngestRow]:
     """The split's rows (only the ones at positions ``rows``, in that order, when given: a build
-    worker decodes just its own slice into Python objects)."""
-    t = pq.read_table(episodes_path(work_dir, split))
+    worker decodes just its own slice into Python objects). ``qa_view``: read that column and
+    not the full ``episode`` (left None): what question generation needs."""
+    path = episodes_path(work_dir, split)
+    skip = "episode" if qa_view else None
+    names = [n for n in EPISODES_SCHEMA.names if n != skip]
+    t = pq.read_table(path, columns=names)
+    missing = [n for n in names if n not in t.column_names]
+    if missing:
+        raise ValueError(f"{path}: columns {missing} missing (ingested by an older qagen: ingest again)")
+    blobs = [n for n in ("episode", "qa_view") if n in names]
     if rows is not None:
         # Not ``t.take``: that would copy half of a ~100 MB episode column only to convert it.
-        ep = t.column("episode")
-        d = t.drop_columns(["episode"]).take(pa.array(rows, pa.int64())).to_pydict()
-        d["episode"] = [ep[i].as_py() for i in rows]
-        return [IngestRow(*(d[n][i] for n in EPISODES_SCHEMA.names)) for i in range(len(rows))]
-    d = t.to_pydict()
-    return [IngestRow(*(d[n][i] for n in EPISODES_SCHEMA.names)) for i in range(t.num_rows)]
+        d = t.drop_columns(blobs).take(pa.array(rows, pa.int64())).to_pydict()
+        for n in blobs:
+            col = t.column(n)
+            d[n] = [col[i].as_py() for i in rows]
+        n_rows = len(rows)
+    else:
+        d, n_rows = t.to_pydict(), t.num_rows
+    d.setdefault("episode", [None] * n_rows)
+    return [IngestRow(*(d[n][i] for n in EPISODES_SCHEMA.names)) for i in range(n_rows)]
 
 
 def iter_ok_episodes(work_dir: str | Path, split: str) -> Iterator[Episode]:
@@ -150,6 +178,7 @@ def ingest_stamp(work_dir: str | Path, split: str) -> dict:
 __all__ = [
     "EPISODES_SCHEMA",
     "IngestRow",
+    "episodes_table",
     "episodes_path",
     "ingest",
     "ingest_stamp",

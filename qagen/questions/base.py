@@ -11,7 +11,7 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -26,8 +26,7 @@ _ARITY = {v: 1 for v in VERBS} | {"PutObject": 2}
 _SUFFIXES = ("Sliced", "Cracked")
 
 
-@dataclass(frozen=True)
-class Step:
+class Step(NamedTuple):
     high_idx: int  # index in plan.high_pddl
     verb: str
     args: tuple[str, ...]  # lower-case types, empty arguments filled in (see EpisodeFacts)
@@ -150,9 +149,9 @@ def episode_facts(ep: Episode, known_types: tuple[str, ...] = ()) -> EpisodeFact
     )
 
 
-@dataclass(frozen=True)
-class QA:
-    """One question before the episode's columns and its id are filled in."""
+class QA(NamedTuple):
+    """One question before the episode's columns and its id are filled in (a named tuple: a
+    build makes half a million of them, and its fields are the row's columns in order)."""
 
     qtype: str
     question: str

@@ -15,7 +15,7 @@ import pyarrow as pa
 
 from qagen.episode import parse_episode
 from qagen.fileio import write_json, write_parquet
-from qagen.ingest import EPISODES_SCHEMA, IngestRow, episodes_path
+from qagen.ingest import INGEST_VERSION, IngestRow, episodes_path, episodes_table
 
 ROOMS = {
     "kitchen": ("Apple Bowl Bread ButterKnife Cabinet CounterTop Cup DiningTable Drawer Egg Fork Fridge "
@@ -127,10 +127,9 @@ def write_replay(root: Path, sizes: dict[str, int] | None = None, seed: int = 0)
             scenes.append({"episode_id": ep.episode_id, "split": split, "task_path": tp, "scene": ep.scene,
                            "object_types": inventory, "backend": "synthetic", "status": "ok", "reason": ""})
         rows.sort(key=lambda r: r.task_path)
-        cols = {name: [getattr(r, name) for r in rows] for name in EPISODES_SCHEMA.names}
-        write_parquet(episodes_path(root, split), pa.table(cols, schema=EPISODES_SCHEMA))
+        write_parquet(episodes_path(root, split), episodes_table(rows))
         write_json(episodes_path(root, split).with_suffix(".json"),
-                   {"ingest_version": "1", "inputs": {f"synthetic_{split}": "0" * 64}})
+                   {"ingest_version": INGEST_VERSION, "inputs": {f"synthetic_{split}": "0" * 64}})
         write_parquet(root / "states" / f"{split}.parquet", pa.Table.from_pylist(states))
         write_parquet(root / "scenes" / f"{split}.parquet", pa.Table.from_pylist(scenes))
     return root
