@@ -18,27 +18,30 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from .alfred import AlfredNotFound, AlfredSource, default_alfred_path
-from .buildgen import BuildError, GenParams, SplitEpisodes, Workers, load_rows, sort_by_question_id
+from .buildgen import (
+    BuildError,
+    GenParams,
+    SplitEpisodes,
+    Workers,
+    build_memory_pool,
+    load_rows,
+    sort_by_question_id,
+    split_summary,
+)
 from .executor import default_workers
 from .fileio import read_json, write_json, write_parquet
 from .generate import GENERATOR_VERSION
 from .ingest import episodes_path, ingest, ingest_stamp, read_episodes
 from .ood import ood_rows
-from .priors import Priors, compute_priors
-from .questions import SentencePool
+from .priors import Priors, fit_priors
 from .schema import (
-    EITHER_OR_QTYPES,
     OOD_QTYPES,
     OOD_SPLIT,
     QA_ARROW_SCHEMA,
     QA_SPLITS,
-    QUESTION_QTYPES,
     SCHEMA_VERSION,
-    SUMMARY_QTYPES,
-    YES_NO_QTYPES,
 )
 from .visibility import (
     ReplayTablesMissing,
@@ -79,33 +82,6 @@ def _holdout_episodes(path: Path | None, set_id: int | None) -> tuple[dict[str, 
                          f"{[s.get('id') for s in data.get('sets', [])]})")
     eps = {split: set(ids) for split, ids in sets[0].get("episodes", {}).items()}
     return eps, {"file_sha256": _sha256(path), "set": set_id}
-
-
-def split_summary(table: pa.Table, qtypes: Iterable[str]) -> dict[str, Any]:
-    """Counts, yes/no balance and either/or option position of one split's rows (grouped in
-    Arrow: a train split has half a million rows)."""
-    counts = {q: 0 for q in qtypes}
-    balance: dict[str, dict[str, int]] = {}
-    if table.num_rows:
-        ch = table.column("choices")
-        empty = pa.scalar([""], pa.list_(pa.string()))
-        c0 = pc.list_element(pc.if_else(pc.greater(pc.list_value_length(ch), 0), ch, empty), 0)
-        first = pc.fill_null(pc.equal(c0, table.column("answer")), False)
-        t = pa.table({"qtype": table.column("qtype"), "answer": table.column("answer"), "first": first})
-        by = t.group_by(["qtype", "answer", "first"]).aggregate([([], "count_all")]).to_pylist()
-        for r in by:
-            q, a, n = r["qtype"], r["answer"], r["count_all"]
-            counts[q] = counts.get(q, 0) + n
-            if q in YES_NO_QTYPES or q in OOD_QTYPES:
-                b = balance.setdefault(q, {"yes": 0, "no": 0})
-                b[a] = b.get(a, 0) + n
-            elif q in EITHER_OR_QTYPES:
-                b = balance.setdefault(q, {"first": 0, "second": 0})
-                b["first" if r["first"] else "second"] += n
-    ep = table.column("episode_id")
-    eps = pc.count_distinct(pc.filter(ep, pc.not_equal(ep, "")))
-    return {"episodes": eps.as_py(), "rows": table.num_rows, "counts": counts,
-            "balance": dict(sorted(balance.items()))}
 
 
 def write_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]:
@@ -176,10 +152,13 @@ def build(
     # a forked worker its scans would copy every inherited page.
     gc_on = gc.isenabled()
     gc.disable()
+    arrow_pool = pa.default_memory_pool()
+    pa.set_memory_pool(build_memory_pool())
     try:
         return _build(Path(replay), Path(out), alfred, splits, max_per_type, seed, priors, holdout,
                       holdout_set, include_ood, progress, workers)
     finally:
+        pa.set_memory_pool(arrow_pool)
         if gc_on:
             gc.enable()
 
@@ -208,23 +187,17 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
     hold, hold_info = _holdout_episodes(Path(holdout) if holdout else None, holdout_set)
     with Workers(replay, splits, workers or default_workers(), progress) as pool:
         loaded = pool.load()
-        if priors is not None:
-            pri = Priors.load(priors)
-        else:
-            train = loaded["train"][0]
-            pri = compute_priors(train, {d.episode_id: d.vis for d in train}, max_per_type)
+        pri = Priors.load(priors) if priors is not None else fit_priors(loaded["train"].train, max_per_type)
         pri.save(out / PRIORS_FILE)
-        pools = {s: SentencePool.build(loaded[s][0]) for s in splits}
-        tables = pool.generate(GenParams(pools, hold, pri, seed, max_per_type))
+        tables = pool.generate(GenParams(hold, pri, seed, max_per_type))
     shards: list[dict[str, Any]] = []
     summaries: dict[str, Any] = {}
     excluded: list[dict[str, str]] = []
     for s in splits:
-        table = tables.pop(s)
+        table, summaries[s] = tables.pop(s)
         shards += write_shards(out, s, table)
-        summaries[s] = split_summary(table, QUESTION_QTYPES + SUMMARY_QTYPES)
-        summaries[s]["excluded"] = len(loaded[s][1])
-        excluded += loaded[s][1]
+        summaries[s]["excluded"] = len(loaded[s].excluded)
+        excluded += loaded[s].excluded
     if include_ood:
         rows = ood_rows()
         table = sort_by_question_id(pa.table({c: [r[c] for r in rows] for c in QA_ARROW_SCHEMA.names},

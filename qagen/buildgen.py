@@ -14,7 +14,10 @@ a single byte.
 from __future__ import annotations
 
 import multiprocessing as mp
+import multiprocessing.connection as mp_connection
 import pickle
+from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from operator import attrgetter
 from pathlib import Path
@@ -29,8 +32,17 @@ from tqdm.auto import tqdm
 from .episode import Episode, EpisodeError
 from .generate import episode_rng, generate_qas
 from .ingest import IngestRow, episodes_path, read_episodes
-from .questions import QA, EpisodeFacts, Step, episode_facts
-from .schema import CATEGORY, QA_ARROW_SCHEMA, SUMMARY_QTYPES
+from .priors import TrainEpisode
+from .questions import QA, EpisodeFacts, SentencePool, episode_facts
+from .schema import (
+    CATEGORY,
+    EITHER_OR_QTYPES,
+    OOD_QTYPES,
+    QA_ARROW_SCHEMA,
+    QUESTION_QTYPES,
+    SUMMARY_QTYPES,
+    YES_NO_QTYPES,
+)
 from .visibility import Visibility, load_visibility
 
 
@@ -81,24 +93,23 @@ def load_rows(split: str, rows: list[IngestRow], vis: dict[str, Visibility],
     return out
 
 
-@dataclass(frozen=True)
-class Digest:
-    """What priors and sentence pools read of one usable episode (the fields of
-    :class:`EpisodeFacts` they use), small enough to send back to the parent."""
+@dataclass
+class Loaded:
+    """What the parent gets back of a split's episodes (never the episodes themselves): what
+    the priors read of each usable train episode, and the excluded episodes with their
+    reasons. The split's sentence-pool parts go from worker to worker through the parent as
+    pickled bytes (``pool_blobs``): only the workers build and read the pools."""
 
-    episode_id: str
-    steps: tuple[Step, ...]
-    done: frozenset[str]
-    aligned: dict[int, tuple[str, ...]]
-    vis: Visibility | None  # train episodes only
+    train: list[TrainEpisode] = field(default_factory=list)
+    excluded: list[dict[str, str]] = field(default_factory=list)
+    usable: int = 0
 
 
 @dataclass
 class GenParams:
-    """What generation reads besides the episodes: per split its pool and held-out
+    """What generation reads besides the episodes and the pools: per split its held-out
     episode/task ids; the priors, seed and cap are shared."""
 
-    pools: dict[str, Any]
     holdout: dict[str, set[str]]
     priors: Any
     seed: int
@@ -109,13 +120,13 @@ _EPISODE_COLS = ("split", "episode_id", "task_path", "scene", "task_type")
 _episode_values = attrgetter(*_EPISODE_COLS)
 
 
-def _batch(split: str, usable: list, g: GenParams) -> pa.RecordBatch:
+def _batch(split: str, usable: list, g: GenParams, pool: SentencePool) -> tuple[pa.RecordBatch, dict]:
     """The rows of some episodes of a split (sorted by id), sorted by question_id within each
     episode: the batch is in question_id order but for odd ids, which the parent checks.
 
     A row's question columns are its :class:`QA` (a tuple in column order); the episode's
-    columns are one value per episode, repeated in Arrow."""
-    hold, pool = g.holdout.get(split, set()), g.pools[split]
+    columns are one value per episode, repeated in Arrow. Returns the batch and its summary."""
+    hold = g.holdout.get(split, set())
     episodes: list[tuple] = []
     counts: list[int] = []
     qids: list[str] = []
@@ -139,8 +150,31 @@ def _batch(split: str, usable: list, g: GenParams) -> pa.RecordBatch:
     cols.update(zip(QA._fields, qa_cols, strict=True))
     cols["question_id"] = qids
     cols["category"] = [CATEGORY[q] for q in cols["qtype"]]
-    return pa.RecordBatch.from_arrays([c if isinstance(c := cols[f.name], pa.Array) else pa.array(c, f.type)
-                                       for f in QA_ARROW_SCHEMA], schema=QA_ARROW_SCHEMA)
+    batch = pa.RecordBatch.from_arrays([c if isinstance(c := cols[f.name], pa.Array) else pa.array(c, f.type)
+                                        for f in QA_ARROW_SCHEMA], schema=QA_ARROW_SCHEMA)
+    return batch, summarize(qas_all, sum(1 for n in counts if n), QUESTION_QTYPES + SUMMARY_QTYPES)
+
+
+def summarize(qas: Iterable[QA], episodes: int, qtypes: Iterable[str]) -> dict[str, Any]:
+    """:func:`split_summary` of some rows, from their :class:`QA` (``episodes``: how many
+    episodes they come from), without building a table."""
+    by = Counter((q.qtype, q.answer, bool(q.choices) and q.choices[0] == q.answer) for q in qas)
+    return _summary(((q, a, f, n) for (q, a, f), n in by.items()), sum(by.values()), episodes, qtypes)
+
+
+def _summary(groups, rows: int, episodes: int, qtypes: Iterable[str]) -> dict[str, Any]:
+    """The summary of (qtype, answer, first option is the answer, count) groups."""
+    counts = {q: 0 for q in qtypes}
+    balance: dict[str, dict[str, int]] = {}
+    for q, a, first, n in sorted(groups, key=lambda g: (g[0], g[1], g[2])):
+        counts[q] = counts.get(q, 0) + n
+        if q in YES_NO_QTYPES or q in OOD_QTYPES:
+            b = balance.setdefault(q, {"yes": 0, "no": 0})
+            b[a] = b.get(a, 0) + n
+        elif q in EITHER_OR_QTYPES:
+            b = balance.setdefault(q, {"first": 0, "second": 0})
+            b["first" if first else "second"] += n
+    return {"episodes": episodes, "rows": rows, "counts": counts, "balance": dict(sorted(balance.items()))}
 
 
 class Slice:
@@ -149,37 +183,49 @@ class Slice:
     def __init__(self, replay: Path, positions: dict[str, list[int]]):
         self.replay, self.positions = replay, positions
         self.usable: dict[str, list] = {}
+        self.pools: dict[str, SentencePool] = {}
 
-    def load(self) -> dict[str, tuple[list[Digest], list[dict[str, str]]]]:
-        out = {}
+    def load(self) -> tuple[dict[str, Loaded], dict[str, Any]]:
+        """Per split: what the parent gets back, and this slice's sentence-pool part."""
+        out, parts = {}, {}
         for split, pos in self.positions.items():
             rows = read_episodes(self.replay, split, pos, qa_view=True)
             vis = load_visibility(self.replay, split, [r.episode_id for r in rows])
             se = load_rows(split, rows, vis)
             self.usable[split] = se.usable
-            train = split == "train"  # only train's visibility feeds the priors: send no more
-            out[split] = ([Digest(f.episode_id, f.steps, f.done, f.aligned, v if train else None)
-                           for _, v, f in se.usable], se.excluded)
-        return out
+            parts[split] = SentencePool.part(f for _, _, f in se.usable)
+            # only train's episodes feed the priors: send no more
+            out[split] = Loaded([TrainEpisode.of(f, v) for _, v, f in se.usable] if split == "train" else [],
+                                se.excluded, len(se.usable))
+        return out, parts
 
-    def generate(self, g: GenParams) -> dict[str, pa.RecordBatch]:
-        return {split: _batch(split, self.usable.pop(split), g) for split in self.positions}
+    def build_pools(self, parts: list[dict[str, Any]]) -> None:
+        """The split pools from every slice's part, in slice order."""
+        self.pools = {s: SentencePool.from_parts(p[s] for p in parts) for s in self.positions}
+
+    def generate(self, g: GenParams) -> dict[str, tuple[pa.RecordBatch, dict[str, Any]]]:
+        """Per split: its rows, and their summary (summed over the slices by
+        :func:`merge_summaries`)."""
+        return {s: _batch(s, self.usable.pop(s), g, self.pools[s]) for s in self.positions}
 
 
 def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int) -> None:
-    """A worker: find and load its slice, answer with digests, wait for GenParams, answer with
-    batches."""
+    """A worker: find and load its slice, answer with what the parent needs and its pool part;
+    build the pools from every worker's part while the parent fits the priors; wait for
+    GenParams; answer with batches."""
     # The workers are the parallelism: Arrow's own thread pool, re-created after the fork,
     # only adds threads contending for the same cores (and a second of system time each).
     pa.set_cpu_count(1)
     pa.set_io_thread_count(1)
-    try:  # mimalloc (the default) pays twice jemalloc's page-fault time in a forked child
-        pa.set_memory_pool(pa.jemalloc_memory_pool())
-    except NotImplementedError:
-        pass
+    pa.set_memory_pool(build_memory_pool())
     try:
         sl = Slice(replay, slice_positions(replay, splits, workers)[worker])
-        conn.send(("ok", sl.load()))
+        loaded, part = sl.load()
+        conn.send(("ok", (loaded, pickle.dumps(part, protocol=pickle.HIGHEST_PROTOCOL))))
+        blobs = conn.recv_bytes()
+        if not blobs:
+            return
+        sl.build_pools([pickle.loads(b) for b in pickle.loads(blobs)])
         blob = conn.recv_bytes()
         if blob:
             conn.send(("ok", sl.generate(pickle.loads(blob))))
@@ -187,6 +233,13 @@ def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int) -> 
         conn.send(("error", f"{type(e).__name__}: {e}"))
     finally:
         conn.close()
+
+
+def build_memory_pool() -> pa.MemoryPool:
+    """The Arrow memory pool a build runs on: the system allocator. A build allocates each
+    big buffer once; mimalloc (Arrow's default) touches fresh memory several times slower
+    (combining the train table's chunks takes 0.6 s on it, 0.1 s on malloc)."""
+    return pa.system_memory_pool()
 
 
 def slice_positions(replay: Path, splits: list[str], workers: int) -> list[dict[str, list[int]]]:
@@ -239,30 +292,49 @@ class Workers:
                 p.terminate()
 
     def _gather(self, desc: str) -> list:
-        got = []
-        for c in tqdm(self.conns, desc=desc, unit="worker", disable=not self.progress):
-            try:
-                status, value = c.recv()
-            except EOFError:
-                raise BuildError("a build worker exited without an answer") from None
-            if status != "ok":
-                raise BuildError(f"build worker failed: {value}")
-            got.append(value)
-        return got
+        """One answer per worker, in worker order, taken as each arrives (a worker that
+        finishes first is unpickled while the others still work)."""
+        got: dict[int, Any] = {}
+        pending = dict(enumerate(self.conns))
+        with tqdm(total=len(pending), desc=desc, unit="worker", disable=not self.progress) as bar:
+            while pending:
+                for c in mp_connection.wait(list(pending.values())):
+                    w = next(i for i, pc_ in pending.items() if pc_ is c)
+                    del pending[w]
+                    try:
+                        status, value = c.recv()
+                    except EOFError:
+                        raise BuildError("a build worker exited without an answer") from None
+                    if status != "ok":
+                        raise BuildError(f"build worker failed: {value}")
+                    got[w] = value
+                    bar.update()
+        return [got[w] for w in range(len(self.conns))]
 
-    def load(self) -> dict[str, tuple[list[Digest], list[dict[str, str]]]]:
-        """Per split: the digests of its usable episodes (by id) and its excluded rows."""
-        parts = [self.local.load()] if self.local else self._gather("load")
+    def load(self) -> dict[str, Loaded]:
+        """Per split, the workers' :class:`Loaded` put together (train episodes by id, excluded
+        by task path). The workers start building their pools as soon as this returns."""
+        if self.local:
+            answers = [self.local.load()]
+            self.local.build_pools([answers[0][1]])
+            parts = [answers[0][0]]
+        else:
+            answers = self._gather("load")
+            blobs = pickle.dumps([b for _, b in answers], protocol=pickle.HIGHEST_PROTOCOL)
+            for c in self.conns:
+                c.send_bytes(blobs)
+            parts = [a for a, _ in answers]
         out = {}
         for s in self.splits:
-            digests = [d for p in parts for d in p[s][0]]
-            excluded = sorted((x for p in parts for x in p[s][1]),
-                              key=lambda x: (x["task_path"], x["episode_id"]))
-            out[s] = (digests, excluded)
+            out[s] = Loaded([e for p in parts for e in p[s].train],
+                            sorted((x for p in parts for x in p[s].excluded),
+                                   key=lambda x: (x["task_path"], x["episode_id"])),
+                            sum(p[s].usable for p in parts))
         return out
 
-    def generate(self, g: GenParams) -> dict[str, pa.Table]:
-        """Every split's questions as one table (single chunk per column) in question_id order."""
+    def generate(self, g: GenParams) -> dict[str, tuple[pa.Table, dict[str, Any]]]:
+        """Per split: its questions as one table (single chunk per column) in question_id
+        order, and its summary."""
         if self.local:
             parts = [self.local.generate(g)]
         else:
@@ -270,8 +342,45 @@ class Workers:
             for c in self.conns:
                 c.send_bytes(blob)
             parts = self._gather("generate")
-        return {s: sort_by_question_id(pa.Table.from_batches([p[s] for p in parts], schema=QA_ARROW_SCHEMA))
-                for s in self.splits}
+        out = {}
+        for s in self.splits:
+            table = pa.Table.from_batches([p[s][0] for p in parts], schema=QA_ARROW_SCHEMA)
+            out[s] = (sort_by_question_id(table), merge_summaries([p[s][1] for p in parts]))
+        return out
+
+
+def split_summary(table: pa.Table, qtypes: Iterable[str]) -> dict[str, Any]:
+    """Counts, yes/no balance and either/or option position of one split's rows (grouped in
+    Arrow)."""
+    groups = []
+    if table.num_rows:
+        ch = table.column("choices")
+        empty = pa.scalar([""], pa.list_(pa.string()))
+        c0 = pc.list_element(pc.if_else(pc.greater(pc.list_value_length(ch), 0), ch, empty), 0)
+        first = pc.fill_null(pc.equal(c0, table.column("answer")), False)
+        t = pa.table({"qtype": table.column("qtype"), "answer": table.column("answer"), "first": first})
+        by = t.group_by(["qtype", "answer", "first"]).aggregate([([], "count_all")]).to_pylist()
+        groups = [(r["qtype"], r["answer"], r["first"], r["count_all"]) for r in by]
+    ep = table.column("episode_id")
+    eps = pc.count_distinct(pc.filter(ep, pc.not_equal(ep, ""))).as_py()
+    return _summary(groups, table.num_rows, eps, qtypes)
+
+
+def merge_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """The :func:`split_summary` of disjoint sets of episodes' rows put together: the summary of
+    all their rows."""
+    out: dict[str, Any] = {"episodes": 0, "rows": 0, "counts": {}, "balance": {}}
+    for p in parts:
+        out["episodes"] += p["episodes"]
+        out["rows"] += p["rows"]
+        for q, n in p["counts"].items():
+            out["counts"][q] = out["counts"].get(q, 0) + n
+        for q, b in p["balance"].items():
+            mb = out["balance"].setdefault(q, {})
+            for k, n in b.items():
+                mb[k] = mb.get(k, 0) + n
+    out["balance"] = dict(sorted(out["balance"].items()))
+    return out
 
 
 def sort_by_question_id(t: pa.Table) -> pa.Table:
@@ -285,5 +394,5 @@ def sort_by_question_id(t: pa.Table) -> pa.Table:
     return t
 
 
-__all__ = ["BuildError", "Digest", "GenParams", "SplitEpisodes", "Slice", "Workers", "load_rows",
-           "slice_positions", "sort_by_question_id"]
+__all__ = ["BuildError", "GenParams", "Loaded", "SplitEpisodes", "Slice", "Workers", "load_rows",
+           "merge_summaries", "slice_positions", "sort_by_question_id", "split_summary", "summarize"]

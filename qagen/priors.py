@@ -14,9 +14,11 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -152,37 +154,52 @@ def _fit(yes_of, no: np.ndarray, n: int, rounds: int = 30) -> np.ndarray:
     return w
 
 
-def _object_weights(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility], seen: dict[str, int],
-                    max_per_type: int) -> dict[str, dict[str, float]]:
+class TrainEpisode(NamedTuple):
+    """What the priors read of one usable train episode (small: a build worker sends one per
+    episode to the process that fits the priors)."""
+
+    episode_id: str
+    steps: tuple[tuple[str, str], ...]  # (verb, converted text) of each plan step
+    done: frozenset[str]  # EpisodeFacts.done: every step text the episode did
+    seen: frozenset[str]  # Visibility.seen
+    scene: frozenset[str]  # Visibility.scene
+
+    @classmethod
+    def of(cls, facts: EpisodeFacts, vis: Visibility) -> TrainEpisode:
+        return cls(facts.episode_id, tuple((s.verb, s.text) for s in facts.steps), facts.done, vis.seen,
+                   vis.scene)
+
+
+def _object_problem(eps: Sequence[TrainEpisode], seen: dict[str, int]):
     types = sorted(t for t, c in seen.items() if c > 0)
     idx = {t: i for i, t in enumerate(types)}
-    E, T = len(facts), len(types)
+    E, T = len(eps), len(types)
     P = np.zeros((E, T), bool)
     N = np.zeros((E, T), bool)
-    for e, f in enumerate(facts):
-        pos, neg = object_candidates(vis[f.episode_id], types)
+    for e, ep in enumerate(eps):
+        pos, neg = object_candidates(ep, types)  # a TrainEpisode has the .seen and .scene it reads
         P[e, [idx[t] for t in pos if t in idx]] = True
         N[e, [idx[t] for t in neg]] = True
-    f_w = np.array([seen[t] for t in types], float)
-    out = {}
-    for qtype, div in OBJECT_FITS.items():
-        k = np.minimum(max_per_type // div, np.minimum(P.sum(1), N.sum(1))).astype(float)
-        no = _inclusion(N, f_w, k).sum(0)
-        w = _fit(lambda w, k=k: _inclusion(P, w, k).sum(0), no, T)
-        out[qtype] = dict(zip(types, w.tolist(), strict=True))
-    return out
+    return types, P, N, np.array([seen[t] for t in types], float)
 
 
-def _step_weights(facts: Sequence[EpisodeFacts], counts: dict[str, int], verbs: dict[str, str],
-                  max_per_type: int) -> dict[str, dict[str, float]]:
+def _object_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
+    types, P, N, f_w = problem
+    k = np.minimum(max_per_type // div, np.minimum(P.sum(1), N.sum(1))).astype(float)
+    no = _inclusion(N, f_w, k).sum(0)
+    w = _fit(lambda w, k=k: _inclusion(P, w, k).sum(0), no, len(types))
+    return dict(zip(types, w.tolist(), strict=True))
+
+
+def _step_problem(eps: Sequence[TrainEpisode], counts: dict[str, int], verbs: dict[str, str]):
     texts = sorted(counts)
     idx = {t: i for i, t in enumerate(texts)}
     verb_names = sorted(set(verbs.values()))
     vidx = np.array([verb_names.index(verbs[t]) for t in texts])
     cnt = np.array([counts[t] for t in texts], float)
     total_v = np.bincount(vidx, weights=cnt, minlength=len(verb_names))
-    E = len(facts)
-    plans = [sorted({idx[s.text] for s in f.steps}) for f in facts]
+    E = len(eps)
+    plans = [sorted({idx[t] for _, t in ep.steps}) for ep in eps]
     L = max(len(p) for p in plans)
     U = np.zeros((E, L), int)
     M = np.zeros((E, L), bool)
@@ -191,8 +208,8 @@ def _step_weights(facts: Sequence[EpisodeFacts], counts: dict[str, int], verbs: 
         M[e, : len(p)] = True
     # Z[e, v]: train mass of verb v the episode did not do (its negatives' normaliser).
     done_e, done_s = [], []
-    for e, f in enumerate(facts):
-        for t in f.done:
+    for e, ep in enumerate(eps):
+        for t in ep.done:
             if t in idx:
                 done_e.append(e)
                 done_s.append(idx[t])
@@ -200,45 +217,61 @@ def _step_weights(facts: Sequence[EpisodeFacts], counts: dict[str, int], verbs: 
     Z = np.tile(total_v, (E, 1))
     np.subtract.at(Z, (done_e, vidx[done_s]), cnt[done_s])
     Z = np.maximum(Z, 1e-9)
-    out = {}
-    for qtype, div in STEP_FITS.items():
-        k = np.minimum(max_per_type // div, M.sum(1)).astype(float)
+    return texts, vidx, cnt, verb_names, U, M, done_e, done_s, Z
 
-        def expected(w, k=k):
-            pi = _inclusion(M, w[U], k)
-            n_v = np.zeros((E, len(verb_names)))
-            np.add.at(n_v, (np.repeat(np.arange(E), L)[M.ravel()], vidx[U[M]]), pi[M])
-            r = n_v / Z
-            own = np.bincount(done_s, weights=r[done_e, vidx[done_s]], minlength=len(texts))
-            no = cnt * (r.sum(0)[vidx] - own)
-            yes = np.bincount(U[M], weights=pi[M], minlength=len(texts))
-            return yes, no
 
-        w = np.ones(len(texts))
-        for _ in range(30):
-            yes, no = expected(w)
-            ratio = np.where((yes > 0) & (no > 0), no / np.maximum(yes, 1e-12), 1.0)
-            w = np.clip(w * np.sqrt(ratio), 1e-4, 1e4)
-            w /= np.median(w)
-        out[qtype] = dict(zip(texts, w.tolist(), strict=True))
-    return out
+def _step_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
+    texts, vidx, cnt, verb_names, U, M, done_e, done_s, Z = problem
+    E, L = M.shape
+    k = np.minimum(max_per_type // div, M.sum(1)).astype(float)
+
+    def expected(w):
+        pi = _inclusion(M, w[U], k)
+        n_v = np.zeros((E, len(verb_names)))
+        np.add.at(n_v, (np.repeat(np.arange(E), L)[M.ravel()], vidx[U[M]]), pi[M])
+        r = n_v / Z
+        own = np.bincount(done_s, weights=r[done_e, vidx[done_s]], minlength=len(texts))
+        no = cnt * (r.sum(0)[vidx] - own)
+        yes = np.bincount(U[M], weights=pi[M], minlength=len(texts))
+        return yes, no
+
+    w = np.ones(len(texts))
+    for _ in range(30):
+        yes, no = expected(w)
+        ratio = np.where((yes > 0) & (no > 0), no / np.maximum(yes, 1e-12), 1.0)
+        w = np.clip(w * np.sqrt(ratio), 1e-4, 1e4)
+        w /= np.median(w)
+    return dict(zip(texts, w.tolist(), strict=True))
 
 
 def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
                    max_per_type: int = 10) -> Priors:
-    """Priors from the usable train episodes (``facts``: anything with the ``episode_id``,
-    ``steps`` and ``done`` of :class:`EpisodeFacts`) and their visibility."""
-    facts = sorted(facts, key=lambda f: f.episode_id)
-    if not facts:
+    """Priors from the usable train episodes (``facts``: their :class:`EpisodeFacts`) and
+    their visibility."""
+    return fit_priors([TrainEpisode.of(f, vis[f.episode_id]) for f in facts], max_per_type)
+
+
+def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10, threads: int = 2) -> Priors:
+    """Priors from what :class:`TrainEpisode` keeps of each usable train episode, in any
+    order. The four weight fits run in ``threads`` threads (numpy releases the GIL for its
+    array work); each fit does the same operations in any thread, so the floats never change."""
+    eps = sorted(episodes, key=lambda e: e.episode_id)
+    if not eps:
         raise ValueError("no usable train episodes to compute priors from")
-    seen = Counter(t for f in facts for t in vis[f.episode_id].seen)
-    counts = Counter(s.text for f in facts for s in f.steps)
-    verbs = {s.text: s.verb for f in facts for s in f.steps}
-    pri = Priors(max_per_type, len(facts), dict(sorted(seen.items())), dict(sorted(counts.items())),
+    seen = Counter(t for e in eps for t in e.seen)
+    counts = Counter(t for e in eps for _, t in e.steps)
+    verbs = {t: v for e in eps for v, t in e.steps}
+    pri = Priors(max_per_type, len(eps), dict(sorted(seen.items())), dict(sorted(counts.items())),
                  dict(sorted(verbs.items())))
-    pri.object_weights = _object_weights(facts, vis, pri.object_seen, max_per_type)
-    pri.step_weights = _step_weights(facts, pri.step_counts, pri.step_verbs, max_per_type)
+    with ThreadPoolExecutor(max_workers=max(1, threads)) as ex:
+        obj = ex.submit(_object_problem, eps, pri.object_seen)
+        stp = ex.submit(_step_problem, eps, pri.step_counts, pri.step_verbs)
+        o, s = obj.result(), stp.result()  # waited for here, never inside a pool thread
+        ofits = {q: ex.submit(_object_fit, o, div, max_per_type) for q, div in OBJECT_FITS.items()}
+        sfits = {q: ex.submit(_step_fit, s, div, max_per_type) for q, div in STEP_FITS.items()}
+        pri.object_weights = {q: f.result() for q, f in ofits.items()}
+        pri.step_weights = {q: f.result() for q, f in sfits.items()}
     return pri
 
 
-__all__ = ["PRIORS_VERSION", "Priors", "compute_priors"]
+__all__ = ["PRIORS_VERSION", "Priors", "TrainEpisode", "compute_priors", "fit_priors"]

@@ -26,6 +26,13 @@ class SentencePool:
 
     @classmethod
     def build(cls, facts: Iterable[EpisodeFacts]) -> SentencePool:
+        return cls.from_parts([cls.part(facts)])
+
+    @staticmethod
+    def part(facts: Iterable[EpisodeFacts]) -> tuple[dict[str, tuple[str, ...]], dict[str, str]]:
+        """What some episodes add to the pool: sentence → step texts it describes, step text →
+        verb. Parts of disjoint episode sets merge (:meth:`from_parts`) into the same pool as
+        one :meth:`build` over all of them."""
         desc: dict[str, set[str]] = {}
         verb_of: dict[str, str] = {}
         for f in facts:
@@ -33,6 +40,19 @@ class SentencePool:
                 for step, s in zip(f.steps, sents, strict=True):
                     desc.setdefault(s, set()).add(step.text)
                     verb_of[step.text] = step.verb
+        return {s: tuple(v) for s, v in desc.items()}, verb_of
+
+    @classmethod
+    def from_parts(cls, parts: Iterable[tuple[dict[str, tuple[str, ...]], dict[str, str]]]) -> SentencePool:
+        desc: dict[str, set[str]] = {}
+        verb_of: dict[str, str] = {}
+        for d, v in parts:
+            for s, texts in d.items():
+                if s in desc:
+                    desc[s].update(texts)
+                else:
+                    desc[s] = set(texts)
+            verb_of.update(v)
         by_text: dict[str, list[str]] = {}
         for s in sorted(desc):
             for t in desc[s]:
