@@ -16,6 +16,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import multiprocessing.connection as mp_connection
 import pickle
+import shutil
+import tempfile
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -209,7 +211,24 @@ class Slice:
         return {s: _batch(s, self.usable.pop(s), g, self.pools[s]) for s in self.positions}
 
 
-def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int) -> None:
+def _write_batches(scratch: Path, worker: int, out: dict[str, tuple[pa.RecordBatch, Any]]) -> dict:
+    """Each split's batch as an Arrow IPC file in ``scratch`` (the parent maps it instead of
+    unpickling a hundred megabytes from a pipe); its path goes back in the batch's place."""
+    paths = {}
+    for split, (batch, summary) in out.items():
+        path = scratch / f"worker{worker:03d}-{split}.arrow"
+        with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, batch.schema) as w:
+            w.write_batch(batch)
+        paths[split] = (str(path), summary)
+    return paths
+
+
+def _read_batch(path: str) -> pa.Table:
+    with pa.memory_map(path) as src:
+        return pa.ipc.open_file(src).read_all()
+
+
+def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, scratch: Path) -> None:
     """A worker: find and load its slice, answer with what the parent needs and its pool part;
     build the pools from every worker's part while the parent fits the priors; wait for
     GenParams; answer with batches."""
@@ -228,7 +247,7 @@ def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int) -> 
         sl.build_pools([pickle.loads(b) for b in pickle.loads(blobs)])
         blob = conn.recv_bytes()
         if blob:
-            conn.send(("ok", sl.generate(pickle.loads(blob))))
+            conn.send(("ok", _write_batches(scratch, worker, sl.generate(pickle.loads(blob)))))
     except Exception as e:  # the parent re-raises it; a worker never dies silently
         conn.send(("error", f"{type(e).__name__}: {e}"))
     finally:
@@ -256,20 +275,24 @@ def slice_positions(replay: Path, splits: list[str], workers: int) -> list[dict[
 
 class Workers:
     """The build's worker processes (forked: they start with the parent's modules loaded), or
-    one in-process :class:`Slice` for ``workers=1``. Use as a context manager."""
+    one in-process :class:`Slice` for ``workers=1``. Use as a context manager: leaving it
+    stops the workers and removes their scratch folder (a temporary directory)."""
 
     def __init__(self, replay: Path, splits: list[str], workers: int, progress: bool = False):
         self.splits, self.progress = splits, progress
         self.local = Slice(replay, slice_positions(replay, splits, 1)[0]) if workers == 1 else None
         self.procs: list = []
         self.conns: list = []
+        self.scratch: Path | None = None
         if self.local is None:
+            self.scratch = Path(tempfile.mkdtemp(prefix="qagen-build-"))
             # Each worker finds its own slice: the parent forks before it has run any Arrow
             # code, so no worker inherits the state of Arrow's thread pools.
             ctx = mp.get_context("fork")
             for w in range(workers):
                 parent, child = ctx.Pipe()
-                p = ctx.Process(target=_serve, args=(child, replay, splits, w, workers), daemon=True)
+                p = ctx.Process(target=_serve, args=(child, replay, splits, w, workers, self.scratch),
+                                daemon=True)
                 p.start()
                 child.close()
                 self.procs.append(p)
@@ -290,6 +313,8 @@ class Workers:
             p.join(timeout=5)
             if p.is_alive():
                 p.terminate()
+        if self.scratch is not None:
+            shutil.rmtree(self.scratch, ignore_errors=True)
 
     def _gather(self, desc: str) -> list:
         """One answer per worker, in worker order, taken as each arrives (a worker that
@@ -341,10 +366,12 @@ class Workers:
             blob = pickle.dumps(g, protocol=pickle.HIGHEST_PROTOCOL)  # once, not once per worker
             for c in self.conns:
                 c.send_bytes(blob)
-            parts = self._gather("generate")
+            parts = [{s: (_read_batch(path), summary) for s, (path, summary) in p.items()}
+                     for p in self._gather("generate")]
         out = {}
         for s in self.splits:
-            table = pa.Table.from_batches([p[s][0] for p in parts], schema=QA_ARROW_SCHEMA)
+            table = pa.concat_tables([b if isinstance(b := p[s][0], pa.Table) else pa.Table.from_batches([b])
+                                      for p in parts])
             out[s] = (sort_by_question_id(table), merge_summaries([p[s][1] for p in parts]))
         return out
 

@@ -29,12 +29,23 @@ def episode_rng(seed: int, episode_id: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(int.from_bytes(digest[:16], "little")))
 
 
+def _first_of_permutation(rng: np.random.Generator, idx: list[int], n: int) -> list[int]:
+    """The first n of ``rng.permutation(idx)``, with the same draws (none for 0 or 1 item)."""
+    if len(idx) <= 1:
+        return idx[:n]
+    p = rng.permutation(len(idx))
+    return idx if n == len(idx) else [idx[j] for j in p[:n].tolist()]
+
+
 def _balance(rng: np.random.Generator, qas: list) -> list:
     """Equal yes and no: drop random surplus answers (only needed after de-duplication)."""
     yes = [i for i, q in enumerate(qas) if q.answer == "yes"]
     no = [i for i, q in enumerate(qas) if q.answer == "no"]
     n = min(len(yes), len(no))
-    keep = set(rng.permutation(yes)[:n].tolist()) | set(rng.permutation(no)[:n].tolist())
+    keep_yes, keep_no = _first_of_permutation(rng, yes, n), _first_of_permutation(rng, no, n)
+    if len(keep_yes) + len(keep_no) == len(qas):
+        return qas
+    keep = set(keep_yes) | set(keep_no)
     return [q for i, q in enumerate(qas) if i in keep]
 
 
@@ -57,12 +68,17 @@ def generate_qas(
     taken: set[tuple[str, str]] = set()
     shared: dict[str, Any] = {"taken": taken}
     out: list[tuple[int, QA]] = []
+    ctx = Context(facts, visibility, rng, max_per_type, priors, pool, shared)  # the same for every qtype
     for qtype in DEFAULT_QTYPES:
         if qtype not in qtypes:
             continue
-        ctx = Context(facts, visibility, rng, max_per_type, priors, pool, shared)
-        qas = [q for q in REGISTRY[qtype](ctx) if (q.question, q.answer) not in taken]
-        qas = list({(q.question, q.answer): q for q in qas}.values())
+        # Drop what an earlier qtype asked; of repeats, keep the first place and the last record.
+        unique: dict[tuple[str, str], QA] = {}
+        for q in REGISTRY[qtype](ctx):
+            key = (q.question, q.answer)
+            if key not in taken:
+                unique[key] = q
+        qas = list(unique.values())
         if qtype in YES_NO_QTYPES:
             qas = _balance(rng, qas)
         for k, q in enumerate(qas[:max_per_type]):

@@ -113,33 +113,55 @@ def _rounded(w: dict[str, float]) -> dict[str, float]:
 # -- fitting ---------------------------------------------------------------------------------
 
 
-def _inclusion(mask: np.ndarray, w: np.ndarray, k: np.ndarray, iters: int = 4) -> np.ndarray:
+class _Work:
+    """Reused buffers for the repeated :func:`_inclusion` of one mask: a fit calls it 31 times on
+    the same shape, and fresh multi-megabyte temporaries cost more in page faults than in
+    arithmetic."""
+
+    def __init__(self, mask: np.ndarray):
+        self.mask = mask
+        self.maskf = mask.astype(float)
+        self.W, self.P, self.T = (np.empty(mask.shape) for _ in range(3))
+        self.B, self.C = np.empty(mask.shape, bool), np.empty(mask.shape, bool)
+
+
+def _inclusion(mask: np.ndarray, w: np.ndarray, k: np.ndarray, iters: int = 4, work: _Work | None = None
+               ) -> np.ndarray:
     """Inclusion probabilities of drawing k_e of the masked items of each row with weights w
     (probability proportional to size, capped at 1).
 
     Rows are independent and only a row with a capped item changes its scale c, so after the
     first pass the iterations run on those few rows alone (same operations per row, hence
-    the same floats as iterating on the whole matrix)."""
-    W = mask.astype(float)  # then scaled in place: bool * float broadcasts through a slow cast
-    W *= w[None, :] if w.ndim == 1 else w
+    the same floats as iterating on the whole matrix). With ``work`` (made for this mask) the
+    result is one of its buffers, overwritten by the next call."""
+    ws = work if work is not None else _Work(mask)
+    W = np.multiply(ws.maskf, w[None, :] if w.ndim == 1 else w, out=ws.W)  # 0 outside the mask
     tot = W.sum(1)
     c = np.divide(k, tot, out=np.zeros_like(tot), where=tot > 0)
-    pi = c[:, None] * W
+    pi = np.multiply(c[:, None], W, out=ws.P)
     # W is 0 outside the mask, so c·W >= 1 only on masked items; rows without a cap keep c.
-    rows = np.flatnonzero((pi >= 1.0).any(1))
+    rows = np.flatnonzero(np.greater_equal(pi, 1.0, out=ws.B).any(1))
     if iters <= 0 or not len(rows):
         return np.minimum(1.0, pi, out=pi)
-    every = len(rows) == len(W)  # short plans: every row has a capped step
-    Wr, mr, kr, cr = (W, mask, k, c) if every else (W[rows], mask[rows], k[rows], c[rows])
+    n = len(rows)
+    every = n == len(W)  # short plans: every row has a capped step
+    if every:
+        Wr, mr, kr, cr, x = W, mask, k, c, ws.T
+    else:
+        Wr = np.take(W, rows, axis=0, out=ws.T[:n])
+        mr, kr, cr, x = mask[rows], k[rows], c[rows], ws.W[:n]  # W is spent once Wr is copied
+    capped, keep = ws.C[:n], ws.B[:n]
     for _ in range(iters):
-        p = np.minimum(1.0, cr[:, None] * Wr)
-        capped = (p >= 1.0) & mr
-        free = np.where(capped, 0.0, Wr).sum(1)
+        np.multiply(cr[:, None], Wr, out=x)
+        np.greater_equal(x, 1.0, out=capped)  # min(1, x) >= 1 exactly when x >= 1
+        np.logical_and(capped, mr, out=capped)
+        np.logical_not(capped, out=keep)
+        free = np.multiply(Wr, keep, out=x).sum(1)  # Wr with the capped items zeroed
         cr = np.divide(kr - capped.sum(1), free, out=cr.copy(), where=free > 0)
     if every:
-        return np.minimum(1.0, cr[:, None] * Wr)
+        return np.minimum(1.0, np.multiply(cr[:, None], Wr, out=x), out=x)
     np.minimum(1.0, pi, out=pi)
-    pi[rows] = np.minimum(1.0, cr[:, None] * Wr)
+    pi[rows] = np.minimum(1.0, np.multiply(cr[:, None], Wr, out=x), out=x)
     return pi
 
 
@@ -187,7 +209,8 @@ def _object_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
     types, P, N, f_w = problem
     k = np.minimum(max_per_type // div, np.minimum(P.sum(1), N.sum(1))).astype(float)
     no = _inclusion(N, f_w, k).sum(0)
-    w = _fit(lambda w, k=k: _inclusion(P, w, k).sum(0), no, len(types))
+    work = _Work(P)
+    w = _fit(lambda w, k=k: _inclusion(P, w, k, work=work).sum(0), no, len(types))
     return dict(zip(types, w.tolist(), strict=True))
 
 
@@ -224,9 +247,10 @@ def _step_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
     texts, vidx, cnt, verb_names, U, M, done_e, done_s, Z = problem
     E, L = M.shape
     k = np.minimum(max_per_type // div, M.sum(1)).astype(float)
+    work = _Work(M)
 
     def expected(w):
-        pi = _inclusion(M, w[U], k)
+        pi = _inclusion(M, w[U], k, work=work)
         n_v = np.zeros((E, len(verb_names)))
         np.add.at(n_v, (np.repeat(np.arange(E), L)[M.ravel()], vidx[U[M]]), pi[M])
         r = n_v / Z

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import QA, Context, EpisodeFacts, balanced_first, register, weighted_order
+from .base import QA, Context, EpisodeFacts, balanced_first, register, shuffled, weighted_order
 
 
 @dataclass
@@ -76,7 +76,8 @@ def _positive_texts(ctx: Context, qtype: str) -> list[tuple[str, int, str]]:
     for s in ctx.facts.steps:
         first.setdefault(s.text, (s.high_idx, s.verb))
     items = [(t, hi, v) for t, (hi, v) in first.items()]
-    return weighted_order(ctx.rng, items, [ctx.priors.step_pos_weight(qtype, t) for t, _, _ in items])
+    sw = ctx.priors.step_weights.get(qtype, {})  # what step_pos_weight reads, without a call per step
+    return weighted_order(ctx.rng, items, [sw.get(t, 1.0) for t, _, _ in items])
 
 
 class _Negatives:
@@ -90,14 +91,15 @@ class _Negatives:
 
     def next(self, verb: str) -> str | None:
         texts, cum = self.cdf(verb)
-        done = self.ctx.facts.done
         if not texts:
             return None
+        done, used, draw = self.ctx.facts.done, self.used, self.ctx.rng.random
+        top, last = cum[-1], len(texts) - 1
         for _ in range(64):
             # bisect_right on the list is np.searchsorted(side="right") without numpy's per-call cost
-            t = texts[min(bisect_right(cum, self.ctx.rng.random() * cum[-1]), len(texts) - 1)]
-            if t not in done and t not in self.used:
-                self.used.add(t)
+            t = texts[min(bisect_right(cum, draw() * top), last)]
+            if t not in done and t not in used:
+                used.add(t)
                 return t
         # Nearly everything rejected (a tiny candidate set): fall back to an exact draw.
         rest = [t for t in texts if t not in done and t not in self.used]
@@ -126,7 +128,7 @@ def simple_action_yes_no(ctx: Context) -> list[QA]:
     for (text, hi, _), negative in _pairs(ctx, "simple_action_yes_no", ctx.max_per_type // 2):
         qas.append(QA("simple_action_yes_no", f"did you {text}?", "yes", high_idx=hi))
         qas.append(QA("simple_action_yes_no", f"did you {negative}?", "no"))
-    return [qas[i] for i in ctx.rng.permutation(len(qas))]
+    return shuffled(ctx.rng, qas)
 
 
 @register("simple_action_either_or")
@@ -140,17 +142,20 @@ def simple_action_either_or(ctx: Context) -> list[QA]:
     return out
 
 
-def _sentence_for(ctx: Context, pool: SentencePool, text: str, avoid: set[str] | frozenset[str],
+def _sentence_for(ctx: Context, pool: SentencePool, text: str, own: frozenset[str], used: set[str],
                   taken: set) -> str | None:
-    """A uniformly drawn sentence describing ``text`` that names nothing this episode did."""
+    """A uniformly drawn sentence describing ``text`` that names nothing this episode did and is
+    neither one of its own sentences nor one already used."""
     sents = pool.by_text[text]
+    described, done = pool.described, ctx.facts.done
 
     def ok(s: str) -> bool:
-        return (s not in avoid and not (pool.described[s] & ctx.facts.done)
+        return (s not in own and s not in used and described[s].isdisjoint(done)
                 and (f"did you {s}?", "no") not in taken)
 
+    integers, n = ctx.rng.integers, len(sents)
     for _ in range(16):  # rejection first: "go to the countertop" has thousands of sentences
-        s = sents[int(ctx.rng.integers(len(sents)))]
+        s = sents[int(integers(n))]
         if ok(s):
             return s
     rest = [s for s in sents if ok(s)]
@@ -167,7 +172,9 @@ def complex_action_yes_no(ctx: Context) -> list[QA]:
     taken = ctx.extra.get("taken", set())
     k = ctx.max_per_type // 2
     cands = [(j, i) for i in sorted(facts.aligned) for j in range(len(facts.steps))]
-    w = [ctx.priors.step_pos_weight("simple_action_yes_no", facts.steps[j].text) for j, _ in cands]
+    sw = ctx.priors.step_weights.get("simple_action_yes_no", {})
+    step_w = [sw.get(s.text, 1.0) for s in facts.steps]
+    w = [step_w[j] for j, _ in cands]
     neg = _Negatives(ctx, lambda verb: pool.step_cdf(verb, ctx.priors))
     qas: list[QA] = []
     used: set[str] = set()
@@ -183,14 +190,14 @@ def complex_action_yes_no(ctx: Context) -> list[QA]:
             text = neg.next(step.verb)
             if text is None:
                 break
-            negative = _sentence_for(ctx, pool, text, own | used, taken)
+            negative = _sentence_for(ctx, pool, text, own, used, taken)
         if negative is None:
             continue
         used.update((sent, negative))
         qas.append(QA("complex_action_yes_no", f"did you {sent}?", "yes", high_idx=step.high_idx,
                       annotation_idx=i))
         qas.append(QA("complex_action_yes_no", f"did you {negative}?", "no"))
-    return [qas[i] for i in ctx.rng.permutation(len(qas))]
+    return shuffled(ctx.rng, qas)
 
 
 __all__ = ["SentencePool"]

@@ -190,11 +190,23 @@ def register(qtype: str) -> Callable[[Generator], Generator]:
 
 def weighted_order(rng: np.random.Generator, items: list, weights: list[float] | np.ndarray) -> list:
     """All ``items`` in a random order where heavier items tend to come first (Efraimidis–Spirakis)."""
-    if not items:
-        return []
-    w = np.asarray(weights, dtype=float)
-    keys = rng.random(len(items)) ** (1.0 / np.maximum(w, 1e-12))
-    return [items[i] for i in np.argsort(-keys, kind="stable").tolist()]  # ints index a list fastest
+    n = len(items)
+    if n <= 1:
+        if n:
+            rng.random()  # the same draw as rng.random(1): one item still uses up one number
+        return list(items)
+    w = np.maximum(np.asarray(weights, dtype=float), 1e-12)
+    keys = rng.random(n) ** (1.0 / w)
+    keys *= -1.0
+    return [items[i] for i in keys.argsort(kind="stable").tolist()]  # ints index a list fastest
+
+
+def shuffled(rng: np.random.Generator, items: list) -> list:
+    """``items`` in the order of ``rng.permutation(len(items))`` (which draws nothing for 0 or
+    1 item)."""
+    if len(items) <= 1:
+        return list(items)
+    return [items[i] for i in rng.permutation(len(items)).tolist()]
 
 
 def balanced_first(rng: np.random.Generator, n: int) -> np.ndarray:

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 from ..text import with_article, words_of_type
 from ..visibility import Visibility
-from .base import QA, Context, balanced_first, register, weighted_order
+from .base import QA, Context, balanced_first, register, shuffled, weighted_order
 
 
 @lru_cache(maxsize=4096)
@@ -26,26 +26,42 @@ def _subphrases(phrase: str) -> frozenset[str]:
     return frozenset(" ".join(w[i:j]) for i in range(len(w)) for j in range(i + 1, len(w) + 1))
 
 
+class _Universe:
+    """A universe's types in order, each with a bit, and per type u the bits of the universe
+    types a present u rules out as negatives: u itself and every type whose phrase contains,
+    or is contained in, u's. Built once per universe (the rule masks on first use of each u)."""
+
+    def __init__(self, universe: tuple[str, ...]):
+        self.types = tuple(sorted(universe))
+        self.bits = tuple(1 << i for i in range(len(self.types)))
+        self._parts = [(type_phrase(t), _subphrases(type_phrase(t))) for t in self.types]
+        self._masks: dict[str, int] = {}
+
+    def rules_out(self, u: str) -> int:
+        m = self._masks.get(u)
+        if m is None:
+            phrase, parts = type_phrase(u), _subphrases(type_phrase(u))
+            m = self._masks[u] = sum(
+                b for t, b, (p, sub) in zip(self.types, self.bits, self._parts, strict=True)
+                if t == u or p in parts or phrase in sub)
+        return m
+
+
 @lru_cache(maxsize=16)
-def _universe(universe: tuple[str, ...]) -> tuple[tuple[str, str, frozenset[str]], ...]:
-    """(type, its phrase, the phrase's sub-phrases) of each universe type, sorted by type:
-    computed once per universe instead of once per episode and type."""
-    return tuple((t, type_phrase(t), _subphrases(type_phrase(t))) for t in sorted(universe))
+def _universe(universe: tuple[str, ...]) -> _Universe:
+    return _Universe(universe)
 
 
 def object_candidates(vis: Visibility, universe) -> tuple[list[str], list[str]]:
     """(positives, negatives): seen types, and universe types absent from the scene whose name
     neither contains nor is contained in a present type's name (no "was there a lamp?" → "no"
     beside a desk lamp, no "sink" beside a sink basin)."""
-    pos = sorted(vis.seen)
-    present = vis.scene | vis.seen
-    full = {type_phrase(t) for t in present}
-    sub: set[str] = set()
-    for p in full:
-        sub |= _subphrases(p)
-    neg = [t for t, phrase, parts in _universe(tuple(universe))
-           if t not in present and phrase not in sub and parts.isdisjoint(full)]
-    return pos, neg
+    u = _universe(universe if isinstance(universe, tuple) else tuple(universe))
+    out = 0
+    rules_out = u.rules_out
+    for t in vis.scene | vis.seen:
+        out |= rules_out(t)
+    return sorted(vis.seen), [t for t, b in zip(u.types, u.bits, strict=True) if not out & b]
 
 
 def _draws(ctx: Context, qtype: str, k_of) -> tuple[list[str], list[str]]:
@@ -68,7 +84,7 @@ def object_yes_no(ctx: Context) -> list[QA]:
     yes, no = _draws(ctx, "object_yes_no", lambda p, n: min(half, p, n))
     qas = [QA("object_yes_no", f"was there {with_article(type_phrase(t))}?", ans, objects=(t,))
            for ts, ans in ((yes, "yes"), (no, "no")) for t in ts]
-    return [qas[i] for i in ctx.rng.permutation(len(qas))]
+    return shuffled(ctx.rng, qas)
 
 
 @register("object_either_or")

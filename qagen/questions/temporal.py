@@ -21,27 +21,35 @@ def _simple(ctx: Context, qtype: str, when: str, offset: int) -> list[QA]:
     steps = ctx.facts.steps
     js = _targets(ctx, offset)
     pick = sorted(ctx.rng.permutation(len(js))[: ctx.max_per_type].tolist()) if js else []
-    return [QA(qtype, _PHRASE[when].format(steps[js[p]].text), steps[js[p] + offset].text,
-               high_idx=steps[js[p]].high_idx) for p in pick]
+    phrase = _PHRASE[when]
+    return [QA(qtype, phrase.format(steps[j].text), steps[j + offset].text, (), (), steps[j].high_idx)
+            for j in (js[p] for p in pick)]
 
 
 def _complex(ctx: Context, qtype: str, when: str, offset: int) -> list[QA]:
     facts = ctx.facts
     named = facts.named_steps
     taken = ctx.extra.get("taken", set())
+    phrase = _PHRASE[when]
+    anns = sorted(facts.aligned)
     cands = []
     seen: set[str] = set()
     for j in _targets(ctx, offset):
-        for i in sorted(facts.aligned):
+        answer = facts.steps[j + offset].text
+        for i in anns:
             s = facts.aligned[i][j]
             # a sentence that names exactly this step, and not already asked in simple words
-            qa = (_PHRASE[when].format(s), facts.steps[j + offset].text)
-            if named[s] == {j} and s not in seen and qa not in taken:
-                seen.add(s)
-                cands.append((j, i, s))
+            if s in seen:
+                continue
+            ns = named[s]
+            if len(ns) == 1 and j in ns:
+                q = phrase.format(s)
+                if (q, answer) not in taken:
+                    seen.add(s)
+                    cands.append((j, i, q, answer))
     order = ctx.rng.permutation(len(cands))[: ctx.max_per_type].tolist() if cands else []
-    return [QA(qtype, _PHRASE[when].format(s), facts.steps[j + offset].text, high_idx=facts.steps[j].high_idx,
-               annotation_idx=i) for j, i, s in (cands[p] for p in order)]
+    return [QA(qtype, q, answer, (), (), facts.steps[j].high_idx, i)
+            for j, i, q, answer in (cands[p] for p in order)]
 
 
 @register("simple_just_before")
