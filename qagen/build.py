@@ -185,25 +185,25 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
         raise BuildError("priors come from train: add train to --splits or pass --priors "
                          "<release>/priors.json")
     hold, hold_info = _holdout_episodes(Path(holdout) if holdout else None, holdout_set)
-    with Workers(replay, splits, workers or default_workers(), progress) as pool:
+    shards_of: dict[str, list[dict[str, Any]]] = {}
+    summaries: dict[str, Any] = {}
+    with Workers(replay, splits, workers or default_workers(), progress, seed) as pool:
         loaded = pool.load()
         pri = Priors.load(priors) if priors is not None else fit_priors(loaded["train"].train, max_per_type)
         pri.save(out / PRIORS_FILE)
-        tables = pool.generate(GenParams(hold, pri, seed, max_per_type))
-    shards: list[dict[str, Any]] = []
-    summaries: dict[str, Any] = {}
-    excluded: list[dict[str, str]] = []
-    for s in splits:
-        table, summaries[s] = tables.pop(s)
-        shards += write_shards(out, s, table)
-        summaries[s]["excluded"] = len(loaded[s].excluded)
-        excluded += loaded[s].excluded
-    if include_ood:
-        rows = ood_rows()
-        table = sort_by_question_id(pa.table({c: [r[c] for r in rows] for c in QA_ARROW_SCHEMA.names},
-                                             schema=QA_ARROW_SCHEMA))
-        shards += write_shards(out, OOD_SPLIT, table)
-        summaries[OOD_SPLIT] = split_summary(table, OOD_QTYPES)
+        pool.start(GenParams(hold, pri, seed, max_per_type))
+        if include_ood:  # written while the workers generate
+            rows = ood_rows()
+            table = sort_by_question_id(pa.table({c: [r[c] for r in rows] for c in QA_ARROW_SCHEMA.names},
+                                                 schema=QA_ARROW_SCHEMA))
+            shards_of[OOD_SPLIT] = write_shards(out, OOD_SPLIT, table)
+            summaries[OOD_SPLIT] = split_summary(table, OOD_QTYPES)
+        for s, table, summary in pool.results():
+            shards_of[s] = write_shards(out, s, table)
+            summaries[s] = summary | {"excluded": len(loaded[s].excluded)}
+    shards = [sh for s in [*splits, OOD_SPLIT] for sh in shards_of.get(s, [])]
+    summaries = {s: summaries[s] for s in [*splits, OOD_SPLIT] if s in summaries}
+    excluded = [x for s in splits for x in loaded[s].excluded]
 
     manifest = {
         "schema_version": SCHEMA_VERSION,

@@ -18,8 +18,9 @@ import multiprocessing.connection as mp_connection
 import pickle
 import shutil
 import tempfile
+import threading
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from operator import attrgetter
 from pathlib import Path
@@ -122,21 +123,24 @@ _EPISODE_COLS = ("split", "episode_id", "task_path", "scene", "task_type")
 _episode_values = attrgetter(*_EPISODE_COLS)
 
 
-def _batch(split: str, usable: list, g: GenParams, pool: SentencePool) -> tuple[pa.RecordBatch, dict]:
+def _batch(split: str, usable: list, g: GenParams, pool: SentencePool,
+           rngs: list[np.random.Generator] | None = None) -> tuple[pa.RecordBatch, dict]:
     """The rows of some episodes of a split (sorted by id), sorted by question_id within each
     episode: the batch is in question_id order but for odd ids, which the parent checks.
 
     A row's question columns are its :class:`QA` (a tuple in column order); the episode's
-    columns are one value per episode, repeated in Arrow. Returns the batch and its summary."""
+    columns are one value per episode, repeated in Arrow. ``rngs``: each episode's fresh
+    :func:`episode_rng` (made here when not given). Returns the batch and its summary."""
     hold = g.holdout.get(split, set())
+    if rngs is None:
+        rngs = [episode_rng(g.seed, ep.episode_id) for ep, _, _ in usable]
     episodes: list[tuple] = []
     counts: list[int] = []
     qids: list[str] = []
     qas_all: list[QA] = []
-    for ep, vis, facts in usable:
+    for (ep, vis, facts), rng in zip(usable, rngs, strict=True):
         eid = ep.episode_id
-        qas = generate_qas(ep, vis, episode_rng(g.seed, eid), g.max_per_type, priors=g.priors, pool=pool,
-                           facts=facts)
+        qas = generate_qas(ep, vis, rng, g.max_per_type, priors=g.priors, pool=pool, facts=facts)
         if eid in hold or ep.task_path in hold:
             qas = [(k, q) for k, q in qas if q.qtype not in SUMMARY_QTYPES]
         rows = sorted((f"{eid}/{q.qtype}/{k:02d}", q) for k, q in qas)
@@ -186,41 +190,55 @@ class Slice:
         self.replay, self.positions = replay, positions
         self.usable: dict[str, list] = {}
         self.pools: dict[str, SentencePool] = {}
+        self.rngs: dict[str, list[np.random.Generator]] = {}
 
-    def load(self) -> tuple[dict[str, Loaded], dict[str, Any]]:
-        """Per split: what the parent gets back, and this slice's sentence-pool part."""
-        out, parts = {}, {}
+    def load(self) -> dict[str, Loaded]:
+        """Per split: what the parent gets back (the episodes stay here)."""
+        out = {}
         for split, pos in self.positions.items():
             rows = read_episodes(self.replay, split, pos, qa_view=True)
             vis = load_visibility(self.replay, split, [r.episode_id for r in rows])
             se = load_rows(split, rows, vis)
             self.usable[split] = se.usable
-            parts[split] = SentencePool.part(f for _, _, f in se.usable)
             # only train's episodes feed the priors: send no more
             out[split] = Loaded([TrainEpisode.of(f, v) for _, v, f in se.usable] if split == "train" else [],
                                 se.excluded, len(se.usable))
-        return out, parts
+        return out
+
+    def pool_part(self) -> dict[str, Any]:
+        """Per split: this slice's sentence-pool part."""
+        return {s: SentencePool.part(f for _, _, f in self.usable[s]) for s in self.positions}
 
     def build_pools(self, parts: list[dict[str, Any]]) -> None:
         """The split pools from every slice's part, in slice order."""
         self.pools = {s: SentencePool.from_parts(p[s] for p in parts) for s in self.positions}
 
-    def generate(self, g: GenParams) -> dict[str, tuple[pa.RecordBatch, dict[str, Any]]]:
-        """Per split: its rows, and their summary (summed over the slices by
+    def prepare(self, seed: int) -> None:
+        """What generation needs that the priors do not change: each episode's generator, and
+        the sentences that name exactly one step (done while the parent fits the priors)."""
+        for split, usable in self.usable.items():
+            self.rngs[split] = [episode_rng(seed, ep.episode_id) for ep, _, _ in usable]
+            for _, _, f in usable:
+                f.named_steps  # noqa: B018 (a cached property)
+
+    def generate(self, split: str, g: GenParams) -> tuple[pa.RecordBatch, dict[str, Any]]:
+        """The split's rows, and their summary (summed over the slices by
         :func:`merge_summaries`)."""
-        return {s: _batch(s, self.usable.pop(s), g, self.pools[s]) for s in self.positions}
+        return _batch(split, self.usable.pop(split), g, self.pools[split], self.rngs.pop(split, None))
 
 
-def _write_batches(scratch: Path, worker: int, out: dict[str, tuple[pa.RecordBatch, Any]]) -> dict:
-    """Each split's batch as an Arrow IPC file in ``scratch`` (the parent maps it instead of
-    unpickling a hundred megabytes from a pipe); its path goes back in the batch's place."""
-    paths = {}
-    for split, (batch, summary) in out.items():
-        path = scratch / f"worker{worker:03d}-{split}.arrow"
-        with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, batch.schema) as w:
-            w.write_batch(batch)
-        paths[split] = (str(path), summary)
-    return paths
+def generation_order(splits: Iterable[str]) -> list[str]:
+    """Train last: the parent writes the small splits' shards while train is generated."""
+    return sorted(splits, key=lambda s: s == "train")
+
+
+def _write_batch(scratch: Path, worker: int, split: str, batch: pa.RecordBatch) -> str:
+    """A batch as an Arrow IPC file in ``scratch`` (the parent maps it instead of unpickling a
+    hundred megabytes from a pipe); its path goes back in its place."""
+    path = scratch / f"worker{worker:03d}-{split}.arrow"
+    with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, batch.schema) as w:
+        w.write_batch(batch)
+    return str(path)
 
 
 def _read_batch(path: str) -> pa.Table:
@@ -228,10 +246,11 @@ def _read_batch(path: str) -> pa.Table:
         return pa.ipc.open_file(src).read_all()
 
 
-def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, scratch: Path) -> None:
-    """A worker: find and load its slice, answer with what the parent needs and its pool part;
-    build the pools from every worker's part while the parent fits the priors; wait for
-    GenParams; answer with batches."""
+def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, scratch: Path,
+           seed: int) -> None:
+    """A worker. Load its slice and answer with what the priors need, then with its pool part;
+    build the pools from every worker's part and prepare while the parent fits the priors;
+    wait for GenParams; answer with each split's batch as it is done (train last)."""
     # The workers are the parallelism: Arrow's own thread pool, re-created after the fork,
     # only adds threads contending for the same cores (and a second of system time each).
     pa.set_cpu_count(1)
@@ -239,15 +258,20 @@ def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, scr
     pa.set_memory_pool(build_memory_pool())
     try:
         sl = Slice(replay, slice_positions(replay, splits, workers)[worker])
-        loaded, part = sl.load()
-        conn.send(("ok", (loaded, pickle.dumps(part, protocol=pickle.HIGHEST_PROTOCOL))))
+        conn.send(("ok", sl.load()))
+        conn.send(("ok", pickle.dumps(sl.pool_part(), protocol=pickle.HIGHEST_PROTOCOL)))
         blobs = conn.recv_bytes()
         if not blobs:
             return
         sl.build_pools([pickle.loads(b) for b in pickle.loads(blobs)])
+        sl.prepare(seed)
         blob = conn.recv_bytes()
-        if blob:
-            conn.send(("ok", _write_batches(scratch, worker, sl.generate(pickle.loads(blob)))))
+        if not blob:
+            return
+        g = pickle.loads(blob)
+        for split in generation_order(splits):
+            batch, summary = sl.generate(split, g)
+            conn.send(("ok", (_write_batch(scratch, worker, split, batch), summary)))
     except Exception as e:  # the parent re-raises it; a worker never dies silently
         conn.send(("error", f"{type(e).__name__}: {e}"))
     finally:
@@ -276,14 +300,18 @@ def slice_positions(replay: Path, splits: list[str], workers: int) -> list[dict[
 class Workers:
     """The build's worker processes (forked: they start with the parent's modules loaded), or
     one in-process :class:`Slice` for ``workers=1``. Use as a context manager: leaving it
-    stops the workers and removes their scratch folder (a temporary directory)."""
+    stops the workers and removes their scratch folder (a temporary directory).
 
-    def __init__(self, replay: Path, splits: list[str], workers: int, progress: bool = False):
-        self.splits, self.progress = splits, progress
+    Call :meth:`load`, then :meth:`generate` (once)."""
+
+    def __init__(self, replay: Path, splits: list[str], workers: int, progress: bool = False, seed: int = 0):
+        self.splits, self.progress, self.seed = splits, progress, seed
         self.local = Slice(replay, slice_positions(replay, splits, 1)[0]) if workers == 1 else None
         self.procs: list = []
         self.conns: list = []
         self.scratch: Path | None = None
+        self._forward: threading.Thread | None = None
+        self._forward_error: BaseException | None = None
         if self.local is None:
             self.scratch = Path(tempfile.mkdtemp(prefix="qagen-build-"))
             # Each worker finds its own slice: the parent forks before it has run any Arrow
@@ -291,7 +319,7 @@ class Workers:
             ctx = mp.get_context("fork")
             for w in range(workers):
                 parent, child = ctx.Pipe()
-                p = ctx.Process(target=_serve, args=(child, replay, splits, w, workers, self.scratch),
+                p = ctx.Process(target=_serve, args=(child, replay, splits, w, workers, self.scratch, seed),
                                 daemon=True)
                 p.start()
                 child.close()
@@ -302,10 +330,12 @@ class Workers:
         return self
 
     def __exit__(self, *exc) -> None:
+        if self._forward is not None:
+            self._forward.join()
         for c in self.conns:
             if exc[0] is not None:
                 try:
-                    c.send_bytes(b"")  # a worker still waiting for GenParams exits
+                    c.send_bytes(b"")  # a worker still waiting for its pools or GenParams exits
                 except OSError:
                     pass
             c.close()
@@ -336,19 +366,27 @@ class Workers:
                     bar.update()
         return [got[w] for w in range(len(self.conns))]
 
-    def load(self) -> dict[str, Loaded]:
-        """Per split, the workers' :class:`Loaded` put together (train episodes by id, excluded
-        by task path). The workers start building their pools as soon as this returns."""
-        if self.local:
-            answers = [self.local.load()]
-            self.local.build_pools([answers[0][1]])
-            parts = [answers[0][0]]
-        else:
-            answers = self._gather("load")
-            blobs = pickle.dumps([b for _, b in answers], protocol=pickle.HIGHEST_PROTOCOL)
+    def _forward_pools(self) -> None:
+        """Every worker's pool part to every worker (in a thread: the parent fits the priors
+        meanwhile)."""
+        try:
+            blobs = pickle.dumps(self._gather("pools"), protocol=pickle.HIGHEST_PROTOCOL)
             for c in self.conns:
                 c.send_bytes(blobs)
-            parts = [a for a, _ in answers]
+        except BaseException as e:  # re-raised by generate()
+            self._forward_error = e
+
+    def load(self) -> dict[str, Loaded]:
+        """Per split, the workers' :class:`Loaded` put together (train episodes by id, excluded
+        by task path). The workers go on to build their pools meanwhile."""
+        if self.local:
+            parts = [self.local.load()]
+            self.local.build_pools([self.local.pool_part()])
+            self.local.prepare(self.seed)
+        else:
+            parts = self._gather("load")
+            self._forward = threading.Thread(target=self._forward_pools, name="qagen-pools", daemon=True)
+            self._forward.start()
         out = {}
         for s in self.splits:
             out[s] = Loaded([e for p in parts for e in p[s].train],
@@ -357,23 +395,47 @@ class Workers:
                             sum(p[s].usable for p in parts))
         return out
 
-    def generate(self, g: GenParams) -> dict[str, tuple[pa.Table, dict[str, Any]]]:
-        """Per split: its questions as one table (single chunk per column) in question_id
-        order, and its summary."""
+    def start(self, g: GenParams) -> None:
+        """Send the workers what generation reads; they start at once."""
+        if g.seed != self.seed:
+            raise ValueError(f"GenParams.seed {g.seed} differs from the workers' seed {self.seed}")
+        self._params = g
         if self.local:
-            parts = [self.local.generate(g)]
-        else:
-            blob = pickle.dumps(g, protocol=pickle.HIGHEST_PROTOCOL)  # once, not once per worker
-            for c in self.conns:
+            return
+        if self._forward is not None:
+            self._forward.join()
+            self._forward = None
+            if self._forward_error is not None:
+                raise self._forward_error
+        blob = pickle.dumps(g, protocol=pickle.HIGHEST_PROTOCOL)  # once, not once per worker
+        for c in self.conns:
+            try:
                 c.send_bytes(blob)
-            parts = [{s: (_read_batch(path), summary) for s, (path, summary) in p.items()}
-                     for p in self._gather("generate")]
-        out = {}
-        for s in self.splits:
-            table = pa.concat_tables([b if isinstance(b := p[s][0], pa.Table) else pa.Table.from_batches([b])
-                                      for p in parts])
-            out[s] = (sort_by_question_id(table), merge_summaries([p[s][1] for p in parts]))
-        return out
+            except OSError:  # the worker has stopped: its last message says why
+                self._raise_stopped(c)
+
+    @staticmethod
+    def _raise_stopped(c) -> None:
+        try:
+            while c.poll(5):
+                status, value = c.recv()
+                if status != "ok":
+                    raise BuildError(f"build worker failed: {value}")
+        except (EOFError, OSError):
+            pass
+        raise BuildError("a build worker exited without an answer")
+
+    def results(self) -> Iterator[tuple[str, pa.Table, dict[str, Any]]]:
+        """(split, its questions as one table in question_id order, its summary) per split,
+        in :func:`generation_order`, each as soon as every worker has done it."""
+        for s in generation_order(self.splits):
+            if self.local:
+                parts = [self.local.generate(s, self._params)]
+            else:
+                parts = [(_read_batch(path), summary) for path, summary in self._gather(f"generate {s}")]
+            table = pa.concat_tables([b if isinstance(b, pa.Table) else pa.Table.from_batches([b])
+                                      for b, _ in parts])
+            yield s, sort_by_question_id(table), merge_summaries([m for _, m in parts])
 
 
 def split_summary(table: pa.Table, qtypes: Iterable[str]) -> dict[str, Any]:
@@ -421,5 +483,6 @@ def sort_by_question_id(t: pa.Table) -> pa.Table:
     return t
 
 
-__all__ = ["BuildError", "GenParams", "Loaded", "SplitEpisodes", "Slice", "Workers", "load_rows",
-           "merge_summaries", "slice_positions", "sort_by_question_id", "split_summary", "summarize"]
+__all__ = ["BuildError", "GenParams", "Loaded", "SplitEpisodes", "Slice", "Workers", "generation_order",
+           "load_rows", "merge_summaries", "slice_positions", "sort_by_question_id", "split_summary",
+           "summarize"]

@@ -10,6 +10,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
@@ -42,17 +43,30 @@ def scenes_path(replay: str | Path, split: str) -> Path:
 
 
 def _seen_by_episode(table: pa.Table) -> dict[str, set[str]]:
-    # Flatten the list column once and de-duplicate (episode, type) pairs in Arrow: a full
-    # train split has ~10^6 states, far too many for a Python loop over lists.
-    lists = table.column("visible_types").combine_chunks()
-    parents = pc.list_parent_indices(lists)
-    pairs = pa.table(
-        {"episode_id": pc.take(table.column("episode_id"), parents), "t": pc.list_flatten(lists)}
-    ).group_by(["episode_id", "t"]).aggregate([])
+    """episode_id → the types visible in any of its states, for a table whose ``episode_id``
+    and ``visible_types`` elements are dictionary-encoded (as :func:`_read_states` reads them):
+    the (episode, type) pairs are de-duplicated as integer codes, never as strings (a full
+    train split has ~10^6 states)."""
+    table = table.unify_dictionaries().combine_chunks()
+    eids, lists = table.column("episode_id").chunks, table.column("visible_types").chunks
+    if not eids:
+        return {}
+    eid, lists = eids[0], lists[0]
+    types = lists.flatten()  # the list elements (offsets respected), a dictionary array
+    ep_code = np.asarray(eid.indices.take(pc.list_parent_indices(lists)), dtype=np.int64)
+    t_code = np.asarray(types.indices, dtype=np.int64)
+    hit = np.zeros((len(eid.dictionary), len(types.dictionary)), bool)
+    hit[ep_code, t_code] = True  # each (episode, type) pair once, in O(states)
+    ep_names, t_names = eid.dictionary.to_pylist(), types.dictionary.to_pylist()
     out: dict[str, set[str]] = {}
-    for eid, t in zip(pairs.column("episode_id").to_pylist(), pairs.column("t").to_pylist(), strict=True):
-        out.setdefault(eid, set()).add(t)
+    for e, t in zip(*(a.tolist() for a in np.nonzero(hit)), strict=True):
+        out.setdefault(ep_names[e], set()).add(t_names[t])
     return out
+
+
+def _read_states(path: Path) -> pa.Table:
+    return pq.read_table(path, columns=["episode_id", "visible_types"],
+                         read_dictionary=["episode_id", "visible_types.list.element"])
 
 
 def load_visibility(replay: str | Path, split: str, episode_ids: Iterable[str] | None = None
@@ -65,11 +79,14 @@ def load_visibility(replay: str | Path, split: str, episode_ids: Iterable[str] |
             raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {split} --out {replay}` first")
     cols = ["episode_id", "object_types", "backend", "status", "reason"]
     scenes_t = pq.read_table(sp, columns=cols)
-    states = pq.read_table(stp, columns=["episode_id", "visible_types"])
+    states = _read_states(stp)
     if episode_ids is not None:
         keep = pa.array(sorted(set(episode_ids)), pa.string())
         scenes_t = scenes_t.filter(pc.is_in(scenes_t.column("episode_id"), keep))
-        states = states.filter(pc.is_in(states.column("episode_id"), keep))
+        states = states.unify_dictionaries().combine_chunks()
+        ids = states.column("episode_id").chunks
+        if ids:  # test the distinct ids, not every state's
+            states = states.filter(pc.is_in(ids[0].dictionary, keep).take(ids[0].indices))
     scenes = scenes_t.to_pydict()
     seen = _seen_by_episode(states)
     out: dict[str, Visibility] = {}

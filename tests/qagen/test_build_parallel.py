@@ -11,7 +11,7 @@ from qagen import buildgen
 from qagen.build import BuildError, build, load_split, split_summary
 from qagen.generate import episode_rng, generate
 from qagen.priors import Priors
-from qagen.questions import SentencePool
+from qagen.questions import QA, SentencePool
 from qagen.schema import EITHER_OR_QTYPES, QA_ARROW_SCHEMA, QUESTION_QTYPES, SUMMARY_QTYPES, YES_NO_QTYPES
 
 from .qa_synth import write_replay
@@ -111,3 +111,44 @@ def _summary_by_rows(table: pa.Table) -> dict:
 def test_split_summary_matches_a_row_by_row_count(single):
     t = pq.read_table(single / "train" / "part-00000.parquet")
     assert split_summary(t, QUESTION_QTYPES + SUMMARY_QTYPES) == _summary_by_rows(t)
+
+
+@pytest.mark.parametrize("stage", ["pool_part", "build_pools", "generate"])
+def test_a_worker_failing_after_load_fails_the_build_and_cleans_up(replay, tmp_path, monkeypatch, stage):
+    # Later stages run while the parent fits priors or writes shards: their errors still surface.
+    def boom(self, *a, **k):
+        raise ValueError(f"bad {stage}")
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setenv("TMPDIR", str(scratch))
+    monkeypatch.setattr(buildgen.tempfile, "tempdir", None)  # re-read TMPDIR
+    monkeypatch.setattr(buildgen.Slice, stage, boom)
+    with pytest.raises(BuildError, match=f"bad {stage}"):
+        build(replay, tmp_path / "bad", alfred=False, progress=False, workers=2)
+    assert not (tmp_path / "bad" / "manifest.json").exists()
+    assert list(scratch.iterdir()) == []  # the workers' scratch folder is gone
+
+
+def test_worker_summaries_add_up_to_the_split_summary(single):
+    t = pq.read_table(single / "train" / "part-00000.parquet")
+    qtypes = QUESTION_QTYPES + SUMMARY_QTYPES
+    eps = sorted(set(t.column("episode_id").to_pylist()))
+    halves = [t.filter(pa.compute.is_in(t.column("episode_id"), pa.array(part)))
+              for part in (eps[: len(eps) // 3], eps[len(eps) // 3:])]
+    assert buildgen.merge_summaries([split_summary(h, qtypes) for h in halves]) == split_summary(t, qtypes)
+    qas = [QA(r["qtype"], r["question"], r["answer"], tuple(r["choices"]), tuple(r["objects"]), r["high_idx"],
+              r["annotation_idx"]) for r in t.to_pylist()]
+    assert buildgen.summarize(qas, len(eps), qtypes) == split_summary(t, qtypes)
+
+
+def test_pool_parts_merge_into_the_pool_of_all_episodes(replay):
+    se = load_split(replay, "train")
+    facts = [f for _, _, f in se.usable]
+    whole = SentencePool.build(facts)
+    cut = len(facts) // 3
+    merged = SentencePool.from_parts([SentencePool.part(facts[cut:]), SentencePool.part(facts[:cut])])
+    assert merged.by_text == whole.by_text
+    assert (merged.described, merged.verb_of) == (whole.described, whole.verb_of)
+    assert list(merged.by_text) == sorted(merged.by_text)
+    assert all(v == sorted(v) for v in merged.by_text.values())
