@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.parquet as pq
 from tqdm.auto import tqdm
 
 from .episode import Episode, EpisodeError
+from .fileio import read_parquet
 from .generate import episode_rng, generate_qas
 from .ingest import IngestRow, episodes_path, read_episodes
 from .priors import TrainEpisode
@@ -46,7 +46,7 @@ from .schema import (
     SUMMARY_QTYPES,
     YES_NO_QTYPES,
 )
-from .visibility import Visibility, load_visibility
+from .visibility import Visibility, load_visibility, visible_types
 
 
 class BuildError(RuntimeError):
@@ -143,10 +143,22 @@ def _batch(split: str, usable: list, g: GenParams, pool: SentencePool,
         qas = generate_qas(ep, vis, rng, g.max_per_type, priors=g.priors, pool=pool, facts=facts)
         if eid in hold or ep.task_path in hold:
             qas = [(k, q) for k, q in qas if q.qtype not in SUMMARY_QTYPES]
-        rows = sorted((f"{eid}/{q.qtype}/{k:02d}", q) for k, q in qas)
+        if g.max_per_type <= 100:  # k has two digits: question_id order is qtype order, then k
+            by: dict[str, list] = {}
+            for kq in qas:
+                q = kq[1].qtype
+                if q in by:
+                    by[q].append(kq)
+                else:
+                    by[q] = [kq]
+            rows = [kq for q in sorted(by) for kq in by[q]]  # k already ascends within a qtype
+            qids += [f"{eid}/{q.qtype}/{k:02d}" for k, q in rows]
+        else:
+            keyed = sorted((f"{eid}/{q.qtype}/{k:02d}", (k, q)) for k, q in qas)
+            qids += [qid for qid, _ in keyed]
+            rows = [kq for _, kq in keyed]
         episodes.append(_episode_values(ep))
         counts.append(len(rows))
-        qids += [qid for qid, _ in rows]
         qas_all += [q for _, q in rows]
     which = pa.array(np.repeat(np.arange(len(episodes), dtype=np.int64), counts))
     ep_cols = list(zip(*episodes, strict=True)) if episodes else [()] * len(_EPISODE_COLS)
@@ -200,9 +212,11 @@ class Slice:
             vis = load_visibility(self.replay, split, [r.episode_id for r in rows])
             se = load_rows(split, rows, vis)
             self.usable[split] = se.usable
-            # only train's episodes feed the priors: send no more
-            out[split] = Loaded([TrainEpisode.of(f, v) for _, v, f in se.usable] if split == "train" else [],
-                                se.excluded, len(se.usable))
+            train: list[TrainEpisode] = []
+            if split == "train":  # only train's episodes feed the priors: send no more
+                every = visible_types(self.replay, split)  # ⊇ the universe, known before the priors
+                train = [TrainEpisode.of(f, v, every) for _, v, f in se.usable]
+            out[split] = Loaded(train, se.excluded, len(se.usable))
         return out
 
     def pool_part(self) -> dict[str, Any]:
@@ -290,7 +304,7 @@ def slice_positions(replay: Path, splits: list[str], workers: int) -> list[dict[
     equal length, so the workers' batches concatenate in episode order."""
     out: list[dict[str, list[int]]] = [{} for _ in range(workers)]
     for s in splits:
-        ids = pq.read_table(episodes_path(replay, s), columns=["episode_id"]).column("episode_id")
+        ids = read_parquet(episodes_path(replay, s), columns=["episode_id"]).column("episode_id")
         order = pc.sort_indices(ids).to_pylist()
         for w in range(workers):
             out[w][s] = order[len(order) * w // workers: len(order) * (w + 1) // workers]

@@ -48,6 +48,18 @@ def read_json(path: str | os.PathLike) -> Any:
     return orjson.loads(Path(path).read_bytes())
 
 
+def read_parquet(path: str | os.PathLike, columns: list[str] | None = None,
+                 read_dictionary: list[str] | None = None) -> pa.Table:
+    """One Parquet file (the columns that it has of ``columns``), read without the dataset
+    layer that ``pq.read_table`` goes through: its first use in a process costs ~0.2 s, paid
+    again in every build worker."""
+    with pq.ParquetFile(path, read_dictionary=read_dictionary) as f:
+        if columns is not None:
+            have = set(f.schema_arrow.names)
+            columns = [c for c in columns if c in have]
+        return f.read(columns=columns)
+
+
 def write_parquet(target: str | os.PathLike, table: pa.Table, **kwargs: Any) -> None:
     """Write a Parquet file atomically. Defaults favour small, reproducible files."""
     opts = {"compression": "zstd", "compression_level": 9, "write_statistics": True}

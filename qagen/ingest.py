@@ -14,12 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 from tqdm.auto import tqdm
 
 from .alfred import AlfredSource
 from .episode import Episode, EpisodeError, parse_episode
-from .fileio import read_json, write_json, write_parquet
+from .fileio import read_json, read_parquet, write_json, write_parquet
 
 EPISODES_SCHEMA = pa.schema(
     [
@@ -147,7 +146,7 @@ def read_episodes(work_dir: str | Path, split: str, rows: Sequence[int] | None =
     path = episodes_path(work_dir, split)
     skip = "episode" if qa_view else None
     names = [n for n in EPISODES_SCHEMA.names if n != skip]
-    t = pq.read_table(path, columns=names)
+    t = read_parquet(path, columns=names)
     missing = [n for n in names if n not in t.column_names]
     if missing:
         raise ValueError(f"{path}: columns {missing} missing (ingested by an older qagen: ingest again)")

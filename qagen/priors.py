@@ -184,12 +184,15 @@ class TrainEpisode(NamedTuple):
     steps: tuple[tuple[str, str], ...]  # (verb, converted text) of each plan step
     done: frozenset[str]  # EpisodeFacts.done: every step text the episode did
     seen: frozenset[str]  # Visibility.seen
-    scene: frozenset[str]  # Visibility.scene
+    negatives: tuple[str, ...]  # its object negatives among the types of a superset of the universe
 
     @classmethod
-    def of(cls, facts: EpisodeFacts, vis: Visibility) -> TrainEpisode:
+    def of(cls, facts: EpisodeFacts, vis: Visibility, universe: tuple[str, ...]) -> TrainEpisode:
+        """``universe``: any superset of the train object universe (the types seen in usable
+        train episodes): a negative is judged type by type, so the negatives among the
+        universe are these negatives that are in it."""
         return cls(facts.episode_id, tuple((s.verb, s.text) for s in facts.steps), facts.done, vis.seen,
-                   vis.scene)
+                   tuple(object_candidates(vis, universe)[1]))
 
 
 def _object_problem(eps: Sequence[TrainEpisode], seen: dict[str, int]):
@@ -199,9 +202,8 @@ def _object_problem(eps: Sequence[TrainEpisode], seen: dict[str, int]):
     P = np.zeros((E, T), bool)
     N = np.zeros((E, T), bool)
     for e, ep in enumerate(eps):
-        pos, neg = object_candidates(ep, types)  # a TrainEpisode has the .seen and .scene it reads
-        P[e, [idx[t] for t in pos if t in idx]] = True
-        N[e, [idx[t] for t in neg]] = True
+        P[e, [idx[t] for t in ep.seen if t in idx]] = True
+        N[e, [idx[t] for t in ep.negatives if t in idx]] = True
     return types, P, N, np.array([seen[t] for t in types], float)
 
 
@@ -272,7 +274,8 @@ def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
                    max_per_type: int = 10) -> Priors:
     """Priors from the usable train episodes (``facts``: their :class:`EpisodeFacts`) and
     their visibility."""
-    return fit_priors([TrainEpisode.of(f, vis[f.episode_id]) for f in facts], max_per_type)
+    universe = tuple(sorted(set().union(*(vis[f.episode_id].seen for f in facts))))
+    return fit_priors([TrainEpisode.of(f, vis[f.episode_id], universe) for f in facts], max_per_type)
 
 
 def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10, threads: int = 2) -> Priors:

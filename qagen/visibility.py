@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.parquet as pq
+
+from .fileio import read_parquet
 
 
 class ReplayTablesMissing(FileNotFoundError):
@@ -65,8 +66,8 @@ def _seen_by_episode(table: pa.Table) -> dict[str, set[str]]:
 
 
 def _read_states(path: Path) -> pa.Table:
-    return pq.read_table(path, columns=["episode_id", "visible_types"],
-                         read_dictionary=["episode_id", "visible_types.list.element"])
+    return read_parquet(path, columns=["episode_id", "visible_types"],
+                        read_dictionary=["episode_id", "visible_types.list.element"])
 
 
 def load_visibility(replay: str | Path, split: str, episode_ids: Iterable[str] | None = None
@@ -78,7 +79,7 @@ def load_visibility(replay: str | Path, split: str, episode_ids: Iterable[str] |
         if not p.exists():
             raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {split} --out {replay}` first")
     cols = ["episode_id", "object_types", "backend", "status", "reason"]
-    scenes_t = pq.read_table(sp, columns=cols)
+    scenes_t = read_parquet(sp, columns=cols)
     states = _read_states(stp)
     if episode_ids is not None:
         keep = pa.array(sorted(set(episode_ids)), pa.string())
@@ -99,11 +100,22 @@ def load_visibility(replay: str | Path, split: str, episode_ids: Iterable[str] |
     return out
 
 
+def visible_types(replay: str | Path, split: str) -> tuple[str, ...]:
+    """Every type visible in any state of the split (sorted), read from the dictionary of the
+    states table's ``visible_types`` column: no state is decoded."""
+    t = read_parquet(states_path(replay, split), columns=["visible_types"],
+                     read_dictionary=["visible_types.list.element"])
+    out: set[str] = set()
+    for chunk in t.column("visible_types").chunks:
+        out.update(chunk.values.dictionary.to_pylist())
+    return tuple(sorted(out))
+
+
 def replay_backends(replay: str | Path, split: str) -> list[str]:
-    t = pq.read_table(scenes_path(replay, split), columns=["backend", "status"])
+    t = read_parquet(scenes_path(replay, split), columns=["backend", "status"])
     ok = t.filter(pc.equal(t.column("status"), "ok"))
     return sorted(set(ok.column("backend").to_pylist()))
 
 
 __all__ = ["ReplayTablesMissing", "Visibility", "load_visibility", "replay_backends", "scenes_path",
-           "states_path"]
+           "states_path", "visible_types"]

@@ -44,19 +44,25 @@ class SentencePool:
 
     @classmethod
     def from_parts(cls, parts: Iterable[tuple[dict[str, tuple[str, ...]], dict[str, str]]]) -> SentencePool:
-        desc: dict[str, set[str]] = {}
+        desc: dict[str, tuple[str, ...]] = {}
         verb_of: dict[str, str] = {}
         for d, v in parts:
-            for s, texts in d.items():
-                if s in desc:
-                    desc[s].update(texts)
-                else:
-                    desc[s] = set(texts)
             verb_of.update(v)
+            if not desc:
+                desc = dict(d)
+                continue
+            for s, texts in d.items():
+                old = desc.get(s)
+                desc[s] = texts if old is None else tuple(set(old).union(texts))
         by_text: dict[str, list[str]] = {}
-        for s in sorted(desc):
-            for t in desc[s]:
-                by_text.setdefault(t, []).append(s)
+        for s, texts in desc.items():
+            for t in texts:
+                if t in by_text:
+                    by_text[t].append(s)
+                else:
+                    by_text[t] = [s]
+        for sents in by_text.values():
+            sents.sort()  # each text's sentences in sorted order, as if appended in sorted order
         return cls(dict(sorted(by_text.items())), {s: frozenset(v) for s, v in desc.items()}, verb_of)
 
     _cdf: dict = field(default_factory=dict, repr=False)
