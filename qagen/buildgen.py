@@ -13,10 +13,12 @@ a single byte.
 
 from __future__ import annotations
 
+import importlib.abc
 import multiprocessing as mp
 import multiprocessing.connection as mp_connection
 import pickle
 import shutil
+import sys
 import tempfile
 import threading
 from collections import Counter
@@ -260,6 +262,17 @@ def _read_batch(path: str) -> pa.Table:
         return pa.ipc.open_file(src).read_all()
 
 
+class _NoPandas(importlib.abc.MetaPathFinder):
+    """pyarrow imports pandas (when installed) on its first ``pa.array`` in a process: 0.2 s of
+    every build worker's time. A worker never needs pandas (and exits when the build is
+    done), so in a worker the import fails and pyarrow goes on without it."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "pandas" or name.startswith("pandas."):
+            raise ImportError("qagen build workers do not import pandas")
+        return None
+
+
 def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, scratch: Path,
            seed: int) -> None:
     """A worker. Load its slice and answer with what the priors need, then with its pool part;
@@ -270,6 +283,8 @@ def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, scr
     pa.set_cpu_count(1)
     pa.set_io_thread_count(1)
     pa.set_memory_pool(build_memory_pool())
+    if "pandas" not in sys.modules:
+        sys.meta_path.insert(0, _NoPandas())
     try:
         sl = Slice(replay, slice_positions(replay, splits, workers)[worker])
         conn.send(("ok", sl.load()))

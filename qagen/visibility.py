@@ -43,6 +43,13 @@ def scenes_path(replay: str | Path, split: str) -> Path:
     return Path(replay) / "scenes" / f"{split}.parquet"
 
 
+def _codes(a: pa.Array) -> np.ndarray:
+    """A null-free integer array as numpy, from its buffer (``np.asarray`` on an Arrow array
+    imports pandas, a fifth of a second in every build worker)."""
+    width = a.type.bit_width // 8
+    return np.frombuffer(a.buffers()[1], dtype=f"<i{width}", count=len(a), offset=a.offset * width)
+
+
 def _seen_by_episode(table: pa.Table) -> dict[str, set[str]]:
     """episode_id → the types visible in any of its states, for a table whose ``episode_id``
     and ``visible_types`` elements are dictionary-encoded (as :func:`_read_states` reads them):
@@ -54,8 +61,8 @@ def _seen_by_episode(table: pa.Table) -> dict[str, set[str]]:
         return {}
     eid, lists = eids[0], lists[0]
     types = lists.flatten()  # the list elements (offsets respected), a dictionary array
-    ep_code = np.asarray(eid.indices.take(pc.list_parent_indices(lists)), dtype=np.int64)
-    t_code = np.asarray(types.indices, dtype=np.int64)
+    ep_code = _codes(eid.indices.take(pc.list_parent_indices(lists)))
+    t_code = _codes(types.indices)
     hit = np.zeros((len(eid.dictionary), len(types.dictionary)), bool)
     hit[ep_code, t_code] = True  # each (episode, type) pair once, in O(states)
     ep_names, t_names = eid.dictionary.to_pylist(), types.dictionary.to_pylist()
