@@ -26,6 +26,7 @@ from .buildgen import (
     SplitEpisodes,
     Workers,
     build_memory_pool,
+    chunked_by,
     load_rows,
     sort_by_question_id,
     split_summary,
@@ -94,8 +95,8 @@ def write_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]
              for j, start in enumerate(range(0, max(table.num_rows, 1), ROWS_PER_SHARD))]
 
     def write(rel: str, part: pa.Table) -> dict[str, Any]:
-        write_parquet(out / rel, part, use_dictionary=DICT_COLUMNS, row_group_size=ROW_GROUP_SIZE,
-                      compression_level=ZSTD_LEVEL)
+        write_parquet(out / rel, chunked_by(part, ROW_GROUP_SIZE), use_dictionary=DICT_COLUMNS,
+                      row_group_size=ROW_GROUP_SIZE, compression_level=ZSTD_LEVEL)
         return {"path": rel, "split": split, "rows": part.num_rows, "sha256": _sha256(out / rel)}
 
     # Compression dominates the write and Arrow compresses without the GIL: shards in threads.

@@ -14,8 +14,10 @@ a single byte.
 from __future__ import annotations
 
 import importlib.abc
+import mmap
 import multiprocessing as mp
 import multiprocessing.connection as mp_connection
+import os
 import pickle
 import shutil
 import sys
@@ -258,8 +260,13 @@ def _write_batch(scratch: Path, worker: int, split: str, batch: pa.RecordBatch) 
 
 
 def _read_batch(path: str) -> pa.Table:
-    with pa.memory_map(path) as src:
-        return pa.ipc.open_file(src).read_all()
+    """A worker's batch file, mapped with every page populated at once (no page fault per 4 KiB
+    when it is read); its arrays point into the mapping."""
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        m = mmap.mmap(f.fileno(), size, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0),
+                      prot=mmap.PROT_READ)
+    return pa.ipc.open_file(pa.py_buffer(m)).read_all()
 
 
 class _NoPandas(importlib.abc.MetaPathFinder):
@@ -502,9 +509,7 @@ def merge_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def sort_by_question_id(t: pa.Table) -> pa.Table:
-    """``t`` in question_id order, as one chunk per column: the single-process build wrote
-    single-chunk tables, and the Parquet writer's pages may break at chunk boundaries."""
-    t = t.combine_chunks()
+    """``t`` in question_id order (its chunks as they are unless it had to be sorted)."""
     qid = t.column("question_id")
     if t.num_rows > 1 and pc.any(pc.less(qid.slice(1), qid.slice(0, t.num_rows - 1))).as_py():
         # Arrow sorts strings by UTF-8 bytes, the same order as Python's str sort.
@@ -512,6 +517,18 @@ def sort_by_question_id(t: pa.Table) -> pa.Table:
     return t
 
 
-__all__ = ["BuildError", "GenParams", "Loaded", "SplitEpisodes", "Slice", "Workers", "generation_order",
-           "load_rows", "merge_summaries", "slice_positions", "sort_by_question_id", "split_summary",
-           "summarize"]
+def chunked_by(t: pa.Table, size: int) -> pa.Table:
+    """``t`` with one chunk per ``size`` rows: the Parquet writer starts a data page where a chunk
+    starts, so a row group must be one chunk for the file's bytes not to depend on how the
+    rows were gathered (from how many workers). Only a group that straddles a chunk border
+    is copied."""
+    groups = []
+    for start in range(0, t.num_rows, size):
+        g = t.slice(start, size)
+        groups.append(g.combine_chunks() if any(c.num_chunks > 1 for c in g.columns) else g)
+    return pa.concat_tables(groups) if groups else t.combine_chunks()
+
+
+__all__ = ["BuildError", "GenParams", "Loaded", "SplitEpisodes", "Slice", "Workers", "chunked_by",
+           "generation_order", "load_rows", "merge_summaries", "slice_positions", "sort_by_question_id",
+           "split_summary", "summarize"]

@@ -8,7 +8,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from qagen import buildgen
-from qagen.build import BuildError, build, load_split, split_summary
+from qagen.build import DICT_COLUMNS, BuildError, build, load_split, split_summary
+from qagen.fileio import write_parquet
 from qagen.generate import episode_rng, generate
 from qagen.priors import Priors
 from qagen.questions import QA, SentencePool
@@ -152,3 +153,14 @@ def test_pool_parts_merge_into_the_pool_of_all_episodes(replay):
     assert (merged.described, merged.verb_of) == (whole.described, whole.verb_of)
     assert list(merged.by_text) == sorted(merged.by_text)
     assert all(v == sorted(v) for v in merged.by_text.values())
+
+
+def test_rows_gathered_in_pieces_write_the_bytes_of_one_chunk(single, tmp_path):
+    t = pq.read_table(single / "train" / "part-00000.parquet").combine_chunks()
+    pieces = pa.concat_tables([t.slice(0, 7), t.slice(7, 150), t.slice(157)])  # borders off the groups
+    assert pieces.column("question").num_chunks == 3
+    opts = {"use_dictionary": DICT_COLUMNS, "row_group_size": 64, "compression_level": 3}
+    write_parquet(tmp_path / "one.parquet", t, **opts)
+    write_parquet(tmp_path / "pieces.parquet", buildgen.chunked_by(pieces, 64), **opts)
+    assert (tmp_path / "one.parquet").read_bytes() == (tmp_path / "pieces.parquet").read_bytes()
+    assert [c.num_chunks for c in buildgen.chunked_by(pieces, 64).columns][0] == -(-t.num_rows // 64)
