@@ -9,11 +9,9 @@ and the seed, so a rebuild is byte-identical.
 from __future__ import annotations
 
 import gc
-import hashlib
 import sys
 import types
 from collections.abc import Iterable
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +24,13 @@ from .buildgen import (
     SplitEpisodes,
     Workers,
     build_memory_pool,
-    chunked_by,
     load_rows,
     sort_by_question_id,
     split_summary,
+    write_shards,
 )
 from .executor import default_workers
-from .fileio import read_json, write_json, write_parquet
+from .fileio import read_json, write_json
 from .generate import GENERATOR_VERSION
 from .ingest import episodes_path, ingest, ingest_stamp, read_episodes
 from .ood import ood_rows
@@ -44,6 +42,7 @@ from .schema import (
     QA_SPLITS,
     SCHEMA_VERSION,
 )
+from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file
 from .visibility import (
     ReplayTablesMissing,
     load_visibility,
@@ -52,17 +51,8 @@ from .visibility import (
     states_path,
 )
 
-ROWS_PER_SHARD = 250_000
-ROW_GROUP_SIZE = 50_000
-# Columns with few distinct values: Parquet dictionary pages keep them tiny.
-DICT_COLUMNS = ["split", "episode_id", "task_path", "scene", "task_type", "qtype", "category", "answer"]
 PRIORS_FILE = "priors.json"
-# zstd 3 writes the corpus ~4x faster than 9 for ~15% more bytes (the release stays a few MB).
-ZSTD_LEVEL = 3
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+_sha256 = sha256_file
 
 
 def load_split(replay: Path, split: str, progress: bool = False) -> SplitEpisodes:
@@ -83,25 +73,6 @@ def _holdout_episodes(path: Path | None, set_id: int | None) -> tuple[dict[str, 
                          f"{[s.get('id') for s in data.get('sets', [])]})")
     eps = {split: set(ids) for split, ids in sets[0].get("episodes", {}).items()}
     return eps, {"file_sha256": _sha256(path), "set": set_id}
-
-
-def write_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]:
-    """Write a split's table (sorted by question_id) as shards of at most ROWS_PER_SHARD rows."""
-    d = out / split
-    if d.exists():
-        for old in d.glob("part-*.parquet"):  # a smaller rebuild must not leave stale shards
-            old.unlink()
-    parts = [(f"{split}/part-{j:05d}.parquet", table.slice(start, ROWS_PER_SHARD))
-             for j, start in enumerate(range(0, max(table.num_rows, 1), ROWS_PER_SHARD))]
-
-    def write(rel: str, part: pa.Table) -> dict[str, Any]:
-        write_parquet(out / rel, chunked_by(part, ROW_GROUP_SIZE), use_dictionary=DICT_COLUMNS,
-                      row_group_size=ROW_GROUP_SIZE, compression_level=ZSTD_LEVEL)
-        return {"path": rel, "split": split, "rows": part.num_rows, "sha256": _sha256(out / rel)}
-
-    # Compression dominates the write and Arrow compresses without the GIL: shards in threads.
-    with ThreadPoolExecutor(max_workers=min(len(parts), default_workers())) as pool:
-        return list(pool.map(write, *zip(*parts, strict=True)))
 
 
 def _alfred_inputs(replay: Path, splits: list[str], alfred: Any, progress: bool) -> dict[str, str]:
@@ -199,8 +170,8 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
                                                  schema=QA_ARROW_SCHEMA))
             shards_of[OOD_SPLIT] = write_shards(out, OOD_SPLIT, table)
             summaries[OOD_SPLIT] = split_summary(table, OOD_QTYPES)
-        for s, table, summary in pool.results():
-            shards_of[s] = write_shards(out, s, table)
+        for s, (shards, summary) in pool.write(out).items():
+            shards_of[s] = shards
             summaries[s] = summary | {"excluded": len(loaded[s].excluded)}
     shards = [sh for s in [*splits, OOD_SPLIT] for sh in shards_of.get(s, [])]
     summaries = {s: summaries[s] for s in [*splits, OOD_SPLIT] if s in summaries}
@@ -233,7 +204,8 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
     return manifest
 
 
-__all__ = ["BuildError", "ROWS_PER_SHARD", "build", "load_split", "split_summary", "write_shards"]
+__all__ = ["BuildError", "DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "build",
+           "load_split", "split_summary", "write_shards"]
 
 
 class _CallableModule(types.ModuleType):

@@ -1,16 +1,22 @@
 """Episode loading and question generation for ``qagen build``, in worker processes.
 
 Each worker owns a fixed slice of every split (contiguous in episode_id order) and does all
-the per-episode work for it: it decodes its own rows of ``<replay>/episodes/<split>.parquet``,
-groups only its episodes' visibility rows, derives their facts, and later generates their
-questions. The parent never holds an episode: it gets back a small :class:`Digest` per
-usable episode (what priors and sentence pools read), computes those, sends them to the
-workers, and gets back one Arrow record batch per split (a few buffers to pickle instead of
-millions of strings). Every episode has its own generator (seeded from the run seed and its
-id) and rows are put in question_id order at the end, so the number of workers cannot change
-a single byte.
-"""
+the per-episode work for it: it decodes its own rows of ``<replay>/episodes/<split>.parquet``
+(the ``qa_view`` column), groups only its episodes' visibility rows, derives their facts,
+and later generates their questions. The parent never holds an episode. The exchange:
 
+1. worker → parent: per split, a :class:`Loaded` (what the priors read of each train
+   episode, the excluded episodes); then its sentence-pool part, as pickled bytes.
+2. parent → workers: every worker's pool part (a parent thread forwards them while the main
+   thread fits the priors); the workers build the pools and their episodes' generators.
+3. parent → workers: :class:`GenParams` (priors, held-out ids, seed, cap).
+4. worker → parent: per split (train last, so the parent writes the small splits' shards
+   meanwhile), the path of an Arrow IPC file with its rows, and their summary.
+
+Every episode has its own generator (seeded from the run seed and its id) and rows are put in
+question_id order, one chunk per row group, before they are written, so the number of
+workers cannot change a single byte.
+"""
 from __future__ import annotations
 
 import importlib.abc
@@ -24,7 +30,8 @@ import sys
 import tempfile
 import threading
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from operator import attrgetter
 from pathlib import Path
@@ -36,6 +43,7 @@ import pyarrow.compute as pc
 from tqdm.auto import tqdm
 
 from .episode import Episode, EpisodeError
+from .executor import default_workers
 from .fileio import read_parquet
 from .generate import episode_rng, generate_qas
 from .ingest import IngestRow, episodes_path, read_episodes
@@ -50,6 +58,7 @@ from .schema import (
     SUMMARY_QTYPES,
     YES_NO_QTYPES,
 )
+from .shards import ROWS_PER_SHARD, remove_shards, shard_count, shard_owner, shard_plan, write_shard
 from .visibility import Visibility, load_visibility, visible_types
 
 
@@ -207,6 +216,7 @@ class Slice:
         self.usable: dict[str, list] = {}
         self.pools: dict[str, SentencePool] = {}
         self.rngs: dict[str, list[np.random.Generator]] = {}
+        self.batches: dict[str, pa.RecordBatch] = {}
 
     def load(self) -> dict[str, Loaded]:
         """Per split: what the parent gets back (the episodes stay here)."""
@@ -239,10 +249,28 @@ class Slice:
             for _, _, f in usable:
                 f.named_steps  # noqa: B018 (a cached property)
 
-    def generate(self, split: str, g: GenParams) -> tuple[pa.RecordBatch, dict[str, Any]]:
-        """The split's rows, and their summary (summed over the slices by
-        :func:`merge_summaries`)."""
-        return _batch(split, self.usable.pop(split), g, self.pools[split], self.rngs.pop(split, None))
+    def generate(self, split: str, g: GenParams) -> Report:
+        """Generate the split's rows (kept here until they are written) and report on them."""
+        b, summary = _batch(split, self.usable.pop(split), g, self.pools[split], self.rngs.pop(split, None))
+        self.batches[split] = b
+        qid = b.column("question_id")
+        ordered = b.num_rows < 2 or not pc.any(pc.less(qid.slice(1), qid.slice(0, b.num_rows - 1))).as_py()
+        ends = (qid[0].as_py(), qid[b.num_rows - 1].as_py()) if b.num_rows else ("", "")
+        return Report(b.num_rows, ordered, *ends, summary)
+
+    def give(self, tasks: dict[str, Any]) -> None:
+        """Write the pieces of rows other processes need, as batch files."""
+        for split, t in tasks.items():
+            for path, lo, hi in t["give"]:
+                _write_batch(path, self.batches[split].slice(lo, hi - lo))
+
+    def write(self, tasks: dict[str, Any], out: Path) -> dict[str, list[dict[str, Any]]]:
+        """Write the shards this slice owns (its rows, and the pieces others gave as files)."""
+        infos = {}
+        for split, t in tasks.items():
+            b = self.batches.pop(split)
+            infos[split] = [write_shard(out, split, j, _rows(b, pieces)) for j, pieces in t["write"]]
+        return infos
 
 
 def generation_order(splits: Iterable[str]) -> list[str]:
@@ -250,23 +278,41 @@ def generation_order(splits: Iterable[str]) -> list[str]:
     return sorted(splits, key=lambda s: s == "train")
 
 
-def _write_batch(scratch: Path, worker: int, split: str, batch: pa.RecordBatch) -> str:
-    """A batch as an Arrow IPC file in ``scratch`` (the parent maps it instead of unpickling a
-    hundred megabytes from a pipe); its path goes back in its place."""
-    path = scratch / f"worker{worker:03d}-{split}.arrow"
+@dataclass(frozen=True)
+class Report:
+    """A worker's word on one split's rows, once generated: how many, whether they are in
+    question_id order and its first and last id (so the parent can tell if the workers' rows
+    follow one another), and their summary."""
+
+    rows: int
+    ordered: bool
+    first: str
+    last: str
+    summary: dict[str, Any]
+
+
+def _write_batch(path: str | Path, batch: pa.RecordBatch) -> None:
+    """Rows as an Arrow IPC file (mapped, not unpickled, by whoever reads them)."""
     with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, batch.schema) as w:
         w.write_batch(batch)
-    return str(path)
 
 
-def _read_batch(path: str) -> pa.Table:
-    """A worker's batch file, mapped with every page populated at once (no page fault per 4 KiB
-    when it is read); its arrays point into the mapping."""
+def _read_batch(path: str | Path) -> pa.Table:
+    """A batch file, mapped with every page populated at once (no page fault per 4 KiB when it
+    is read); its arrays point into the mapping."""
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         m = mmap.mmap(f.fileno(), size, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0),
                       prot=mmap.PROT_READ)
     return pa.ipc.open_file(pa.py_buffer(m)).read_all()
+
+
+def _rows(batch: pa.RecordBatch, pieces: list[tuple[str | None, int, int]]) -> pa.Table:
+    """A shard's rows from its pieces in order: (None, lo, hi) is a slice of ``batch``, (path, …)
+    a batch file another worker wrote."""
+    parts = [pa.Table.from_batches([batch.slice(lo, hi - lo)]) if path is None else _read_batch(path)
+             for path, lo, hi in pieces]
+    return pa.concat_tables(parts) if parts else QA_ARROW_SCHEMA.empty_table()
 
 
 class _NoPandas(importlib.abc.MetaPathFinder):
@@ -280,11 +326,11 @@ class _NoPandas(importlib.abc.MetaPathFinder):
         return None
 
 
-def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, scratch: Path,
-           seed: int) -> None:
+def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, seed: int) -> None:
     """A worker. Load its slice and answer with what the priors need, then with its pool part;
     build the pools from every worker's part and prepare while the parent fits the priors;
-    wait for GenParams; answer with each split's batch as it is done (train last)."""
+    wait for GenParams; generate every split and report; give the pieces of rows other
+    workers' shards need; when all have given, write its own shards and answer with them."""
     # The workers are the parallelism: Arrow's own thread pool, re-created after the fork,
     # only adds threads contending for the same cores (and a second of system time each).
     pa.set_cpu_count(1)
@@ -305,9 +351,16 @@ def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, scr
         if not blob:
             return
         g = pickle.loads(blob)
-        for split in generation_order(splits):
-            batch, summary = sl.generate(split, g)
-            conn.send(("ok", (_write_batch(scratch, worker, split, batch), summary)))
+        conn.send(("ok", {split: sl.generate(split, g) for split in generation_order(splits)}))
+        blob = conn.recv_bytes()  # what to give and write
+        if not blob:
+            return
+        tasks, out = pickle.loads(blob)
+        sl.give(tasks)
+        conn.send(("ok", None))
+        if conn.recv_bytes() != b"go":  # every worker has given its pieces
+            return
+        conn.send(("ok", sl.write(tasks, out)))
     except Exception as e:  # the parent re-raises it; a worker never dies silently
         conn.send(("error", f"{type(e).__name__}: {e}"))
     finally:
@@ -355,8 +408,7 @@ class Workers:
             ctx = mp.get_context("fork")
             for w in range(workers):
                 parent, child = ctx.Pipe()
-                p = ctx.Process(target=_serve, args=(child, replay, splits, w, workers, self.scratch, seed),
-                                daemon=True)
+                p = ctx.Process(target=_serve, args=(child, replay, splits, w, workers, seed), daemon=True)
                 p.start()
                 child.close()
                 self.procs.append(p)
@@ -461,17 +513,76 @@ class Workers:
             pass
         raise BuildError("a build worker exited without an answer")
 
-    def results(self) -> Iterator[tuple[str, pa.Table, dict[str, Any]]]:
-        """(split, its questions as one table in question_id order, its summary) per split,
-        in :func:`generation_order`, each as soon as every worker has done it."""
-        for s in generation_order(self.splits):
-            if self.local:
-                parts = [self.local.generate(s, self._params)]
+    def write(self, out: Path) -> dict[str, tuple[list[dict[str, Any]], dict[str, Any]]]:
+        """Per split, its shards' manifest entries and its summary. Each shard is written by
+        the worker that holds most of its rows (in parallel; the others give it theirs as
+        files); a split whose rows are not in question_id order across workers (ids where
+        one is another's prefix) is gathered here and sorted instead."""
+        g = self._params
+        n = len(self.conns) or 1
+        if self.local:
+            reports = [{s: self.local.generate(s, g) for s in generation_order(self.splits)}]
+        else:
+            reports = self._gather("generate")
+        tasks: list[dict[str, Any]] = [{} for _ in range(n)]
+        gathered = []
+        for s in self.splits:
+            rs = [r[s] for r in reports]
+            filled = [r for r in rs if r.rows]
+            follow = all(a.last < b.first for a, b in zip(filled, filled[1:], strict=False))
+            if all(r.ordered for r in rs) and follow:
+                for w in range(n):
+                    tasks[w][s] = {"give": [], "write": []}
+                for j, pieces in enumerate(shard_plan([r.rows for r in rs])):
+                    owner = shard_owner(pieces)
+                    mine = []
+                    for w, lo, hi in pieces:
+                        path = None if w == owner else str(self._scratch_path(f"{s}-{j:05d}-w{w:03d}"))
+                        if path is not None:
+                            tasks[w][s]["give"].append((path, lo, hi))
+                        mine.append((path, lo, hi))
+                    tasks[owner][s]["write"].append((j, mine))
             else:
-                parts = [(_read_batch(path), summary) for path, summary in self._gather(f"generate {s}")]
-            table = pa.concat_tables([b if isinstance(b, pa.Table) else pa.Table.from_batches([b])
-                                      for b, _ in parts])
-            yield s, sort_by_question_id(table), merge_summaries([m for _, m in parts])
+                gathered.append(s)
+                for w, r in enumerate(rs):
+                    path = str(self._scratch_path(f"{s}-all-w{w:03d}"))
+                    tasks[w][s] = {"give": [(path, 0, r.rows)], "write": []}
+            remove_shards(out, s)
+        if self.local:
+            self.local.give(tasks[0])
+            written = [self.local.write(tasks[0], out)]
+        else:
+            blobs = [pickle.dumps((t, out), protocol=pickle.HIGHEST_PROTOCOL) for t in tasks]
+            for c, b in zip(self.conns, blobs, strict=True):
+                c.send_bytes(b)
+            self._gather("give")
+            for c in self.conns:
+                c.send_bytes(b"go")
+            written = self._gather("write")
+        result = {}
+        for s in self.splits:
+            summary = merge_summaries([r[s].summary for r in reports])
+            if s in gathered:
+                table = pa.concat_tables([_read_batch(p) for t in tasks for p, _, _ in t[s]["give"]])
+                shards = write_shards(out, s, sort_by_question_id(table))
+            else:
+                shards = sorted((x for w in written for x in w.get(s, [])), key=lambda x: x["path"])
+            result[s] = (shards, summary)
+        return result
+
+    def _scratch_path(self, name: str) -> Path:
+        if self.scratch is None:  # in-process: a scratch folder only when a split is gathered
+            self.scratch = Path(tempfile.mkdtemp(prefix="qagen-build-"))
+        return self.scratch / f"{name}.arrow"
+
+
+def write_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]:
+    """Write a split's table (in question_id order) as its shards, in threads (Arrow
+    compresses without the GIL)."""
+    remove_shards(out, split)
+    parts = [(j, table.slice(j * ROWS_PER_SHARD, ROWS_PER_SHARD)) for j in range(shard_count(table.num_rows))]
+    with ThreadPoolExecutor(max_workers=min(len(parts), default_workers())) as pool:
+        return list(pool.map(lambda jp: write_shard(out, split, *jp), parts))
 
 
 def split_summary(table: pa.Table, qtypes: Iterable[str]) -> dict[str, Any]:
@@ -517,18 +628,6 @@ def sort_by_question_id(t: pa.Table) -> pa.Table:
     return t
 
 
-def chunked_by(t: pa.Table, size: int) -> pa.Table:
-    """``t`` with one chunk per ``size`` rows: the Parquet writer starts a data page where a chunk
-    starts, so a row group must be one chunk for the file's bytes not to depend on how the
-    rows were gathered (from how many workers). Only a group that straddles a chunk border
-    is copied."""
-    groups = []
-    for start in range(0, t.num_rows, size):
-        g = t.slice(start, size)
-        groups.append(g.combine_chunks() if any(c.num_chunks > 1 for c in g.columns) else g)
-    return pa.concat_tables(groups) if groups else t.combine_chunks()
-
-
-__all__ = ["BuildError", "GenParams", "Loaded", "SplitEpisodes", "Slice", "Workers", "chunked_by",
+__all__ = ["BuildError", "GenParams", "Loaded", "Report", "SplitEpisodes", "Slice", "Workers",
            "generation_order", "load_rows", "merge_summaries", "slice_positions", "sort_by_question_id",
-           "split_summary", "summarize"]
+           "split_summary", "summarize", "write_shards"]

@@ -12,6 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from qagen import build as build_mod
+from qagen import buildgen
 from qagen.build import build
 from qagen.cli import app
 from qagen.fileio import write_json, write_parquet
@@ -97,16 +98,13 @@ def test_holdout_drops_summaries_of_the_set(replay, release, tmp_path):
 
 def test_interrupted_build_leaves_nothing_that_validates(replay, release, tmp_path, monkeypatch):
     out = _copy(release, tmp_path)  # a finished release, rebuilt and interrupted half way
-    calls = []
-    real = build_mod.write_shards
+    real = buildgen.Workers.write
 
-    def dying(*a, **k):
-        if calls:
-            raise KeyboardInterrupt
-        calls.append(1)
-        return real(*a, **k)
+    def dying(self, *a, **k):  # every shard of the new build written, then the interrupt
+        real(self, *a, **k)
+        raise KeyboardInterrupt
 
-    monkeypatch.setattr(build_mod, "write_shards", dying)
+    monkeypatch.setattr(buildgen.Workers, "write", dying)
     with pytest.raises(KeyboardInterrupt):
         build(replay, out, alfred=False, seed=5, progress=False)
     assert not validate(out).ok
@@ -209,3 +207,13 @@ def test_cli_build_and_validate(replay, tmp_path):
 def test_help_has_an_example(cmd):
     r = CliRunner().invoke(app, [cmd, "--help"])
     assert r.exit_code == 0 and "Example:" in r.output
+
+
+def test_a_cap_over_100_still_builds_in_question_id_order(replay, tmp_path):
+    # Past two digits "…/100" sorts before "…/11": rows are then put in order by their ids.
+    out = tmp_path / "cap"
+    m = build(replay, out, alfred=False, max_per_type=101, progress=False, workers=2)
+    assert m["max_per_type"] == 101
+    assert validate(out).ok
+    ids = pq.read_table(out / "train").column("question_id").to_pylist()
+    assert ids == sorted(ids)

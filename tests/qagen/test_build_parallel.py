@@ -3,6 +3,8 @@ same bytes as a single-process build, and the same rows as plain ``qagen.generat
 
 from __future__ import annotations
 
+import dataclasses
+
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -14,6 +16,7 @@ from qagen.generate import episode_rng, generate
 from qagen.priors import Priors
 from qagen.questions import QA, SentencePool
 from qagen.schema import EITHER_OR_QTYPES, QA_ARROW_SCHEMA, QUESTION_QTYPES, SUMMARY_QTYPES, YES_NO_QTYPES
+from qagen.shards import ROWS_PER_SHARD, chunked_by, shard_owner, shard_plan
 
 from .qa_synth import write_replay
 
@@ -161,6 +164,26 @@ def test_rows_gathered_in_pieces_write_the_bytes_of_one_chunk(single, tmp_path):
     assert pieces.column("question").num_chunks == 3
     opts = {"use_dictionary": DICT_COLUMNS, "row_group_size": 64, "compression_level": 3}
     write_parquet(tmp_path / "one.parquet", t, **opts)
-    write_parquet(tmp_path / "pieces.parquet", buildgen.chunked_by(pieces, 64), **opts)
+    write_parquet(tmp_path / "pieces.parquet", chunked_by(pieces, 64), **opts)
     assert (tmp_path / "one.parquet").read_bytes() == (tmp_path / "pieces.parquet").read_bytes()
-    assert [c.num_chunks for c in buildgen.chunked_by(pieces, 64).columns][0] == -(-t.num_rows // 64)
+    assert [c.num_chunks for c in chunked_by(pieces, 64).columns][0] == -(-t.num_rows // 64)
+
+
+def test_shard_plan_splits_held_rows_into_shards_and_owners():
+    n = ROWS_PER_SHARD
+    plan = shard_plan([n - 7, n + 3, 0, 10])  # rows 0..2n+6 held by four workers, one with none
+    assert plan == [[(0, 0, n - 7), (1, 0, 7)], [(1, 7, n + 3), (3, 0, 4)], [(3, 4, 10)]]
+    assert [shard_owner(p) for p in plan] == [0, 1, 3]  # who holds most of each shard writes it
+    assert shard_plan([0, 0]) == [[]] and shard_owner([]) == 0  # an empty split: one empty shard
+
+
+def test_a_split_gathered_when_workers_rows_may_not_follow_gives_the_same_bytes(replay, single, tmp_path,
+                                                                               monkeypatch):
+    real = buildgen.Slice.generate
+
+    def unsure(self, split, g):  # as if ids like "a" and "a-b" made the order uncertain
+        return dataclasses.replace(real(self, split, g), ordered=False)
+
+    monkeypatch.setattr(buildgen.Slice, "generate", unsure)
+    build(replay, tmp_path / "gathered", alfred=False, progress=False, workers=2)
+    assert _files(tmp_path / "gathered") == _files(single)

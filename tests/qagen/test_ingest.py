@@ -10,6 +10,7 @@ import pytest
 import zstandard
 
 from qagen.alfred import AlfredSource
+from qagen.episode import NAV_ACTIONS
 from qagen.ingest import EPISODES_SCHEMA, episodes_path, ingest, read_episodes
 
 from .test_episode import small_traj
@@ -98,3 +99,25 @@ def test_real_valid_and_test_splits(work_dir, alfred):
     tests = read_episodes(work_dir, "tests_seen")
     assert len(tests) == 483
     assert all(r.status == "quarantined" and r.reason.startswith("plan: missing") for r in tests)
+
+
+def test_qa_view_is_the_episode_without_poses_or_navigation(tmp_path):
+    _write_archive(tmp_path / "alfred", "valid_seen", {"t/trial_T0000_test": orjson.dumps(small_traj())})
+    ingest(tmp_path / "alfred", ["valid_seen"], tmp_path / "work", progress=False)
+    [full] = read_episodes(tmp_path / "work", "valid_seen")
+    [view] = read_episodes(tmp_path / "work", "valid_seen", qa_view=True)
+    assert view.episode is None and full.qa_view is not None
+    ep, qa = full.load(), view.load_qa_view()
+    assert ep.object_poses and not qa.object_poses
+    assert any(a.action == "MoveAhead" for a in ep.low_actions)
+    assert [a for a in ep.low_actions if a.action not in NAV_ACTIONS] == list(qa.low_actions)
+    assert (qa.high_pddl, qa.annotations, qa.episode_id) == (ep.high_pddl, ep.annotations, ep.episode_id)
+    assert qa == ep.qa_view()
+
+
+def test_an_old_episodes_table_is_refused_with_its_path(tmp_path):
+    _write_archive(tmp_path / "alfred", "valid_seen", {"t/trial_T0000_test": orjson.dumps(small_traj())})
+    out = ingest(tmp_path / "alfred", ["valid_seen"], tmp_path / "work", progress=False)
+    pq.write_table(pq.read_table(out["valid_seen"]).drop_columns(["qa_view"]), out["valid_seen"])
+    with pytest.raises(ValueError, match=r"valid_seen\.parquet: columns \['qa_view'\] missing"):
+        read_episodes(tmp_path / "work", "valid_seen", qa_view=True)

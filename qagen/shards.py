@@ -1,0 +1,91 @@
+"""How a split's rows become ``<split>/part-NNNNN.parquet`` shards, and who writes which.
+
+A shard holds rows ``[j·ROWS_PER_SHARD, (j+1)·ROWS_PER_SHARD)`` of the split in question_id
+order, in row groups of ROW_GROUP_SIZE rows, each written from a single Arrow chunk (the
+Parquet writer starts a data page where a chunk starts), so a shard's bytes depend on its
+rows only, never on which process gathered them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+
+from .fileio import write_parquet
+
+ROWS_PER_SHARD = 250_000
+ROW_GROUP_SIZE = 50_000
+# Columns with few distinct values: Parquet dictionary pages keep them tiny.
+DICT_COLUMNS = ["split", "episode_id", "task_path", "scene", "task_type", "qtype", "category", "answer"]
+# zstd 3 writes the corpus ~4x faster than 9 for ~15% more bytes (the release stays a few MB).
+ZSTD_LEVEL = 3
+
+
+def sha256_file(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def shard_path(split: str, j: int) -> str:
+    return f"{split}/part-{j:05d}.parquet"
+
+
+def shard_count(rows: int) -> int:
+    """Shards of a split with ``rows`` rows (an empty split still has one, empty, shard)."""
+    return max(1, -(-rows // ROWS_PER_SHARD))
+
+
+def chunked_by(t: pa.Table, size: int) -> pa.Table:
+    """``t`` with one chunk per ``size`` rows: a row group must be one chunk for the file's
+    bytes not to depend on how the rows were gathered (from how many workers). Only a group
+    that straddles a chunk border is copied."""
+    groups = []
+    for start in range(0, t.num_rows, size):
+        g = t.slice(start, size)
+        groups.append(g.combine_chunks() if any(c.num_chunks > 1 for c in g.columns) else g)
+    return pa.concat_tables(groups) if groups else t.combine_chunks()
+
+
+def write_shard(out: Path, split: str, j: int, rows: pa.Table) -> dict[str, Any]:
+    """Write shard j of a split (atomically); return its manifest entry."""
+    rel = shard_path(split, j)
+    write_parquet(out / rel, chunked_by(rows, ROW_GROUP_SIZE), use_dictionary=DICT_COLUMNS,
+                  row_group_size=ROW_GROUP_SIZE, compression_level=ZSTD_LEVEL)
+    return {"path": rel, "split": split, "rows": rows.num_rows, "sha256": sha256_file(out / rel)}
+
+
+def remove_shards(out: Path, split: str) -> None:
+    """Remove a split's old shards: a smaller rebuild must not leave stale ones behind."""
+    d = out / split
+    if d.exists():
+        for old in d.glob("part-*.parquet"):
+            old.unlink()
+
+
+def shard_plan(counts: list[int]) -> list[list[tuple[int, int, int]]]:
+    """For rows held in order by several holders (``counts[w]`` rows each), each shard's pieces
+    as (holder, first local row, end local row), in row order."""
+    plan: list[list[tuple[int, int, int]]] = []
+    total = sum(counts)
+    starts = [sum(counts[:w]) for w in range(len(counts))]
+    for j in range(shard_count(total)):
+        a, b = j * ROWS_PER_SHARD, min((j + 1) * ROWS_PER_SHARD, total)
+        pieces = []
+        for w, (s0, n) in enumerate(zip(starts, counts, strict=True)):
+            lo, hi = max(a, s0), min(b, s0 + n)
+            if lo < hi:
+                pieces.append((w, lo - s0, hi - s0))
+        plan.append(pieces)
+    return plan
+
+
+def shard_owner(pieces: list[tuple[int, int, int]]) -> int:
+    """Who writes a shard: the holder of most of its rows (the others send theirs); holder 0
+    writes an empty shard."""
+    return max(pieces, key=lambda p: (p[2] - p[1], -p[0]))[0] if pieces else 0
+
+
+__all__ = ["DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "chunked_by", "remove_shards",
+           "sha256_file", "shard_count", "shard_owner", "shard_path", "shard_plan", "write_shard"]
