@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
+from operator import attrgetter
 from pathlib import Path
 from typing import NamedTuple
 
@@ -201,9 +202,10 @@ def _object_problem(eps: Sequence[TrainEpisode], seen: dict[str, int]):
     E, T = len(eps), len(types)
     P = np.zeros((E, T), bool)
     N = np.zeros((E, T), bool)
-    for e, ep in enumerate(eps):
-        P[e, [idx[t] for t in ep.seen if t in idx]] = True
-        N[e, [idx[t] for t in ep.negatives if t in idx]] = True
+    for M, of in ((P, attrgetter("seen")), (N, attrgetter("negatives"))):
+        cols = [[idx[t] for t in of(ep) if t in idx] for ep in eps]
+        rows = np.repeat(np.arange(E), [len(c) for c in cols])
+        M[rows, np.fromiter((i for c in cols for i in c), dtype=np.int64, count=len(rows))] = True
     return types, P, N, np.array([seen[t] for t in types], float)
 
 
