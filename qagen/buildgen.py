@@ -149,7 +149,8 @@ def _batch(split: str, usable: list, g: GenParams, pool: SentencePool,
         rngs = [episode_rng(g.seed, ep.episode_id) for ep, _, _ in usable]
     episodes: list[tuple] = []
     counts: list[int] = []
-    qids: list[str] = []
+    qids: list[str] = []  # when the cap has three digits
+    ks: list[int] = []  # otherwise
     qas_all: list[QA] = []
     for (ep, vis, facts), rng in zip(usable, rngs, strict=True):
         eid = ep.episode_id
@@ -165,7 +166,7 @@ def _batch(split: str, usable: list, g: GenParams, pool: SentencePool,
                 else:
                     by[q] = [kq]
             rows = [kq for q in sorted(by) for kq in by[q]]  # k already ascends within a qtype
-            qids += [f"{eid}/{q.qtype}/{k:02d}" for k, q in rows]
+            ks += [k for k, _ in rows]  # the ids are joined in Arrow below
         else:
             keyed = sorted((f"{eid}/{q.qtype}/{k:02d}", (k, q)) for k, q in qas)
             qids += [qid for qid, _ in keyed]
@@ -179,8 +180,13 @@ def _batch(split: str, usable: list, g: GenParams, pool: SentencePool,
     cols: dict[str, Any] = {c: pa.array(v, pa.string()).take(which) for c, v in zip(_EPISODE_COLS, ep_cols,
                                                                                    strict=True)}
     cols.update(zip(QA._fields, qa_cols, strict=True))
-    cols["question_id"] = qids
     cols["category"] = [CATEGORY[q] for q in cols["qtype"]]
+    cols["qtype"] = pa.array(cols["qtype"], pa.string())
+    if g.max_per_type <= 100:  # f"{episode_id}/{qtype}/{k:02d}", without a Python string a row
+        k2 = pc.utf8_lpad(pc.cast(pa.array(ks, pa.int64()), pa.string()), width=2, padding="0")
+        cols["question_id"] = pc.binary_join_element_wise(cols["episode_id"], cols["qtype"], k2, "/")
+    else:
+        cols["question_id"] = qids
     batch = pa.RecordBatch.from_arrays([c if isinstance(c := cols[f.name], pa.Array) else pa.array(c, f.type)
                                         for f in QA_ARROW_SCHEMA], schema=QA_ARROW_SCHEMA)
     return batch, summarize(qas_all, sum(1 for n in counts if n), QUESTION_QTYPES + SUMMARY_QTYPES)
