@@ -25,7 +25,6 @@ from .buildgen import (
     Workers,
     build_memory_pool,
     load_rows,
-    sort_by_question_id,
     split_summary,
     write_shards,
 )
@@ -33,12 +32,9 @@ from .executor import default_workers
 from .fileio import read_json, write_json
 from .generate import GENERATOR_VERSION
 from .ingest import episodes_path, ingest, ingest_stamp, read_episodes
-from .ood import ood_rows
 from .priors import Priors, fit_priors
 from .schema import (
-    OOD_QTYPES,
     OOD_SPLIT,
-    QA_ARROW_SCHEMA,
     QA_SPLITS,
     SCHEMA_VERSION,
 )
@@ -159,20 +155,15 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
     hold, hold_info = _holdout_episodes(Path(holdout) if holdout else None, holdout_set)
     shards_of: dict[str, list[dict[str, Any]]] = {}
     summaries: dict[str, Any] = {}
-    with Workers(replay, splits, workers or default_workers(), progress, seed) as pool:
+    with Workers(replay, splits, workers or default_workers(), progress, seed,
+                 ood_out=out if include_ood else None) as pool:
         loaded = pool.load()
         pri = Priors.load(priors) if priors is not None else fit_priors(loaded["train"].train, max_per_type)
         pri.save(out / PRIORS_FILE)
         pool.start(GenParams(hold, pri, seed, max_per_type))
-        if include_ood:  # written while the workers generate
-            rows = ood_rows()
-            table = sort_by_question_id(pa.table({c: [r[c] for r in rows] for c in QA_ARROW_SCHEMA.names},
-                                                 schema=QA_ARROW_SCHEMA))
-            shards_of[OOD_SPLIT] = write_shards(out, OOD_SPLIT, table)
-            summaries[OOD_SPLIT] = split_summary(table, OOD_QTYPES)
         for s, (shards, summary) in pool.write(out).items():
             shards_of[s] = shards
-            summaries[s] = summary | {"excluded": len(loaded[s].excluded)}
+            summaries[s] = summary | ({"excluded": len(loaded[s].excluded)} if s in loaded else {})
     shards = [sh for s in [*splits, OOD_SPLIT] for sh in shards_of.get(s, [])]
     summaries = {s: summaries[s] for s in [*splits, OOD_SPLIT] if s in summaries}
     excluded = [x for s in splits for x in loaded[s].excluded]

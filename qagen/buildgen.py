@@ -47,12 +47,14 @@ from .executor import default_workers
 from .fileio import read_parquet
 from .generate import episode_rng, generate_qas
 from .ingest import IngestRow, episodes_path, read_episodes
+from .ood import ood_table
 from .priors import TrainEpisode
 from .questions import QA, EpisodeFacts, SentencePool, episode_facts
 from .schema import (
     CATEGORY,
     EITHER_OR_QTYPES,
     OOD_QTYPES,
+    OOD_SPLIT,
     QA_ARROW_SCHEMA,
     QUESTION_QTYPES,
     SUMMARY_QTYPES,
@@ -332,7 +334,15 @@ class _NoPandas(importlib.abc.MetaPathFinder):
         return None
 
 
-def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, seed: int) -> None:
+def _write_ood(out: Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The ood split's shard and summary (written by worker 0 while the parent fits the priors:
+    a worker never imports pandas, which pyarrow would on the parent's first ``pa.array``)."""
+    table = ood_table()
+    return write_shards(out, OOD_SPLIT, table), split_summary(table, OOD_QTYPES)
+
+
+def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, seed: int,
+           ood_out: Path | None) -> None:
     """A worker. Load its slice and answer with what the priors need, then with its pool part;
     build the pools from every worker's part and prepare while the parent fits the priors;
     wait for GenParams; generate every split and report; give the pieces of rows other
@@ -353,11 +363,12 @@ def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, see
             return
         sl.build_pools([pickle.loads(b) for b in pickle.loads(blobs)])
         sl.prepare(seed)
+        ood = _write_ood(ood_out) if ood_out is not None and worker == 0 else None
         blob = conn.recv_bytes()
         if not blob:
             return
         g = pickle.loads(blob)
-        conn.send(("ok", {split: sl.generate(split, g) for split in generation_order(splits)}))
+        conn.send(("ok", ({split: sl.generate(split, g) for split in generation_order(splits)}, ood)))
         blob = conn.recv_bytes()  # what to give and write
         if not blob:
             return
@@ -399,8 +410,10 @@ class Workers:
 
     Call :meth:`load`, then :meth:`generate` (once)."""
 
-    def __init__(self, replay: Path, splits: list[str], workers: int, progress: bool = False, seed: int = 0):
-        self.splits, self.progress, self.seed = splits, progress, seed
+    def __init__(self, replay: Path, splits: list[str], workers: int, progress: bool = False, seed: int = 0,
+                 ood_out: Path | None = None):
+        self.splits, self.progress, self.seed, self.ood_out = splits, progress, seed, ood_out
+        self._ood: tuple[list[dict[str, Any]], dict[str, Any]] | None = None
         self.local = Slice(replay, slice_positions(replay, splits, 1)[0]) if workers == 1 else None
         self.procs: list = []
         self.conns: list = []
@@ -414,7 +427,8 @@ class Workers:
             ctx = mp.get_context("fork")
             for w in range(workers):
                 parent, child = ctx.Pipe()
-                p = ctx.Process(target=_serve, args=(child, replay, splits, w, workers, seed), daemon=True)
+                p = ctx.Process(target=_serve, args=(child, replay, splits, w, workers, seed, ood_out),
+                                daemon=True)
                 p.start()
                 child.close()
                 self.procs.append(p)
@@ -477,6 +491,7 @@ class Workers:
             parts = [self.local.load()]
             self.local.build_pools([self.local.pool_part()])
             self.local.prepare(self.seed)
+            self._ood = _write_ood(self.ood_out) if self.ood_out is not None else None
         else:
             parts = self._gather("load")
             self._forward = threading.Thread(target=self._forward_pools, name="qagen-pools", daemon=True)
@@ -529,7 +544,8 @@ class Workers:
         if self.local:
             reports = [{s: self.local.generate(s, g) for s in generation_order(self.splits)}]
         else:
-            reports = self._gather("generate")
+            answers = self._gather("generate")
+            reports, self._ood = [r for r, _ in answers], answers[0][1]
         tasks: list[dict[str, Any]] = [{} for _ in range(n)]
         gathered = []
         for s in self.splits:
@@ -574,6 +590,8 @@ class Workers:
             else:
                 shards = sorted((x for w in written for x in w.get(s, [])), key=lambda x: x["path"])
             result[s] = (shards, summary)
+        if self._ood is not None:
+            result[OOD_SPLIT] = self._ood
         return result
 
     def _scratch_path(self, name: str) -> Path:

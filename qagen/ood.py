@@ -11,8 +11,9 @@ from importlib import resources
 from typing import Any
 
 import orjson
+import pyarrow as pa
 
-from .schema import CATEGORY, OOD_QTYPES, OOD_SPLIT
+from .schema import CATEGORY, OOD_QTYPES, OOD_SPLIT, QA_ARROW_SCHEMA
 
 
 def load_ood() -> dict[str, list[str]]:
@@ -33,4 +34,10 @@ def ood_rows() -> list[dict[str, Any]]:
     return rows
 
 
-__all__ = ["load_ood", "ood_rows"]
+def ood_table() -> pa.Table:
+    """The ood split's rows as a table in question_id order."""
+    rows = sorted(ood_rows(), key=lambda r: r["question_id"])
+    return pa.table({c: [r[c] for r in rows] for c in QA_ARROW_SCHEMA.names}, schema=QA_ARROW_SCHEMA)
+
+
+__all__ = ["load_ood", "ood_rows", "ood_table"]

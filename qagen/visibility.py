@@ -119,9 +119,8 @@ def visible_types(replay: str | Path, split: str) -> tuple[str, ...]:
 
 
 def replay_backends(replay: str | Path, split: str) -> list[str]:
-    t = read_parquet(scenes_path(replay, split), columns=["backend", "status"])
-    ok = t.filter(pc.equal(t.column("status"), "ok"))
-    return sorted(set(ok.column("backend").to_pylist()))
+    t = read_parquet(scenes_path(replay, split), columns=["backend", "status"]).to_pydict()
+    return sorted({b for b, s in zip(t["backend"], t["status"], strict=True) if s == "ok"})
 
 
 __all__ = ["ReplayTablesMissing", "Visibility", "load_visibility", "replay_backends", "scenes_path",
