@@ -3,7 +3,9 @@
 Each stage runs in its own process (its peak RSS is that process's own, read from
 ``wait4``), in pipeline order, on a scratch folder. The floor is plain ``json.load`` of the
 same traj_data.json files in one process, measured in the same run; every stage is reported
-beside its ratio to that floor.
+beside its ratio to that floor. The floor, the build and the plain validate run ``--repeat``
+times (default 3; the build from an empty output folder each time) and report their median:
+a shared 2-core machine's speed drifts by ±15 % from one run to the next.
 
     python benchmarks/run.py --alfred ../shared/alfred [--splits train,valid_seen,valid_unseen]
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tarfile
@@ -71,6 +74,7 @@ def main() -> int:
     ap.add_argument("--splits", default="train,valid_seen,valid_unseen")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--keep", help="scratch folder to use and keep (default: a temp folder, removed)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of the floor, build and validate (median)")
     args = ap.parse_args()
     alfred = Path(args.alfred).resolve()
     splits = args.splits.split(",")
@@ -142,17 +146,25 @@ def main() -> int:
         print(f"unpacking {args.splits} for the floor (not timed) ...", file=sys.stderr)
         unpack(alfred, splits, scratch / "raw")
         rows = []
+        repeated = {"json.load floor", "build", "validate"}
         for name, cmd in stages:
-            print(f"running {name} ...", file=sys.stderr)
-            wall, rss, code = timed(cmd)
-            rows.append((name, wall, rss, code))
+            runs = []
+            for i in range(args.repeat if name in repeated else 1):
+                print(f"running {name} ({i + 1}) ...", file=sys.stderr)
+                if name == "build":
+                    shutil.rmtree(corpus, ignore_errors=True)
+                runs.append(timed(cmd))
+            walls = sorted(w for w, _, _ in runs)
+            rows.append((name, statistics.median(walls), max(r for _, r, _ in runs),
+                         max((c for _, _, c in runs), key=abs), walls))
         floor = rows[0][1]
         print(f"\nqagen benchmark — splits {args.splits}, {os.cpu_count()} cores, workers {args.workers}\n")
-        print("| stage | wall s | peak RSS MiB | × floor | status |")
-        print("| --- | ---: | ---: | ---: | --- |")
-        for name, wall, rss, code in rows:
+        print("| stage | wall s (median) | runs | peak RSS MiB | × floor | status |")
+        print("| --- | ---: | --- | ---: | ---: | --- |")
+        for name, wall, rss, code, walls in rows:
             status = "ok" if code == 0 else f"exit {code}"
-            print(f"| {name} | {wall:.1f} | {rss:.0f} | {wall / floor:.2f} | {status} |")
+            runs = " ".join(f"{w:.1f}" for w in walls)
+            print(f"| {name} | {wall:.1f} | {runs} | {rss:.0f} | {wall / floor:.2f} | {status} |")
         return 0 if all(r[3] == 0 for r in rows) else 1
     finally:
         if not args.keep:
