@@ -3,9 +3,10 @@
 Each stage runs in its own process (its peak RSS is that process's own, read from
 ``wait4``), in pipeline order, on a scratch folder. The floor is plain ``json.load`` of the
 same traj_data.json files in one process, measured in the same run; every stage is reported
-beside its ratio to that floor. The floor, the build and the plain validate run ``--repeat``
-times (default 3; the build from an empty output folder each time) and report their median:
-a shared 2-core machine's speed drifts by ±15 % from one run to the next.
+beside its ratio to that floor. Ingest and replay run once; then the floor, the build (from
+an empty output folder) and the plain validate run in turn, ``--repeat`` rounds (default 3),
+and report their median: a shared 2-core machine's speed drifts by ±15 % from one run to
+the next, and taking turns gives the floor and the build the same machine.
 
     python benchmarks/run.py --alfred ../shared/alfred [--splits train,valid_seen,valid_unseen]
 """
@@ -53,6 +54,12 @@ def unpack(alfred: Path, splits: list[str], dest: Path) -> None:
         dctx = zstandard.ZstdDecompressor(max_window_size=2**27)
         with open(archive, "rb") as fh, dctx.stream_reader(fh) as r, tarfile.open(fileobj=r, mode="r|") as t:
             t.extractall(dest, filter="data")
+
+
+def warm(raw: Path) -> None:
+    """Read every traj_data.json once (untimed): the floor reads files from the page cache."""
+    for f in raw.rglob("traj_data.json"):
+        f.read_bytes()
 
 
 def timed(cmd: list[str]) -> tuple[float, float, int]:
@@ -145,18 +152,24 @@ def main() -> int:
     try:
         print(f"unpacking {args.splits} for the floor (not timed) ...", file=sys.stderr)
         unpack(alfred, splits, scratch / "raw")
+        # Inputs first (once), then rounds of floor → build → validate, so that the floor and
+        # the stages measured against it see the same state of the machine; the raw files are
+        # read once, untimed, before each floor run (the floor is json.load of cached files).
+        order = [1, 2] + [i for _ in range(args.repeat) for i in (0, 3, 4)] + [5]
+        runs: dict[int, list] = {i: [] for i in range(len(stages))}
+        for i in order:
+            name, cmd = stages[i]
+            print(f"running {name} ({len(runs[i]) + 1}) ...", file=sys.stderr)
+            if i == 0:
+                warm(scratch / "raw")
+            if name == "build":
+                shutil.rmtree(corpus, ignore_errors=True)
+            runs[i].append(timed(cmd))
         rows = []
-        repeated = {"json.load floor", "build", "validate"}
-        for name, cmd in stages:
-            runs = []
-            for i in range(args.repeat if name in repeated else 1):
-                print(f"running {name} ({i + 1}) ...", file=sys.stderr)
-                if name == "build":
-                    shutil.rmtree(corpus, ignore_errors=True)
-                runs.append(timed(cmd))
-            walls = sorted(w for w, _, _ in runs)
-            rows.append((name, statistics.median(walls), max(r for _, r, _ in runs),
-                         max((c for _, _, c in runs), key=abs), walls))
+        for i, (name, _) in enumerate(stages):
+            walls = sorted(w for w, _, _ in runs[i])
+            rows.append((name, statistics.median(walls), max(r for _, r, _ in runs[i]),
+                         max((c for _, _, c in runs[i]), key=abs), walls))
         floor = rows[0][1]
         print(f"\nqagen benchmark — splits {args.splits}, {os.cpu_count()} cores, workers {args.workers}\n")
         print("| stage | wall s (median) | runs | peak RSS MiB | × floor | status |")
