@@ -117,7 +117,7 @@ def test_split_summary_matches_a_row_by_row_count(single):
     assert split_summary(t, QUESTION_QTYPES + SUMMARY_QTYPES) == _summary_by_rows(t)
 
 
-@pytest.mark.parametrize("stage", ["pool_part", "build_pools", "generate"])
+@pytest.mark.parametrize("stage", ["pool_part", "build_pools", "generate", "give", "write"])
 def test_a_worker_failing_after_load_fails_the_build_and_cleans_up(replay, tmp_path, monkeypatch, stage):
     # Later stages run while the parent fits priors or writes shards: their errors still surface.
     def boom(self, *a, **k):
