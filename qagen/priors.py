@@ -123,7 +123,7 @@ class _Work:
         self.mask = mask
         self.maskf = mask.astype(float)
         self.W, self.P, self.T = (np.empty(mask.shape) for _ in range(3))
-        self.B, self.C = np.empty(mask.shape, bool), np.empty(mask.shape, bool)
+        self.B = np.empty(mask.shape, bool)
 
 
 def _inclusion(mask: np.ndarray, w: np.ndarray, k: np.ndarray, iters: int = 4, work: _Work | None = None
@@ -147,18 +147,20 @@ def _inclusion(mask: np.ndarray, w: np.ndarray, k: np.ndarray, iters: int = 4, w
     n = len(rows)
     every = n == len(W)  # short plans: every row has a capped step
     if every:
-        Wr, mr, kr, cr, x = W, mask, k, c, ws.T
+        Wr, kr, cr, x = W, k, c, ws.T
     else:
         Wr = np.take(W, rows, axis=0, out=ws.T[:n])
-        mr, kr, cr, x = mask[rows], k[rows], c[rows], ws.W[:n]  # W is spent once Wr is copied
-    capped, keep = ws.C[:n], ws.B[:n]
+        kr, cr, x = k[rows], c[rows], ws.W[:n]  # W is spent once Wr is copied
+    keep = ws.B[:n]
+    width = Wr.shape[1]
     for _ in range(iters):
         np.multiply(cr[:, None], Wr, out=x)
-        np.greater_equal(x, 1.0, out=capped)  # min(1, x) >= 1 exactly when x >= 1
-        np.logical_and(capped, mr, out=capped)
-        np.logical_not(capped, out=keep)
+        # An item is capped when min(1, x) >= 1, i.e. x >= 1, which happens on masked items
+        # only (Wr is 0 elsewhere and c finite): "keep" is every other item.
+        np.less(x, 1.0, out=keep)
+        capped = width - np.count_nonzero(keep, axis=1)
         free = np.multiply(Wr, keep, out=x).sum(1)  # Wr with the capped items zeroed
-        cr = np.divide(kr - capped.sum(1), free, out=cr.copy(), where=free > 0)
+        cr = np.divide(kr - capped, free, out=cr.copy(), where=free > 0)
     if every:
         return np.minimum(1.0, np.multiply(cr[:, None], Wr, out=x), out=x)
     np.minimum(1.0, pi, out=pi)
