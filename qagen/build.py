@@ -26,7 +26,6 @@ from .buildgen import (
     build_memory_pool,
     load_rows,
     split_summary,
-    write_shards,
 )
 from .executor import default_workers
 from .fileio import read_json, write_json
@@ -38,7 +37,7 @@ from .schema import (
     QA_SPLITS,
     SCHEMA_VERSION,
 )
-from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file
+from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards
 from .visibility import (
     ReplayTablesMissing,
     load_visibility,

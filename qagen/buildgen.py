@@ -9,13 +9,16 @@ and later generates their questions. The parent never holds an episode. The exch
    episode, the excluded episodes); then its sentence-pool part, as pickled bytes.
 2. parent → workers: every worker's pool part (a parent thread forwards them while the main
    thread fits the priors); the workers build the pools and their episodes' generators.
-3. parent → workers: :class:`GenParams` (priors, held-out ids, seed, cap).
-4. worker → parent: per split (train last, so the parent writes the small splits' shards
-   meanwhile), the path of an Arrow IPC file with its rows, and their summary.
+3. parent → workers: :class:`GenParams` (priors, held-out ids, seed, cap); the workers
+   generate every split and answer with a :class:`Report` per split (worker 0 also with the
+   ood split it wrote meanwhile).
+4. parent → workers: which shards each writes and which pieces of its rows it gives to the
+   shard's writer (Arrow IPC files in a scratch folder); then, once all have given, "go";
+   the workers answer with their shards' manifest entries.
 
-Every episode has its own generator (seeded from the run seed and its id) and rows are put in
-question_id order, one chunk per row group, before they are written, so the number of
-workers cannot change a single byte.
+Every episode has its own generator (seeded from the run seed and its id) and each row group
+is written from one chunk in question_id order, so the number of workers cannot change a
+single byte.
 """
 from __future__ import annotations
 
@@ -29,9 +32,8 @@ import shutil
 import sys
 import tempfile
 import threading
-from collections import Counter
+from collections import Counter, defaultdict
 from collections.abc import Iterable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from operator import attrgetter
 from pathlib import Path
@@ -43,7 +45,6 @@ import pyarrow.compute as pc
 from tqdm.auto import tqdm
 
 from .episode import Episode, EpisodeError
-from .executor import default_workers
 from .fileio import read_parquet
 from .generate import episode_rng, generate_qas
 from .ingest import IngestRow, episodes_path, read_episodes
@@ -60,8 +61,8 @@ from .schema import (
     SUMMARY_QTYPES,
     YES_NO_QTYPES,
 )
-from .shards import ROWS_PER_SHARD, remove_shards, shard_count, shard_owner, shard_plan, write_shard
-from .visibility import Visibility, load_visibility, visible_types
+from .shards import remove_shards, shard_owner, shard_plan, write_shard, write_shards
+from .visibility import Visibility, load_visibility, read_states, visible_types
 
 
 class BuildError(RuntimeError):
@@ -116,7 +117,7 @@ class Loaded:
     """What the parent gets back of a split's episodes (never the episodes themselves): what
     the priors read of each usable train episode, and the excluded episodes with their
     reasons. The split's sentence-pool parts go from worker to worker through the parent as
-    pickled bytes (``pool_blobs``): only the workers build and read the pools."""
+    pickled bytes: only the workers build and read the pools."""
 
     train: list[TrainEpisode] = field(default_factory=list)
     excluded: list[dict[str, str]] = field(default_factory=list)
@@ -151,30 +152,25 @@ def _batch(split: str, usable: list, g: GenParams, pool: SentencePool,
         rngs = [episode_rng(g.seed, ep.episode_id) for ep, _, _ in usable]
     episodes: list[tuple] = []
     counts: list[int] = []
-    qids: list[str] = []  # when the cap has three digits
-    ks: list[int] = []  # otherwise
+    ks: list[int] = []
     qas_all: list[QA] = []
     for (ep, vis, facts), rng in zip(usable, rngs, strict=True):
         eid = ep.episode_id
         qas = generate_qas(ep, vis, rng, g.max_per_type, priors=g.priors, pool=pool, facts=facts)
         if eid in hold or ep.task_path in hold:
             qas = [(k, q) for k, q in qas if q.qtype not in SUMMARY_QTYPES]
-        if g.max_per_type <= 100:  # k has two digits: question_id order is qtype order, then k
-            by: dict[str, list] = {}
-            for kq in qas:
-                q = kq[1].qtype
-                if q in by:
-                    by[q].append(kq)
-                else:
-                    by[q] = [kq]
-            rows = [kq for q in sorted(by) for kq in by[q]]  # k already ascends within a qtype
-            ks += [k for k, _ in rows]  # the ids are joined in Arrow below
-        else:
-            keyed = sorted((f"{eid}/{q.qtype}/{k:02d}", (k, q)) for k, q in qas)
-            qids += [qid for qid, _ in keyed]
-            rows = [kq for _, kq in keyed]
+        # question_id order within the episode: qtype, then k as written ("…/100" < "…/11");
+        # generate_qas gives each qtype's k ascending, which is that order below 100.
+        by: defaultdict[str, list] = defaultdict(list)
+        for kq in qas:
+            by[kq[1].qtype].append(kq)
+        if g.max_per_type > 100:
+            for group in by.values():
+                group.sort(key=lambda kq: f"{kq[0]:02d}")
+        rows = [kq for q in sorted(by) for kq in by[q]]
         episodes.append(_episode_values(ep))
         counts.append(len(rows))
+        ks += [k for k, _ in rows]
         qas_all += [q for _, q in rows]
     which = pa.array(np.repeat(np.arange(len(episodes), dtype=np.int64), counts))
     ep_cols = list(zip(*episodes, strict=True)) if episodes else [()] * len(_EPISODE_COLS)
@@ -184,11 +180,9 @@ def _batch(split: str, usable: list, g: GenParams, pool: SentencePool,
     cols.update(zip(QA._fields, qa_cols, strict=True))
     cols["category"] = [CATEGORY[q] for q in cols["qtype"]]
     cols["qtype"] = pa.array(cols["qtype"], pa.string())
-    if g.max_per_type <= 100:  # f"{episode_id}/{qtype}/{k:02d}", without a Python string a row
-        k2 = pc.utf8_lpad(pc.cast(pa.array(ks, pa.int64()), pa.string()), width=2, padding="0")
-        cols["question_id"] = pc.binary_join_element_wise(cols["episode_id"], cols["qtype"], k2, "/")
-    else:
-        cols["question_id"] = qids
+    # f"{episode_id}/{qtype}/{k:02d}", joined in Arrow rather than as a Python string a row
+    k2 = pc.utf8_lpad(pc.cast(pa.array(ks, pa.int64()), pa.string()), width=2, padding="0")
+    cols["question_id"] = pc.binary_join_element_wise(cols["episode_id"], cols["qtype"], k2, "/")
     batch = pa.RecordBatch.from_arrays([c if isinstance(c := cols[f.name], pa.Array) else pa.array(c, f.type)
                                         for f in QA_ARROW_SCHEMA], schema=QA_ARROW_SCHEMA)
     return batch, summarize(qas_all, sum(1 for n in counts if n), QUESTION_QTYPES + SUMMARY_QTYPES)
@@ -231,12 +225,13 @@ class Slice:
         out = {}
         for split, pos in self.positions.items():
             rows = read_episodes(self.replay, split, pos, qa_view=True)
-            vis = load_visibility(self.replay, split, [r.episode_id for r in rows])
+            states = read_states(self.replay, split)
+            vis = load_visibility(self.replay, split, [r.episode_id for r in rows], states)
             se = load_rows(split, rows, vis)
             self.usable[split] = se.usable
             train: list[TrainEpisode] = []
             if split == "train":  # only train's episodes feed the priors: send no more
-                every = visible_types(self.replay, split)  # ⊇ the universe, known before the priors
+                every = visible_types(states)  # ⊇ the universe, known before the priors
                 train = [TrainEpisode.of(f, v, every) for _, v, f in se.usable]
             out[split] = Loaded(train, se.excluded, len(se.usable))
         return out
@@ -279,11 +274,6 @@ class Slice:
             b = self.batches.pop(split)
             infos[split] = [write_shard(out, split, j, _rows(b, pieces)) for j, pieces in t["write"]]
         return infos
-
-
-def generation_order(splits: Iterable[str]) -> list[str]:
-    """Train last: the parent writes the small splits' shards while train is generated."""
-    return sorted(splits, key=lambda s: s == "train")
 
 
 @dataclass(frozen=True)
@@ -368,7 +358,7 @@ def _serve(conn, replay: Path, splits: list[str], worker: int, workers: int, see
         if not blob:
             return
         g = pickle.loads(blob)
-        conn.send(("ok", ({split: sl.generate(split, g) for split in generation_order(splits)}, ood)))
+        conn.send(("ok", ({split: sl.generate(split, g) for split in splits}, ood)))
         blob = conn.recv_bytes()  # what to give and write
         if not blob:
             return
@@ -408,7 +398,7 @@ class Workers:
     one in-process :class:`Slice` for ``workers=1``. Use as a context manager: leaving it
     stops the workers and removes their scratch folder (a temporary directory).
 
-    Call :meth:`load`, then :meth:`generate` (once)."""
+    Call :meth:`load`, :meth:`start` and :meth:`write`, once each, in that order."""
 
     def __init__(self, replay: Path, splits: list[str], workers: int, progress: bool = False, seed: int = 0,
                  ood_out: Path | None = None):
@@ -542,7 +532,7 @@ class Workers:
         g = self._params
         n = len(self.conns) or 1
         if self.local:
-            reports = [{s: self.local.generate(s, g) for s in generation_order(self.splits)}]
+            reports = [{s: self.local.generate(s, g) for s in self.splits}]
         else:
             answers = self._gather("generate")
             reports, self._ood = [r for r, _ in answers], answers[0][1]
@@ -600,15 +590,6 @@ class Workers:
         return self.scratch / f"{name}.arrow"
 
 
-def write_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]:
-    """Write a split's table (in question_id order) as its shards, in threads (Arrow
-    compresses without the GIL)."""
-    remove_shards(out, split)
-    parts = [(j, table.slice(j * ROWS_PER_SHARD, ROWS_PER_SHARD)) for j in range(shard_count(table.num_rows))]
-    with ThreadPoolExecutor(max_workers=min(len(parts), default_workers())) as pool:
-        return list(pool.map(lambda jp: write_shard(out, split, *jp), parts))
-
-
 def split_summary(table: pa.Table, qtypes: Iterable[str]) -> dict[str, Any]:
     """Counts, yes/no balance and either/or option position of one split's rows (grouped in
     Arrow)."""
@@ -653,5 +634,5 @@ def sort_by_question_id(t: pa.Table) -> pa.Table:
 
 
 __all__ = ["BuildError", "GenParams", "Loaded", "Report", "SplitEpisodes", "Slice", "Workers",
-           "generation_order", "load_rows", "merge_summaries", "slice_positions", "sort_by_question_id",
+           "load_rows", "merge_summaries", "slice_positions", "sort_by_question_id",
            "split_summary", "summarize", "write_shards"]

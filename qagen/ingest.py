@@ -10,7 +10,7 @@ of the bytes, and all that ``qagen build`` decodes.
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pyarrow as pa
@@ -30,7 +30,7 @@ EPISODES_SCHEMA = pa.schema(
         ("reason", pa.string()),
         ("source", pa.string()),
         ("episode", pa.binary()),  # Episode.to_json(), null when quarantined
-    ("qa_view", pa.binary()),  # Episode.qa_view().to_json(), null when quarantined
+        ("qa_view", pa.binary()),  # Episode.qa_view().to_json(), null when quarantined
     ]
 )
 INGEST_VERSION = "2"
@@ -102,8 +102,7 @@ def _mark_duplicates(rows: list[IngestRow]) -> None:
 
 def episodes_table(rows: list[IngestRow]) -> pa.Table:
     """The episodes table of some rows (``qa_view`` derived where a row lacks it)."""
-    rows = [r if r.qa_view is not None or r.episode is None else
-            IngestRow(*(getattr(r, n) for n in EPISODES_SCHEMA.names[:-1]), r.load().qa_view().to_json())
+    rows = [replace(r, qa_view=r.load().qa_view().to_json()) if r.qa_view is None and r.episode else r
             for r in rows]
     cols = {name: [getattr(r, name) for r in rows] for name in EPISODES_SCHEMA.names}
     return pa.table(cols, schema=EPISODES_SCHEMA)

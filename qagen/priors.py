@@ -120,7 +120,6 @@ class _Work:
     arithmetic."""
 
     def __init__(self, mask: np.ndarray):
-        self.mask = mask
         self.maskf = mask.astype(float)
         self.W, self.P, self.T = (np.empty(mask.shape) for _ in range(3))
         self.B = np.empty(mask.shape, bool)

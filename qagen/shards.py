@@ -9,11 +9,13 @@ rows only, never on which process gathered them.
 from __future__ import annotations
 
 import hashlib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
 
+from .executor import default_workers
 from .fileio import write_parquet
 
 ROWS_PER_SHARD = 250_000
@@ -56,6 +58,15 @@ def write_shard(out: Path, split: str, j: int, rows: pa.Table) -> dict[str, Any]
     return {"path": rel, "split": split, "rows": rows.num_rows, "sha256": sha256_file(out / rel)}
 
 
+def write_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]:
+    """Write a whole split's table (in question_id order) as its shards, in threads (Arrow
+    compresses without the GIL)."""
+    remove_shards(out, split)
+    parts = [(j, table.slice(j * ROWS_PER_SHARD, ROWS_PER_SHARD)) for j in range(shard_count(table.num_rows))]
+    with ThreadPoolExecutor(max_workers=min(len(parts), default_workers())) as pool:
+        return list(pool.map(lambda jp: write_shard(out, split, *jp), parts))
+
+
 def remove_shards(out: Path, split: str) -> None:
     """Remove a split's old shards: a smaller rebuild must not leave stale ones behind."""
     d = out / split
@@ -88,4 +99,5 @@ def shard_owner(pieces: list[tuple[int, int, int]]) -> int:
 
 
 __all__ = ["DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "chunked_by", "remove_shards",
-           "sha256_file", "shard_count", "shard_owner", "shard_path", "shard_plan", "write_shard"]
+           "sha256_file", "shard_count", "shard_owner", "shard_path", "shard_plan", "write_shard",
+           "write_shards"]

@@ -72,22 +72,28 @@ def _seen_by_episode(table: pa.Table) -> dict[str, set[str]]:
     return out
 
 
-def _read_states(path: Path) -> pa.Table:
-    return read_parquet(path, columns=["episode_id", "visible_types"],
+def read_states(replay: str | Path, split: str) -> pa.Table:
+    """The states table's ``episode_id`` and ``visible_types``, dictionary-encoded (what
+    :func:`load_visibility` and :func:`visible_types` read)."""
+    p = states_path(replay, split)
+    if not p.exists():
+        raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {split} --out {replay}` first")
+    return read_parquet(p, columns=["episode_id", "visible_types"],
                         read_dictionary=["episode_id", "visible_types.list.element"])
 
 
-def load_visibility(replay: str | Path, split: str, episode_ids: Iterable[str] | None = None
-                    ) -> dict[str, Visibility]:
+def load_visibility(replay: str | Path, split: str, episode_ids: Iterable[str] | None = None,
+                    states: pa.Table | None = None) -> dict[str, Visibility]:
     """episode_id → Visibility for every episode the scenes table lists (only those of
-    ``episode_ids`` when given: a build worker groups just its own episodes' states)."""
-    sp, stp = scenes_path(replay, split), states_path(replay, split)
-    for p in (sp, stp):
-        if not p.exists():
-            raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {split} --out {replay}` first")
+    ``episode_ids`` when given: a build worker groups just its own episodes' states).
+    ``states``: the split's :func:`read_states`, when the caller has it already."""
+    sp = scenes_path(replay, split)
+    if states is None:
+        states = read_states(replay, split)
+    if not sp.exists():
+        raise ReplayTablesMissing(f"{sp} is missing; run `replay --splits {split} --out {replay}` first")
     cols = ["episode_id", "object_types", "backend", "status", "reason"]
     scenes_t = read_parquet(sp, columns=cols)
-    states = _read_states(stp)
     if episode_ids is not None:
         keep = pa.array(sorted(set(episode_ids)), pa.string())
         scenes_t = scenes_t.filter(pc.is_in(scenes_t.column("episode_id"), keep))
@@ -107,13 +113,11 @@ def load_visibility(replay: str | Path, split: str, episode_ids: Iterable[str] |
     return out
 
 
-def visible_types(replay: str | Path, split: str) -> tuple[str, ...]:
-    """Every type visible in any state of the split (sorted), read from the dictionary of the
-    states table's ``visible_types`` column: no state is decoded."""
-    t = read_parquet(states_path(replay, split), columns=["visible_types"],
-                     read_dictionary=["visible_types.list.element"])
+def visible_types(states: pa.Table) -> tuple[str, ...]:
+    """Every type visible in any state of a :func:`read_states` table (sorted): the values of
+    its ``visible_types`` dictionary."""
     out: set[str] = set()
-    for chunk in t.column("visible_types").chunks:
+    for chunk in states.column("visible_types").chunks:
         out.update(chunk.values.dictionary.to_pylist())
     return tuple(sorted(out))
 
@@ -124,4 +128,4 @@ def replay_backends(replay: str | Path, split: str) -> list[str]:
 
 
 __all__ = ["ReplayTablesMissing", "Visibility", "load_visibility", "replay_backends", "scenes_path",
-           "states_path", "visible_types"]
+           "read_states", "states_path", "visible_types"]
