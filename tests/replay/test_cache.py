@@ -9,7 +9,7 @@ import zstandard
 from replay.base import BackendUnavailable, ReplayError
 from replay.cache import CacheBackend, dump_path, read_dump, replay_from_dump
 from replay.thor import ThorBackend
-from tests.replay.thor_fakes import APPLE_SLICE, TABLE, VISIBLE, FakeController, make_episode
+from tests.replay.thor_fakes import APPLE_SLICE, FRIDGE, TABLE, VISIBLE, FakeController, make_episode
 
 
 @pytest.fixture
@@ -31,7 +31,7 @@ def test_replays_a_dump(cache):
     ep = make_episode()
     r = CacheBackend(cache).replay(ep, None)
     assert r.backend == "cache" and r.episode_id == ep.episode_id and len(r.states) == 9
-    assert r.states[5].visible_object_ids == (APPLE_SLICE, TABLE)
+    assert r.states[5].visible_object_ids == (APPLE_SLICE, TABLE, FRIDGE)
     assert r.object_types == ("Apple", "DeskLamp", "DiningTable", "Fridge", "Knife")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.metadata
 import importlib.util
 
 import numpy as np
@@ -21,43 +22,54 @@ from tests.replay.thor_fakes import (
     TABLE,
     VISIBLE,
     FakeController,
+    episode_dict,
     make_episode,
 )
 
+# ALFRED's sequence, written from its source (askforalfred/alfred, 2.1.0-era env/thor_env.py at
+# 6515966f and gen/scripts/augment_trajectories.py at 062f8e7b; docs/replay-backends.md cites the lines).
+# thor_env.py:13-17 DEFAULT_RENDER_SETTINGS, used by look_angle (thor_env.py:377-402).
 LOOK = {
     "tempRenderChange": True,
     "renderNormalsImage": False,
     "renderImage": True,
     "renderClassImage": False,
     "renderObjectImage": False,
-    "renderDepthImage": True,
+    "renderDepthImage": False,
 }
 Y = 0.9009992
+# gen/constants.py: AGENT_STEP_SIZE / RECORD_SMOOTHING_FACTOR = 0.25 / 1, CAMERA_HEIGHT_OFFSET 0.75,
+# RENDER_* all True, VISIBILITY_DISTANCE 1.5.
+INIT = {"action": "Initialize", "gridSize": 0.25, "cameraY": 0.75, "renderImage": True,
+        "renderDepthImage": True, "renderClassImage": True, "renderObjectImage": True,
+        "visibility_distance": 1.5, "makeAgentsVisible": False}
+
+
+def alfred_restore(traj: dict) -> list[tuple]:
+    """augment_traj: env.reset(scene_name) (ThorEnv.reset: reset + Initialize), env.restore_scene(...)
+    (Initialize, SetObjectToggles if any, the two SetStateOfAllObjects if dirty_and_empty,
+    SetObjectPoses), then env.step(dict(init_action)), every argument as the trajectory has it."""
+    sc = traj["scene"]
+    calls = [("reset", f"FloorPlan{sc['scene_num']}"), ("step", INIT), ("step", INIT)]
+    if len(sc["object_toggles"]) > 0:
+        calls.append(("step", {"action": "SetObjectToggles", "objectToggles": sc["object_toggles"]}))
+    if sc["dirty_and_empty"]:
+        calls.append(("step", {"action": "SetStateOfAllObjects", "StateChange": "CanBeDirty", "forceAction": True}))
+        calls.append(("step", {"action": "SetStateOfAllObjects", "StateChange": "CanBeFilled",
+                               "forceAction": False}))
+    calls.append(("step", {"action": "SetObjectPoses", "objectPoses": sc["object_poses"]}))
+    calls.append(("step", dict(sc["init_action"])))
+    return calls
 
 
 def expected_calls() -> list[tuple]:
-    """Written out by hand from ALFRED's thor_env.py / augment_trajectories.py for the fixture episode."""
-    return [
-        ("reset", "FloorPlan7"),
-        ("step", {"action": "Initialize", "gridSize": 0.25, "cameraY": 0.75, "renderImage": True,
-                  "renderDepthImage": True, "renderClassImage": True, "renderObjectImage": True,
-                  "visibility_distance": 1.5, "makeAgentsVisible": False}),
-        ("step", {"action": "SetObjectToggles",
-                  "objectToggles": [{"isOn": False, "objectType": "DeskLamp"}]}),
-        ("step", {"action": "SetStateOfAllObjects", "StateChange": "CanBeDirty", "forceAction": True}),
-        ("step", {"action": "SetStateOfAllObjects", "StateChange": "CanBeFilled", "forceAction": False}),
-        ("step", {"action": "SetObjectPoses", "objectPoses": [
-            {"objectName": "Apple_1a2b", "position": {"x": -1.5, "y": 0.9, "z": 1.0},
-             "rotation": {"x": 0.0, "y": 90.0, "z": 0.0}},
-            {"objectName": "Knife_3c4d", "position": {"x": -1.2, "y": 0.9, "z": 1.1},
-             "rotation": {"x": 0.0, "y": 0.0, "z": 0.0}},
-        ]}),
-        ("step", {"action": "TeleportFull", "horizon": 30.0, "rotateOnTeleport": True, "rotation": 270.0,
-                  "x": -1.0, "y": Y, "z": 1.0}),
-        # LookDown: ALFRED's 15-degree teleport, not 2.1.0's own 30-degree LookDown.
+    """ALFRED's calls for the fixture episode: the restore, then per low action the api_action cut to
+    ALFRED's keys (augment_trajectories.py:137) and sent by ThorEnv.step (thor_env.py:129-152):
+    LookUp/LookDown as look_angle's 15-degree TeleportFull from the current pose, the rest as they are."""
+    return alfred_restore(episode_dict()) + [
         ("step", {"action": "TeleportFull", "rotation": 270.0, "x": -1.0, "z": 1.0, "y": Y, "horizon": 45.0,
                   **LOOK}),
-        ("step", {"action": "MoveAhead", "forceAction": True}),  # moveMagnitude dropped, as ALFRED does
+        ("step", {"action": "MoveAhead", "forceAction": True}),  # moveMagnitude is not one of the kept keys
         ("step", {"action": "RotateRight", "forceAction": True}),
         ("step", {"action": "PickupObject", "objectId": KNIFE, "forceAction": True}),
         ("step", {"action": "SliceObject", "objectId": APPLE, "forceAction": True}),
@@ -101,8 +113,8 @@ def test_no_toggles_no_dirty_skips_those_steps():
     fake = FakeController(VISIBLE)
     ep = make_episode(object_toggles=[], dirty_and_empty=False)
     ThorBackend(controller=fake).replay(ep, None)
-    sent = [c[1]["action"] for c in fake.calls if c[0] == "step"][:3]
-    assert sent == ["Initialize", "SetObjectPoses", "TeleportFull"]
+    sent = [c[1]["action"] for c in fake.calls if c[0] == "step"][:4]
+    assert sent == ["Initialize", "Initialize", "SetObjectPoses", "TeleportFull"]
 
 
 def test_rows_come_from_the_metadata():
@@ -124,8 +136,8 @@ def test_rows_come_from_the_metadata():
     for s, vis in zip(r.states, VISIBLE, strict=True):
         assert s.visible_object_ids == tuple(sorted(vis))
     assert r.states[0].visible_types == ("Apple", "DiningTable")
-    assert r.states[5].visible_object_ids == (APPLE_SLICE, TABLE)
-    assert r.states[5].visible_types == ("AppleSliced", "DiningTable")
+    assert r.states[5].visible_object_ids == (APPLE_SLICE, TABLE, FRIDGE)
+    assert r.states[5].visible_types == ("AppleSliced", "DiningTable", "Fridge")
     assert r.states[8].visible_types == ()
 
 
@@ -207,7 +219,7 @@ def test_close_stops_only_an_owned_controller():
 
 
 def test_available_without_display(monkeypatch):
-    monkeypatch.setattr(thor, "_package_problem", lambda: None)
+    monkeypatch.setattr(thor, "package_problem", lambda *a: None)
     monkeypatch.delenv("DISPLAY", raising=False)
     ok, why = ThorBackend.available()
     assert not ok
@@ -217,7 +229,7 @@ def test_available_without_display(monkeypatch):
 
 
 def test_available_with_display_or_local_build(monkeypatch, tmp_path):
-    monkeypatch.setattr(thor, "_package_problem", lambda: None)
+    monkeypatch.setattr(thor, "package_problem", lambda *a: None)
     monkeypatch.delenv("DISPLAY", raising=False)
     assert ThorBackend.available(x_display="0")[0]
     monkeypatch.setenv("DISPLAY", ":1")
@@ -239,8 +251,8 @@ def test_available_checks_the_packages(monkeypatch):
         with pytest.raises(BackendUnavailable, match="ai2thor is not installed"):
             ThorBackend(x_display="0")
     versions = {"ai2thor": "2.1.0", "flask": "2.0.3", "Werkzeug": "3.0.1"}
-    monkeypatch.setattr(thor.importlib.util, "find_spec", lambda name: object())
-    monkeypatch.setattr(thor.importlib.metadata, "version", lambda name: versions[name])
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: object())
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: versions[name])
     ok, why = ThorBackend.available()
     assert not ok and "Werkzeug 3.0.1" in why and "Werkzeug==2.0.3" in why
     versions.update(ai2thor="5.0.0", Werkzeug="2.0.3")

@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import threading
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from qagen.episode import Episode, parse_episode
@@ -39,7 +42,8 @@ def episode_dict(task_id: str = "trial_T20200101_000000_000001", **scene_over: A
         "object_poses": [
             {"objectName": "Apple_1a2b", "position": {"x": -1.5, "y": 0.9, "z": 1.0},
              "rotation": {"x": 0.0, "y": 90.0, "z": 0.0}},
-            {"objectName": "Knife_3c4d", "position": {"x": -1.2, "y": 0.9, "z": 1.1}},
+            {"objectName": "Knife_3c4d", "position": {"x": -1.2, "y": 0.9, "z": 1.1},
+             "rotation": {"x": 0.0, "y": 0.0, "z": 0.0}},
         ],
         "object_toggles": [{"isOn": False, "objectType": "DeskLamp"}],
         "dirty_and_empty": True,
@@ -54,7 +58,7 @@ def episode_dict(task_id: str = "trial_T20200101_000000_000001", **scene_over: A
         "plan": {
             "high_pddl": [
                 {"high_idx": 0, "discrete_action": {"action": "GotoLocation", "args": ["diningtable"]},
-                 "planner_action": {"action": "GotoLocation", "location": "loc|-5|4|3|45"}},
+                 "planner_action": {"action": "GotoLocation", "location": "loc|-5|4|0|45"}},
                 {"high_idx": 1, "discrete_action": {"action": "PickupObject", "args": ["knife"]},
                  "planner_action": {"action": "PickupObject", "objectId": KNIFE}},
                 {"high_idx": 2, "discrete_action": {"action": "SliceObject", "args": ["apple"]},
@@ -98,6 +102,7 @@ def _obj(oid: str, **kw: Any) -> dict[str, Any]:
         "isPickedUp": False,
         "isSliced": False,
         "isDirty": False,
+        "dirtyable": False,
         "isCooked": False,
         "isFilledWithLiquid": False,
         "ObjectTemperature": "RoomTemp",
@@ -113,19 +118,60 @@ class Event:
     metadata: dict[str, Any]
 
 
+class Fired:
+    """How often each fault has fired; kept in files when ``root`` is given, so it outlives a player."""
+
+    def __init__(self, root: str | Path | None = None):
+        self.root = Path(root) if root is not None else None
+        self.counts: dict[int, int] = {}
+
+    def get(self, i: int) -> int:
+        if self.root is None:
+            return self.counts.get(i, 0)
+        f = self.root / f"fault-{i}"
+        return int(f.read_text()) if f.exists() else 0
+
+    def add(self, i: int) -> None:
+        if self.root is None:
+            self.counts[i] = self.get(i) + 1
+        else:
+            self.root.mkdir(parents=True, exist_ok=True)
+            (self.root / f"fault-{i}").write_text(str(self.get(i) + 1))
+
+
 class FakeController:
     """Records calls; answers with scripted 2.1.0-style metadata.
 
     ``visible[k]`` lists the objects visible in state k (state 0 = after the init teleport).
     ``fail_at`` makes the step that leads to that state fail; ``reject_at`` makes it raise
-    the ValueError 2.1.0 raises for an InvalidAction.
+    the ValueError 2.1.0 raises for an InvalidAction. ``faults`` are ``{"action", "kind", "times"}``:
+    the named action fails (``fail``), blocks (``hang``), ends the player process (``crash``, for
+    the subprocess player) or, for a move, succeeds without moving (``still``); each fires on every
+    such call until it has fired ``times`` times (counted in ``fired``, which may outlive this fake).
+    ``extra`` adds object rows (e.g. a faucet and a sink basin).
     """
 
-    def __init__(self, visible: list[list[str]], fail_at: int | None = None, reject_at: int | None = None):
+    def __init__(
+        self,
+        visible: list[list[str]] | None,
+        fail_at: int | None = None,
+        reject_at: int | None = None,
+        faults: list[dict[str, Any]] | None = None,
+        fired: Fired | None = None,
+        extra: list[dict[str, Any]] | None = None,
+    ):
         self.visible = visible
         self.fail_at = fail_at
         self.reject_at = reject_at
+        self.faults = faults or []
+        self.fired = fired or Fired()
+        self.extra = extra or []
+        self.release = threading.Event()  # ends a "hang" of the in-process fake early
+        self.hang_s = 60.0
         self.calls: list[tuple] = []
+        self._fresh()
+
+    def _fresh(self) -> None:
         self.state = -1  # becomes 0 at the init_action teleport
         self.pose = {"x": 0.0, "y": 0.9, "z": 0.0, "rotation": 0.0, "horizon": 0.0}
         self.objects = {o["objectId"]: o for o in (
@@ -134,18 +180,34 @@ class FakeController:
             _obj(FRIDGE, parentReceptacles=None, position={"x": -2.0, "y": 0.0, "z": 1.5}),
             _obj(TABLE, parentReceptacles=None, receptacleObjectIds=[APPLE, KNIFE]),
             _obj(LAMP, parentReceptacles=None, isToggled=True),
+            *copy.deepcopy(self.extra),
         )}
 
     def reset(self, scene: str) -> Event:
         self.calls.append(("reset", scene))
+        self._fresh()
         return Event(self._meta(True, ""))
 
     def stop(self) -> None:
         self.calls.append(("stop",))
 
+    def _fault(self, name: str) -> str | None:
+        for i, f in enumerate(self.faults):
+            if f["action"] == name and (f.get("times") is None or self.fired.get(i) < f["times"]):
+                self.fired.add(i)
+                return f["kind"]
+        return None
+
     def step(self, action: dict[str, Any]) -> Event:
         self.calls.append(("step", copy.deepcopy(action)))
         name = action["action"]
+        fault = self._fault(name)
+        if fault == "hang":
+            self.release.wait(self.hang_s)
+        if fault == "crash":
+            os._exit(3)  # only ever asked of the subprocess player
+        if fault == "fail":
+            return Event(self._meta(False, f"{name} failed (fault)"))
         if name == "TeleportFull":
             self.pose.update(x=action["x"], y=action["y"], z=action["z"], horizon=action["horizon"],
                              rotation=action["rotation"])
@@ -153,15 +215,18 @@ class FakeController:
                 self.state = 0
                 ok = self.fail_at != 0
                 return Event(self._meta(ok, "" if ok else "TeleportFull blocked"))
-        if self.state < 0:
-            return Event(self._meta(True, ""))  # restore steps
+        if self.state < 0 or name in ("Pass", "CleanObject"):
+            if name == "CleanObject":
+                self.objects[action["objectId"]]["isDirty"] = False
+            return Event(self._meta(True, ""))  # restore steps, ALFRED's faucet post-processing
         self.state += 1
         if self.state == self.reject_at:
             raise ValueError(f"InvalidAction: {name} is not a valid action")
         if self.state == self.fail_at:
             self.state -= 1
             return Event(self._meta(False, f"{name} blocked"))
-        self._apply(name, action)
+        if fault != "still":
+            self._apply(name, action)
         return Event(self._meta(True, ""))
 
     def _apply(self, name: str, action: dict[str, Any]) -> None:
@@ -180,12 +245,17 @@ class FakeController:
             self.objects[APPLE_SLICE] = _obj(APPLE_SLICE, isSliced=True)
         elif name == "OpenObject":
             self.objects[action["objectId"]]["isOpen"] = True
+        elif name in ("ToggleObjectOn", "ToggleObjectOff"):
+            self.objects[action["objectId"]]["isToggled"] = name == "ToggleObjectOn"
         elif name == "PutObject":
             recep = [action["receptacleObjectId"]]
             self.objects[action["objectId"]].update(isPickedUp=False, parentReceptacles=recep)
 
     def _meta(self, success: bool, error: str) -> dict[str, Any]:
-        vis = set(self.visible[self.state]) if 0 <= self.state < len(self.visible) else set()
+        if self.visible is None:  # everything in view
+            vis = set(self.objects)
+        else:
+            vis = set(self.visible[self.state]) if 0 <= self.state < len(self.visible) else set()
         objs = [dict(o, visible=o["objectId"] in vis) for o in self.objects.values()]
         return {
             "lastActionSuccess": success,
@@ -204,9 +274,9 @@ VISIBLE = [
     [TABLE, APPLE],
     [KNIFE, APPLE, TABLE],
     [KNIFE, APPLE, TABLE],
-    [FRIDGE],
+    [FRIDGE, KNIFE],  # every interaction's target is visible in the state it runs from
     [KNIFE, APPLE],
-    [APPLE_SLICE, TABLE],
+    [APPLE_SLICE, TABLE, FRIDGE],
     [FRIDGE],
     [FRIDGE, KNIFE],
     [],
