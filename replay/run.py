@@ -6,15 +6,22 @@ Layout of ``<out>``::
     states/<split>.parquet (+ .json)     one row per episode state; the .json stamp says which backend
     scenes/<split>.parquet               one row per episode: inventory, backend, ok | quarantined
     manifest.json                        replay version, backend per split, counts, input checksums
+    parts/<split>/<episode_id>.json      thor only: each episode's result as soon as it is known;
+                                         removed once the split's tables are written
 
 Episodes are independent, so they are mapped over local processes or Ray by
 ``qagen.executor.map_items``; the stage function is the same under both. A rerun reuses the rows
 of every episode whose input hash (episode + layout), backend and replay version are unchanged.
+A thor run (hours) also resumes: killed at any point, the same call continues from the episodes
+whose parts are written, and ends with the tables an uninterrupted run writes.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +33,7 @@ import pyarrow.parquet as pq
 from qagen.alfred import AlfredSource
 from qagen.episode import Episode
 from qagen.executor import map_items
-from qagen.fileio import read_json, write_json, write_parquet
+from qagen.fileio import read_json, write_bytes, write_json, write_parquet
 from qagen.ingest import ingest, read_episodes
 
 from . import backends
@@ -35,6 +42,7 @@ from .tables import SCENES_SCHEMA, STATES_SCHEMA, scene_row, scenes_table, state
 
 REPLAY_VERSION = "1"
 _RUN_ONLY = ("replayed", "reused")  # differ between a fresh run and a rerun: kept out of the manifest
+VISIBILITY_ENV = "AI2THOR_VISIBILITY_DISTANCE"  # ai2thor 2.1.0 would send it with every action
 
 
 def states_path(out: str | Path, split: str) -> Path:
@@ -59,6 +67,8 @@ def _input_hash(episode_json: bytes, layout: SceneLayout) -> str:
 
 
 # -- the stage function (runs in workers) -----------------------------------------------------
+# One backend per worker process, made at its first episode and reused for the rest (a thor
+# backend holds a Unity player; replay.thor_player closes it on every way out of the process).
 _WORKER: dict[str, Any] = {}
 
 
@@ -67,18 +77,43 @@ def _init_worker(
 ) -> None:
     # The layouts travel once per worker, not once per episode.
     _WORKER["layouts"] = layouts
+    _WORKER["want"] = (name, cache_dir, opts)
+
+
+def _backend() -> Any:
+    """The worker's backend for the asked-for configuration; made lazily, so a failure to start it
+    reaches the caller as itself (BackendUnavailable), not as a broken pool."""
+    name, cache_dir, opts = _WORKER["want"]
     key = (name, cache_dir, orjson.dumps(opts, option=orjson.OPT_SORT_KEYS))
     if _WORKER.get("key") != key:
-        if "backend" in _WORKER:
-            backends.close(_WORKER["backend"])
+        close_worker_backend()
         _WORKER["backend"] = backends.get_backend(name, cache_dir, **opts)
         _WORKER["key"] = key
+    return _WORKER["backend"]
 
 
-def replay_item(item: tuple[bytes, str]) -> tuple[str, Any]:
-    """One episode (JSON, scene) → ("ok", (object_types, state columns)) or ("quarantined", reason)."""
-    episode_json, scene = item
-    backend = _WORKER["backend"]
+def close_worker_backend() -> None:
+    if "backend" in _WORKER:
+        _WORKER.pop("key", None)
+        backends.close(_WORKER.pop("backend"))
+
+
+def replay_item(item: tuple) -> tuple[str, Any]:
+    """One episode (JSON, scene[, part]) → ("ok", (object_types, state columns)) or ("quarantined", reason).
+
+    With a part ``(path, header)`` the result is also written there at once (atomically), so a
+    killed run loses at most the episodes in flight.
+    """
+    episode_json, scene = item[0], item[1]
+    result = _replay_one(episode_json, scene)
+    if len(item) > 2 and item[2] is not None:
+        path, header = item[2]
+        write_bytes(path, orjson.dumps({**header, "result": result}))
+    return result
+
+
+def _replay_one(episode_json: bytes, scene: str) -> tuple[str, Any]:
+    backend = _backend()
     layout = _WORKER["layouts"][scene]
     try:
         ep = Episode.from_json(episode_json)
@@ -92,6 +127,25 @@ def replay_item(item: tuple[bytes, str]) -> tuple[str, Any]:
     if len(rep.states) != len(ep.low_actions) + 1:
         return "quarantined", f"replay: {len(rep.states)} states for {len(ep.low_actions)} low actions"
     return "ok", (list(rep.object_types), states_columns(rep))
+
+
+def parts_dir(out: str | Path, split: str) -> Path:
+    return Path(out) / "parts" / split
+
+
+def _resumed(part: Path, header: dict[str, Any]) -> tuple[str, Any] | None:
+    """The result a killed run left for this episode, when made from the same input the same way."""
+    try:
+        d = orjson.loads(part.read_bytes())
+    except (OSError, orjson.JSONDecodeError):
+        return None
+    if not isinstance(d, dict) or any(d.get(k) != v for k, v in header.items()):
+        return None
+    status, payload = d.get("result") or (None, None)
+    if status == "ok":
+        types, cols = payload
+        return "ok", (types, cols)
+    return ("quarantined", payload) if status == "quarantined" else None
 
 
 # -- the stage --------------------------------------------------------------------------------
@@ -129,6 +183,7 @@ def replay_split(
     executor: str,
     progress: bool,
     force: bool,
+    resumable: bool = False,
 ) -> dict[str, Any]:
     rows = read_episodes(out, split)
     prev, prev_states = ({}, None) if force else _previous(out, split, backend)
@@ -165,9 +220,22 @@ def replay_split(
             continue
         todo.append((r.episode, r.scene))
         todo_meta.append((r, sha))
-    results = map_items(
+    done: dict[int, tuple[str, Any]] = {}
+    if resumable:
+        parts = parts_dir(out, split)
+        if force:
+            shutil.rmtree(parts, ignore_errors=True)
+        for i, (r, sha) in enumerate(todo_meta):
+            header = {"replay_version": REPLAY_VERSION, "backend": backend, "input_sha256": sha}
+            path = parts / f"{r.episode_id}.json"
+            got = None if force else _resumed(path, header)
+            if got is not None:
+                done[i] = got
+            else:
+                todo[i] = (*todo[i], (path, header))
+    mapped = map_items(
         replay_item,
-        todo,
+        [x for i, x in enumerate(todo) if i not in done],
         workers=workers,
         executor=executor,
         desc=f"replay {split}",
@@ -175,6 +243,8 @@ def replay_split(
         initializer=_init_worker,
         initargs=(backend, cache_dir, opts, layouts),
     )
+    it = iter(mapped)
+    results = [done[i] if i in done else next(it) for i in range(len(todo))]
     parts = []
     for (r, sha), (status, payload) in zip(todo_meta, results, strict=True):
         if status == "ok":
@@ -214,14 +284,16 @@ def replay_split(
     write_json(
         states_path(out, split).with_suffix(".json"), {"replay_version": REPLAY_VERSION, "backend": backend}
     )
+    if resumable:  # the tables hold every result now
+        shutil.rmtree(parts_dir(out, split), ignore_errors=True)
     statuses = sc.column("status").to_pylist()
     return {
         "episodes": len(statuses),
         "ok": statuses.count("ok"),
         "quarantined": statuses.count("quarantined"),
         "states": table.num_rows,
-        "replayed": len(todo),
-        "reused": len(reused),
+        "replayed": len(todo) - len(done),
+        "reused": len(reused) + len(done),  # done: results a killed run left in parts/
     }
 
 
@@ -246,29 +318,54 @@ def run_replay(
     src = alfred if isinstance(alfred, AlfredSource) else AlfredSource(alfred)
     opts = dict(backend_opts or {})
     cache = str(cache_dir) if cache_dir is not None else None
+    # ai2thor 2.1.0 would put this variable's value into every action; the corpus must not depend
+    # on a user's environment, so it is cleared for the run (workers inherit that) and recorded.
+    cleared = {VISIBILITY_ENV: os.environ.pop(VISIBILITY_ENV)} if VISIBILITY_ENV in os.environ else {}
+    if cleared:
+        print(
+            f"replay: ignoring ${VISIBILITY_ENV}={cleared[VISIBILITY_ENV]} (ALFRED's 1.5 m)", file=sys.stderr
+        )
+    try:
+        return _run(splits, out, src, backend, cache, workers, executor, progress, force, opts, cleared)
+    finally:
+        os.environ.update(cleared)
+
+
+def _run(
+    splits, out, src, backend, cache, workers, executor, progress, force, opts, cleared
+) -> dict[str, Any]:
     name, why = backends.resolve(backend, cache, **opts)
+    settings: dict[str, Any] = {}
     # Fail at once, in the parent, when the backend cannot start (not once per worker).
     if name == "thor":
         ok, msg = backends.thor_available(**opts)
         if not ok:
             raise BackendUnavailable(f"thor backend: {msg}")
+        from .thor import DEFAULT_TIMEOUT, ThorBackend
+        from .thor_player import default_workers as thor_workers
+
+        workers = workers or thor_workers()
+        settings = {
+            "thor": {**ThorBackend.settings(opts.get("timeout", DEFAULT_TIMEOUT)), "cleared_env": cleared}
+        }
     elif name == "cache":
         backends.close(backends.get_backend("cache", cache))
     ingest(src, splits, out, progress=progress)
     try:
         counts = {
-            s: replay_split(src, out, s, name, cache, opts, workers, executor, progress, force)
+            s: replay_split(
+                src, out, s, name, cache, opts, workers, executor, progress, force, resumable=name == "thor"
+            )
             for s in splits
         }
     finally:
         # with one worker the backend ran in this process: a simulator must not outlive the run
-        if "backend" in _WORKER:
-            backends.close(_WORKER.pop("backend"))
-            _WORKER.pop("key", None)
+        close_worker_backend()
     manifest = {
         "replay_version": REPLAY_VERSION,
         "backend": {s: name for s in splits},
         "backend_choice": {"asked": backend, "used": name, "why": why},
+        **settings,
         "splits": {s: {k: v for k, v in c.items() if k not in _RUN_ONLY} for s, c in counts.items()},
         "inputs": src.checksums(list(splits)),
         "ok": sum(c["ok"] for c in counts.values()),

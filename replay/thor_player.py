@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Any
 
 PR_SET_PDEATHSIG = 1
-START_LOCK = Path.home() / ".ai2thor" / "qagen-start.lock"
 RESET_FACTOR = 6  # loading a scene takes longer than one action
 START_FACTOR = 30  # starting the player (not the download: that has no deadline)
 
@@ -99,9 +98,10 @@ _HOOKED: set[int] = set()  # pids whose exit hooks are installed (a forked child
 
 
 def close_all() -> None:
-    """Close every player this process started (idempotent)."""
+    """Close every player this process started (idempotent; a forked child's copies are the parent's)."""
     for p in list(_LIVE):
-        p.close()
+        if p.owner == os.getpid():
+            p.close()
 
 
 def _on_sigterm(signum: int, frame: Any) -> None:
@@ -124,8 +124,9 @@ def _install_hooks() -> None:
 
 @contextlib.contextmanager
 def _start_lock():
-    START_LOCK.parent.mkdir(parents=True, exist_ok=True)
-    with open(START_LOCK, "a") as fh:
+    lock = Path.home() / ".ai2thor" / "qagen-start.lock"  # next to the build ai2thor downloads
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
             yield
@@ -140,6 +141,7 @@ class Player:
         self.ctl = controller
         self.timeout = float(timeout)
         self.owned = owned
+        self.owner = os.getpid()  # a forked child inherits this object, never the player
         self.calls = 0
         _install_hooks()
         _LIVE.add(self)
@@ -225,7 +227,7 @@ class Player:
         """Kill the player at once and release the threads waiting on it; the controller is dropped."""
         ctl, self.ctl = self.ctl, None
         _LIVE.discard(self)
-        if ctl is None or not self.owned:
+        if ctl is None or not self.owned or self.owner != os.getpid():
             return
         ctl.killing_unity = True
         proc = getattr(ctl, "proc", None)
@@ -248,7 +250,7 @@ class Player:
         ctl = self.ctl
         if ctl is None:
             return
-        if not self.owned:
+        if not self.owned or self.owner != os.getpid():
             self.ctl = None
             _LIVE.discard(self)
             return
@@ -257,3 +259,14 @@ class Player:
         except BaseException:  # a dead or wedged player: kill is all that is left
             pass
         self.kill()
+
+
+def default_workers() -> int:
+    """Workers (each one Unity player) when none are asked for: one per two cores, at most 4.
+
+    A 300x300 player keeps about one core busy (Unity) while its worker's Python and Flask server
+    take another; one X display on one GPU serves a handful of such players before frames queue.
+    """
+    from qagen.executor import default_workers as cores
+
+    return max(1, min(4, cores() // 2))

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import time
 import urllib.parse
 import urllib.request
 from pathlib import Path
@@ -25,12 +26,23 @@ REPO = Path(__file__).resolve().parents[2]
 def serve(world, host: str, port: int, token: str) -> None:
     seq, meta = 0, world.reset("boot").metadata
     while True:
-        agent = dict(meta, screenWidth=300, screenHeight=300, thirdPartyCameras=None, colors=[],
-                     colorBounds=[], errorCode="" if meta["lastActionSuccess"] else "Failed")
+        agent = dict(
+            meta,
+            screenWidth=300,
+            screenHeight=300,
+            thirdPartyCameras=None,
+            colors=[],
+            colorBounds=[],
+            errorCode="" if meta["lastActionSuccess"] else "Failed",
+        )
         payload = json.dumps({"sequenceId": seq, "agents": [agent], "activeAgentId": 0})
         body = urllib.parse.urlencode({"metadata": payload, "token": token}).encode()
-        with urllib.request.urlopen(f"http://{host}:{port}/train", body) as r:
-            action = json.loads(r.read())
+        try:
+            with urllib.request.urlopen(f"http://{host}:{port}/train", body) as r:
+                action = json.loads(r.read())
+        except OSError:  # the controller is gone; like a wedged Unity player, do not go away by itself
+            while True:
+                time.sleep(3600)
         seq = action.get("sequenceId", seq)
         if not action.get("action"):  # controller.stop() sends {}
             return
@@ -53,7 +65,9 @@ def main() -> None:
         (Path(cfg["pid_dir"]) / str(os.getpid())).write_text(" ".join(sys.argv[1:]))
     world = FakeController(VISIBLE, faults=cfg.get("faults"), fired=Fired(cfg.get("fired_dir")))
     world.hang_s = 3600.0  # a hang blocks this process until it is killed
-    serve(world, os.environ["AI2THOR_HOST"], int(os.environ["AI2THOR_PORT"]), os.environ["AI2THOR_CLIENT_TOKEN"])
+    serve(
+        world, os.environ["AI2THOR_HOST"], int(os.environ["AI2THOR_PORT"]), os.environ["AI2THOR_CLIENT_TOKEN"]
+    )
 
 
 def write_player(folder: Path, config: dict) -> tuple[Path, Path]:
@@ -62,7 +76,9 @@ def write_player(folder: Path, config: dict) -> tuple[Path, Path]:
     cfg = folder / "fake_unity.json"
     cfg.write_text(json.dumps(config))
     exe = folder / "thor-fake-Linux64"
-    exe.write_text(f"#!{sys.executable}\nimport runpy\nrunpy.run_path({str(Path(__file__))!r}, run_name='__main__')\n")
+    exe.write_text(
+        f"#!{sys.executable}\nimport runpy\nrunpy.run_path({str(Path(__file__))!r}, run_name='__main__')\n"
+    )
     exe.chmod(0o755)
     return exe, cfg
 

@@ -13,6 +13,7 @@ from replay import thor
 from replay.base import BackendUnavailable, ReplayError
 from replay.cache import CacheBackend, dump_path, read_dump
 from replay.thor import ThorBackend
+from tests.replay import thor_fakes
 from tests.replay.thor_fakes import (
     APPLE,
     APPLE_SLICE,
@@ -28,7 +29,7 @@ from tests.replay.thor_fakes import (
 
 # ALFRED's sequence, written from its source (askforalfred/alfred, 2.1.0-era env/thor_env.py at
 # 6515966f and gen/scripts/augment_trajectories.py at 062f8e7b; docs/replay-backends.md cites the lines).
-# thor_env.py:13-17 DEFAULT_RENDER_SETTINGS, used by look_angle (thor_env.py:377-402).
+# thor_env.py:13-17 DEFAULT_RENDER_SETTINGS, used by look_angle (thor_env.py:336-363).
 LOOK = {
     "tempRenderChange": True,
     "renderNormalsImage": False,
@@ -54,7 +55,8 @@ def alfred_restore(traj: dict) -> list[tuple]:
     if len(sc["object_toggles"]) > 0:
         calls.append(("step", {"action": "SetObjectToggles", "objectToggles": sc["object_toggles"]}))
     if sc["dirty_and_empty"]:
-        calls.append(("step", {"action": "SetStateOfAllObjects", "StateChange": "CanBeDirty", "forceAction": True}))
+        calls.append(("step", {"action": "SetStateOfAllObjects", "StateChange": "CanBeDirty",
+                               "forceAction": True}))
         calls.append(("step", {"action": "SetStateOfAllObjects", "StateChange": "CanBeFilled",
                                "forceAction": False}))
     calls.append(("step", {"action": "SetObjectPoses", "objectPoses": sc["object_poses"]}))
@@ -260,3 +262,207 @@ def test_available_checks_the_packages(monkeypatch):
     assert not ok and "ai2thor 5.0.0" in why and "ai2thor==2.1.0" in why
     versions["ai2thor"] = "2.1.0"
     assert ThorBackend.available()[0]
+
+
+# -- each way a real run goes wrong ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("action", "field"),
+    [
+        ("Initialize", "scene: Initialize"),
+        ("SetObjectToggles", "scene.object_toggles: SetObjectToggles"),
+        ("SetStateOfAllObjects", "scene.dirty_and_empty: SetStateOfAllObjects CanBeDirty"),
+        ("SetObjectPoses", "scene.object_poses: SetObjectPoses"),
+    ],
+)
+def test_every_failed_restore_call_quarantines_with_its_name(tmp_path, action, field):
+    fake = FakeController(VISIBLE, faults=[{"action": action, "kind": "fail"}])
+    ep = make_episode()
+    with pytest.raises(ReplayError, match=f"^{field} failed in AI2-THOR: {action} failed") as e:
+        ThorBackend(controller=fake, dump_dir=tmp_path).replay(ep, None)
+    assert fake.calls[-1][1]["action"] == action  # nothing is stepped on a wrong scene
+    with pytest.raises(ReplayError) as cached:
+        CacheBackend(tmp_path).replay(ep, None)
+    assert str(cached.value) == str(e.value)
+
+
+def test_only_the_second_dirty_state_change_failing_is_caught():
+    fake = FakeController(VISIBLE)
+    step = fake.step
+
+    def second_fails(action):
+        ev = step(action)
+        if action.get("StateChange") == "CanBeFilled":
+            ev.metadata.update(lastActionSuccess=False, errorMessage="no fillable objects")
+        return ev
+
+    fake.step = second_fails
+    msg = r"^scene\.dirty_and_empty: SetStateOfAllObjects CanBeFilled failed"
+    with pytest.raises(ReplayError, match=msg):
+        ThorBackend(controller=fake).replay(make_episode(), None)
+
+
+def test_goto_ending_off_the_planner_pose_quarantines_with_both_poses(tmp_path):
+    # MoveAhead "succeeds" without moving, as when a moved object blocks it.
+    fake = FakeController(VISIBLE, faults=[{"action": "MoveAhead", "kind": "still"}])
+    msg = (
+        r"^plan\.high_pddl\[0\]: GotoLocation diverged after plan\.low_actions\[2\]: "
+        r"AI2-THOR at x=-1\.00 z=1\.00 rotation=0 horizon=45, "
+        r"the planner's loc\|-5\|4\|0\|45 is x=-1\.25 z=1\.00 rotation=0 horizon=45$"
+    )
+    with pytest.raises(ReplayError, match=msg):
+        ThorBackend(controller=fake, dump_dir=tmp_path).replay(make_episode(), None)
+    assert fake.calls[-1][1]["action"] == "RotateRight"  # stops at the divergence
+    assert len(read_dump(dump_path(tmp_path, "valid_seen", make_episode().episode_id))["states"]) == 4
+
+
+def test_goto_pose_tolerates_float_noise():
+    ep = make_episode()
+    fake = FakeController(VISIBLE)
+    step = fake.step
+
+    def noisy(action):
+        ev = step(action)
+        ev.metadata["agent"]["position"]["x"] += 0.004
+        ev.metadata["agent"]["rotation"]["y"] += 359.99 if action["action"] == "RotateRight" else 0.0
+        return ev
+
+    fake.step = noisy
+    assert len(ThorBackend(controller=fake).replay(ep, None).states) == 9
+
+
+def test_interaction_target_not_visible_quarantines():
+    vis = [list(v) for v in VISIBLE]
+    vis[3] = [FRIDGE]  # the knife is out of view when it is picked up
+    msg = r"^plan\.low_actions\[3\]: PickupObject target Knife\|.* not visible"
+    with pytest.raises(ReplayError, match=msg):
+        ThorBackend(controller=FakeController(vis)).replay(make_episode(), None)
+
+
+FAUCET = "Faucet|-00.50|+01.00|-01.00"
+SINK = "Sink|-00.50|+00.90|-00.80|SinkBasin"
+FAR_SINK = "Sink|+03.00|+00.90|+03.00|SinkBasin"
+MUG = "Mug|-00.50|+00.90|-00.80"
+CUP = "Cup|-00.50|+00.90|-00.70"
+
+
+def _sink_objects():
+    base = {"visible": False, "isDirty": False, "dirtyable": False, "parentReceptacles": None,
+            "receptacleObjectIds": [], "isToggled": False, "position": {"x": -0.5, "y": 0.9, "z": -0.8}}
+    return [
+        dict(base, objectId=FAUCET, objectType="Faucet", position={"x": -0.5, "y": 1.0, "z": -1.0}),
+        dict(base, objectId=SINK, objectType="SinkBasin", receptacleObjectIds=[CUP, MUG]),
+        dict(base, objectId=FAR_SINK, objectType="SinkBasin", receptacleObjectIds=[MUG],
+             position={"x": 3.0, "y": 0.9, "z": 3.0}),
+        dict(base, objectId=MUG, objectType="Mug", dirtyable=True, isDirty=True, parentReceptacles=[SINK]),
+        dict(base, objectId=CUP, objectType="Cup", dirtyable=True, isDirty=False, parentReceptacles=[SINK]),
+    ]
+
+
+def _faucet_episode():
+    from tests.replay.thor_fakes import _low
+
+    d = episode_dict()
+    d["plan"]["low_actions"] = [_low("ToggleObjectOn", 0, objectId=FAUCET, forceAction=True),
+                                _low("ToggleObjectOff", 0, objectId=FAUCET, forceAction=True)]
+    d["plan"]["high_pddl"] = [{"high_idx": 0, "discrete_action": {"action": "CleanObject", "args": ["mug"]},
+                               "planner_action": {"action": "CleanObject", "objectId": MUG}}]
+    from qagen.episode import parse_episode
+
+    return parse_episode(d, "valid_seen", f"pick_clean_then_place_in_recep-Mug/{d['task_id']}", "test.json")
+
+
+def test_faucet_on_cleans_the_dirty_objects_of_the_nearest_visible_basin(tmp_path):
+    ep = _faucet_episode()
+    fake = FakeController(None, extra=_sink_objects())
+    r = ThorBackend(controller=fake, dump_dir=tmp_path).replay(ep, None)
+    sent = [c[1] for c in fake.calls if c[0] == "step"][len(alfred_restore(episode_dict())) - 1:]
+    # ThorEnv.check_clean (thor_env.py:463-478): Pass, then CleanObject on each dirty object in the basin
+    assert sent == [
+        {"action": "ToggleObjectOn", "objectId": FAUCET, "forceAction": True},
+        {"action": "Pass"},
+        {"action": "CleanObject", "objectId": MUG},
+        {"action": "ToggleObjectOff", "objectId": FAUCET, "forceAction": True},
+    ]
+    st = read_dump(dump_path(tmp_path, "valid_seen", ep.episode_id))["states"]
+    assert [o["isDirty"] for o in st[0]["objects"] if o["objectId"] == MUG] == [True]
+    assert [o["isDirty"] for o in st[1]["objects"] if o["objectId"] == MUG] == [False]  # after the toggle
+    assert len(r.states) == 3
+
+
+def test_faucet_without_a_visible_basin_quarantines():
+    objs = [dict(o, visible=False) for o in _sink_objects()]
+    fake = FakeController([[FAUCET], [FAUCET]], extra=objs)
+    with pytest.raises(ReplayError, match=r"^plan\.low_actions\[0\]: no visible SinkBasin near Faucet"):
+        ThorBackend(controller=fake).replay(_faucet_episode(), None)
+
+
+def test_visibility_distance_from_the_environment_is_refused(monkeypatch):
+    monkeypatch.setenv("AI2THOR_VISIBILITY_DISTANCE", "5")
+    monkeypatch.setattr(thor, "package_problem", lambda *a: None)
+    ok, why = ThorBackend.available(x_display="0")
+    assert not ok and "AI2THOR_VISIBILITY_DISTANCE=5" in why and "1.5 m" in why
+    with pytest.raises(BackendUnavailable, match="AI2THOR_VISIBILITY_DISTANCE"):
+        ThorBackend(controller=FakeController(VISIBLE))
+
+
+def test_other_exceptions_are_dumped_with_their_reason(tmp_path):
+    fake = FakeController(VISIBLE)
+    fake.step = lambda action: (_ for _ in ()).throw(KeyError("agent"))
+    ep = make_episode()
+    with pytest.raises(ReplayError, match="^KeyError: 'agent'$"):
+        ThorBackend(controller=fake, dump_dir=tmp_path).replay(ep, None)
+    with pytest.raises(ReplayError, match="^KeyError: 'agent'$"):  # not "not in the cache"
+        CacheBackend(tmp_path).replay(ep, None)
+
+
+def _factory(made, **kw):
+    fired = thor_fakes.Fired()
+
+    def make():
+        made.append(FakeController(VISIBLE, fired=fired, **kw))
+        return made[-1]
+
+    return make
+
+
+def test_a_hung_player_is_killed_restarted_and_the_episode_retried_once():
+    made: list = []
+    faults = [{"action": "RotateRight", "kind": "hang", "times": 1}]
+    b = ThorBackend(controller_factory=_factory(made, faults=faults), timeout=0.3)
+    r = b.replay(make_episode(), None)
+    assert len(made) == 2 and b.restarts == 1 and len(r.states) == 9
+    assert made[1].calls == expected_calls()  # the retry replays the whole episode on the new player
+    assert ("stop",) not in made[0].calls  # the hung one was killed, not asked to stop
+    made[0].release.set()
+    b.close()
+    assert made[1].calls[-1] == ("stop",)
+
+
+def test_a_player_that_hangs_again_quarantines_the_episode_and_the_next_one_runs(tmp_path):
+    made: list = []
+    faults = [{"action": "RotateRight", "kind": "hang", "times": 2}]
+    b = ThorBackend(controller_factory=_factory(made, faults=faults), timeout=0.3, dump_dir=tmp_path)
+    ep = make_episode()
+    msg = (r"^simulator: plan\.low_actions\[2\]: RotateRight: no answer from the Unity player within 0\.3 s; "
+           r"killed it; first try: plan\.low_actions\[2\]: RotateRight: no answer")
+    with pytest.raises(ReplayError, match=msg):
+        b.replay(ep, None)
+    with pytest.raises(ReplayError, match="^simulator: "):
+        CacheBackend(tmp_path).replay(ep, None)
+    assert len(b.replay(ep, None).states) == 9  # a third player, healthy
+    assert len(made) == 3
+    for m in made:
+        m.release.set()
+    b.close()
+
+
+def test_an_injected_controller_is_never_restarted():
+    fake = FakeController(VISIBLE, faults=[{"action": "MoveAhead", "kind": "hang"}])
+    b = ThorBackend(controller=fake, timeout=0.2)
+    with pytest.raises(ReplayError, match=r"^simulator: plan\.low_actions\[1\]: MoveAhead: no answer"):
+        b.replay(make_episode(), None)
+    fake.release.set()
+    b.close()
+    assert ("stop",) not in fake.calls

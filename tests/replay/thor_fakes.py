@@ -12,6 +12,7 @@ import copy
 import math
 import os
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -146,8 +147,9 @@ class FakeController:
     ``fail_at`` makes the step that leads to that state fail; ``reject_at`` makes it raise
     the ValueError 2.1.0 raises for an InvalidAction. ``faults`` are ``{"action", "kind", "times"}``:
     the named action fails (``fail``), blocks (``hang``), ends the player process (``crash``, for
-    the subprocess player) or, for a move, succeeds without moving (``still``); each fires on every
-    such call until it has fired ``times`` times (counted in ``fired``, which may outlive this fake).
+    the subprocess player), succeeds after 0.3 s (``slow``) or, for a move, succeeds without moving
+    (``still``); each fires on every such call until it has fired ``times`` times (counted in
+    ``fired``, which may outlive this fake).
     ``extra`` adds object rows (e.g. a faucet and a sink basin).
     """
 
@@ -206,6 +208,8 @@ class FakeController:
             self.release.wait(self.hang_s)
         if fault == "crash":
             os._exit(3)  # only ever asked of the subprocess player
+        if fault == "slow":
+            time.sleep(0.3)
         if fault == "fail":
             return Event(self._meta(False, f"{name} failed (fault)"))
         if name == "TeleportFull":
