@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 import time
 import urllib.parse
@@ -44,7 +45,7 @@ def serve(world, host: str, port: int, token: str) -> None:
             while True:
                 time.sleep(3600)
         seq = action.get("sequenceId", seq)
-        if not action.get("action"):  # controller.stop() sends {}
+        if not action.get("action"):  # controller.stop() sends {} (then SIGTERMs the player)
             return
         if action["action"] == "Reset":
             meta = world.reset(action["sceneName"]).metadata
@@ -61,13 +62,21 @@ def main() -> None:
 
     cfg = json.loads(Path(os.environ["QAGEN_FAKE_UNITY"]).read_text())
     if cfg.get("pid_dir"):
-        Path(cfg["pid_dir"]).mkdir(parents=True, exist_ok=True)
-        (Path(cfg["pid_dir"]) / str(os.getpid())).write_text(" ".join(sys.argv[1:]))
+        # <pid> holds the parent's pid; <pid>.stopped appears when 2.1.0's stop() ends the player
+        # (SIGTERM), never when it is killed (SIGKILL: a timeout, or the death of its parent).
+        pids = Path(cfg["pid_dir"])
+        pids.mkdir(parents=True, exist_ok=True)
+
+        def stopped(signum, frame):
+            (pids / f"{os.getpid()}.stopped").write_text("stopped")
+            os._exit(0)
+
+        signal.signal(signal.SIGTERM, stopped)
+        (pids / str(os.getpid())).write_text(str(os.getppid()))
     world = FakeController(VISIBLE, faults=cfg.get("faults"), fired=Fired(cfg.get("fired_dir")))
     world.hang_s = 3600.0  # a hang blocks this process until it is killed
-    serve(
-        world, os.environ["AI2THOR_HOST"], int(os.environ["AI2THOR_PORT"]), os.environ["AI2THOR_CLIENT_TOKEN"]
-    )
+    env = os.environ
+    serve(world, env["AI2THOR_HOST"], int(env["AI2THOR_PORT"]), env["AI2THOR_CLIENT_TOKEN"])
 
 
 def write_player(folder: Path, config: dict) -> tuple[Path, Path]:

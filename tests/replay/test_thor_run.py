@@ -60,7 +60,12 @@ def world(tmp_path, monkeypatch):
 
 
 def _players(pids) -> list[int]:
-    return [int(p.name) for p in pids.iterdir()] if pids.exists() else []
+    return [int(p.name) for p in pids.iterdir() if p.name.isdigit()] if pids.exists() else []
+
+
+def _stopped(pids) -> list[int]:
+    """Players that were stopped cleanly (2.1.0's stop), not killed."""
+    return [p for p in _players(pids) if (pids / f"{p}.stopped").exists()]
 
 
 def _none_alive(pids, wait=15.0) -> bool:
@@ -98,6 +103,7 @@ def test_one_player_per_worker_reused_and_none_outlives_the_run(world, tmp_path)
     _run(world, tmp_path / "two", world(), workers=2)
     assert 1 <= len(_players(world.pids)) <= 2
     assert _none_alive(world.pids)
+    assert _stopped(world.pids) == _players(world.pids)  # closed as the pool workers left, not killed
     for name in TABLES[:2]:
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
     assert not (tmp_path / "two" / "parts" / "valid_seen").exists()
@@ -168,13 +174,10 @@ def test_a_killed_run_resumes_to_the_tables_of_an_uninterrupted_one(world, tmp_p
     )
     proc = subprocess.Popen([sys.executable, "-c", code], env=os.environ.copy())
     parts = parts_dir(out, "valid_seen")
-    end = time.monotonic() + 60
-    while not (parts.exists() and len(list(parts.glob("*.json"))) >= 2):
-        assert proc.poll() is None and time.monotonic() < end, "the run ended before it could be killed"
-        time.sleep(0.02)
+    _wait_for_episodes(proc, out, 2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert _none_alive(world.pids)  # the player died with the killed run
+    assert _none_alive(world.pids) and not _stopped(world.pids)  # killed by its death signal
     assert not (out / "states").exists()
     done = len(list(parts.glob("*.json")))
     m = _run(world, out, opts)
@@ -182,3 +185,41 @@ def test_a_killed_run_resumes_to_the_tables_of_an_uninterrupted_one(world, tmp_p
     for name in TABLES:
         assert (out / name).read_bytes() == (full / name).read_bytes(), name
     assert not parts.exists()
+
+
+def _start_run(world, out, opts, workers):
+    code = (
+        "from replay import run_replay; "
+        f"run_replay(['valid_seen'], {str(out)!r}, alfred={str(world.tree)!r}, "
+        f"backend='thor', workers={workers}, progress=False, backend_opts={opts!r})"
+    )
+    return subprocess.Popen([sys.executable, "-c", code], env=os.environ.copy(), stderr=subprocess.PIPE)
+
+
+def _wait_for_episodes(proc, out, n):
+    """Until the run has finished ``n`` episodes (so its players are up and in use)."""
+    parts = parts_dir(out, "valid_seen")
+    end = time.monotonic() + 60
+    while not (parts.exists() and len(list(parts.glob("*.json"))) >= n):
+        assert proc.poll() is None and time.monotonic() < end, "the run ended before it could be stopped"
+        time.sleep(0.02)
+
+
+def test_sigterm_to_the_run_closes_its_player_cleanly(world, tmp_path):
+    proc = _start_run(world, tmp_path / "r", world([{"action": "PutObject", "kind": "slow"}]), workers=1)
+    _wait_for_episodes(proc, tmp_path / "r", 1)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(30) == 128 + signal.SIGTERM
+    assert _none_alive(world.pids) and _stopped(world.pids) == _players(world.pids)
+
+
+def test_sigterm_to_a_pool_worker_closes_its_player_cleanly(world, tmp_path):
+    proc = _start_run(world, tmp_path / "r", world([{"action": "PutObject", "kind": "slow"}]), workers=2)
+    _wait_for_episodes(proc, tmp_path / "r", 1)
+    player = _players(world.pids)[0]
+    worker = int((world.pids / str(player)).read_text())
+    assert worker != proc.pid
+    os.kill(worker, signal.SIGTERM)
+    proc.wait(60)  # the pool is broken now; how the parent reports that is the executor's business
+    assert _none_alive(world.pids)
+    assert player in _stopped(world.pids)
