@@ -38,13 +38,21 @@ def replay(
     ),
     backend: str = typer.Option("auto", help="auto | thor | cache | geometry"),
     cache: Path = typer.Option(None, help="folder of thor dumps for the cache backend"),
-    workers: int = typer.Option(None, help="worker processes (default: all cores)"),
+    workers: int = typer.Option(
+        None,
+        help="worker processes (default: all cores; thor: one Unity player each, so min(4, cores/2): "
+        "a player keeps about a core busy and its worker another, and one X display serves a few)",
+    ),
     executor: str = typer.Option("local", help="local | ray"),
     force: bool = typer.Option(False, help="replay every episode again, ignoring earlier results"),
     x_display: str = typer.Option(None, help="X display for the thor backend, e.g. 0"),
     local_executable_path: Path = typer.Option(None, help="local AI2-THOR Unity build for the thor backend"),
     dump_dir: Path = typer.Option(
         None, help="thor backend: also dump per-state metadata here (for --backend cache)"
+    ),
+    timeout: float = typer.Option(
+        None, help="thor backend: seconds one simulator action may take (default 10; a scene reset 6x) "
+        "before the player is killed and restarted and the episode retried once, then quarantined"
     ),
 ) -> None:
     """Replay ALFRED episodes: per-step agent pose and visible objects, and each scene's inventory.
@@ -61,7 +69,7 @@ def replay(
         _fail(f"unknown --backend {backend!r}; expected one of {', '.join(NAMES)}")
     from .run import run_replay
 
-    opts = {
+    opts: dict = {
         k: str(v)
         for k, v in (
             ("x_display", x_display),
@@ -70,6 +78,8 @@ def replay(
         )
         if v is not None
     }
+    if timeout is not None:
+        opts["timeout"] = timeout
     try:
         m = run_replay(
             [s.strip() for s in splits.split(",") if s.strip()],

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 
+import orjson
 import pyarrow.parquet as pq
 import pytest
 
@@ -223,3 +224,37 @@ def test_sigterm_to_a_pool_worker_closes_its_player_cleanly(world, tmp_path):
     proc.wait(60)  # the pool is broken now; how the parent reports that is the executor's business
     assert _none_alive(world.pids)
     assert player in _stopped(world.pids)
+
+
+def test_cli_thor_with_timeout_and_a_cleared_visibility_override(world, tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from replay.cli import app
+
+    opts = world()
+    monkeypatch.setenv("AI2THOR_VISIBILITY_DISTANCE", "3")  # would change every step's visibility
+    out = tmp_path / "cli"
+    args = [
+        "--splits",
+        "valid_seen",
+        "--out",
+        str(out),
+        "--alfred",
+        str(world.tree),
+        "--backend",
+        "thor",
+        "--local-executable-path",
+        opts["local_executable_path"],
+        "--timeout",
+        "1.5",
+        "--workers",
+        "1",
+    ]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert "valid_seen: 4 ok, 0 quarantined, 36 states" in r.output
+    m = orjson.loads((out / "manifest.json").read_bytes())
+    assert m["thor"]["timeout_s"] == 1.5 and m["thor"]["visibility_distance"] == 1.5
+    assert m["thor"]["cleared_env"] == {"AI2THOR_VISIBILITY_DISTANCE": "3"}
+    assert os.environ["AI2THOR_VISIBILITY_DISTANCE"] == "3"  # given back after the run
+    assert _none_alive(world.pids)
