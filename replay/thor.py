@@ -2,10 +2,16 @@
 
 Each episode is restored the way ALFRED's own replay does it (``env/thor_env.py``
 ``reset``/``restore_scene`` and ``gen/scripts/augment_trajectories.py``): reset the scene,
-``Initialize`` with ALFRED's constants, ``SetObjectToggles``, the dirty-and-empty state
+``Initialize`` (twice) with ALFRED's constants, ``SetObjectToggles``, the dirty-and-empty state
 changes, ``SetObjectPoses``, then the recorded ``init_action``. Each low action is then sent
 with the keys ALFRED keeps; LookUp/LookDown go through ALFRED's 15-degree ``TeleportFull``
-(``ThorEnv.look_angle``) because the 2.1.0 simulator's own Look* actions tilt by 30.
+(``ThorEnv.look_angle``) because the 2.1.0 simulator's own Look* actions tilt by 30; a faucet
+turned on is followed by ALFRED's ``Pass`` + ``CleanObject`` (``ThorEnv.check_clean``).
+
+Beyond ALFRED, every restore call's success, each GotoLocation's end pose against the planner's
+location and each interaction target's visibility are checked; an episode failing one is
+quarantined with the step (docs/replay-backends.md lists the sequence with its source lines).
+A crashed or hung player (``replay.thor_player``) is restarted and the episode retried once.
 
 Per state the backend records the agent pose and the objects whose metadata says
 ``visible``; optionally it dumps that metadata (``replay.cache``) so a machine without a
@@ -261,10 +267,6 @@ class ThorBackend:
             return Player.start(x_display, exe, QUALITY, SCREEN, self.timeout)
         except Exception as e:  # download failure, bad display (an assert in 2.1.0), missing build...
             raise BackendUnavailable(f"thor backend: AI2-THOR {AI2THOR_VERSION} did not start: {e!r}") from e
-
-    @property
-    def controller(self) -> Any:
-        return self.player.ctl if self.player is not None else None
 
     def _step(self, call: dict[str, Any], what: str) -> dict[str, Any]:
         try:

@@ -122,6 +122,11 @@ def _install_hooks() -> None:
                 signal.signal(signal.SIGTERM, _on_sigterm)
 
 
+def _shut(wsgi_server: Any) -> None:
+    wsgi_server.shutdown()
+    wsgi_server.server_close()  # 2.1.0's stop() leaves the port bound
+
+
 @contextlib.contextmanager
 def _start_lock():
     lock = Path.home() / ".ai2thor" / "qagen-start.lock"  # next to the build ai2thor downloads
@@ -243,7 +248,7 @@ class Player:
                 q.put_nowait(item)  # wakes a server handler / a caller blocked in queue_get
         server = getattr(ctl, "server", None)
         if server is not None:  # shutdown() waits for serve_forever: never on this thread
-            threading.Thread(target=server.wsgi_server.shutdown, daemon=True).start()
+            threading.Thread(target=_shut, args=(server.wsgi_server,), daemon=True).start()
 
     def close(self) -> None:
         """Stop the player cleanly (2.1.0's ``stop``), killing it if that does not finish in time."""

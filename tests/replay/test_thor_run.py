@@ -112,7 +112,12 @@ def test_one_player_per_worker_reused_and_none_outlives_the_run(world, tmp_path)
 
 def test_no_player_outlives_a_run_on_a_local_ray(world, tmp_path):
     pytest.importorskip("ray")
-    m = _run(world, tmp_path / "ray", world(), workers=2, executor="ray")
+    try:
+        m = _run(world, tmp_path / "ray", world(), workers=2, executor="ray")
+    except RuntimeError as e:  # Ray's own start on a loaded machine, before any episode ran
+        if "Timed out waiting for file" not in str(e):
+            raise
+        pytest.skip(f"the local Ray did not start: {e}")
     assert m["splits"]["valid_seen"]["ok"] == 4
     assert 1 <= len(_players(world.pids)) <= 2
     assert _none_alive(world.pids)
