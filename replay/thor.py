@@ -212,6 +212,8 @@ class ThorBackend:
         if local_executable_path is not None:
             if not Path(local_executable_path).is_file():
                 return False, f"local_executable_path {local_executable_path} is not a file"
+            if not os.access(local_executable_path, os.X_OK):
+                return False, f"local_executable_path {local_executable_path} is not executable (chmod +x)"
             return True, f"ai2thor {AI2THOR_VERSION} with the local Unity build {local_executable_path}"
         display = x_display or os.environ.get("DISPLAY")
         if not display:

@@ -242,6 +242,9 @@ def test_available_with_display_or_local_build(monkeypatch, tmp_path):
     ok, why = ThorBackend.available(local_executable_path=exe)
     assert not ok and str(exe) in why and "not a file" in why
     exe.write_bytes(b"")
+    ok, why = ThorBackend.available(local_executable_path=exe)
+    assert not ok and "not executable" in why
+    exe.chmod(0o755)
     assert ThorBackend.available(local_executable_path=exe)[0]
 
 
@@ -466,3 +469,28 @@ def test_an_injected_controller_is_never_restarted():
     fake.release.set()
     b.close()
     assert ("stop",) not in fake.calls
+
+
+def test_player_starts_are_serialised_across_processes(tmp_path, monkeypatch):
+    import threading
+    import time
+
+    from replay import thor_player
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    order: list[str] = []
+
+    def start(name):
+        with thor_player._start_lock():  # each holder opens the file itself, as another process would
+            order.append(f"{name} in")
+            time.sleep(0.2)
+            order.append(f"{name} out")
+
+    ts = [threading.Thread(target=start, args=(n,)) for n in "ab"]
+    for t in ts:
+        t.start()
+        time.sleep(0.05)
+    for t in ts:
+        t.join()
+    assert order == ["a in", "a out", "b in", "b out"]
+    assert (tmp_path / ".ai2thor" / "qagen-start.lock").exists()
