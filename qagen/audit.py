@@ -16,6 +16,10 @@ A corpus whose answers follow from the question alone teaches a model to ignore 
 Targets: best baseline ≤ 0.55 on every yes/no type and ≤ 0.60 on every either/or type, on
 every evaluation split. A type the generator cannot bring under its target must say why in
 ``KNOWN_LIMITS``; the table and the dataset card print that reason.
+
+Beside them, the context baselines of ``qagen.audit_context`` (fitted on the same train rows,
+knowing the room type and scene besides the question) go into each split's ``context`` block,
+with their own targets; a room baseline over its target fails the audit.
 """
 
 from __future__ import annotations
@@ -28,6 +32,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .audit_context import (
+    CONTEXT_BASELINES,
+    CONTEXT_TARGETS,
+    SCENE_TARGET,
+    context_entry,
+    context_markdown,
+    context_summary_markdown,
+    fit_context,
+    score_context,
+    with_rooms,
+)
 from .schema import EITHER_OR_QTYPES, QUESTION_QTYPES, TEMPORAL_QTYPES, YES_NO_QTYPES
 from .stats import ReleaseError, read_manifest, read_split
 
@@ -41,7 +56,7 @@ BASELINE_TITLES = {
 TARGETS = {"yes_no": 0.55, "either_or": 0.60}
 # qtype -> why the generator cannot reach the target for it (empty: every target is met).
 KNOWN_LIMITS: dict[str, str] = {}
-_COLUMNS = ("qtype", "question", "answer", "choices")
+_COLUMNS = ("qtype", "question", "answer", "choices", "scene")
 
 
 class AuditError(ReleaseError):
@@ -61,7 +76,7 @@ def kind(qtype: str) -> str:
 def _load(release: Path, split: str, manifest: dict) -> pd.DataFrame:
     t = read_split(release, split, _COLUMNS, manifest)
     df = t.to_pandas()
-    return df[df["qtype"].isin(QUESTION_QTYPES)].reset_index(drop=True)
+    return with_rooms(df[df["qtype"].isin(QUESTION_QTYPES)].reset_index(drop=True))
 
 
 def _mode(values: pd.Series) -> str:
@@ -118,6 +133,7 @@ def _fit(qtype: str, train: pd.DataFrame) -> dict[str, Any]:
         )
         fitted["bow"] = _BowModel(train["question"].tolist(), is_first.astype(object))
         fitted["answer_counts"] = train["answer"].value_counts().to_dict()
+    fitted["context"] = fit_context(k, train, fitted["prior"], fitted["majority"], _BowModel, _first, _second)
     return fitted
 
 
@@ -168,6 +184,8 @@ def audit(
         "eval_splits": list(eval_splits),
         "baselines": list(BASELINES),
         "targets": dict(TARGETS),
+        "context_baselines": list(CONTEXT_BASELINES),
+        "context_targets": {**CONTEXT_TARGETS, "scene": dict(SCENE_TARGET)},
         "qtypes": {},
     }
     it = qtypes
@@ -175,7 +193,7 @@ def audit(
         from tqdm import tqdm
 
         it = tqdm(qtypes, desc="audit", unit="qtype")
-    missed = []
+    missed, context_missed = [], []
     for q in it:
         tr = train[train["qtype"] == q]
         fitted = _fit(q, tr)
@@ -197,17 +215,25 @@ def audit(
             ok = None if target is None else acc[best_name] <= target
             if ok is False:
                 missed.append({"qtype": q, "split": split, "best": acc[best_name], "target": target})
+            c = context_entry(kind(q), split, score_context(fitted["context"], rows, _first, _second))
+            if c["meets_target"] is False:
+                context_missed.append(
+                    {"qtype": q, "split": split, "best": c["room_best"], "target": c["target"]}
+                )
             entry["splits"][split] = {
                 "rows": len(rows),
                 "accuracy": acc,
                 "best": acc[best_name],
                 "best_baseline": best_name,
                 "meets_target": ok,
+                "context": c,
             }
         result["qtypes"][q] = entry
     result["missed"] = missed
-    # Passed: every target met, or the miss is explained (the card then says why).
-    result["passed"] = all(m["qtype"] in KNOWN_LIMITS for m in missed)
+    result["context_missed"] = context_missed
+    # Passed: every text target met or its miss explained (the card then says why), and every
+    # room baseline under its target.
+    result["passed"] = all(m["qtype"] in KNOWN_LIMITS for m in missed) and not context_missed
     return result
 
 
@@ -253,4 +279,27 @@ def audit_markdown(result: dict[str, Any]) -> str:
     missed = [m for m in result["missed"] if m["qtype"] not in KNOWN_LIMITS]
     if missed:
         out += "\n\nUnexplained misses: " + ", ".join(f"`{m['qtype']}` on `{m['split']}`" for m in missed)
+    if "context_baselines" in result:  # audits made before the context baselines have none
+        out += "\n\n" + context_section(result, qtypes)
     return out
+
+
+def context_section(result: dict[str, Any], qtypes: list[str]) -> str:
+    t = result["context_targets"]
+    text = (
+        "Context baselines, fitted on `train`, know the question and *where* the episode happened (room "
+        "type = scene number // 100, and the scene), never what happened in it: the majority answer per "
+        "(room type, question) and per (scene, question), a BoW logistic regression per room type, and, "
+        f"for either/or, the option prior per room type. Targets: best room baseline ≤ {t['yes_no']:.2f} "
+        f"(yes/no) and ≤ {t['either_or']:.2f} (either/or); the scene baseline on `{t['scene']['split']}` "
+        f"(every such scene is also a train scene) is reported against {t['scene']['target']:.2f}.\n\n"
+        + context_markdown(result, qtypes)
+        + "\n\nBest context baseline per type:\n\n"
+        + context_summary_markdown(result, qtypes)
+    )
+    cm = result.get("context_missed", [])
+    if cm:
+        text += "\n\nRoom baselines over their target: " + ", ".join(
+            f"`{m['qtype']}` on `{m['split']}` ({m['best']:.3f})" for m in cm
+        )
+    return text

@@ -89,7 +89,8 @@ def test_audit_is_deterministic_and_markdown_lists_every_cell(tmp_path):
     a, b = audit_mod.audit(rel), audit_mod.audit(rel)
     assert a == b
     md = audit_mod.audit_markdown(a)
-    rows = [ln for ln in md.splitlines() if ln.startswith("| object_yes_no |")]
+    text_table = md.split("\n\nContext baselines")[0]
+    rows = [ln for ln in text_table.splitlines() if ln.startswith("| object_yes_no |")]
     assert [ln.split(" | ")[1] for ln in rows] == ["valid_seen", "valid_unseen"]
     # The sorted-key JSON round trip gives the same table.
     assert audit_mod.audit_markdown(json.loads(json.dumps(a, sort_keys=True))) == md
