@@ -12,7 +12,7 @@ from typing import Any
 
 from qagen.schema import CATEGORY
 
-FEATURE_KINDS = ("symbolic", "blind", "precomputed")
+FEATURE_KINDS = ("symbolic", "blind", "precomputed", "scene")
 QUESTION_SOURCES = ("static", "online")
 HOLDOUT_QA = ("keep", "drop")
 FRAME_POOLS = ("pick", "max")

@@ -15,6 +15,10 @@ max_frames``; the bridge network adapts to any ``C, H, W``.
   vocabularies are the train split's, sorted. Perfect perception: an upper baseline.
 - ``blind``: one all-zero frame of the base kind's shape, identical for every episode, so
   the model sees only the question (the paper's vision ablation).
+- ``scene``: one 1×1 frame per episode holding only *where* it happened: the one-hot of its
+  room type (``scene_num // 100``) and the one-hot of its scene (train vocabularies, so a
+  valid_unseen scene has only its room type), read from the release's ``scene`` column.
+  Nothing of the episode: what this arm answers, the place alone answers.
 
 Frame selection: one frame per state (or per stored feature) when there are at most
 ``max_frames``; otherwise the sequence is cut into ``max_frames`` contiguous windows of
@@ -33,6 +37,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import torch
 
+from qagen.rooms import room_type
+
+from .data import shard_paths
 from .targets import episodes_path, read_targets
 
 
@@ -264,6 +271,66 @@ class BlindFeatures(FeatureSource):
         return {**super().describe(), "base": self.base}
 
 
+# ---------------------------------------------------------------- scene
+
+
+def read_scenes(release: str | Path, split: str) -> dict[str, str]:
+    """episode_id → scene, from the split's shards (rows without an episode are left out)."""
+    out: dict[str, str] = {}
+    for path in shard_paths(release, split):
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: shard listed in the manifest is missing")
+        if not {"episode_id", "scene"} <= set(pq.read_schema(path).names):
+            raise ValueError(f"{path}: columns 'episode_id' and 'scene' needed for scene features")
+        d = pq.read_table(path, columns=["episode_id", "scene"]).to_pydict()
+        out.update((e, s) for e, s in zip(d["episode_id"], d["scene"], strict=True) if e)
+    return out
+
+
+class SceneFeatures(FeatureSource):
+    kind = "scene"
+
+    def __init__(self, release: str | Path, vocab: dict[str, list]):
+        self.release = Path(release)
+        self.vocab = {"rooms": [int(r) for r in vocab["rooms"]], "scenes": list(vocab["scenes"])}
+        n_rooms = len(self.vocab["rooms"])
+        self._room_idx = {r: i for i, r in enumerate(self.vocab["rooms"])}
+        self._scene_idx = {s: n_rooms + i for i, s in enumerate(self.vocab["scenes"])}
+        self.shape = (n_rooms + len(self.vocab["scenes"]), 1, 1)
+        self._scenes: dict[str, dict[str, str]] = {}
+
+    @classmethod
+    def from_train(cls, release: str | Path) -> SceneFeatures:
+        scenes = read_scenes(release, "train")
+        if not scenes:
+            raise ValueError(f"{release}: the train split has no episode rows to take scenes from")
+        names = sorted(set(scenes.values()))
+        vocab = {"rooms": sorted({room_type(s) for s in names}), "scenes": names}
+        src = cls(release, vocab)
+        src._scenes["train"] = scenes
+        return src
+
+    def scene_of(self, split: str, episode_id: str) -> str:
+        if split not in self._scenes:
+            self._scenes[split] = read_scenes(self.release, split)
+        scene = self._scenes[split].get(episode_id)
+        if scene is None:
+            raise FeatureMissing(f"{self.release / split}: no rows (so no scene) for episode {episode_id}")
+        return scene
+
+    def frames(self, split: str, episode_id: str, task_path: str = "") -> np.ndarray:
+        scene = self.scene_of(split, episode_id)
+        x = np.zeros((1, self.shape[0], 1, 1), dtype=np.float32)
+        # A room type or scene not in train has no channel: the model could not have learnt it.
+        for i in (self._room_idx.get(room_type(scene)), self._scene_idx.get(scene)):
+            if i is not None:
+                x[0, i] = 1.0
+        return x
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "vocab": self.vocab}
+
+
 # ---------------------------------------------------------------- factory
 
 
@@ -276,6 +343,8 @@ def make_features(cfg, train_episodes: list[tuple[str, str]]) -> FeatureSource:
 
 
 def _make_base(kind: str, cfg, train_episodes) -> FeatureSource:
+    if kind == "scene":
+        return SceneFeatures.from_train(cfg.release)
     if kind == "symbolic":
         if not cfg.replay:
             raise ValueError("symbolic features need the replay tables: pass --replay DIR")
@@ -292,6 +361,8 @@ def features_from_description(desc: dict[str, Any], cfg) -> FeatureSource:
     kind = desc["kind"]
     if kind == "blind":
         return BlindFeatures(desc["shape"], base=desc.get("base"))
+    if kind == "scene":
+        return SceneFeatures(cfg.release, desc["vocab"])
     if kind == "symbolic":
         if not cfg.replay:
             raise ValueError("symbolic features need the replay tables: pass --replay DIR")
