@@ -1,15 +1,24 @@
-"""The evidence experiment: perfect perception (symbolic) vs no perception (blind), tiny T5, CPU.
+"""The evidence experiment: blind vs scene vs symbolic frames, tiny T5, CPU.
 
-Both runs use the same seed, the same seeded sample of train episodes, the same model and
-the same number of epochs; only the frames differ. Both are scored on the same seeded sample
-of valid_seen episodes. The symbolic model must beat the blind one clearly on the object and
-action questions — if it did not, the frames would not be reaching the answers.
+Three arms with the same seed, the same seeded sample of train episodes, the same model and
+the same number of epochs; only the frames differ:
 
-    python benchmarks/train_symbolic_vs_blind.py --release build/corpus --replay build/replay \\
-        --episodes 300 --epochs 3 --out build/bench-train
+- ``blind``: the same zero frame for every episode (no perception; the paper's ablation);
+- ``scene``: one frame with the episode's room type and scene id, nothing of the episode —
+  what the place alone answers;
+- ``symbolic``: per state the visible types, the action and its targets (perfect perception).
 
-Writes ``<out>/{symbolic,blind}/`` (runs + eval) and ``<out>/report.md`` / ``report.json``
-(both Table-1 tables, the commands, wall seconds); exits 1 when the margin is not met.
+Each arm is scored on the same seeded sample of episodes of each evaluation split. The
+symbolic model must beat the blind one clearly on the object and action questions (else the
+frames would not be reaching the answers); its lead over the scene arm is what the episode
+adds beyond the place (issue 14's targets: +15 points on object, +10 on action questions).
+
+    python benchmarks/train_symbolic_vs_blind.py --release releases/v1 --replay build/replay \\
+        --episodes 300 --epochs 3 --threads 1 --out build/bench-train
+
+Writes ``<out>/<arm>/`` (runs + eval) and ``<out>/report.md`` / ``report.json`` (the tables,
+the commands, wall seconds); exits 1 when symbolic does not lead blind by ``--margin`` (or,
+with ``--require-scene-margins``, scene by the issue's margins).
 """
 
 from __future__ import annotations
@@ -26,6 +35,17 @@ from qagen.fileio import write_bytes, write_json  # noqa: E402
 from qagen.schema import CATEGORY  # noqa: E402
 
 DEFAULT_QTYPES = [q for q, c in CATEGORY.items() if c in ("object", "action")]
+ARMS = ("blind", "scene", "symbolic")
+COLUMN = {"valid_seen": "seen", "valid_unseen": "unseen"}
+SCENE_MARGINS = {"object": 15.0, "action": 10.0}  # issue 14: symbolic over scene, points
+
+
+def _lead(a: dict, b: dict) -> dict[str, float]:
+    return {
+        c: round(100 * (a[f"category:{c}"]["accuracy"] - b[f"category:{c}"]["accuracy"]), 1)
+        for c in ("object", "action")
+        if f"category:{c}" in a and f"category:{c}" in b
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,9 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--release", required=True)
     ap.add_argument("--replay", required=True)
     ap.add_argument("--out", default="build/bench-train")
+    ap.add_argument("--arms", default=",".join(ARMS), help="comma-separated, of: " + ", ".join(ARMS))
+    ap.add_argument("--splits", default="valid_seen,valid_unseen", help="evaluation splits")
     ap.add_argument("--episodes", type=int, default=300, help="train episodes (seeded sample)")
     ap.add_argument(
-        "--eval-episodes", type=int, default=100, help="valid_seen episodes scored (seeded sample)"
+        "--eval-episodes", type=int, default=100, help="episodes scored per split (seeded sample)"
     )
     ap.add_argument("--epochs", type=int, default=3)
     ap.add_argument("--batch-size", type=int, default=32)
@@ -52,7 +74,12 @@ def main(argv: list[str] | None = None) -> int:
         help="qtypes trained on: 'scored' (the --qtypes), 'all', or a comma-separated list",
     )
     ap.add_argument(
-        "--margin", type=float, default=10.0, help="points symbolic must lead by (object, action)"
+        "--margin", type=float, default=10.0, help="points symbolic must lead blind by (object, action)"
+    )
+    ap.add_argument(
+        "--require-scene-margins",
+        action="store_true",
+        help="also fail unless symbolic leads scene by 15 (object) / 10 (action) points on every split",
     )
     a = ap.parse_args(argv)
 
@@ -61,13 +88,15 @@ def main(argv: list[str] | None = None) -> int:
     from qagen.train.metrics import markdown_table
     from qagen.train.trainer import train
 
+    arms = [f for f in ARMS if f in a.arms.split(",")]
+    splits = tuple(s for s in a.splits.split(",") if s)
     qtypes = None if a.qtypes == "all" else tuple(q for q in a.qtypes.split(",") if q)
     train_qtypes = {"scored": qtypes, "all": None}.get(
         a.train_qtypes, tuple(q for q in a.train_qtypes.split(",") if q)
     )
     out = Path(a.out)
     report: dict = {"args": vars(a), "runs": {}}
-    for feat in ("symbolic", "blind"):
+    for feat in arms:
         cfg = TrainConfig(
             release=a.release,
             out=str(out / feat),
@@ -89,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         ev = evaluate(
             cfg.out,
             out / feat / "eval",
-            splits=("valid_seen",),
+            splits=splits,
             max_episodes=a.eval_episodes,
             qtypes=qtypes,
             threads=a.threads,
@@ -101,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
             "episodes": res["episodes"],
             "examples_per_epoch": res["examples_per_epoch"],
             "final_loss": res["history"][-1]["loss"],
-            "scores": ev["scores"]["seen"],
+            "scores": {s: ev["scores"][COLUMN[s]] for s in splits},
             "train_cmd": (
                 f"qagen train --release {a.release} --replay {a.replay} --features {feat} --model tiny "
                 f"--max-episodes {a.episodes} --epochs {a.epochs} --batch-size {a.batch_size} "
@@ -111,27 +140,39 @@ def main(argv: list[str] | None = None) -> int:
                 + f" --out {out / feat}"
             ),
             "eval_cmd": (
-                f"qagen eval {out / feat} --out {out / feat / 'eval'} --splits valid_seen "
+                f"qagen eval {out / feat} --out {out / feat / 'eval'} --splits {','.join(splits)} "
                 f"--max-episodes {a.eval_episodes} --threads {a.threads}"
                 + (f" --qtypes {','.join(qtypes)}" if qtypes else "")
             ),
         }
-    sym, blind = report["runs"]["symbolic"]["scores"], report["runs"]["blind"]["scores"]
-    lead = {
-        c: 100 * (sym[f"category:{c}"]["accuracy"] - blind[f"category:{c}"]["accuracy"])
-        for c in ("object", "action")
-        if f"category:{c}" in sym and f"category:{c}" in blind
-    }
-    report["lead_points"] = lead
-    report["passed"] = len(lead) == 2 and all(v >= a.margin for v in lead.values())
-    both = {"symbolic": sym, "blind": blind}
-    md = [
-        f"# tiny T5, symbolic vs blind frames (valid_seen, {a.eval_episodes} episodes)",
-        "",
-        markdown_table(both, columns=("symbolic", "blind"), title="Exact-match accuracy on valid_seen"),
-        "",
-    ]
-    for feat, r in report["runs"].items():
+    runs = report["runs"]
+    leads: dict = {}
+    for s in splits:
+        sc = {f: runs[f]["scores"][s] for f in arms}
+        if "symbolic" in sc and "blind" in sc:
+            leads.setdefault("symbolic_over_blind", {})[s] = _lead(sc["symbolic"], sc["blind"])
+        if "symbolic" in sc and "scene" in sc:
+            leads.setdefault("symbolic_over_scene", {})[s] = _lead(sc["symbolic"], sc["scene"])
+    report["lead_points"] = leads
+    blind_ok = all(
+        len(v) == 2 and all(x >= a.margin for x in v.values())
+        for v in leads.get("symbolic_over_blind", {}).values()
+    )
+    scene_ok = all(
+        all(v.get(c, -1e9) >= m for c, m in SCENE_MARGINS.items())
+        for v in leads.get("symbolic_over_scene", {}).values()
+    )
+    report["scene_margins_met"] = scene_ok if "symbolic_over_scene" in leads else None
+    report["passed"] = blind_ok and (scene_ok or not a.require_scene_margins)
+    md = [f"# tiny T5: {' / '.join(arms)} frames ({a.eval_episodes} episodes per split)", ""]
+    for s in splits:
+        md += [
+            markdown_table(
+                {f: runs[f]["scores"][s] for f in arms}, columns=arms, title=f"Exact-match accuracy on {s}"
+            ),
+            "",
+        ]
+    for feat, r in runs.items():
         md += [
             f"- {feat}: train {r['train_seconds']} s ({r['episodes']} episodes, {r['examples_per_epoch']} "
             f"examples/epoch, final loss {r['final_loss']:.3f}), eval {r['eval_seconds']} s",
@@ -141,13 +182,21 @@ def main(argv: list[str] | None = None) -> int:
             f"  {r['eval_cmd']}",
             "  ```",
         ]
-    md += [
-        "",
-        "Lead of symbolic over blind (points): "
-        + ", ".join(f"{c} {v:+.1f}" for c, v in lead.items())
-        + f" (needed: {a.margin:+.1f})",
-        "",
-    ]
+    md.append("")
+    for name, per_split in leads.items():
+        need = (
+            f"needed: {a.margin:+.1f}"
+            if name == "symbolic_over_blind"
+            else "target: " + ", ".join(f"{c} {m:+.0f}" for c, m in SCENE_MARGINS.items())
+        )
+        md.append(
+            f"Lead, {name.replace('_', ' ')} (points): "
+            + "; ".join(
+                f"{s}: " + ", ".join(f"{c} {v:+.1f}" for c, v in ld.items()) for s, ld in per_split.items()
+            )
+            + f" ({need})"
+        )
+    md.append("")
     write_json(out / "report.json", report)
     write_bytes(out / "report.md", "\n".join(md).encode())
     print("\n".join(md))
