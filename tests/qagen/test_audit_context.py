@@ -58,7 +58,8 @@ def room_leak(tmp_path_factory):
         "valid_seen": _room_leak_rows("valid_seen", 120, rng, SCENES),
         "valid_unseen": _room_leak_rows("valid_unseen", 120, rng, UNSEEN),
     }
-    return audit_mod.audit(write_rows(tmp_path_factory.mktemp("leak") / "r", by_split))
+    path = write_rows(tmp_path_factory.mktemp("leak") / "r", by_split)
+    return path, audit_mod.audit(path)
 
 
 def test_room_type_of_a_scene():
@@ -112,6 +113,7 @@ def test_baselines_on_a_hand_made_release(tmp_path):
 
 
 def test_room_leak_is_invisible_to_text_and_caught_by_context(room_leak):
+    _, room_leak = room_leak
     for split in ("valid_seen", "valid_unseen"):
         yn = room_leak["qtypes"]["object_yes_no"]["splits"][split]
         eo = room_leak["qtypes"]["object_either_or"]["splits"][split]
@@ -136,6 +138,7 @@ def test_clean_corpus_has_no_context_miss(tmp_path):
 
 
 def test_markdown_tables_and_old_audits(room_leak):
+    _, room_leak = room_leak
     md = audit_mod.audit_markdown(room_leak)
     assert "Context baselines" in md and "| object_yes_no | valid_seen |" in md.split("Context baselines")[1]
     assert "Room baselines over their target: `object_yes_no` on `valid_seen`" in md
@@ -147,6 +150,21 @@ def test_markdown_tables_and_old_audits(room_leak):
     # An audit.json from before the context baselines renders as it always did.
     old = {k: v for k, v in room_leak.items() if not k.startswith("context")}
     assert "Context baselines" not in audit_mod.audit_markdown(old)
+
+
+def test_command_writes_the_context_tables_into_audit_json_and_the_card(room_leak):
+    from typer.testing import CliRunner
+
+    from qagen.cli import app
+
+    path, result = room_leak
+    res = CliRunner().invoke(app, ["audit", str(path), "--write-card", "--check"])
+    assert res.exit_code == 1  # room baselines over target fail the check
+    written = json.loads((path / "audit.json").read_text())
+    assert written["context_missed"] == result["context_missed"]
+    card = (path / "README.md").read_text().split("## Leakage audit\n", 1)[1]
+    assert "Context baselines" in card and "| object_either_or | valid_unseen | " in card
+    assert "Room baselines over their target" in card
 
 
 @pytest.mark.slow
