@@ -76,7 +76,10 @@ def kind(qtype: str) -> str:
 def _load(release: Path, split: str, manifest: dict) -> pd.DataFrame:
     t = read_split(release, split, _COLUMNS, manifest)
     df = t.to_pandas()
-    return with_rooms(df[df["qtype"].isin(QUESTION_QTYPES)].reset_index(drop=True))
+    try:
+        return with_rooms(df[df["qtype"].isin(QUESTION_QTYPES)].reset_index(drop=True))
+    except ValueError as e:  # the context baselines need every question row's room type
+        raise AuditError(f"{release / split}: column scene: {e}") from e
 
 
 def _mode(values: pd.Series) -> str:

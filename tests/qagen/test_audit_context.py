@@ -71,6 +71,21 @@ def test_room_type_of_a_scene():
         room_type("Kitchen1")
 
 
+def test_a_row_without_a_room_is_a_clean_error(tmp_path):
+    from typer.testing import CliRunner
+
+    from qagen.cli import app
+
+    rows = {
+        s: [_placed(row(s, "e", "object_yes_no", 0, "q", "no"), "Kitchen")] for s in ("train", "valid_seen")
+    }
+    res = CliRunner().invoke(
+        app, ["audit", str(write_rows(tmp_path / "r", rows)), "--eval-splits", "valid_seen"]
+    )
+    assert res.exit_code == 1 and "Traceback" not in res.output
+    assert "column scene: scene 'Kitchen' is not of the form FloorPlanN" in res.output
+
+
 def test_baselines_on_a_hand_made_release(tmp_path):
     q, e = "object_yes_no", "object_either_or"
     k1, k2, b1 = "FloorPlan1", "FloorPlan2", "FloorPlan401"
