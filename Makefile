@@ -12,7 +12,7 @@ MAX_PER_TYPE ?= 10
 ALFRED_DATA ?= $(shell [ -d ../shared/alfred ] && echo ../shared/alfred || echo data/alfred)
 export ALFRED_DATA
 
-.PHONY: all install data replay build validate release stats audit train-smoke test test-all bench lint clean
+.PHONY: all install data replay build validate release stats audit show train-smoke test test-all bench lint clean
 
 all: install data replay build validate  ## install → replay → build → validate, end to end
 
@@ -56,6 +56,10 @@ stats:
 
 audit:
 	$(VENV)/bin/qagen audit $(RELEASE)
+
+show: replay  ## build/show: an index and pages of 50 episodes of the release (open build/show/index.html)
+	$(VENV)/bin/qagen show --sample 50 --seed $(SEED) --release $(RELEASE) --replay $(BUILD)/replay \
+		--alfred "$(ALFRED_DATA)" --out $(BUILD)/show
 
 train-smoke: replay  ## one short epoch of the tiny model on symbolic features (CPU)
 	$(VENV)/bin/qagen train --release $(RELEASE) --replay $(BUILD)/replay --features symbolic --model tiny \

@@ -1,0 +1,63 @@
+"""``qagen show``: pages that show an episode — map, path, view cone, visible objects, questions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from .app import app
+
+
+@app.command()
+def show(
+    episode: str = typer.Argument(
+        None, help="episode id (ALFRED task_id), task path or trial folder; leave out with --sample"
+    ),
+    release: Path = typer.Option(..., help="release folder whose questions to show (e.g. releases/v1)"),
+    replay: Path = typer.Option(
+        ..., help="replay folder the release was built from (episodes/, states/, scenes/)"
+    ),
+    out: Path = typer.Option(
+        Path("build/show"), help="folder to write <episode_id>/index.html (+ index.html)"
+    ),
+    split: str = typer.Option(None, help="split of EPISODE, when it is in more than one"),
+    sample: int = typer.Option(0, help="instead of one episode: N episodes across splits and room types"),
+    seed: int = typer.Option(0, help="seed of the --sample draw"),
+    alfred: Path = typer.Option(
+        None,
+        help="ALFRED archives or tree, for the floor grid and recorded masks "
+        "(default: $ALFRED_DATA, else ../shared/alfred)",
+    ),
+    screenshot: Path = typer.Option(
+        None, help="also save a PNG of EPISODE's page as headless Chromium shows it"
+    ),
+    progress: bool = typer.Option(True, help="progress bar (--sample)"),
+) -> None:
+    """Write a self-contained page of one episode (or, with --sample, N pages and an index).
+
+    Open <out>/<episode_id>/index.html from disk: no server needed.
+
+    Example: qagen show trial_T20190906_162502_940304 --release releases/v1 --replay build/replay
+
+    Example: qagen show --sample 50 --seed 0 --release releases/v1 --replay build/replay --out build/show
+    """
+    from qagen.alfred import AlfredNotFound
+    from qagen.show import ShowError, show_episode, show_sample
+    from qagen.show import screenshot as take_screenshot
+    from qagen.stats import ReleaseError
+
+    if (episode is None) == (sample <= 0):
+        typer.echo("error: give either an EPISODE or --sample N", err=True)
+        raise typer.Exit(2)
+    try:
+        if episode is None:
+            page = show_sample(release, replay, out, sample, seed, alfred=alfred, progress=progress)
+        else:
+            page = show_episode(episode, release, replay, out, split=split, alfred=alfred)
+            if screenshot is not None:
+                typer.echo(f"wrote {take_screenshot(page, screenshot)}")
+    except (ShowError, ReleaseError, AlfredNotFound, OSError) as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(1) from e
+    typer.echo(f"wrote {page}")
