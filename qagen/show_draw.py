@@ -249,15 +249,9 @@ def draw_fidelity(panels: list[dict]) -> bytes:
         ax.set_yticks([])
         ax.set_facecolor("#f2f2f2")
         if p["mask"] is not None:
-            ax.imshow(
-                np.ma.masked_where(~p["mask"], p["mask"]),
-                cmap="Blues",
-                vmin=0,
-                vmax=1.6,
-                extent=(0, 300, 300, 0),
-                interpolation="nearest",
-                alpha=0.7,
-            )
+            rgba = np.zeros((300, 300, 4), np.uint8)
+            rgba[p["mask"]] = (92, 150, 210, 190)  # the recorded pixels, light blue
+            ax.imshow(rgba, extent=(0, 300, 300, 0), interpolation="nearest")
         if p["bbox"] is not None:
             x1, y1, x2, y2 = p["bbox"]
             ax.add_patch(plt.Rectangle((x1, y1), x2 - x1, y2 - y1, fill=False, edgecolor="#1f5fbf", lw=1.6))

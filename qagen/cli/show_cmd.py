@@ -30,8 +30,9 @@ def show(
         "(default: $ALFRED_DATA, else ../shared/alfred)",
     ),
     screenshot: Path = typer.Option(
-        None, help="also save a PNG of EPISODE's page as headless Chromium shows it"
+        None, help="also save a PNG of EPISODE's page as headless Chromium shows it (1400x1000)"
     ),
+    step: int = typer.Option(0, help="the slider's step in the --screenshot"),
     progress: bool = typer.Option(True, help="progress bar (--sample)"),
 ) -> None:
     """Write a self-contained page of one episode (or, with --sample, N pages and an index).
@@ -40,7 +41,7 @@ def show(
 
     Example: qagen show trial_T20190906_162502_940304 --release releases/v1 --replay build/replay
 
-    Example: qagen show --sample 50 --seed 0 --release releases/v1 --replay build/replay --out build/show
+    Example: qagen show --sample 50 --release releases/v1 --replay build/replay --out build/show
     """
     from qagen.alfred import AlfredNotFound
     from qagen.show import ShowError, show_episode, show_sample
@@ -56,7 +57,7 @@ def show(
         else:
             page = show_episode(episode, release, replay, out, split=split, alfred=alfred)
             if screenshot is not None:
-                typer.echo(f"wrote {take_screenshot(page, screenshot)}")
+                typer.echo(f"wrote {take_screenshot(page, screenshot, fragment=f'#step={step}')}")
     except (ShowError, ReleaseError, AlfredNotFound, OSError) as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(1) from e

@@ -244,3 +244,32 @@ def test_page_in_headless_chromium(kitchen, tmp_path):
     im = Image.open(png).convert("RGB")
     assert im.size == (1200, 900)
     assert max(ImageStat.Stat(im).stddev) > 20 and len(im.getcolors(1 << 20) or ()) > 200  # not blank
+
+
+def test_v2_state_columns_are_read_from_the_replay(replay_dir, alfred, tmp_path):
+    """A replay whose states carry near_objects and target_bbox (v2's) gives the near_objects rule."""
+    import shutil
+
+    import pyarrow as pa
+
+    from qagen.visibility import states_path
+
+    v2 = tmp_path / "replay"
+    shutil.copytree(replay_dir, v2)
+    t = pq.read_table(states_path(v2, "valid_seen"))
+    near = pa.array(t.column("visible_object_ids").to_pylist(), pa.list_(pa.string()))
+    boxes = pa.array(
+        [[0.0, 0.0, 150.0, 150.0] if u is not None else None for u in t.column("target_u").to_pylist()],
+        pa.list_(pa.float64()),
+    )
+    pq.write_table(
+        t.append_column("near_objects", near).append_column("target_bbox", boxes),
+        states_path(v2, "valid_seen"),
+    )
+    inp = show.Sources(RELEASE, v2, alfred.path).load("valid_seen", [KITCHEN])[KITCHEN]
+    objs, _, rule = scene_objects(inp)
+    assert rule == RULE_NEAR
+    # near_objects == visible here: everything not seen is surely unseen
+    assert {o["status"] for o in objs} == {"seen", "unseen"}
+    text, _, _ = render(inp)
+    assert text.count("IoU ") == sum(la.object_id is not None for la in inp.episode.low_actions)
