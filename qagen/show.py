@@ -141,7 +141,8 @@ class Sources:
     def load(self, split: str, episode_ids: list[str]) -> dict[str, EpisodeInputs]:
         """Everything the pages of some episodes of one split are drawn from."""
         keep = pa.array(sorted(set(episode_ids)), pa.string())
-        index = self.index(split).filter(pc.is_in(self.index(split).column("episode_id"), keep)).to_pylist()
+        index = [r for r in self.index(split).filter(pc.is_in(self.index(split).column("episode_id"), keep))
+                 .to_pylist() if r["status"] == "ok"]  # fmt: skip
         for p in (states_path(self.replay, split), scenes_path(self.replay, split)):
             if not p.is_file():
                 raise ShowError(f"{p} is missing; run `replay --splits {split} --out {self.replay}` first")
@@ -165,7 +166,7 @@ class Sources:
         out = {}
         for r in index:
             eid = r["episode_id"]
-            if r["status"] != "ok" or not by_ep.get(eid) or eid not in scenes:
+            if not by_ep.get(eid) or eid not in scenes:
                 raise ShowError(f"episode {eid} ({split}): not replayed in {self.replay}")
             if r["task_path"] not in trajs:
                 raise ShowError(f"{self.alfred.path}: {split}/{r['task_path']} not found")
@@ -214,6 +215,8 @@ def write_page(inp: EpisodeInputs, out: str | Path) -> dict:
     d = Path(out) / inp.episode.episode_id
     for name, data in sorted(files.items()):
         write_bytes(d / name, data)
+    if "fidelity.png" not in files:  # left by an earlier run of a different release or replay
+        (d / "fidelity.png").unlink(missing_ok=True)
     write_bytes(d / "index.html", text.encode())
     return entry
 

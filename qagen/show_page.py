@@ -163,6 +163,34 @@ def _question_rows(
     return "\n".join(parts)
 
 
+def _type_rows(
+    questions: list[dict], types: dict[str, str], placed: Counter, steps_of: dict[str, list[int]]
+) -> tuple[str, int]:
+    """The objects-by-type table, and how many types the corpus asks about against the replay's
+    word: as present though never seen, or as absent though in the scene and not surely unseen."""
+    asked: dict[str, list[tuple[str, bool]]] = defaultdict(list)
+    for q in questions:
+        if q["qtype"] == "object_yes_no":
+            asked[q["objects"][0]].append((f"yes/no → {q['answer']}", q["answer"] == "yes"))
+        elif q["qtype"] == "object_either_or":
+            for t, c in zip(q["objects"], q["choices"], strict=False):
+                yes = c == q["answer"]
+                asked[t].append(("either/or: " + ("the answer" if yes else "the other option"), yes))
+    order = ["seen", "unseen", "uncertain", "not in scene"]
+    rows, conflicts = [], 0
+    for t in sorted(set(types) | set(asked), key=lambda t: (order.index(types.get(t, "not in scene")), t)):
+        st = types.get(t, "not in scene")
+        bad = any(yes and st != "seen" or not yes and t in types and st != "unseen" for _, yes in asked[t])
+        conflicts += bad
+        note = ' <b class="conflict">⚠ against the replay</b>' if bad else ""
+        rows.append(
+            f'<tr class="{"absent" if t not in types else st}"><td>{_esc(t)}</td><td>{st}</td>'
+            f"<td>{placed.get(t, 0)}</td><td>{_step_links(steps_of[t]) if steps_of.get(t) else ''}</td>"
+            f"<td>{'; '.join(_esc(a) for a, _ in asked[t])}{note}</td></tr>"
+        )
+    return "\n".join(rows), conflicts
+
+
 def render(inp) -> tuple[str, dict[str, bytes], dict]:
     """The page's HTML, its image files (name → bytes) and its entry in an index page."""
     ep, states = inp.episode, inp.states
@@ -238,29 +266,7 @@ def render(inp) -> tuple[str, dict[str, bytes], dict]:
         f"<title>{_esc(o['id'])} · {o['status']}</title></rect>"
         for i, o in enumerate(objs)
     )
-    asked: dict[str, list[str]] = defaultdict(list)
-    for q in inp.questions:
-        if q["qtype"] == "object_yes_no":
-            asked[q["objects"][0]].append(f"yes/no → {q['answer']}")
-        elif q["qtype"] == "object_either_or":
-            for t, c in zip(q["objects"], q["choices"], strict=False):
-                asked[t].append("either/or: " + ("the answer" if c == q["answer"] else "the other option"))
-    placed = Counter(o["type"] for o in objs)
-    type_rows = "\n".join(
-        f'<tr class="{st}"><td>{_esc(t)}</td><td>{st}</td><td>{placed.get(t, 0)}</td>'
-        f"<td>{_step_links(steps_of[t]) if steps_of.get(t) else ''}</td>"
-        f"<td>{'; '.join(_esc(a) for a in asked.get(t, [])) or ''}</td></tr>"
-        for t, st in sorted(
-            types.items(), key=lambda kv: (["seen", "unseen", "uncertain"].index(kv[1]), kv[0])
-        )
-    )
-    # object types asked about but not in this scene (v1's negatives) are listed too
-    type_rows += "\n".join(
-        f'<tr class="absent"><td>{_esc(t)}</td><td>not in scene</td><td>0</td><td></td>'
-        f"<td>{'; '.join(_esc(a) for a in a_list)}</td></tr>"
-        for t, a_list in sorted(asked.items())
-        if t not in types
-    )
+    type_rows, conflicts = _type_rows(inp.questions, types, Counter(o["type"] for o in objs), steps_of)
 
     groups = []
     for qt in QTYPES:
@@ -307,6 +313,7 @@ def render(inp) -> tuple[str, dict[str, bytes], dict]:
         task_path=_esc(ep.task_path),
         backend=_esc(inp.backend or "unknown"),
         rule=_esc(rule),
+        conflicts=conflicts,
         n_states=len(states),
         last=len(states) - 1,
         n_questions=len(inp.questions),
@@ -337,6 +344,7 @@ def render(inp) -> tuple[str, dict[str, bytes], dict]:
         "unseen": status["unseen"],
         "uncertain": status["uncertain"],
         "rule": "near_objects" if rule == RULE_NEAR else "none",
+        "conflicts": conflicts,
     }
     return html_text, files, entry
 
@@ -350,6 +358,6 @@ def index_rows(entries: list[dict]) -> str:
         f'<td><a href="{_esc(e["episode_id"])}/index.html">{_esc(e["episode_id"])}</a></td>'
         f"<td>{e['states']}</td><td>{e['questions']}</td>"
         f"<td>{e['seen']} / {e['unseen']} / {e['uncertain']}</td>"
-        f"<td>{e['rule']}</td></tr>"
+        f"<td>{e['rule']}</td><td>{e['conflicts']}</td></tr>"
         for e in rows
     )

@@ -125,6 +125,17 @@ def test_page_holds_every_question_and_is_deterministic(kitchen, tmp_path):
         assert b"tIME" not in files[name] and b"Software" not in files[name]
 
 
+def test_conflicts_count_questions_against_the_replay(kitchen):
+    """The release asks positives only about seen types and negatives only where the replay allows:
+    none of its object questions contradicts the replay; a flipped answer does."""
+    assert render(kitchen)[2]["conflicts"] == 0
+    qs = [dict(q) for q in kitchen.questions]
+    flip = next(q for q in qs if q["qtype"] == "object_yes_no" and q["answer"] == "yes")
+    flip["answer"] = "no"  # a seen type asked as absent
+    text, _, entry = render(dataclasses.replace(kitchen, questions=qs))
+    assert entry["conflicts"] == 1 and text.count("against the replay</b>") == 1
+
+
 def test_v1_replay_rule_only_seen_or_uncertain(kitchen):
     objs, types, rule = scene_objects(kitchen)
     assert rule == RULE_NONE
