@@ -218,7 +218,7 @@ def _pct(v: float | None) -> str:
 def audit_markdown(result: dict[str, Any]) -> str:
     """The audit as a Markdown table (one row per qtype and evaluation split) plus notes."""
     heads = ["qtype", "split", "rows", "chance"] + [BASELINE_TITLES[b] for b in result["baselines"]]
-    heads += ["best", "target", ""]
+    heads += ["best", "target", "verdict"]
     lines = ["| " + " | ".join(heads) + " |", "|---|---|" + "---:|" * (len(heads) - 3) + "---|"]
     notes = []
     # JSON written with sorted keys loses the order; put the contract's order back.

@@ -18,6 +18,7 @@ from typing import Any
 import pyarrow as pa
 
 from .alfred import AlfredNotFound, AlfredSource, default_alfred_path
+from .buildcheck import check_build_inputs
 from .buildgen import (
     BuildError,
     GenParams,
@@ -31,6 +32,7 @@ from .executor import default_workers
 from .fileio import read_json, write_json
 from .generate import GENERATOR_VERSION
 from .ingest import episodes_path, ingest, ingest_stamp, read_episodes
+from .outdir import staged_output
 from .priors import Priors, fit_priors
 from .schema import (
     OOD_SPLIT,
@@ -108,12 +110,20 @@ def build(
     include_ood: bool = True,
     progress: bool = True,
     workers: int | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
-    """Build a release folder; return its manifest. Raises BuildError for unusable inputs.
+    """Build a release folder; return its manifest. Raises UsageError/DataError (qagen.errors)
+    for unusable inputs, before any work, and BuildError for a build that cannot finish.
 
     ``alfred``: where ALFRED is (None: the default location when there is one); the replay
     folder's episodes are re-ingested from it when its checksums changed. ``False``: use the
-    replay folder's episodes as they are (their ingest stamps name the inputs)."""
+    replay folder's episodes as they are (their ingest stamps name the inputs).
+
+    ``out`` must be absent or empty unless ``force``; the build is written beside it and
+    swapped in when finished (qagen.outdir), and a second build of the same ``out`` refuses."""
+    splits = check_build_inputs(replay, out, alfred=alfred, splits=splits, max_per_type=max_per_type,
+                                priors=priors, holdout=holdout, holdout_set=holdout_set, workers=workers,
+                                force=force)
     # A build holds millions of small long-lived objects and makes few reference cycles: the
     # cyclic collector would rescan them over and over (a quarter of the build's time), and in
     # a forked worker its scans would copy every inherited page.
@@ -122,8 +132,9 @@ def build(
     arrow_pool = pa.default_memory_pool()
     pa.set_memory_pool(build_memory_pool())
     try:
-        return _build(Path(replay), Path(out), alfred, splits, max_per_type, seed, priors, holdout,
-                      holdout_set, include_ood, progress, workers)
+        with staged_output(out, force=force) as stage:
+            return _build(Path(replay), stage, alfred, splits, max_per_type, seed, priors, holdout,
+                          holdout_set, include_ood, progress, workers)
     finally:
         pa.set_memory_pool(arrow_pool)
         if gc_on:

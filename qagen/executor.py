@@ -2,26 +2,126 @@
 
 A stage is a plain top-level function of one picklable item; the executor maps it over
 the items and returns results in input order, so outputs never depend on scheduling.
+
+Worker lifetime, for every worker process a qagen program starts (``map_items``' pool and any
+other ``multiprocessing`` child, such as the build's): the worker dies with its parent. The
+kernel sends it SIGTERM when the parent dies, however (``kill -9``, the OOM killer), and SIGTERM
+or SIGINT make it leave at once through ``SystemExit``, running what :func:`on_worker_exit`
+registered (a simulator's ``close``). Ctrl-C in the parent stops every worker of ``map_items``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import functools
+import multiprocessing as mp
+import multiprocessing.util as mp_util
 import os
+import signal
+import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
 
-from tqdm.auto import tqdm
+from . import progress as _progress
 
 T = TypeVar("T")
 R = TypeVar("R")
 EXECUTORS = ("local", "ray")
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+_STOP_GRACE_S = 1.0  # after SIGTERM, how long a stopped worker may take before SIGKILL
 
 
 def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
 
+# -- worker lifetime --------------------------------------------------------------------------
+_exit_hooks: list[Callable[[], Any]] = []
+_lifetime_pid: int | None = None
+_stopping = False
+
+
+def on_worker_exit(fn: Callable[[], Any]) -> None:
+    """Run ``fn()`` once when this process ends: normally, on SIGTERM/SIGINT, or when its
+    parent dies. Pool workers leave through ``os._exit``, which skips ``atexit``; this does not."""
+    if not _exit_hooks:
+        mp_util.Finalize(None, _run_exit_hooks, exitpriority=100)
+    _exit_hooks.append(fn)
+
+
+def _run_exit_hooks() -> None:
+    while _exit_hooks:
+        fn = _exit_hooks.pop()
+        try:
+            fn()
+        except Exception as e:  # one failed close must not keep the others from running
+            print(f"worker {os.getpid()}: on exit: {type(e).__name__}: {e}", file=sys.stderr)
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    global _stopping
+    if _stopping:  # the first signal is already unwinding the worker
+        return
+    _stopping = True
+    raise SystemExit(128 + signum)
+
+
+def worker_lifetime() -> None:
+    """Make this process a worker that dies with its parent (idempotent per process)."""
+    global _lifetime_pid, _stopping
+    if _lifetime_pid == os.getpid():
+        return
+    _lifetime_pid, _stopping = os.getpid(), False
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        parent = mp.parent_process()
+        if parent is not None and os.getppid() != parent.pid:  # it died before prctl took hold
+            os._exit(128 + signal.SIGTERM)
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+
+
+class _AfterFork:
+    """Held for the module's lifetime: ``multiprocessing`` runs the hook of a live owner in
+    every child it forks, before the child runs anything else."""
+
+
+_AFTER_FORK = _AfterFork()
+mp_util.register_after_fork(_AFTER_FORK, lambda _owner: worker_lifetime())
+
+
+def _start_worker(initializer: Callable[..., Any] | None, initargs: tuple) -> None:
+    worker_lifetime()  # spawned (not forked) workers get it here
+    if initializer is not None:
+        initializer(*initargs)
+
+
+def _run_item(fn: Callable[[T], R], x: T) -> R:
+    try:
+        return fn(x)
+    except SystemExit as e:  # a stop signal mid-item: the pool would report it and go on
+        _run_exit_hooks()
+        os._exit(e.code if isinstance(e.code, int) else 1)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM every worker of ``pool``, SIGKILL whoever is left after a grace period."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # no public handle to them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(OSError, ValueError):
+            p.terminate()
+    for p in procs:
+        p.join(_STOP_GRACE_S)
+        if p.is_alive():
+            p.kill()
+            p.join(_STOP_GRACE_S)
+
+
+# -- the map ----------------------------------------------------------------------------------
 def map_items(
     fn: Callable[[T], R],
     items: Sequence[T],
@@ -33,13 +133,15 @@ def map_items(
     chunksize: int = 16,
     initializer: Callable[..., Any] | None = None,
     initargs: tuple = (),
+    unit: str = "episodes",
 ) -> list[R]:
-    """``[fn(x) for x in items]``, run by ``executor`` with a progress bar."""
+    """``[fn(x) for x in items]``, run by ``executor``, counted by a progress bar in ``unit``.
+
+    Any failure (an item's exception, Ctrl-C) stops every worker before it is raised."""
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
     workers = workers or default_workers()
-    bar = tqdm(total=len(items), desc=desc, unit="ep", disable=not progress)
-    try:
+    with _progress.bar(len(items), desc, unit, enabled=progress) as bar:
         if executor == "ray":
             return _map_ray(fn, items, workers, bar, initializer, initargs)
         if workers <= 1 or len(items) <= 1:
@@ -50,14 +152,19 @@ def map_items(
                 out.append(fn(x))
                 bar.update()
             return out
-        with ProcessPoolExecutor(max_workers=workers, initializer=initializer, initargs=initargs) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
+                                   initargs=(initializer, initargs))
+        try:
             out = []
-            for r in pool.map(fn, items, chunksize=max(1, min(chunksize, len(items) // (workers * 4) or 1))):
+            size = max(1, min(chunksize, len(items) // (workers * 4) or 1))
+            for r in pool.map(functools.partial(_run_item, fn), items, chunksize=size):
                 out.append(r)
                 bar.update()
-            return out
-    finally:
-        bar.close()
+        except BaseException:
+            _stop(pool)
+            raise
+        pool.shutdown(wait=True)
+        return out
 
 
 def _map_ray(fn, items, workers, bar, initializer, initargs):
@@ -67,7 +174,8 @@ def _map_ray(fn, items, workers, bar, initializer, initargs):
         raise RuntimeError("--executor ray needs the 'ray' extra: pip install 'qagen[ray]'") from e
     started = False
     if not ray.is_initialized():
-        # An existing cluster is joined through RAY_ADDRESS; otherwise a local one is started.
+        # An existing cluster is joined through RAY_ADDRESS; otherwise a local one is started
+        # (Ray's own processes die with this one).
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
         started = True
     try:
@@ -84,12 +192,21 @@ def _map_ray(fn, items, workers, bar, initializer, initargs):
         results: list[Any] = [None] * len(refs)
         index = {r: i for i, r in enumerate(refs)}
         pending = list(refs)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                results[index[ref]] = ray.get(ref)
-                bar.update(len(batches[index[ref]]))
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    results[index[ref]] = ray.get(ref)
+                    bar.update(len(batches[index[ref]]))
+        except BaseException:
+            for ref in pending:
+                with contextlib.suppress(Exception):
+                    ray.cancel(ref, force=True)
+            raise
         return [x for batch in results for x in batch]
     finally:
         if started:
             ray.shutdown()
+
+
+__all__ = ["EXECUTORS", "default_workers", "map_items", "on_worker_exit", "worker_lifetime"]

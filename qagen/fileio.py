@@ -6,6 +6,7 @@ A crash mid-write leaves the old file (or nothing), never a truncated one.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
@@ -15,6 +16,8 @@ from typing import Any
 import orjson
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from .errors import CorruptFile, DiskFull
 
 
 @contextlib.contextmanager
@@ -28,10 +31,18 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
         yield Path(tmp)
         os.chmod(tmp, 0o644)  # mkstemp makes 0600; outputs are meant to be shared
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if is_disk_full(e):
+            raise DiskFull(f"{target}: no space left on the device (nothing of it was kept); free some "
+                           "space and run it again") from e
         raise
+
+
+def is_disk_full(e: BaseException) -> bool:
+    """ENOSPC, also as Arrow reports it (an OSError whose errno is only in the message)."""
+    return isinstance(e, OSError) and (e.errno == errno.ENOSPC or "No space left on device" in str(e))
 
 
 def write_bytes(target: str | os.PathLike, data: bytes) -> None:
@@ -53,11 +64,16 @@ def read_parquet(path: str | os.PathLike, columns: list[str] | None = None,
     """One Parquet file (the columns that it has of ``columns``), read without the dataset
     layer that ``pq.read_table`` goes through: its first use in a process costs ~0.2 s, paid
     again in every build worker."""
-    with pq.ParquetFile(path, read_dictionary=read_dictionary) as f:
-        if columns is not None:
-            have = set(f.schema_arrow.names)
-            columns = [c for c in columns if c in have]
-        return f.read(columns=columns)
+    try:
+        with pq.ParquetFile(path, read_dictionary=read_dictionary) as f:
+            if columns is not None:
+                have = set(f.schema_arrow.names)
+                columns = [c for c in columns if c in have]
+            return f.read(columns=columns)
+    except FileNotFoundError:
+        raise
+    except (pa.ArrowException, OSError) as e:  # truncated or overwritten: say which file
+        raise CorruptFile(path) from e
 
 
 def write_parquet(target: str | os.PathLike, table: pa.Table, **kwargs: Any) -> None:

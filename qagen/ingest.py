@@ -14,11 +14,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pyarrow as pa
-from tqdm.auto import tqdm
 
 from .alfred import AlfredSource
 from .episode import Episode, EpisodeError, parse_episode
 from .fileio import read_json, read_parquet, write_json, write_parquet
+from .progress import iterate
 
 EPISODES_SCHEMA = pa.schema(
     [
@@ -72,7 +72,7 @@ def _row(raw) -> IngestRow:
 def ingest_split(source: AlfredSource, split: str, progress: bool = True) -> list[IngestRow]:
     rows = [
         _row(r)
-        for r in tqdm(source.iter_split(split), desc=f"ingest {split}", unit="ep", disable=not progress)
+        for r in iterate(source.iter_split(split), f"ingest {split}", "episodes", enabled=progress)
     ]
     rows.sort(key=lambda r: r.task_path)
     _mark_duplicates(rows)

@@ -25,6 +25,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from .errors import CorruptFile
 from .schema import EITHER_OR_QTYPES, OOD_QTYPES, OOD_SPLIT, YES_NO_QTYPES
 
 # The JSON Schemas ship inside the package (``schemas/`` at the repo root links here).
@@ -253,7 +254,7 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
 
     row_schema = load_schema("qa_row.schema.json")
     expected = arrow_schema_of(row_schema)
-    tables, listed = [], set()
+    tables, listed, unreadable = [], set(), 0
     for sh in manifest["shards"]:
         p = _safe(root, sh["path"])
         if p is None:
@@ -264,13 +265,14 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
             report.add(f"{sh['path']}: missing")
             continue
         data = p.read_bytes()
-        if hashlib.sha256(data).hexdigest() != sh["sha256"]:
-            report.add(f"{sh['path']}: sha256 differs from the manifest")
-            continue
         try:
             t = pq.read_table(pa.BufferReader(data))
-        except (pa.ArrowException, OSError) as e:
-            report.add(f"{sh['path']}: not readable Parquet ({e})")
+        except (pa.ArrowException, OSError):
+            unreadable += 1
+            report.add(f"{CorruptFile(p, remake=f'qagen build --replay REPLAY_DIR --out {root} --force')}")
+            continue
+        if hashlib.sha256(data).hexdigest() != sh["sha256"]:
+            report.add(f"{sh['path']}: sha256 differs from the manifest")
             continue
         if t.num_rows != sh["rows"]:
             report.add(f"{sh['path']}: {t.num_rows} rows, manifest says {sh['rows']}")
@@ -297,7 +299,10 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
         report.add(f"{pri['path']}: sha256 differs from the manifest")
 
     table = pa.concat_tables(tables) if tables else pa.Table.from_pylist([], schema=expected)
-    _check_table(table, manifest, report)
+    if unreadable:  # the counts of a split with a lost shard would only repeat that it is lost
+        report.add(f"counts not checked: {unreadable} shard(s) unreadable")
+    else:
+        _check_table(table, manifest, report)
     report.checked.update({"shards": len(manifest["shards"]), "rows": table.num_rows})
     if report.ok and (alfred is not None or replay is not None):
         from .rederive import rederive

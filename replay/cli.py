@@ -6,22 +6,26 @@ from pathlib import Path
 
 import typer
 
-from qagen.alfred import AlfredNotFound
+from qagen.cli.app import OneLineErrors
+from qagen.errors import ALFRED_SPLITS, DataError, UsageError, check_parquet, parse_splits
+from qagen.executor import EXECUTORS
 
 from .backends import NAMES
-from .base import BackendUnavailable
 
+# Errors reach the user as one line, `replay: error: ...` (exit 2 usage, 1 data); see
+# qagen.cli.app.OneLineErrors.
 app = typer.Typer(
     name="replay",
+    cls=OneLineErrors,
     add_completion=False,
     pretty_exceptions_enable=False,
     invoke_without_command=True,
+    rich_markup_mode=None,
 )
 
 
 def _fail(msg: str) -> None:
-    typer.echo(f"replay: {msg}", err=True)
-    raise typer.Exit(2)
+    raise UsageError(msg)
 
 
 @app.callback()
@@ -46,19 +50,38 @@ def replay(
     dump_dir: Path = typer.Option(
         None, help="thor backend: also dump per-state metadata here (for --backend cache)"
     ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output"),
 ) -> None:
     """Replay ALFRED episodes: per-step agent pose and visible objects, and each scene's inventory.
 
     Writes DIR/states, DIR/scenes and DIR/manifest.json; `replay report DIR` checks their fidelity.
+    Errors are one line; add --traceback (or QAGEN_TRACEBACK=1) for the traceback.
 
-    Example: replay --splits valid_seen,valid_unseen --out build/replay --backend geometry
+    \b
+    Example:
+      replay --splits valid_seen,valid_unseen --out build/replay \\
+          --backend geometry
     """
     if ctx.invoked_subcommand is not None:
         return
     if not splits or out is None:
         _fail("give --splits and --out (see replay --help), or a command such as `replay report DIR`")
+    chosen = parse_splits(splits, ALFRED_SPLITS)
     if backend not in NAMES:
         _fail(f"unknown --backend {backend!r}; expected one of {', '.join(NAMES)}")
+    if executor not in EXECUTORS:
+        _fail(f"unknown --executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
+    if workers is not None and workers < 0:
+        _fail(f"--workers must be 0 (all cores) or more, got {workers}")
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out}: is a file, not a folder")
+    for flag, p in (("--alfred", alfred), ("--cache", cache),
+                    ("--local-executable-path", local_executable_path)):
+        if p is not None and not p.exists():
+            raise DataError(f"{flag} {p}: no such file or folder")
+    from qagen import progress
+
+    progress.set_quiet(quiet)
     from .run import run_replay
 
     opts = {
@@ -70,22 +93,10 @@ def replay(
         )
         if v is not None
     }
-    try:
-        m = run_replay(
-            [s.strip() for s in splits.split(",") if s.strip()],
-            out,
-            alfred=alfred,
-            backend=backend,
-            cache_dir=cache,
-            workers=workers,
-            executor=executor,
-            force=force,
-            backend_opts=opts,
-        )
-    except (BackendUnavailable, AlfredNotFound, ValueError) as e:
-        _fail(str(e))
-    for split, c in m["splits"].items():
-        run = m["this_run"][split]
+    m = run_replay(chosen, out, alfred=alfred, backend=backend, cache_dir=cache, workers=workers,
+                   executor=executor, force=force, backend_opts=opts, progress=not quiet)
+    for split, run in m["this_run"].items():  # the splits of this run, not every one in the folder
+        c = m["splits"][split]
         typer.echo(
             f"{split}: {c['ok']} ok, {c['quarantined']} quarantined, {c['states']} states "
             f"({run['replayed']} replayed, {run['reused']} reused) — backend {m['backend'][split]}"
@@ -93,23 +104,32 @@ def replay(
     typer.echo(f"wrote {out}/states, {out}/scenes, {out}/manifest.json")
 
 
-@app.command()
+@app.command(short_help="Fidelity of a replay against what ALFRED recorded.")
 def report(
     replay_dir: Path = typer.Argument(..., help="a folder written by `replay --out`"),
     alfred: Path = typer.Option(None, help="ALFRED data, for the receptacle-pose check (else $ALFRED_DATA)"),
 ) -> None:
     """Fidelity of a replay against what ALFRED recorded; writes report.md and report.json there.
 
-    Example: replay report build/replay
+    \b
+    Example:
+      replay report build/replay
     """
     from .report import ReplayMissing, fidelity_report, render_markdown
 
+    for folder in ("states", "scenes", "episodes"):  # a truncated table: named, before any work
+        for p in sorted((replay_dir / folder).glob("*.parquet")):
+            check_parquet(p)
     try:
         rep = fidelity_report(replay_dir, alfred=alfred)
-    except (ReplayMissing, AlfredNotFound) as e:
+    except ReplayMissing as e:
         _fail(str(e))
     typer.echo(render_markdown(rep))
 
 
 def main() -> None:
     app()
+
+
+if __name__ == "__main__":
+    main()

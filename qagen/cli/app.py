@@ -1,11 +1,82 @@
-"""The ``qagen`` Typer app; each command group lives in its own module and registers here."""
+"""The ``qagen`` Typer app; each command group lives in its own module and registers here.
+
+:class:`OneLineErrors` is the command group of both ``qagen`` and ``replay``: whatever goes
+wrong reaches the user as one line, ``<prog>: error: <what and what to do>``, with exit 2 for
+usage and 1 for data (130 for Ctrl-C). ``--traceback`` anywhere on the command line, or
+``QAGEN_TRACEBACK=1``, shows the full traceback instead (for bug reports).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import traceback
+from typing import Any
 
 import typer
+from typer.core import TyperGroup
+
+try:  # typer >= 0.20 carries its own copy of click
+    from typer._click import exceptions as cx
+except ImportError:  # pragma: no cover - older typer runs on click itself
+    from click import exceptions as cx
+
+from qagen.errors import TRACEBACK_ENV, one_line
+
+TRACEBACK_FLAG = "--traceback"
+
+
+class OneLineErrors(TyperGroup):
+    def main(self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None,
+             standalone_mode: bool = True, **extra: Any) -> Any:
+        args = list(sys.argv[1:] if args is None else args)
+        show_tb = TRACEBACK_FLAG in args or os.environ.get(TRACEBACK_ENV, "") not in ("", "0")
+        args = [a for a in args if a != TRACEBACK_FLAG]
+        prog = prog_name or self.name or "qagen"
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            code = rv if isinstance(rv, int) else 0
+            if code == 130:  # typer turns Ctrl-C into exit 130 silently
+                typer.echo(f"{prog}: interrupted", err=True)
+        except cx.NoArgsIsHelpError as e:
+            e.show()
+            code = e.exit_code
+        except cx.UsageError as e:
+            where = e.ctx.command_path if e.ctx is not None else prog
+            typer.echo(f"{where}: error: {e.format_message()} (see {where} --help)", err=True)
+            code = 2
+        except cx.ClickException as e:
+            typer.echo(f"{prog}: error: {e.format_message()}", err=True)
+            code = e.exit_code
+        except typer.Abort:
+            typer.echo(f"{prog}: interrupted", err=True)
+            code = 130
+        except Exception as e:
+            if show_tb:
+                traceback.print_exc()
+            code, msg = one_line(e)
+            typer.echo(f"{prog}: error: {msg}", err=True)
+        if standalone_mode:
+            sys.exit(code)
+        return code
+
+
+def fail(msg: str, code: int = 1) -> None:
+    """End a command with ``<prog>: error: msg`` (exit ``code``: 2 usage, 1 data)."""
+    from qagen.errors import DataError, UsageError
+
+    raise (UsageError if code == 2 else DataError)(msg)
+
 
 app = typer.Typer(
     name="qagen",
-    help="Build, check and use question-answering corpora about a robot's past actions (ALFRED).",
+    cls=OneLineErrors,
+    help="Build, check and use question-answering corpora about a robot's past actions (ALFRED).\n\n"
+         "Errors are one line (exit 2: usage, 1: data); add --traceback anywhere, or set "
+         "QAGEN_TRACEBACK=1, for the full traceback.\n\n"
+         "Example: qagen build --replay build/replay --out build/corpus",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain click help: wrapped to the terminal, never cut with "…"
 )

@@ -10,7 +10,7 @@ import typer
 from .app import app
 
 
-@app.command()
+@app.command(short_help="Text-only baselines: how much of a release can be guessed blind.")
 def audit(
     release: Path = typer.Argument(..., help="release folder (shards + manifest.json)"),
     train_split: str = typer.Option("train", help="split the baselines are fitted on"),
@@ -22,26 +22,26 @@ def audit(
     check: bool = typer.Option(
         False, help="exit 1 when a type misses its target without a documented reason"
     ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output"),
 ) -> None:
     """Fit text-only baselines on the train split and report accuracy per qtype and split.
 
-    Example: qagen audit releases/v1 --eval-splits valid_seen,valid_unseen --write-card
+    \b
+    Example:
+      qagen audit releases/v1 --eval-splits valid_seen,valid_unseen --write-card
     """
+    from qagen import progress
     from qagen.audit import audit as run_audit
     from qagen.audit import audit_markdown
-    from qagen.stats import ReleaseError
 
-    try:
-        result = run_audit(release, train_split, [s for s in eval_splits.split(",") if s], progress=True)
-        if write_card:
-            from qagen.card import write_card as write_card_file
-            from qagen.fileio import write_json
+    progress.set_quiet(quiet)
+    result = run_audit(release, train_split, [s for s in eval_splits.split(",") if s], progress=not quiet)
+    if write_card:
+        from qagen.card import write_card as write_card_file
+        from qagen.fileio import write_json
 
-            write_json(release / "audit.json", result)
-            write_card_file(release)
-    except (ReleaseError, OSError) as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(1) from e
+        write_json(release / "audit.json", result)
+        write_card_file(release)
     typer.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else audit_markdown(result))
     if write_card:
         typer.echo(f"wrote {release / 'audit.json'} and {release / 'README.md'}", err=True)

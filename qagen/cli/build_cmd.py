@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import typer
@@ -9,12 +10,13 @@ import typer
 from .app import app
 
 
-@app.command()
+@app.command(short_help="Generate the question corpus (Parquet shards + manifest).")
 def build(
     alfred: Path = typer.Option(None, help="ALFRED json_2.1.0 archives folder or unpacked tree "
                                            "(default: $ALFRED_DATA, else ../shared/alfred)"),
     replay: Path = typer.Option(..., help="replay folder (episodes/, states/, scenes/) made by `replay`"),
-    out: Path = typer.Option(..., help="release folder to write (<split>/part-*.parquet, manifest.json)"),
+    out: Path = typer.Option(..., help="release folder to write (<split>/part-*.parquet, manifest.json); "
+                                       "new or empty unless --force"),
     max_per_type: int = typer.Option(10, help="at most this many questions per type per episode"),
     seed: int = typer.Option(0, help="run seed (each episode is seeded from it and its id)"),
     splits: str = typer.Option("train,valid_seen,valid_unseen", help="comma-separated QA splits"),
@@ -23,28 +25,30 @@ def build(
     holdout_set: int = typer.Option(None, help="id of the holdout set to apply"),
     ingest: bool = typer.Option(True, help="re-ingest the replay folder's episodes from ALFRED when its "
                                            "archives changed (--no-ingest: use them as they are)"),
-    progress: bool = typer.Option(True, help="progress bars"),
+    force: bool = typer.Option(False, help="replace a non-empty --out (written beside it, swapped in "
+                                           "when finished)"),
+    progress: bool = typer.Option(True, help="progress bars (off a terminal: one line per stage)"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output at all"),
     workers: int = typer.Option(0, help="worker processes (0: one per core); the output is the same for any"),
 ) -> None:
     """Generate the nine question types and two summaries for every usable episode, as Parquet shards.
 
-    Example: qagen build --replay build/replay --out build/corpus --max-per-type 10 --seed 0
+    \b
+    Example:
+      qagen build --replay build/replay --out build/corpus --max-per-type 10
     """
-    from qagen.alfred import AlfredNotFound
-    from qagen.build import BuildError
+    from qagen import progress as prog
     from qagen.build import build as run_build
-    from qagen.episode import EpisodeError
-    from qagen.visibility import ReplayTablesMissing
 
-    try:
-        chosen = [s for s in splits.split(",") if s]
-        m = run_build(replay, out, alfred=alfred if ingest else False, splits=chosen,
-                      max_per_type=max_per_type, seed=seed, priors=priors, holdout=holdout,
-                      holdout_set=holdout_set, progress=progress, workers=workers or None)
-    except (BuildError, ReplayTablesMissing, AlfredNotFound, EpisodeError, ValueError, OSError) as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(1) from e
+    prog.set_quiet(quiet)
+    t0 = time.perf_counter()
+    # The build's own bars are drawn on a terminal only; in a log they would be megabytes of
+    # carriage returns, so there it reports one line per split below.
+    m = run_build(replay, out, alfred=alfred if ingest else False, splits=splits,
+                  max_per_type=max_per_type, seed=seed, priors=priors, holdout=holdout,
+                  holdout_set=holdout_set, progress=progress and prog.bars_on(), workers=workers or None,
+                  force=force)
     for split, s in m["splits"].items():
         typer.echo(f"{split}: {s['rows']:,} questions from {s['episodes']:,} episodes"
                    + (f" ({s['excluded']} excluded)" if s.get("excluded") else ""))
-    typer.echo(f"wrote {out / 'manifest.json'}")
+    typer.echo(f"wrote {out / 'manifest.json'} in {time.perf_counter() - t0:.1f} s")

@@ -9,64 +9,54 @@ import typer
 from .app import app
 
 
-def _fail(e: Exception) -> None:
-    typer.echo(f"error: {e}", err=True)
-    raise typer.Exit(1) from e
-
-
-@app.command()
+@app.command(short_help="Rows per split x qtype, and the figure counts.png.")
 def stats(
     release: Path = typer.Argument(..., help="release folder (shards + manifest.json)"),
     figure: bool = typer.Option(True, "--figure/--no-figure", help="write <release>/counts.png"),
 ) -> None:
     """Print rows per split x qtype and write the figure <release>/counts.png.
 
-    Example: qagen stats releases/v1
+    \b
+    Example:
+      qagen stats releases/v1
     """
-    from qagen.stats import ReleaseError, write_stats
+    from qagen.stats import write_stats
 
-    try:
-        _, md = write_stats(release, figure=figure)
-    except (ReleaseError, OSError) as e:
-        _fail(e)
+    _, md = write_stats(release, figure=figure)
     typer.echo(md)
     if figure:
         typer.echo(f"wrote {release / 'counts.png'}")
 
 
-@app.command()
+@app.command(short_help="Write holdout.json: held-out object sets for zero-shot summaries.")
 def holdout(
     release: Path = typer.Argument(..., help="release folder"),
     seed: int = typer.Option(0, help="seed of the draw"),
 ) -> None:
     """Write <release>/holdout.json: three held-out object sets for zero-shot summarization.
 
-    Example: qagen holdout releases/v1 --seed 0
+    \b
+    Example:
+      qagen holdout releases/v1 --seed 0
     """
     from qagen.holdout import write_holdout
-    from qagen.stats import ReleaseError
 
-    try:
-        h = write_holdout(release, seed)
-    except (ReleaseError, OSError) as e:
-        _fail(e)
+    h = write_holdout(release, seed)
     for s in h["sets"]:
         eps = ", ".join(f"{k} {len(v)}" for k, v in s["episodes"].items())
         typer.echo(f"set {s['id']}: {', '.join(s['types'])}  (episodes: {eps})")
     typer.echo(f"wrote {release / 'holdout.json'}")
 
 
-@app.command()
+@app.command(short_help="Write the dataset card README.md of a release.")
 def card(release: Path = typer.Argument(..., help="release folder")) -> None:
     """Write the dataset card <release>/README.md from the manifest, shards, holdout.json and audit.json.
 
-    Example: qagen card releases/v1
+    \b
+    Example:
+      qagen card releases/v1
     """
     from qagen.card import write_card
-    from qagen.stats import ReleaseError
 
-    try:
-        path = write_card(release)
-    except (ReleaseError, OSError) as e:
-        _fail(e)
+    path = write_card(release)
     typer.echo(f"wrote {path}")

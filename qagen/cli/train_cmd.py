@@ -24,7 +24,7 @@ def _need_train_extra():
         raise typer.Exit(2) from e
 
 
-@app.command()
+@app.command(short_help="Train the bridge network + T5 on a release (train extra).")
 def train(
     release: Path = typer.Option(..., help="release folder (shards + manifest.json)"),
     out: Path = typer.Option(..., help="run folder: checkpoints/, config.json, history.json"),
@@ -53,7 +53,10 @@ def train(
 ) -> None:
     """Train the bridge network + T5 on a release's train split; one checkpoint per epoch.
 
-    Example: qagen train --release releases/v1 --replay build/replay --features symbolic --out runs/sym
+    \b
+    Example:
+      qagen train --release releases/v1 --replay build/replay \\
+          --features symbolic --out runs/sym
     """
     _need_train_extra()
     from qagen.train.config import TrainConfig
@@ -92,7 +95,7 @@ def train(
     )
 
 
-@app.command(name="eval")
+@app.command(name="eval", short_help="Score a trained model like the paper's Table 1.")
 def eval_(
     checkpoint: Path = typer.Argument(..., help="run folder (its last checkpoint) or an epoch folder"),
     out: Path = typer.Option(..., help="folder for predictions/<split>.parquet, metrics.json, metrics.md"),
@@ -108,7 +111,9 @@ def eval_(
 ) -> None:
     """Predict answers for valid_seen / valid_unseen / ood and score them like the paper's Table 1.
 
-    Example: qagen eval runs/sym --out runs/sym/eval --splits valid_seen,valid_unseen,ood
+    \b
+    Example:
+      qagen eval runs/sym --out runs/sym/eval --splits valid_seen,valid_unseen,ood
     """
     _need_train_extra()
     from qagen.train.evaluate import evaluate

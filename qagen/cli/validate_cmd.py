@@ -10,7 +10,7 @@ import typer
 from .app import app
 
 
-@app.command()
+@app.command(short_help="Check a release: schemas, checksums, rules; re-derive answers.")
 def validate(
     path: Path = typer.Argument(..., help="release folder (manifest.json + shards)"),
     alfred: Path = typer.Option(None, help="ALFRED data, to re-derive every answer (with --replay)"),
@@ -21,17 +21,24 @@ def validate(
 
     Exit 0 only when everything holds.
 
-    Example: qagen validate releases/v1 --alfred ../shared/alfred --replay build/replay
+    \b
+    Example:
+      qagen validate releases/v1 --alfred ../shared/alfred --replay build/replay
     """
-    from qagen.alfred import AlfredNotFound
+    from qagen.errors import DataError, check_parquet
     from qagen.validate import validate as run_validate
-    from qagen.visibility import ReplayTablesMissing
 
-    try:
-        report = run_validate(path, alfred=alfred, replay=replay)
-    except (AlfredNotFound, ReplayTablesMissing, OSError) as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from e
+    if not path.is_dir():
+        raise DataError(f"{path}: no such release folder")
+    if replay is not None:  # the sources are checked before the release is read
+        if not replay.is_dir():
+            raise DataError(f"--replay {replay}: no such folder")
+        for folder in ("states", "scenes", "episodes"):
+            for p in sorted((replay / folder).glob("*.parquet")):
+                check_parquet(p)
+    if alfred is not None and not alfred.exists():
+        raise DataError(f"--alfred {alfred}: no such file or folder")
+    report = run_validate(path, alfred=alfred, replay=replay)
     typer.echo(json.dumps(report.to_json(), indent=2) if as_json else report.text())
     if not report.ok:
         raise typer.Exit(1)

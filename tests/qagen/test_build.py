@@ -11,10 +11,10 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from qagen import build as build_mod
 from qagen import buildgen
 from qagen.build import build
 from qagen.cli import app
+from qagen.errors import UsageError
 from qagen.fileio import write_json, write_parquet
 from qagen.validate import validate
 
@@ -78,8 +78,9 @@ def test_valid_rebuild_from_release_priors_reproduces_valid_shards(release, repl
 
 
 def test_valid_only_build_needs_priors(replay, tmp_path):
-    with pytest.raises(build_mod.BuildError, match="priors"):
+    with pytest.raises(UsageError, match="priors"):
         build(replay, tmp_path / "v", alfred=False, splits=["valid_seen"], progress=False)
+    assert not (tmp_path / "v").exists()
 
 
 def test_holdout_drops_summaries_of_the_set(replay, release, tmp_path):
@@ -105,10 +106,12 @@ def test_interrupted_build_leaves_nothing_that_validates(replay, release, tmp_pa
         raise KeyboardInterrupt
 
     monkeypatch.setattr(buildgen.Workers, "write", dying)
+    before = _files(out)
     with pytest.raises(KeyboardInterrupt):
-        build(replay, out, alfred=False, seed=5, progress=False)
-    assert not validate(out).ok
-    assert not (out / "manifest.json").exists()
+        build(replay, out, alfred=False, seed=5, progress=False, force=True)
+    # the new build was written beside the release: the release is as it was, nothing else left
+    assert _files(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
 
 
 def _tamper_rows(root, fn):

@@ -185,9 +185,9 @@ def test_cli_replay_and_report(tree, tmp_path, monkeypatch):
 def test_cli_help_and_errors(tmp_path):
     runner = CliRunner()
     r = runner.invoke(app, ["--help"])
-    assert r.exit_code == 0 and "Example: replay --splits" in r.output
+    assert r.exit_code == 0 and "Example:" in r.output and "replay --splits" in r.output
     r = runner.invoke(app, ["report", "--help"])
-    assert r.exit_code == 0 and "Example: replay report" in r.output
+    assert r.exit_code == 0 and "Example:" in r.output and "replay report" in r.output
     r = runner.invoke(app, ["--out", str(tmp_path)])
     assert r.exit_code == 2 and "--splits" in r.output
     r = runner.invoke(app, ["report", str(tmp_path)])

@@ -1,0 +1,77 @@
+"""``qagen build``'s inputs, checked before any work: a wrong one costs under a second, creates
+nothing, and is named with what to do about it."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from .errors import QA_SPLITS, DataError, UsageError, check_parquet, parse_splits
+from .ingest import episodes_path
+from .outdir import check_output
+from .visibility import scenes_path, states_path
+
+
+def _inside(a: Path, b: Path) -> bool:
+    """Whether ``a`` is ``b`` or lies inside it."""
+    a, b = a.resolve(), b.resolve()
+    return a == b or b in a.parents
+
+
+def check_build_inputs(replay: str | Path, out: str | Path, *, alfred: Any, splits: Iterable[str] | str,
+                       max_per_type: int, priors: str | Path | None, holdout: str | Path | None,
+                       holdout_set: int | None, workers: int | None, force: bool) -> list[str]:
+    """The QA splits asked for, once every input is known good; else UsageError (a flag to fix)
+    or DataError (a file to make or mend), each naming the flag or file."""
+    chosen = parse_splits(splits, QA_SPLITS)
+    if max_per_type < 1:
+        raise UsageError(f"--max-per-type must be at least 1, got {max_per_type}")
+    if workers is not None and workers < 0:
+        raise UsageError(f"--workers must be 0 (one per core) or more, got {workers}")
+    replay, out = Path(replay), Path(out)
+    if not replay.is_dir():
+        raise DataError(f"--replay {replay}: no such folder; make it with "
+                        f"`replay --splits {','.join(chosen)} --out {replay}`")
+    for s in chosen:
+        for p in (states_path(replay, s), scenes_path(replay, s)):
+            remake = f"replay --splits {s} --out {replay}"
+            if not p.exists():
+                raise DataError(f"--replay {replay}: {p.relative_to(replay)} is missing (no replay of {s}); "
+                                f"make it with `{remake}`")
+            check_parquet(p)
+        if episodes_path(replay, s).exists():
+            check_parquet(episodes_path(replay, s))
+    if isinstance(alfred, (str, Path)) and not Path(alfred).exists():
+        raise DataError(f"--alfred {alfred}: no such file or folder (ALFRED's json_2.1.0 archives or tree)")
+    if priors is not None:
+        _check_priors(Path(priors))
+    elif "train" not in chosen:
+        raise UsageError("priors are fitted on train: add train to --splits, or pass --priors "
+                         "<release>/priors.json")
+    if holdout is not None:
+        if not Path(holdout).is_file():
+            raise DataError(f"--holdout {holdout}: no such file (make one with `qagen holdout RELEASE`)")
+        if holdout_set is None:
+            raise UsageError("--holdout needs --holdout-set ID (an id of the file's sets)")
+    for src, flag in ((replay, "--replay"), *([(Path(alfred), "--alfred")] if isinstance(alfred, (str, Path))
+                                              else [])):
+        if _inside(src, out):
+            raise UsageError(f"--out {out} holds {flag} {src}: a build would replace it; pick another --out")
+    check_output(out, force)
+    return chosen
+
+
+def _check_priors(p: Path) -> None:
+    from .priors import Priors
+
+    if not p.is_file():
+        raise DataError(f"--priors {p}: no such file (a release's priors.json, e.g. releases/v1/priors.json)")
+    try:
+        Priors.load(p)
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
+        raise DataError(f"--priors {p}: not a priors.json written by `qagen build` "
+                        f"({type(e).__name__}: {e})") from e
+
+
+__all__ = ["check_build_inputs"]
