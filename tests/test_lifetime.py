@@ -1,0 +1,194 @@
+"""No worker outlives its parent: real processes are killed (SIGKILL, Ctrl-C) and /proc is read.
+
+The parent is a real ``python`` process (a small script over ``qagen.executor.map_items``, the
+``replay`` CLI, the ``qagen build`` CLI); its workers are found as its children in /proc.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from qagen.build import build
+
+from .qagen.qa_synth import write_replay
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
+
+
+def _stat(pid: int) -> tuple[str, int] | None:
+    """(state, parent pid) of a process, None once it is gone (or a zombie)."""
+    try:
+        raw = Path(f"/proc/{pid}/stat").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    state, ppid = raw.rsplit(")", 1)[1].split()[:2]
+    return None if state in ("Z", "X") else (state, int(ppid))
+
+
+def children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            st = _stat(int(d.name))
+            if st is not None and st[1] == pid:
+                out.append(int(d.name))
+    return out
+
+
+def wait_for(cond, timeout: float, step: float = 0.05):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        got = cond()
+        if got:
+            return got
+        time.sleep(step)
+    return cond()
+
+
+def alive(pids: list[int]) -> list[int]:
+    return [p for p in pids if _stat(p) is not None]
+
+
+def start(args: list[str], cwd: Path, **kw) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
+    env.pop("DISPLAY", None)
+    return subprocess.Popen([sys.executable, *args], cwd=cwd, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, **kw)
+
+
+_STARTED: list[int] = []
+
+
+@pytest.fixture(autouse=True)
+def _reap():
+    """A failed test must not leave its workers running: kill what is left of them."""
+    yield
+    for pid in alive(_STARTED):
+        os.kill(pid, signal.SIGKILL)
+    _STARTED.clear()
+
+
+def workers_of(p: subprocess.Popen, n: int = 2, timeout: float = 60) -> list[int]:
+    kids = wait_for(lambda: len(children(p.pid)) >= n and children(p.pid), timeout)
+    _STARTED.extend([p.pid, *(kids or [])])
+    err = p.stderr.read() if p.poll() is not None else ""
+    assert kids and len(kids) >= n, f"no {n} workers appeared (exit {p.poll()}): {err}"
+    return kids
+
+
+SLOW_MAP = textwrap.dedent("""
+    import sys, time
+    from qagen.executor import map_items
+
+    def slow(x):
+        time.sleep(60)
+        return x
+
+    if __name__ == "__main__":
+        map_items(slow, list(range(8)), workers=2, progress=False)
+""")
+
+
+def _script(tmp_path: Path) -> Path:
+    p = tmp_path / "slow_map.py"
+    p.write_text(SLOW_MAP)
+    return p
+
+
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGTERM"])
+def test_map_items_workers_die_with_a_killed_parent(tmp_path, how):
+    p = start([str(_script(tmp_path))], tmp_path)
+    kids = workers_of(p)
+    os.kill(p.pid, getattr(signal, how))
+    p.wait(10)
+    assert wait_for(lambda: not alive(kids), 5), f"workers {alive(kids)} outlived their parent"
+
+
+@pytest.mark.parametrize("where", ["parent", "group"])
+def test_ctrl_c_stops_map_items_within_2_s(tmp_path, where):
+    # "group" is a terminal's Ctrl-C (every process of the job); "parent": kill -INT of the parent only
+    p = start([str(_script(tmp_path))], tmp_path)
+    kids = workers_of(p)
+    t0 = time.monotonic()
+    (os.killpg(p.pid, signal.SIGINT) if where == "group" else os.kill(p.pid, signal.SIGINT))
+    p.wait(10)
+    assert wait_for(lambda: not alive(kids), 2 - (time.monotonic() - t0)), alive(kids)
+    assert time.monotonic() - t0 < 2.5
+
+
+@pytest.fixture(scope="module")
+def big_replay(tmp_path_factory):
+    """A synthetic replay large enough that a build's workers live for a few seconds."""
+    return write_replay(tmp_path_factory.mktemp("big"), {"train": 1500, "valid_seen": 10, "valid_unseen": 10})
+
+
+BUILD = ["-m", "qagen.cli", "build", "--no-ingest", "--workers", "2"]
+
+
+@pytest.mark.slow
+def test_build_workers_die_with_a_killed_parent(big_replay, tmp_path):
+    p = start([*BUILD, "--replay", str(big_replay), "--out", str(tmp_path / "out")], tmp_path)
+    kids = workers_of(p)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(10)
+    assert wait_for(lambda: not alive(kids), 5), f"build workers {alive(kids)} outlived their parent"
+    assert not (tmp_path / "out").exists()  # the killed build's stage is hidden beside it
+    m = build(big_replay, tmp_path / "out", alfred=False, progress=False, workers=1,
+              splits=["valid_seen", "valid_unseen", "train"])  # and the next build clears it
+    assert m["splits"]["train"]["rows"] > 0
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["out"]
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_build_within_2_s_and_leaves_nothing(big_replay, tmp_path):
+    p = start([*BUILD, "--replay", str(big_replay), "--out", str(tmp_path / "out")], tmp_path)
+    kids = workers_of(p)
+    t0 = time.monotonic()
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=10)
+    assert wait_for(lambda: not alive(kids), 2 - (time.monotonic() - t0)), alive(kids)
+    assert p.returncode == 130 and time.monotonic() - t0 < 2.5
+    assert "qagen: interrupted" in err.splitlines()[-1] and "Traceback" not in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_replay_workers_die_with_a_killed_parent(tmp_path):
+    """The ``replay`` CLI, with ``--workers 2``, on hand-made episodes replayed slowly (the fake
+    backend sleeps), killed with SIGKILL."""
+    from .replay.handmade import low, trajectory, write_tree
+
+    trajs = {f"look/trial_T0000_hand_{i:06d}": trajectory([low("RotateRight", 0), low("MoveAhead", 0)],
+                                                          task_id=f"trial_T0000_hand_{i:06d}")
+             for i in range(8)}
+    tree = write_tree(tmp_path / "alfred", {"valid_seen": trajs})
+    runner = tmp_path / "slow_replay.py"
+    runner.write_text(textwrap.dedent("""
+        import sys, time
+        import replay.geometry as g
+        real = g.GeometryBackend.replay
+
+        def slow(self, *a, **k):  # every episode takes a minute: the workers are caught alive
+            time.sleep(60)
+            return real(self, *a, **k)
+
+        g.GeometryBackend.replay = slow
+        from replay.cli import main
+        sys.argv = ["replay", *sys.argv[1:]]
+        main()
+    """))
+    p = start([str(runner), "--splits", "valid_seen", "--out", str(tmp_path / "r"), "--alfred", str(tree),
+               "--backend", "geometry", "--workers", "2"], tmp_path)
+    kids = workers_of(p)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(10)
+    assert wait_for(lambda: not alive(kids), 5), f"replay workers {alive(kids)} outlived their parent"
