@@ -33,7 +33,7 @@ replay: data
 	$(VENV)/bin/replay report $(BUILD)/replay
 
 build: replay
-	$(VENV)/bin/qagen build --alfred "$(ALFRED_DATA)" --replay $(BUILD)/replay --out $(BUILD)/corpus \
+	$(VENV)/bin/qagen build --alfred "$(ALFRED_DATA)" --replay $(BUILD)/replay --out $(BUILD)/corpus --force \
 		--max-per-type $(MAX_PER_TYPE) --seed $(SEED)
 
 validate:

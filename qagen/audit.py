@@ -170,13 +170,10 @@ def audit(
         "targets": dict(TARGETS),
         "qtypes": {},
     }
-    it = qtypes
-    if progress:
-        from tqdm import tqdm
+    from .progress import iterate
 
-        it = tqdm(qtypes, desc="audit", unit="qtype")
     missed = []
-    for q in it:
+    for q in iterate(qtypes, "audit", "question types", enabled=progress):
         tr = train[train["qtype"] == q]
         fitted = _fit(q, tr)
         target = TARGETS.get(kind(q))
@@ -218,7 +215,7 @@ def _pct(v: float | None) -> str:
 def audit_markdown(result: dict[str, Any]) -> str:
     """The audit as a Markdown table (one row per qtype and evaluation split) plus notes."""
     heads = ["qtype", "split", "rows", "chance"] + [BASELINE_TITLES[b] for b in result["baselines"]]
-    heads += ["best", "target", "verdict"]
+    heads += ["best", "target", ""]
     lines = ["| " + " | ".join(heads) + " |", "|---|---|" + "---:|" * (len(heads) - 3) + "---|"]
     notes = []
     # JSON written with sorted keys loses the order; put the contract's order back.

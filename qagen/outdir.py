@@ -49,10 +49,11 @@ def check_output(out: str | os.PathLike, force: bool = False, flag: str = "--out
         raise DataError(f"{flag} {out}: the folder holds {what}; a build writes only a new or empty "
                         "folder: pick another, or pass --force to replace it (the new one is written "
                         "beside it and swapped in when finished)")
-    if not out.parent.exists():
-        raise UsageError(f"{flag} {out}: its parent folder {out.parent} does not exist")
-    if not os.access(out.parent, os.W_OK):
-        raise DataError(f"{flag} {out}: cannot write in {out.parent} (permission denied)")
+    base = out.parent
+    while not base.exists():  # the folders to make, once the build starts
+        base = base.parent
+    if not base.is_dir() or not os.access(base, os.W_OK):
+        raise DataError(f"{flag} {out}: cannot write in {base} (not a writable folder)")
     return out
 
 
@@ -117,6 +118,7 @@ def _swap_in(stage: Path, out: Path) -> None:
 def staged_output(out: str | os.PathLike, force: bool = False) -> Iterator[Path]:
     """Yield the folder to write ``out``'s new content into; see the module docstring."""
     out = check_output(out, force)
+    out.parent.mkdir(parents=True, exist_ok=True)
     with _lock(out):
         check_output(out, force)  # again, now that no other build can change it
         stage = stage_path(out)

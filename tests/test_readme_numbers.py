@@ -65,6 +65,7 @@ def test_the_counts_table(manifest, readme):
 
 def test_what_the_readme_says_is_explained(readme):
     # words a reader meets in the tools' output, each explained once
-    assert "ood: 100 questions from 0 episodes" in readme and "`rederived_rows`" in readme
+    assert "ood: 100 fixed out-of-distribution questions (no episode)" in readme
+    assert "`rederived_rows`" in readme
     assert "never human sentences" not in readme  # short summaries are ALFRED's task descriptions
     assert "## When something goes wrong" in readme

@@ -39,6 +39,7 @@ def build(
     """
     from qagen import progress as prog
     from qagen.build import build as run_build
+    from qagen.schema import OOD_SPLIT
 
     prog.set_quiet(quiet)
     t0 = time.perf_counter()
@@ -49,6 +50,9 @@ def build(
                   holdout_set=holdout_set, progress=progress and prog.bars_on(), workers=workers or None,
                   force=force)
     for split, s in m["splits"].items():
+        if split == OOD_SPLIT:  # a fixed list (qagen/data/ood.json), not drawn from episodes
+            typer.echo(f"{split}: {s['rows']:,} fixed out-of-distribution questions (no episode)")
+            continue
         typer.echo(f"{split}: {s['rows']:,} questions from {s['episodes']:,} episodes"
                    + (f" ({s['excluded']} excluded)" if s.get("excluded") else ""))
     typer.echo(f"wrote {out / 'manifest.json'} in {time.perf_counter() - t0:.1f} s")
