@@ -8,9 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import QA_SPLITS, DataError, UsageError, check_parquet, parse_splits
-from .ingest import episodes_path
 from .outdir import check_output
-from .visibility import scenes_path, states_path
 
 
 def _inside(a: Path, b: Path) -> bool:
@@ -33,6 +31,9 @@ def check_build_inputs(replay: str | Path, out: str | Path, *, alfred: Any, spli
     if not replay.is_dir():
         raise DataError(f"--replay {replay}: no such folder; make it with "
                         f"`replay --splits {','.join(chosen)} --out {replay}`")
+    from .ingest import episodes_path  # Arrow loads here: the checks above answer at once
+    from .visibility import scenes_path, states_path
+
     for s in chosen:
         for p in (states_path(replay, s), scenes_path(replay, s)):
             remake = f"replay --splits {s} --out {replay}"

@@ -14,9 +14,6 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-import pyarrow as pa
-import pyarrow.parquet as pq
-
 # ALFRED's five splits; the test splits have no plan, so no questions can be made from them.
 ALFRED_SPLITS = ("train", "valid_seen", "valid_unseen", "tests_seen", "tests_unseen")
 QA_SPLITS = ("train", "valid_seen", "valid_unseen")
@@ -89,6 +86,9 @@ def remake_command(path: Path) -> str | None:
 def check_parquet(path: str | os.PathLike, remake: str | None = None) -> None:
     """Raise :class:`CorruptFile` unless ``path`` opens as Parquet (its footer reads: a
     truncated file fails here, before any work is done)."""
+    import pyarrow as pa  # here, not above: `qagen --help` and a bad flag need no Arrow
+    import pyarrow.parquet as pq
+
     try:
         pq.read_metadata(path)
     except (pa.ArrowException, OSError) as e:
@@ -109,7 +109,7 @@ def one_line(e: BaseException) -> tuple[int, str]:
     elif isinstance(e, OSError):
         code = 1
         msg = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e) or type(e).__name__
-    elif isinstance(e, pa.ArrowException):
+    elif type(e).__module__.startswith("pyarrow"):
         code, msg = 1, f"unreadable data ({type(e).__name__}: {e})"
     elif _is_domain(e):
         code, msg = 1, str(e) or type(e).__name__

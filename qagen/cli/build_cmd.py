@@ -38,6 +38,12 @@ def build(
       qagen build --replay build/replay --out build/corpus --max-per-type 10
     """
     from qagen import progress as prog
+    from qagen.buildcheck import check_build_inputs
+
+    # a wrong input is told before the build's own modules load (they take a second)
+    check_build_inputs(replay, out, alfred=alfred if ingest else False, splits=splits,
+                       max_per_type=max_per_type, priors=priors, holdout=holdout, holdout_set=holdout_set,
+                       workers=workers or None, force=force)
     from qagen.build import build as run_build
     from qagen.schema import OOD_SPLIT
 
