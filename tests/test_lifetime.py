@@ -161,10 +161,9 @@ def test_ctrl_c_stops_a_build_within_2_s_and_leaves_nothing(big_replay, tmp_path
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.slow
-def test_replay_workers_die_with_a_killed_parent(tmp_path):
-    """The ``replay`` CLI, with ``--workers 2``, on hand-made episodes replayed slowly (the fake
-    backend sleeps), killed with SIGKILL."""
+def _slow_replay(tmp_path: Path) -> subprocess.Popen:
+    """The ``replay`` CLI, with ``--workers 2``, on hand-made episodes replayed slowly (the
+    geometry backend made to sleep a minute an episode)."""
     from .replay.handmade import low, trajectory, write_tree
 
     trajs = {f"look/trial_T0000_hand_{i:06d}": trajectory([low("RotateRight", 0), low("MoveAhead", 0)],
@@ -186,9 +185,26 @@ def test_replay_workers_die_with_a_killed_parent(tmp_path):
         sys.argv = ["replay", *sys.argv[1:]]
         main()
     """))
-    p = start([str(runner), "--splits", "valid_seen", "--out", str(tmp_path / "r"), "--alfred", str(tree),
-               "--backend", "geometry", "--workers", "2"], tmp_path)
+    return start([str(runner), "--splits", "valid_seen", "--out", str(tmp_path / "r"), "--alfred", str(tree),
+                  "--backend", "geometry", "--workers", "2"], tmp_path)
+
+
+@pytest.mark.slow
+def test_replay_workers_die_with_a_killed_parent(tmp_path):
+    p = _slow_replay(tmp_path)
     kids = workers_of(p)
     os.kill(p.pid, signal.SIGKILL)
     p.wait(10)
     assert wait_for(lambda: not alive(kids), 5), f"replay workers {alive(kids)} outlived their parent"
+
+
+@pytest.mark.slow
+def test_sigterm_of_the_replay_parent_stops_it_cleanly_within_2_s(tmp_path):
+    p = _slow_replay(tmp_path)
+    kids = workers_of(p)
+    t0 = time.monotonic()
+    os.kill(p.pid, signal.SIGTERM)  # the parent only, as `kill PID` or a scheduler does
+    _, err = p.communicate(timeout=10)
+    assert wait_for(lambda: not alive(kids), 2 - (time.monotonic() - t0)), alive(kids)
+    assert p.returncode == 143 and err.strip().splitlines()[-1] == "replay: terminated", err
+    assert "Traceback" not in err

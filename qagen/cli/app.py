@@ -9,7 +9,9 @@ usage and 1 for data (130 for Ctrl-C). ``--traceback`` anywhere on the command l
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 import traceback
 from typing import Any
 
@@ -33,6 +35,7 @@ class OneLineErrors(TyperGroup):
         show_tb = TRACEBACK_FLAG in args or os.environ.get(TRACEBACK_ENV, "") not in ("", "0")
         args = [a for a in args if a != TRACEBACK_FLAG]
         prog = prog_name or self.name or "qagen"
+        old_term = _on_sigterm_exit()
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
             code = rv if isinstance(rv, int) else 0
@@ -56,16 +59,34 @@ class OneLineErrors(TyperGroup):
                 traceback.print_exc()
             code, msg = one_line(e)
             typer.echo(f"{prog}: error: {msg}", err=True)
+        except SystemExit as e:
+            if e.code != _TERMINATED:
+                raise
+            typer.echo(f"{prog}: terminated", err=True)
+            code = _TERMINATED
+        finally:
+            if old_term is not None:
+                signal.signal(signal.SIGTERM, old_term)
         if standalone_mode:
             sys.exit(code)
         return code
 
 
-def fail(msg: str, code: int = 1) -> None:
-    """End a command with ``<prog>: error: msg`` (exit ``code``: 2 usage, 1 data)."""
-    from qagen.errors import DataError, UsageError
+_TERMINATED = 128 + signal.SIGTERM
 
-    raise (UsageError if code == 2 else DataError)(msg)
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise SystemExit(_TERMINATED)
+
+
+def _on_sigterm_exit() -> Any:
+    """SIGTERM (``kill``, a scheduler's stop) unwinds like Ctrl-C: workers are stopped and
+    half-written output removed on the way out. Returns the handler to restore, if one was set."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        return None
+    return signal.signal(signal.SIGTERM, _terminate)
 
 
 app = typer.Typer(
