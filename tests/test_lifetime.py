@@ -208,3 +208,36 @@ def test_sigterm_of_the_replay_parent_stops_it_cleanly_within_2_s(tmp_path):
     assert wait_for(lambda: not alive(kids), 2 - (time.monotonic() - t0)), alive(kids)
     assert p.returncode == 143 and err.strip().splitlines()[-1] == "replay: terminated", err
     assert "Traceback" not in err
+
+
+HOOKED_MAP = textwrap.dedent("""
+    import os, sys, time
+    from pathlib import Path
+    from qagen.executor import map_items, on_worker_exit
+
+    def init(folder):  # as a backend would: close the simulator however the worker ends
+        on_worker_exit(lambda: (Path(folder) / f"closed-{os.getpid()}").write_text("ok"))
+
+    def work(x):
+        time.sleep(float(sys.argv[2]))
+        return x
+
+    if __name__ == "__main__":
+        print(map_items(work, list(range(4)), workers=2, progress=False, initializer=init,
+                        initargs=(sys.argv[1],)), flush=True)
+""")
+
+
+@pytest.mark.parametrize("end", ["normal", "SIGKILL of the parent"])
+def test_on_worker_exit_runs_in_every_worker_however_it_ends(tmp_path, end):
+    script = tmp_path / "hooked.py"
+    script.write_text(HOOKED_MAP)
+    p = start([str(script), str(tmp_path), "0.5" if end == "normal" else "60"], tmp_path)
+    kids = workers_of(p)
+    if end == "normal":
+        out, _ = p.communicate(timeout=60)
+        assert out.strip() == "[0, 1, 2, 3]"
+    else:
+        os.kill(p.pid, signal.SIGKILL)
+    assert wait_for(lambda: not alive(kids), 5)
+    assert sorted(f.name for f in tmp_path.glob("closed-*")) == sorted(f"closed-{k}" for k in kids)
