@@ -191,13 +191,10 @@ def audit(
         "context_targets": {**CONTEXT_TARGETS, "scene": dict(SCENE_TARGET)},
         "qtypes": {},
     }
-    it = qtypes
-    if progress:
-        from tqdm import tqdm
+    from .progress import iterate
 
-        it = tqdm(qtypes, desc="audit", unit="qtype")
     missed, context_missed = [], []
-    for q in it:
+    for q in iterate(qtypes, "audit", "question types", enabled=progress):
         tr = train[train["qtype"] == q]
         fitted = _fit(q, tr)
         target = TARGETS.get(kind(q))
