@@ -9,7 +9,7 @@ import typer
 from .app import app
 
 
-@app.command()
+@app.command(short_help="A page of one episode: map, path, what it saw, its questions.")
 def show(
     episode: str = typer.Argument(
         None, help="episode id (ALFRED task_id), task path or trial folder; leave out with --sample"
@@ -39,26 +39,22 @@ def show(
 
     Open <out>/<episode_id>/index.html from disk: no server needed.
 
-    Example: qagen show trial_T20190906_162502_940304 --release releases/v1 --replay build/replay
-
-    Example: qagen show --sample 50 --release releases/v1 --replay build/replay --out build/show
+    \b
+    Example:
+      qagen show trial_T20190906_162502_940304 --release releases/v1 \\
+          --replay build/replay
+      qagen show --sample 50 --release releases/v1 --replay build/replay
     """
-    from qagen.alfred import AlfredNotFound
-    from qagen.show import ShowError, show_episode, show_sample
+    from qagen.errors import UsageError
     from qagen.show import screenshot as take_screenshot
-    from qagen.stats import ReleaseError
+    from qagen.show import show_episode, show_sample
 
     if (episode is None) == (sample <= 0):
-        typer.echo("error: give either an EPISODE or --sample N", err=True)
-        raise typer.Exit(2)
-    try:
-        if episode is None:
-            page = show_sample(release, replay, out, sample, seed, alfred=alfred, progress=progress)
-        else:
-            page = show_episode(episode, release, replay, out, split=split, alfred=alfred)
-            if screenshot is not None:
-                typer.echo(f"wrote {take_screenshot(page, screenshot, fragment=f'#step={step}')}")
-    except (ShowError, ReleaseError, AlfredNotFound, OSError) as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(1) from e
+        raise UsageError("give either an EPISODE or --sample N")
+    if episode is None:
+        page = show_sample(release, replay, out, sample, seed, alfred=alfred, progress=progress)
+    else:
+        page = show_episode(episode, release, replay, out, split=split, alfred=alfred)
+        if screenshot is not None:
+            typer.echo(f"wrote {take_screenshot(page, screenshot, fragment=f'#step={step}')}")
     typer.echo(f"wrote {page}")
