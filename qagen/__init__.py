@@ -1,21 +1,16 @@
-"""qagen: question-answering and summarization corpora from recorded robot episodes (ALFRED)."""
+"""qagen: question-answering and summarization corpora from recorded robot episodes (ALFRED).
+
+``qagen.build``, ``qagen.generate`` and ``qagen.validate`` are the library's entry points
+(the functions; their modules are ``sys.modules["qagen.build"]`` and so on). They are
+imported here, once, so that the names stay the functions whatever is imported later.
+"""
 
 from __future__ import annotations
 
-from typing import Any
-
 __version__ = "1.0.0"
 
-# Lazy: ``import qagen`` stays light (no pyarrow work, no torch); the names load on first use.
-_LAZY = {"generate": "qagen.generate", "build": "qagen.build", "validate": "qagen.validate"}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'qagen' has no attribute {name!r}")
-
+from .build import build  # noqa: E402
+from .generate import generate  # noqa: E402
+from .validate import validate  # noqa: E402
 
 __all__ = ["__version__", "build", "generate", "validate"]

@@ -1,61 +1,164 @@
 """``qagen build``: episodes + replay tables → ``<out>/<split>/part-NNNNN.parquet`` + ``manifest.json``.
 
-Order of writing makes a half-finished build unmistakable: the old manifest is removed
-first, shards and ``priors.json`` are written (each atomically), and the manifest, which is
-the only thing ``validate`` trusts, comes last. Every output is a pure function of the inputs
-and the seed, so a rebuild is byte-identical.
+The build is a sequence of library stages, each with one record type at its boundary:
+load (:class:`~qagen.load.SplitEpisodes`) → priors (:class:`~qagen.priors.Priors`) →
+sentence pools → generate (:class:`~qagen.buildgen.SplitRows`, on the executor) → shards →
+manifest. Order of writing makes a half-finished build unmistakable: the old manifest is
+removed first, shards and ``priors.json`` are written (each atomically), and the manifest,
+which is the only thing ``validate`` trusts, comes last. Every output is a pure function of
+the inputs and the seed, so a rebuild is byte-identical.
 """
 
 from __future__ import annotations
 
+import contextlib
 import gc
-import sys
-import types
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-import pyarrow as pa
-
 from .alfred import AlfredNotFound, AlfredSource, default_alfred_path
-from .buildgen import (
-    BuildError,
-    GenParams,
-    SplitEpisodes,
-    Workers,
-    build_memory_pool,
-    load_rows,
-    split_summary,
-)
-from .executor import default_workers
+from .buildgen import GenParams, SplitRows, generate_rows
+from .counts import split_summary
 from .fileio import read_json, write_json
 from .generate import GENERATOR_VERSION
-from .ingest import episodes_path, ingest, ingest_stamp, read_episodes
-from .priors import Priors, fit_priors
-from .schema import (
-    OOD_SPLIT,
-    QA_SPLITS,
-    SCHEMA_VERSION,
-)
+from .ingest import ingest, ingest_stamp
+from .load import SplitEpisodes, load_split
+from .ood import ood_table
+from .priors import Priors, compute_priors
+from .qtypes import TABLE
+from .questions import SentencePool
+from .replay_tables import ReplayTablesMissing, require_tables, scenes_path, states_path
+from .schema import OOD_QTYPES, OOD_SPLIT, QA_SPLITS, SCHEMA_VERSION
 from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards
-from .visibility import (
-    ReplayTablesMissing,
-    load_visibility,
-    replay_backends,
-    scenes_path,
-    states_path,
-)
+from .visibility import replay_backends
 
 PRIORS_FILE = "priors.json"
-_sha256 = sha256_file
+# releases/v1 (generator 1.0) is frozen byte for byte, manifest included: the per-reason counts
+# of types that asked nothing go into manifests of later generator versions (or on request).
+FROZEN_MANIFESTS = ("1.0",)
 
 
-def load_split(replay: Path, split: str, progress: bool = False) -> SplitEpisodes:
-    """Every ingested episode of a split, usable (with its visibility and facts) or excluded
-    with a reason naming the stage and field."""
-    if not episodes_path(replay, split).exists():
-        raise ReplayTablesMissing(f"{episodes_path(replay, split)} is missing; run `replay` or pass --alfred")
-    return load_rows(split, read_episodes(replay, split), load_visibility(replay, split), progress)
+class BuildError(RuntimeError):
+    """A build that cannot start or finish (bad arguments, missing inputs, no priors); the
+    message says what happened."""
+
+
+def build(
+    replay: str | Path,
+    out: str | Path,
+    *,
+    alfred: str | Path | AlfredSource | bool | None = None,
+    splits: Iterable[str] = QA_SPLITS,
+    max_per_type: int = 10,
+    seed: int = 0,
+    priors: str | Path | None = None,
+    holdout: str | Path | None = None,
+    holdout_set: int | None = None,
+    include_ood: bool = True,
+    progress: bool = True,
+    workers: int | None = None,
+    executor: str = "local",
+    skip_counts: bool | None = None,
+) -> dict[str, Any]:
+    """Build a release folder; return its manifest. Raises BuildError for unusable inputs.
+
+    ``alfred``: where ALFRED is (None: the default location when there is one); the replay
+    folder's episodes are re-ingested from it when its checksums changed. ``False``: use the
+    replay folder's episodes as they are (their ingest stamps name the inputs). ``executor``:
+    where generation runs (``local`` processes or ``ray``), ``workers`` how many (None: one per
+    core); neither changes a byte. ``skip_counts``: write per split, qtype and reason how many
+    episodes asked nothing (None: unless the generator version's manifests are frozen)."""
+    replay, out = Path(replay), Path(out)
+    splits = _check_args(splits, max_per_type, workers, priors)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "manifest.json").unlink(missing_ok=True)  # from here until the end, the folder is not a release
+    inputs = _alfred_inputs(replay, splits, alfred, progress)
+    for s in splits:  # before any work: a missing table is the user's error
+        require_tables(replay, s)
+    hold, hold_info = _holdout_episodes(Path(holdout) if holdout else None, holdout_set)
+    with _cyclic_gc_off():
+        loaded = {s: load_split(replay, s, progress) for s in splits}
+        pri = Priors.load(priors) if priors is not None else _fit_priors(loaded["train"], max_per_type)
+        pri.save(out / PRIORS_FILE)
+        pools = {s: SentencePool.build(u.facts for u in loaded[s].usable) for s in splits}
+        params = GenParams(pri, seed, max_per_type, hold)
+        rows = generate_rows({s: loaded[s].usable for s in splits}, pools, params, executor=executor,
+                             workers=workers, progress=progress)
+    if skip_counts is None:
+        skip_counts = GENERATOR_VERSION not in FROZEN_MANIFESTS
+    shards, summaries = _write_splits(out, rows, loaded, include_ood, skip_counts)
+    manifest = {
+        "schema_version": SCHEMA_VERSION,
+        "generator_version": GENERATOR_VERSION,
+        "seed": seed,
+        "max_per_type": max_per_type,
+        "inputs": {
+            "alfred": inputs,
+            "replay": {s: {"backend": ",".join(replay_backends(replay, s)),
+                           "states_sha256": sha256_file(states_path(replay, s)),
+                           "scenes_sha256": sha256_file(scenes_path(replay, s))} for s in splits},
+            "priors": {"path": PRIORS_FILE, "sha256": sha256_file(out / PRIORS_FILE),
+                       "computed": priors is None},
+        },
+        "holdout": hold_info,
+        "splits": summaries,
+        "shards": shards,
+        "excluded": [x for s in splits for x in loaded[s].excluded],
+    }
+    write_json(out / "manifest.json", manifest)
+    return manifest
+
+
+@contextlib.contextmanager
+def _cyclic_gc_off() -> Iterator[None]:
+    """No cyclic garbage collection while the episodes are loaded and their questions drawn.
+    A build holds millions of small long-lived objects and makes few reference cycles: the
+    collector would rescan them over and over (measured: a quarter of the build's time)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def _check_args(splits: Iterable[str], max_per_type: int, workers: int | None, priors) -> list[str]:
+    chosen = [s for s in QA_SPLITS if s in set(splits)]
+    if not chosen:
+        raise BuildError(f"no QA split selected; expected some of {', '.join(QA_SPLITS)}")
+    if max_per_type < 1:
+        raise BuildError("--max-per-type must be at least 1")
+    if workers is not None and workers < 0:
+        raise BuildError("--workers must be 0 (one per core) or more")
+    if priors is None and "train" not in chosen:
+        raise BuildError("priors come from train: add train to --splits or pass --priors "
+                         "<release>/priors.json")
+    return chosen
+
+
+def _fit_priors(train: SplitEpisodes, max_per_type: int) -> Priors:
+    if not train.usable:
+        raise BuildError("no usable train episodes to compute priors from")
+    return compute_priors([u.facts for u in train.usable], {u.episode.episode_id: u.visibility
+                                                            for u in train.usable}, max_per_type)
+
+
+def _write_splits(out: Path, rows: dict[str, SplitRows], loaded: dict[str, SplitEpisodes], include_ood: bool,
+                  with_skips: bool) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Every split's shards and its manifest summary (the ood split last)."""
+    shards, summaries = [], {}
+    for s, r in rows.items():
+        shards += write_shards(out, s, r.table)
+        summaries[s] = split_summary(r.table, TABLE) | {"excluded": len(loaded[s].excluded)}
+        if with_skips:
+            summaries[s]["skipped"] = r.skipped
+    if include_ood:
+        table = ood_table()
+        shards += write_shards(out, OOD_SPLIT, table)
+        summaries[OOD_SPLIT] = split_summary(table, OOD_QTYPES)
+    return shards, summaries
 
 
 def _holdout_episodes(path: Path | None, set_id: int | None) -> tuple[dict[str, set[str]], dict | None]:
@@ -67,7 +170,7 @@ def _holdout_episodes(path: Path | None, set_id: int | None) -> tuple[dict[str, 
         raise BuildError(f"{path}: sets: no set with id {set_id!r} (pass --holdout-set with one of "
                          f"{[s.get('id') for s in data.get('sets', [])]})")
     eps = {split: set(ids) for split, ids in sets[0].get("episodes", {}).items()}
-    return eps, {"file_sha256": _sha256(path), "set": set_id}
+    return eps, {"file_sha256": sha256_file(path), "set": set_id}
 
 
 def _alfred_inputs(replay: Path, splits: list[str], alfred: Any, progress: bool) -> dict[str, str]:
@@ -94,115 +197,5 @@ def _alfred_inputs(replay: Path, splits: list[str], alfred: Any, progress: bool)
     return dict(sorted(inputs.items()))
 
 
-def build(
-    replay: str | Path,
-    out: str | Path,
-    *,
-    alfred: str | Path | AlfredSource | bool | None = None,
-    splits: Iterable[str] = QA_SPLITS,
-    max_per_type: int = 10,
-    seed: int = 0,
-    priors: str | Path | None = None,
-    holdout: str | Path | None = None,
-    holdout_set: int | None = None,
-    include_ood: bool = True,
-    progress: bool = True,
-    workers: int | None = None,
-) -> dict[str, Any]:
-    """Build a release folder; return its manifest. Raises BuildError for unusable inputs.
-
-    ``alfred``: where ALFRED is (None: the default location when there is one); the replay
-    folder's episodes are re-ingested from it when its checksums changed. ``False``: use the
-    replay folder's episodes as they are (their ingest stamps name the inputs)."""
-    # A build holds millions of small long-lived objects and makes few reference cycles: the
-    # cyclic collector would rescan them over and over (a quarter of the build's time), and in
-    # a forked worker its scans would copy every inherited page.
-    gc_on = gc.isenabled()
-    gc.disable()
-    arrow_pool = pa.default_memory_pool()
-    pa.set_memory_pool(build_memory_pool())
-    try:
-        return _build(Path(replay), Path(out), alfred, splits, max_per_type, seed, priors, holdout,
-                      holdout_set, include_ood, progress, workers)
-    finally:
-        pa.set_memory_pool(arrow_pool)
-        if gc_on:
-            gc.enable()
-
-
-def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, holdout, holdout_set,
-           include_ood, progress, workers) -> dict[str, Any]:
-    splits = [s for s in QA_SPLITS if s in set(splits)]
-    if not splits:
-        raise BuildError(f"no QA split selected; expected some of {', '.join(QA_SPLITS)}")
-    if max_per_type < 1:
-        raise BuildError("--max-per-type must be at least 1")
-    if workers is not None and workers < 0:
-        raise BuildError("--workers must be 0 (one per core) or more")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "manifest.json").unlink(missing_ok=True)  # from here until the end, the folder is not a release
-
-    inputs = _alfred_inputs(replay, splits, alfred, progress)
-    for s in splits:  # before any worker starts: a missing table is the user's error, not a worker's
-        for p in (episodes_path(replay, s), scenes_path(replay, s), states_path(replay, s)):
-            if not p.exists():
-                raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {s} --out {replay}` "
-                                          "(or pass --alfred for the episodes)")
-    if priors is None and "train" not in splits:
-        raise BuildError("priors come from train: add train to --splits or pass --priors "
-                         "<release>/priors.json")
-    hold, hold_info = _holdout_episodes(Path(holdout) if holdout else None, holdout_set)
-    shards_of: dict[str, list[dict[str, Any]]] = {}
-    summaries: dict[str, Any] = {}
-    with Workers(replay, splits, workers or default_workers(), progress, seed,
-                 ood_out=out if include_ood else None) as pool:
-        loaded = pool.load()
-        pri = Priors.load(priors) if priors is not None else fit_priors(loaded["train"].train, max_per_type)
-        pri.save(out / PRIORS_FILE)
-        pool.start(GenParams(hold, pri, seed, max_per_type))
-        for s, (shards, summary) in pool.write(out).items():
-            shards_of[s] = shards
-            summaries[s] = summary | ({"excluded": len(loaded[s].excluded)} if s in loaded else {})
-    shards = [sh for s in [*splits, OOD_SPLIT] for sh in shards_of.get(s, [])]
-    summaries = {s: summaries[s] for s in [*splits, OOD_SPLIT] if s in summaries}
-    excluded = [x for s in splits for x in loaded[s].excluded]
-
-    manifest = {
-        "schema_version": SCHEMA_VERSION,
-        "generator_version": GENERATOR_VERSION,
-        "seed": seed,
-        "max_per_type": max_per_type,
-        "inputs": {
-            "alfred": inputs,
-            "replay": {
-                s: {
-                    "backend": ",".join(replay_backends(replay, s)),
-                    "states_sha256": _sha256(states_path(replay, s)),
-                    "scenes_sha256": _sha256(scenes_path(replay, s)),
-                }
-                for s in splits
-            },
-            "priors": {"path": PRIORS_FILE, "sha256": _sha256(out / PRIORS_FILE),
-                       "computed": priors is None},
-        },
-        "holdout": hold_info,
-        "splits": summaries,
-        "shards": shards,
-        "excluded": excluded,
-    }
-    write_json(out / "manifest.json", manifest)
-    return manifest
-
-
-__all__ = ["BuildError", "DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "build",
-           "load_split", "split_summary", "write_shards"]
-
-
-class _CallableModule(types.ModuleType):
-    """``qagen.build`` names this module once it is imported; calling it calls :func:`build`."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return build(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
+__all__ = ["DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "BuildError",
+           "ReplayTablesMissing", "build", "load_split", "split_summary", "write_shards"]

@@ -1,25 +1,30 @@
 """Questions for one episode: ``generate(episode, visibility, rng, max_per_type, priors=...)``.
 
 The same function builds the static corpus and serves trainers that draw fresh questions
-every epoch. The qtypes draw from ``rng`` one after another in the fixed qtype order.
+every epoch. The types of :data:`qagen.qtypes.TABLE` draw from ``rng`` one after another in
+table order; this base does what every type shares: it drops questions an earlier type
+asked, balances yes/no, applies the cap, and records why a type asked nothing.
 """
 
 from __future__ import annotations
 
 import hashlib
-import sys
-import types
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .episode import Episode
-from .questions import QA, REGISTRY, Context, EpisodeFacts, SentencePool, episode_facts
-from .schema import CATEGORY, QUESTION_QTYPES, SUMMARY_QTYPES, YES_NO_QTYPES
+from .qtypes import TABLE
+from .questions import QA, Context, EpisodeFacts, NoQuestion, SentencePool, episode_facts
+from .rows import row_dict
 from .visibility import Visibility
 
 GENERATOR_VERSION = "1.0"
-DEFAULT_QTYPES = QUESTION_QTYPES + SUMMARY_QTYPES
+DEFAULT_QTYPES = tuple(TABLE)
+# Reasons the base itself gives, beside the generators' own.
+ALL_ASKED = "every question already asked by an earlier type"
+NO_PAIR = "no yes/no pair left once repeats are dropped"
+NOTHING = "no candidates"
 
 
 def episode_rng(seed: int, episode_id: str) -> np.random.Generator:
@@ -49,7 +54,14 @@ def _balance(rng: np.random.Generator, qas: list) -> list:
     return [q for i, q in enumerate(qas) if i in keep]
 
 
-def generate_qas(
+class Generated(NamedTuple):
+    """An episode's questions as (k, QA) in table order, and per qtype that asked nothing, why."""
+
+    qas: list[tuple[int, QA]]
+    skipped: dict[str, str]
+
+
+def generate_episode(
     episode: Episode,
     visibility: Visibility,
     rng: np.random.Generator,
@@ -58,33 +70,47 @@ def generate_qas(
     priors: Any,
     pool: SentencePool | None = None,
     facts: EpisodeFacts | None = None,
-    qtypes: tuple[str, ...] = DEFAULT_QTYPES,
-) -> list[tuple[int, QA]]:
-    """(k, QA) per question, in qtype order: what :func:`generate` turns into rows."""
+    qtypes: tuple[str, ...] | None = None,
+) -> Generated:
+    """The questions of every type of ``qtypes`` (default: the whole table) for one episode:
+    what :func:`generate` turns into rows."""
     if priors is None:
         raise ValueError("generate() needs priors: Priors.load(<release>/priors.json) or compute_priors(...)")
     if facts is None:
         facts = episode_facts(episode, visibility.known_types)
     taken: set[tuple[str, str]] = set()
-    shared: dict[str, Any] = {"taken": taken}
     out: list[tuple[int, QA]] = []
-    ctx = Context(facts, visibility, rng, max_per_type, priors, pool, shared)  # the same for every qtype
-    for qtype in DEFAULT_QTYPES:
-        if qtype not in qtypes:
+    skipped: dict[str, str] = {}
+    ctx = Context(facts, visibility, rng, max_per_type, priors, pool, {"taken": taken})  # shared by all types
+    for qt in TABLE.values():
+        if qtypes is not None and qt.name not in qtypes:
             continue
-        # Drop what an earlier qtype asked; of repeats, keep the first place and the last record.
+        try:
+            drawn = qt.generate(ctx)
+        except NoQuestion as e:
+            skipped[qt.name] = e.reason
+            continue
+        # Drop what an earlier type asked; of repeats, keep the first place and the last record.
         unique: dict[tuple[str, str], QA] = {}
-        for q in REGISTRY[qtype](ctx):
+        for q in drawn:
             key = (q.question, q.answer)
             if key not in taken:
                 unique[key] = q
         qas = list(unique.values())
-        if qtype in YES_NO_QTYPES:
+        if qt.answers == "yes_no":
             qas = _balance(rng, qas)
+        if not qas:
+            skipped[qt.name] = NOTHING if not drawn else ALL_ASKED if not unique else NO_PAIR
         for k, q in enumerate(qas[:max_per_type]):
             taken.add((q.question, q.answer))
             out.append((k, q))
-    return out
+    return Generated(out, skipped)
+
+
+def generate_qas(episode: Episode, visibility: Visibility, rng: np.random.Generator, max_per_type: int = 10,
+                 **kw: Any) -> list[tuple[int, QA]]:
+    """(k, QA) per question, in table order (:func:`generate_episode` without the reasons)."""
+    return generate_episode(episode, visibility, rng, max_per_type, **kw).qas
 
 
 def generate(
@@ -96,7 +122,7 @@ def generate(
     priors: Any,
     pool: SentencePool | None = None,
     facts: EpisodeFacts | None = None,
-    qtypes: tuple[str, ...] = DEFAULT_QTYPES,
+    qtypes: tuple[str, ...] | None = None,
 ) -> list[dict[str, Any]]:
     """One row dict per question (columns of :data:`qagen.schema.QA_ARROW_SCHEMA`).
 
@@ -106,36 +132,8 @@ def generate(
     """
     qas = generate_qas(episode, visibility, rng, max_per_type, priors=priors, pool=pool, facts=facts,
                        qtypes=qtypes)
-    return [_row(episode, q, k) for k, q in qas]
+    return [row_dict(episode, q, k) for k, q in qas]
 
 
-def _row(ep: Episode, q: QA, k: int) -> dict[str, Any]:
-    return {
-        "question_id": f"{ep.episode_id}/{q.qtype}/{k:02d}",
-        "split": ep.split,
-        "episode_id": ep.episode_id,
-        "task_path": ep.task_path,
-        "scene": ep.scene,
-        "task_type": ep.task_type,
-        "qtype": q.qtype,
-        "category": CATEGORY[q.qtype],
-        "question": q.question,
-        "answer": q.answer,
-        "choices": list(q.choices),
-        "objects": list(q.objects),
-        "high_idx": q.high_idx,
-        "annotation_idx": q.annotation_idx,
-    }
-
-
-__all__ = ["DEFAULT_QTYPES", "GENERATOR_VERSION", "episode_rng", "generate", "generate_qas"]
-
-
-class _CallableModule(types.ModuleType):
-    """``qagen.generate`` names this module once it is imported; calling it calls :func:`generate`."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return generate(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
+__all__ = ["DEFAULT_QTYPES", "GENERATOR_VERSION", "Generated", "episode_rng", "generate", "generate_episode",
+           "generate_qas"]

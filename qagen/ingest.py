@@ -19,6 +19,7 @@ from tqdm.auto import tqdm
 from .alfred import AlfredSource
 from .episode import Episode, EpisodeError, parse_episode
 from .fileio import read_json, read_parquet, write_json, write_parquet
+from .replay_tables import episodes_path
 
 EPISODES_SCHEMA = pa.schema(
     [
@@ -106,10 +107,6 @@ def episodes_table(rows: list[IngestRow]) -> pa.Table:
             for r in rows]
     cols = {name: [getattr(r, name) for r in rows] for name in EPISODES_SCHEMA.names}
     return pa.table(cols, schema=EPISODES_SCHEMA)
-
-
-def episodes_path(work_dir: str | Path, split: str) -> Path:
-    return Path(work_dir) / "episodes" / f"{split}.parquet"
 
 
 def ingest(

@@ -13,7 +13,7 @@ Saved as ``priors.json`` in a release so valid splits can be rebuilt without tra
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -24,13 +24,11 @@ from typing import NamedTuple
 import numpy as np
 
 from .fileio import read_json, write_json
-from .questions.base import EpisodeFacts
-from .questions.objects import object_candidates
+from .qtypes import TABLE
+from .questions import EpisodeFacts, object_negatives
 from .visibility import Visibility
 
 PRIORS_VERSION = "1"
-OBJECT_FITS = {"object_yes_no": 2, "object_either_or": 1}  # qtype → divisor of max_per_type for k
-STEP_FITS = {"simple_action_yes_no": 2, "simple_action_either_or": 1}
 
 
 @dataclass
@@ -179,22 +177,26 @@ def _fit(yes_of, no: np.ndarray, n: int, rounds: int = 30) -> np.ndarray:
 
 
 class TrainEpisode(NamedTuple):
-    """What the priors read of one usable train episode (small: a build worker sends one per
-    episode to the process that fits the priors)."""
+    """What the priors read of one usable train episode."""
 
     episode_id: str
     steps: tuple[tuple[str, str], ...]  # (verb, converted text) of each plan step
-    done: frozenset[str]  # EpisodeFacts.done: every step text the episode did
-    seen: frozenset[str]  # Visibility.seen
-    negatives: tuple[str, ...]  # its object negatives among the types of a superset of the universe
+    done: frozenset[str]  # EpisodeFacts.done: the steps that are never its negatives (step_negative)
+    seen: frozenset[str]  # Visibility.seen: its object positives
+    negatives: tuple[str, ...]  # object_negatives(visibility, universe)
 
     @classmethod
     def of(cls, facts: EpisodeFacts, vis: Visibility, universe: tuple[str, ...]) -> TrainEpisode:
-        """``universe``: any superset of the train object universe (the types seen in usable
-        train episodes): a negative is judged type by type, so the negatives among the
-        universe are these negatives that are in it."""
+        """``universe``: :func:`object_universe` of the train episodes, as the generator will
+        see it in :attr:`Priors.object_universe`."""
         return cls(facts.episode_id, tuple((s.verb, s.text) for s in facts.steps), facts.done, vis.seen,
-                   tuple(object_candidates(vis, universe)[1]))
+                   tuple(object_negatives(vis, universe)))
+
+
+def object_universe(visibilities: Iterable[Visibility]) -> tuple[str, ...]:
+    """The object types negatives are drawn from: every type seen in a usable train episode
+    (the same set as :attr:`Priors.object_universe` of the priors fitted on them)."""
+    return tuple(sorted(set().union(*(v.seen for v in visibilities))))
 
 
 def _object_problem(eps: Sequence[TrainEpisode], seen: dict[str, int]):
@@ -276,15 +278,27 @@ def _step_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
 def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
                    max_per_type: int = 10) -> Priors:
     """Priors from the usable train episodes (``facts``: their :class:`EpisodeFacts`) and
-    their visibility."""
-    universe = tuple(sorted(set().union(*(vis[f.episode_id].seen for f in facts))))
+    their visibility: the build's entry point."""
+    universe = object_universe(vis[f.episode_id] for f in facts)
     return fit_priors([TrainEpisode.of(f, vis[f.episode_id], universe) for f in facts], max_per_type)
+
+
+def _problem(weights: str, pri: Priors, eps: Sequence[TrainEpisode]):
+    """The arrays a fit of ``weights`` ("object" or "step") works on, shared by its qtypes."""
+    if weights == "object":
+        return _object_problem(eps, pri.object_seen)
+    return _step_problem(eps, pri.step_counts, pri.step_verbs)
+
+
+_FIT = {"object": _object_fit, "step": _step_fit}
 
 
 def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10, threads: int = 2) -> Priors:
     """Priors from what :class:`TrainEpisode` keeps of each usable train episode, in any
-    order. The four weight fits run in ``threads`` threads (numpy releases the GIL for its
-    array work); each fit does the same operations in any thread, so the floats never change."""
+    order: the counts, then one weight fit per qtype whose :data:`qagen.qtypes.TABLE` entry
+    names a :class:`~qagen.qtypes.PriorFit`. The fits run in ``threads`` threads (numpy
+    releases the GIL for its array work); a fit does the same operations in any thread, so
+    the floats never change."""
     eps = sorted(episodes, key=lambda e: e.episode_id)
     if not eps:
         raise ValueError("no usable train episodes to compute priors from")
@@ -293,15 +307,15 @@ def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10, threads
     verbs = {t: v for e in eps for v, t in e.steps}
     pri = Priors(max_per_type, len(eps), dict(sorted(seen.items())), dict(sorted(counts.items())),
                  dict(sorted(verbs.items())))
+    fits = {q.name: q.prior for q in TABLE.values() if q.prior is not None}
     with ThreadPoolExecutor(max_workers=max(1, threads)) as ex:
-        obj = ex.submit(_object_problem, eps, pri.object_seen)
-        stp = ex.submit(_step_problem, eps, pri.step_counts, pri.step_verbs)
-        o, s = obj.result(), stp.result()  # waited for here, never inside a pool thread
-        ofits = {q: ex.submit(_object_fit, o, div, max_per_type) for q, div in OBJECT_FITS.items()}
-        sfits = {q: ex.submit(_step_fit, s, div, max_per_type) for q, div in STEP_FITS.items()}
-        pri.object_weights = {q: f.result() for q, f in ofits.items()}
-        pri.step_weights = {q: f.result() for q, f in sfits.items()}
+        problems = {w: ex.submit(_problem, w, pri, eps) for w in sorted({f.weights for f in fits.values()})}
+        problems = {w: p.result() for w, p in problems.items()}  # waited for here, never in a pool thread
+        weights = {q: ex.submit(_FIT[f.weights], problems[f.weights], f.per, max_per_type)
+                   for q, f in fits.items()}
+        pri.object_weights = {q: w.result() for q, w in weights.items() if fits[q].weights == "object"}
+        pri.step_weights = {q: w.result() for q, w in weights.items() if fits[q].weights == "step"}
     return pri
 
 
-__all__ = ["PRIORS_VERSION", "Priors", "TrainEpisode", "compute_priors", "fit_priors"]
+__all__ = ["PRIORS_VERSION", "Priors", "TrainEpisode", "compute_priors", "fit_priors", "object_universe"]

@@ -1,9 +1,9 @@
-"""How a split's rows become ``<split>/part-NNNNN.parquet`` shards, and who writes which.
+"""How a split's rows become ``<split>/part-NNNNN.parquet`` shards.
 
 A shard holds rows ``[j·ROWS_PER_SHARD, (j+1)·ROWS_PER_SHARD)`` of the split in question_id
 order, in row groups of ROW_GROUP_SIZE rows, each written from a single Arrow chunk (the
 Parquet writer starts a data page where a chunk starts), so a shard's bytes depend on its
-rows only, never on which process gathered them.
+rows only, never on how many chunks of episodes they were generated in.
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ def shard_count(rows: int) -> int:
 
 def chunked_by(t: pa.Table, size: int) -> pa.Table:
     """``t`` with one chunk per ``size`` rows: a row group must be one chunk for the file's
-    bytes not to depend on how the rows were gathered (from how many workers). Only a group
-    that straddles a chunk border is copied."""
+    bytes not to depend on how the rows were gathered. Only a group that straddles a chunk
+    border is copied."""
     groups = []
     for start in range(0, t.num_rows, size):
         g = t.slice(start, size)
@@ -75,29 +75,5 @@ def remove_shards(out: Path, split: str) -> None:
             old.unlink()
 
 
-def shard_plan(counts: list[int]) -> list[list[tuple[int, int, int]]]:
-    """For rows held in order by several holders (``counts[w]`` rows each), each shard's pieces
-    as (holder, first local row, end local row), in row order."""
-    plan: list[list[tuple[int, int, int]]] = []
-    total = sum(counts)
-    starts = [sum(counts[:w]) for w in range(len(counts))]
-    for j in range(shard_count(total)):
-        a, b = j * ROWS_PER_SHARD, min((j + 1) * ROWS_PER_SHARD, total)
-        pieces = []
-        for w, (s0, n) in enumerate(zip(starts, counts, strict=True)):
-            lo, hi = max(a, s0), min(b, s0 + n)
-            if lo < hi:
-                pieces.append((w, lo - s0, hi - s0))
-        plan.append(pieces)
-    return plan
-
-
-def shard_owner(pieces: list[tuple[int, int, int]]) -> int:
-    """Who writes a shard: the holder of most of its rows (the others send theirs); holder 0
-    writes an empty shard."""
-    return max(pieces, key=lambda p: (p[2] - p[1], -p[0]))[0] if pieces else 0
-
-
 __all__ = ["DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "chunked_by", "remove_shards",
-           "sha256_file", "shard_count", "shard_owner", "shard_path", "shard_plan", "write_shard",
-           "write_shards"]
+           "sha256_file", "shard_count", "shard_path", "write_shard", "write_shards"]

@@ -4,16 +4,14 @@ Checks, in order: the manifest against ``schemas/manifest.schema.json`` (jsonsch
 shard's path (inside the release), checksum, row count and Arrow schema; every row against
 ``schemas/qa_row.schema.json``, vectorised with pyarrow.compute from the schema file itself;
 ids unique and well formed; counts and balance against the manifest and the corpus rules.
-With ``alfred``/``replay`` it re-derives every answer from its episode (:mod:`qagen.rederive`-style
-checks in :func:`rederive`), without any of the generator's sampling code.
+With ``alfred``/``replay`` it re-derives every answer from its episode (:mod:`qagen.rederive`:
+each qtype's check in :data:`qagen.qtypes.TABLE`), without any of the generator's sampling code.
 """
 
 from __future__ import annotations
 
 import hashlib
 import re
-import sys
-import types
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -300,20 +298,12 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
     _check_table(table, manifest, report)
     report.checked.update({"shards": len(manifest["shards"]), "rows": table.num_rows})
     if report.ok and (alfred is not None or replay is not None):
+        from .priors import Priors
         from .rederive import rederive
 
-        rederive(table, manifest, report, alfred=alfred, replay=replay)
+        rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp))
     return report
 
 
 __all__ = ["Report", "arrow_schema_of", "check_rows", "load_schema", "validate"]
 
-
-class _CallableModule(types.ModuleType):
-    """``qagen.validate`` names this module once it is imported; calling it calls :func:`validate`."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return validate(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

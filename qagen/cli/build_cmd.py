@@ -25,6 +25,7 @@ def build(
                                            "archives changed (--no-ingest: use them as they are)"),
     progress: bool = typer.Option(True, help="progress bars"),
     workers: int = typer.Option(0, help="worker processes (0: one per core); the output is the same for any"),
+    executor: str = typer.Option("local", help="where generation runs: local processes or ray (same output)"),
 ) -> None:
     """Generate the nine question types and two summaries for every usable episode, as Parquet shards.
 
@@ -40,7 +41,8 @@ def build(
         chosen = [s for s in splits.split(",") if s]
         m = run_build(replay, out, alfred=alfred if ingest else False, splits=chosen,
                       max_per_type=max_per_type, seed=seed, priors=priors, holdout=holdout,
-                      holdout_set=holdout_set, progress=progress, workers=workers or None)
+                      holdout_set=holdout_set, progress=progress, workers=workers or None,
+                      executor=executor)
     except (BuildError, ReplayTablesMissing, AlfredNotFound, EpisodeError, ValueError, OSError) as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(1) from e

@@ -1,13 +1,9 @@
-"""The question types: one small generator function per type, registered by ``qtype``.
+"""The question generators, one small module per family; :mod:`qagen.qtypes` declares the
+types (category, generator, answer check, prior fit) in one table."""
 
-``REGISTRY`` maps every qtype of :data:`qagen.schema.QUESTION_QTYPES` and
-:data:`qagen.schema.SUMMARY_QTYPES` to a function ``Context → list[QA]``.
-"""
+from .actions import SentencePool, sentence_negative, step_negative
+from .base import QA, CheckContext, Context, EpisodeFacts, NoQuestion, Step, episode_facts
+from .objects import object_negatives, type_phrase
 
-from . import actions, objects, summary, temporal  # noqa: F401  (each module registers its types)
-from .actions import SentencePool
-from .base import QA, REGISTRY, Context, EpisodeFacts, Step, episode_facts
-from .objects import object_candidates, type_phrase
-
-__all__ = ["QA", "REGISTRY", "Context", "EpisodeFacts", "SentencePool", "Step", "episode_facts",
-           "object_candidates", "type_phrase"]
+__all__ = ["QA", "CheckContext", "Context", "EpisodeFacts", "NoQuestion", "SentencePool", "Step",
+           "episode_facts", "object_negatives", "sentence_negative", "step_negative", "type_phrase"]

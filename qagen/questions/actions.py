@@ -1,19 +1,31 @@
 """Action questions: "did you {step}?", "did you {human sentence}?", "did you {A} or {B}?".
 
 A negative is the same verb with other arguments, drawn by the train frequency of that step
-and never something the episode did (plan step or low-level interaction). A complex
-negative is a human sentence from another episode of the same split describing such a step.
+and never something the episode did (plan step or low-level interaction:
+:func:`step_negative`). A complex negative is a human sentence from another episode of the
+same split describing such a step (:func:`sentence_negative`).
 """
 
 from __future__ import annotations
 
+import re
 from bisect import bisect_right
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from .base import QA, Context, EpisodeFacts, balanced_first, register, shuffled, weighted_order
+from .base import (
+    QA,
+    CheckContext,
+    Context,
+    EpisodeFacts,
+    NoQuestion,
+    balanced_first,
+    shuffled,
+    weighted_order,
+)
 
 
 @dataclass
@@ -26,13 +38,6 @@ class SentencePool:
 
     @classmethod
     def build(cls, facts: Iterable[EpisodeFacts]) -> SentencePool:
-        return cls.from_parts([cls.part(facts)])
-
-    @staticmethod
-    def part(facts: Iterable[EpisodeFacts]) -> tuple[dict[str, tuple[str, ...]], dict[str, str]]:
-        """What some episodes add to the pool: sentence → step texts it describes, step text →
-        verb. Parts of disjoint episode sets merge (:meth:`from_parts`) into the same pool as
-        one :meth:`build` over all of them."""
         desc: dict[str, set[str]] = {}
         verb_of: dict[str, str] = {}
         for f in facts:
@@ -40,29 +45,10 @@ class SentencePool:
                 for step, s in zip(f.steps, sents, strict=True):
                     desc.setdefault(s, set()).add(step.text)
                     verb_of[step.text] = step.verb
-        return {s: tuple(v) for s, v in desc.items()}, verb_of
-
-    @classmethod
-    def from_parts(cls, parts: Iterable[tuple[dict[str, tuple[str, ...]], dict[str, str]]]) -> SentencePool:
-        desc: dict[str, tuple[str, ...]] = {}
-        verb_of: dict[str, str] = {}
-        for d, v in parts:
-            verb_of.update(v)
-            if not desc:
-                desc = dict(d)
-                continue
-            for s, texts in d.items():
-                old = desc.get(s)
-                desc[s] = texts if old is None else tuple(set(old).union(texts))
         by_text: dict[str, list[str]] = {}
-        for s, texts in desc.items():
-            for t in texts:
-                if t in by_text:
-                    by_text[t].append(s)
-                else:
-                    by_text[t] = [s]
-        for sents in by_text.values():
-            sents.sort()  # each text's sentences in sorted order, as if appended in sorted order
+        for s in sorted(desc):
+            for t in desc[s]:
+                by_text.setdefault(t, []).append(s)
         return cls(dict(sorted(by_text.items())), {s: frozenset(v) for s, v in desc.items()}, verb_of)
 
     _cdf: dict = field(default_factory=dict, repr=False)
@@ -74,6 +60,18 @@ class SentencePool:
             texts = [t for t in self.by_text if self.verb_of[t] == verb]
             self._cdf[key] = (texts, np.cumsum([priors.step_count(t) for t in texts], dtype=float).tolist())
         return self._cdf[key]
+
+
+def step_negative(facts: EpisodeFacts, text: str) -> bool:
+    """May step ``text`` be a negative of this episode? Only when the episode never did it,
+    in its plan or at the low level (the generators, the priors fit and the checks apply this)."""
+    return text not in facts.done
+
+
+def sentence_negative(facts: EpisodeFacts, sentence: str, describes: frozenset[str] | set[str]) -> bool:
+    """May a human ``sentence`` (describing the step texts ``describes``) be a complex negative
+    of this episode? Not one of its own sentences, and naming nothing it did."""
+    return sentence not in facts.sentences and all(step_negative(facts, t) for t in describes)
 
 
 def _positive_texts(ctx: Context, qtype: str) -> list[tuple[str, int, str]]:
@@ -104,11 +102,11 @@ class _Negatives:
         for _ in range(64):
             # bisect_right on the list is np.searchsorted(side="right") without numpy's per-call cost
             t = texts[min(bisect_right(cum, draw() * top), last)]
-            if t not in done and t not in used:
+            if t not in done and t not in used:  # step_negative, inlined: this runs ~10^6 times
                 used.add(t)
                 return t
         # Nearly everything rejected (a tiny candidate set): fall back to an exact draw.
-        rest = [t for t in texts if t not in done and t not in self.used]
+        rest = [t for t in texts if step_negative(self.ctx.facts, t) and t not in self.used]
         if not rest:
             return None
         t = weighted_order(self.ctx.rng, rest, [self.ctx.priors.step_count(x) for x in rest])[0]
@@ -128,18 +126,26 @@ def _pairs(ctx: Context, qtype: str, k: int) -> list[tuple[tuple[str, int, str],
     return out
 
 
-@register("simple_action_yes_no")
+def _no_pairs(k: int) -> NoQuestion:
+    return NoQuestion("cap below one pair" if k <= 0 else "no same-verb step the episode did not do")
+
+
 def simple_action_yes_no(ctx: Context) -> list[QA]:
     qas = []
-    for (text, hi, _), negative in _pairs(ctx, "simple_action_yes_no", ctx.max_per_type // 2):
+    k = ctx.max_per_type // 2
+    pairs = _pairs(ctx, "simple_action_yes_no", k)  # draws even for k == 0: the order of draws is v1's
+    if not pairs:
+        raise _no_pairs(k)
+    for (text, hi, _), negative in pairs:
         qas.append(QA("simple_action_yes_no", f"did you {text}?", "yes", high_idx=hi))
         qas.append(QA("simple_action_yes_no", f"did you {negative}?", "no"))
     return shuffled(ctx.rng, qas)
 
 
-@register("simple_action_either_or")
 def simple_action_either_or(ctx: Context) -> list[QA]:
     pairs = _pairs(ctx, "simple_action_either_or", ctx.max_per_type)
+    if not pairs:
+        raise _no_pairs(ctx.max_per_type)
     out = []
     for ((text, hi, _), negative), first in zip(pairs, balanced_first(ctx.rng, len(pairs)), strict=True):
         opts = (text, negative) if first else (negative, text)
@@ -155,7 +161,7 @@ def _sentence_for(ctx: Context, pool: SentencePool, text: str, own: frozenset[st
     sents = pool.by_text[text]
     described, done = pool.described, ctx.facts.done
 
-    def ok(s: str) -> bool:
+    def ok(s: str) -> bool:  # sentence_negative, with own and done at hand
         return (s not in own and s not in used and described[s].isdisjoint(done)
                 and (f"did you {s}?", "no") not in taken)
 
@@ -168,12 +174,13 @@ def _sentence_for(ctx: Context, pool: SentencePool, text: str, own: frozenset[st
     return rest[int(ctx.rng.integers(len(rest)))] if rest else None
 
 
-@register("complex_action_yes_no")
 def complex_action_yes_no(ctx: Context) -> list[QA]:
     pool: SentencePool | None = ctx.pool
     facts = ctx.facts
-    if pool is None or not facts.aligned:
-        return []
+    if pool is None:
+        raise NoQuestion("no sentence pool")
+    if not facts.aligned:
+        raise NoQuestion("no annotation as long as the plan")
     own = facts.sentences
     taken = ctx.extra.get("taken", set())
     k = ctx.max_per_type // 2
@@ -203,7 +210,57 @@ def complex_action_yes_no(ctx: Context) -> list[QA]:
         qas.append(QA("complex_action_yes_no", f"did you {sent}?", "yes", high_idx=step.high_idx,
                       annotation_idx=i))
         qas.append(QA("complex_action_yes_no", f"did you {negative}?", "no"))
+    if not qas:
+        raise NoQuestion("no step with a negative sentence")
     return shuffled(ctx.rng, qas)
 
 
-__all__ = ["SentencePool"]
+# -- answer checks (``validate --replay``) ------------------------------------------------
+
+
+def _plan_step(r: dict[str, Any], c: CheckContext) -> int | None:
+    return next((j for j, s in enumerate(c.facts.steps) if s.high_idx == r["high_idx"]), None)
+
+
+def check_simple_action_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
+    m = _DID.match(r["question"])
+    if not m:
+        return "question is not 'did you …?'"
+    if r["answer"] == "yes":
+        j = _plan_step(r, c)
+        return None if j is not None and c.facts.steps[j].text == m[1] else "yes, but not the plan step named"
+    return None if step_negative(c.facts, m[1]) else f"'{m[1]}' was done, answered no"
+
+
+def check_complex_action_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
+    m = _DID.match(r["question"])
+    if not m:
+        return "question is not 'did you …?'"
+    s = m[1]
+    if r["answer"] == "yes":
+        j = _plan_step(r, c)
+        ann = c.facts.aligned.get(r["annotation_idx"])
+        return None if j is not None and ann and ann[j] == s else "sentence is not that annotation's step"
+    eps, described = c.sentences.get(s, (set(), set()))
+    if not eps - {c.facts.episode_id}:
+        return "negative sentence comes from no other episode of the split"
+    if not sentence_negative(c.facts, s, described):
+        return "negative sentence describes something this episode did"
+    return None
+
+
+def check_simple_action_either_or(r: dict[str, Any], c: CheckContext) -> str | None:
+    m = _EITHER.match(r["question"])
+    ch, a = r["choices"], r["answer"]
+    if not m or r["question"] != f"did you {ch[0]} or {ch[1]}?":
+        return "question does not match its choices"
+    other = ch[1] if a == ch[0] else ch[0]
+    if a not in {s.text for s in c.facts.steps} or not step_negative(c.facts, other):
+        return "answer is not the plan step, or the other option was done"
+    return None
+
+
+_DID = re.compile(r"^did you (.+)\?$")
+_EITHER = re.compile(r"^did you (.+) or (.+)\?$")
+
+__all__ = ["SentencePool", "sentence_negative", "step_negative"]

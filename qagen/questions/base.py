@@ -174,15 +174,30 @@ class Context:
 
 
 Generator = Callable[[Context], list[QA]]
-REGISTRY: dict[str, Generator] = {}
 
 
-def register(qtype: str) -> Callable[[Generator], Generator]:
-    def deco(fn: Generator) -> Generator:
-        REGISTRY[qtype] = fn
-        return fn
+class NoQuestion(Exception):  # noqa: N818 (a result, not an error)
+    """A generator's word that it has nothing to ask of this episode, and why (the manifest
+    counts episodes per qtype and reason, as CLEVR's generator reports its rejections)."""
 
-    return deco
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class CheckContext:
+    """What an answer check (``qagen validate --replay``) reads besides the row: the episode's
+    facts and visibility, the release's priors, and per sentence of the split the episodes
+    that wrote it and the step texts it describes."""
+
+    facts: EpisodeFacts
+    visibility: Visibility
+    priors: Any
+    sentences: dict[str, tuple[set[str], set[str]]]
+
+
+Check = Callable[[dict[str, Any], CheckContext], "str | None"]
 
 
 # -- sampling helpers shared by the families ---------------------------------------------
@@ -217,13 +232,3 @@ def balanced_first(rng: np.random.Generator, n: int) -> np.ndarray:
         flags[-1] = bool(rng.integers(2))
     return rng.permutation(flags)
 
-
-def dedupe(qas: list[QA]) -> list[QA]:
-    seen: set[tuple[str, str]] = set()
-    out = []
-    for q in qas:
-        key = (q.question, q.answer)
-        if key not in seen:
-            seen.add(key)
-            out.append(q)
-    return out

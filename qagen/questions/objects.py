@@ -1,18 +1,20 @@
 """Object questions: "was there a/an X?" and "was there a/an A or a/an B?".
 
-Positives are types the robot saw; negatives are types absent from the scene altogether,
-drawn in proportion to how often each type is seen in train episodes. Positives are drawn
-with per-type weights fitted on train (``qagen.priors``) so that every type is a "yes" about
-as often as a "no": a blind model cannot learn that common types mean "yes".
+Positives are types the robot saw; negatives (:func:`object_negatives`) are types absent
+from the scene altogether, drawn in proportion to how often each type is seen in train
+episodes. Positives are drawn with per-type weights fitted on train (``qagen.priors``) so
+that every type is a "yes" about as often as a "no": a blind model cannot learn that common
+types mean "yes".
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Any
 
 from ..text import with_article, words_of_type
 from ..visibility import Visibility
-from .base import QA, Context, balanced_first, register, shuffled, weighted_order
+from .base import QA, CheckContext, Context, NoQuestion, balanced_first, shuffled, weighted_order
 
 
 @lru_cache(maxsize=4096)
@@ -52,33 +54,41 @@ def _universe(universe: tuple[str, ...]) -> _Universe:
     return _Universe(universe)
 
 
-def object_candidates(vis: Visibility, universe) -> tuple[list[str], list[str]]:
-    """(positives, negatives): seen types, and universe types absent from the scene whose name
-    neither contains nor is contained in a present type's name (no "was there a lamp?" → "no"
-    beside a desk lamp, no "sink" beside a sink basin)."""
+def object_negatives(vis: Visibility, universe) -> list[str]:
+    """The episode's object negatives, sorted: the types of ``universe`` (the train types,
+    :attr:`qagen.priors.Priors.object_universe`) absent from the scene whose name neither
+    contains nor is contained in a present type's name (no "was there a lamp?" → "no" beside a
+    desk lamp, no "sink" beside a sink basin).
+
+    The one rule for object negatives: the generator draws from it, the priors fit balances
+    against it, and ``validate --replay`` checks every "no" against it."""
     u = _universe(universe if isinstance(universe, tuple) else tuple(universe))
     out = 0
     rules_out = u.rules_out
     for t in vis.scene | vis.seen:
         out |= rules_out(t)
-    return sorted(vis.seen), [t for t, b in zip(u.types, u.bits, strict=True) if not out & b]
+    return [t for t, b in zip(u.types, u.bits, strict=True) if not out & b]
 
 
 def _draws(ctx: Context, qtype: str, k_of) -> tuple[list[str], list[str]]:
     pri = ctx.priors
     if "objects" not in ctx.extra:  # shared by both object types of the episode
-        ctx.extra["objects"] = object_candidates(ctx.visibility, pri.object_universe)
+        vis = ctx.visibility
+        ctx.extra["objects"] = sorted(vis.seen), object_negatives(vis, pri.object_universe)
     pos, neg = ctx.extra["objects"]
+    if not pos:
+        raise NoQuestion("no object type seen")
+    if not neg:
+        raise NoQuestion("no object type can be a negative")
     k = k_of(len(pos), len(neg))
     if k <= 0:
-        return [], []
+        raise NoQuestion("cap below one pair")
     ow = pri.object_weights.get(qtype, {})  # what object_pos_weight reads, without a call per type
     pos_w = [ow.get(t, 1.0) for t in pos]
     neg_w = [pri.object_seen[t] for t in neg]
     return weighted_order(ctx.rng, pos, pos_w)[:k], weighted_order(ctx.rng, neg, neg_w)[:k]
 
 
-@register("object_yes_no")
 def object_yes_no(ctx: Context) -> list[QA]:
     half = ctx.max_per_type // 2
     yes, no = _draws(ctx, "object_yes_no", lambda p, n: min(half, p, n))
@@ -87,7 +97,6 @@ def object_yes_no(ctx: Context) -> list[QA]:
     return shuffled(ctx.rng, qas)
 
 
-@register("object_either_or")
 def object_either_or(ctx: Context) -> list[QA]:
     m = ctx.max_per_type
     seen, absent = _draws(ctx, "object_either_or", lambda p, n: min(m, p, n))
@@ -98,3 +107,35 @@ def object_either_or(ctx: Context) -> list[QA]:
         q = f"was there {with_article(words[0])} or {with_article(words[1])}?"
         out.append(QA("object_either_or", q, type_phrase(s), choices=words, objects=opts))
     return out
+
+
+# -- answer checks (``validate --replay``) ------------------------------------------------
+
+
+def _is_negative(c: CheckContext, t: str) -> bool:
+    return t in object_negatives(c.visibility, c.priors.object_universe)
+
+
+def check_object_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
+    (t,) = r["objects"]
+    if r["question"] != f"was there {with_article(type_phrase(t))}?":
+        return "question does not name its object"
+    if r["answer"] == "yes" and t not in c.visibility.seen:
+        return f"{t} answered yes but never visible"
+    if r["answer"] == "no" and not _is_negative(c, t):
+        return f"{t} answered no but it is no object negative of this episode (in the scene or named like it)"
+    return None
+
+
+def check_object_either_or(r: dict[str, Any], c: CheckContext) -> str | None:
+    words = [type_phrase(t) for t in r["objects"]]
+    q = f"was there {with_article(words[0])} or {with_article(words[1])}?"
+    if r["choices"] != words or r["question"] != q:
+        return "choices/question do not match the objects"
+    seen = [t for t in r["objects"] if t in c.visibility.seen]
+    other = [t for t in r["objects"] if t not in c.visibility.seen]
+    if len(seen) != 1 or r["answer"] != type_phrase(seen[0]):
+        return f"expected exactly one seen option, got {seen}"
+    if not _is_negative(c, other[0]):
+        return f"{other[0]} is no object negative of this episode (in the scene or named like it)"
+    return None

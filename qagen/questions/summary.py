@@ -2,18 +2,29 @@
 
 from __future__ import annotations
 
-from .base import QA, Context, register
+from typing import Any
+
+from .base import QA, CheckContext, Context, NoQuestion
 
 SHORT_PROMPT = "summarize what you did."
 LONG_PROMPT = "narrate what you did."
 
 
-@register("short_summary")
 def short_summary(ctx: Context) -> list[QA]:
+    if not ctx.facts.summaries:
+        raise NoQuestion("no usable task description")
     return [QA("short_summary", SHORT_PROMPT, desc, annotation_idx=i)
             for i, desc in ctx.facts.summaries[: ctx.max_per_type]]
 
 
-@register("long_summary")
 def long_summary(ctx: Context) -> list[QA]:
     return [QA("long_summary", LONG_PROMPT, ctx.facts.long_summary)] if ctx.max_per_type > 0 else []
+
+
+def check_short_summary(r: dict[str, Any], c: CheckContext) -> str | None:
+    ok = (r["annotation_idx"], r["answer"]) in set(c.facts.summaries)
+    return None if ok else "not that annotation's task description"
+
+
+def check_long_summary(r: dict[str, Any], c: CheckContext) -> str | None:
+    return None if r["answer"] == c.facts.long_summary else "not the plan narrated"

@@ -7,7 +7,10 @@ episode's aligned annotations, it describes that one step. Answers are converted
 
 from __future__ import annotations
 
-from .base import QA, Context, register
+import re
+from typing import Any
+
+from .base import QA, CheckContext, Context, NoQuestion
 
 _PHRASE = {"before": "what did you do just before you {}?", "after": "what did you do just after you {}?"}
 
@@ -20,6 +23,8 @@ def _targets(ctx: Context, offset: int) -> list[int]:
 def _simple(ctx: Context, qtype: str, when: str, offset: int) -> list[QA]:
     steps = ctx.facts.steps
     js = _targets(ctx, offset)
+    if not js:
+        raise NoQuestion(f"no step named once in the plan with a step {when} it")
     pick = sorted(ctx.rng.permutation(len(js))[: ctx.max_per_type].tolist()) if js else []
     phrase = _PHRASE[when]
     return [QA(qtype, phrase.format(steps[j].text), steps[j + offset].text, (), (), steps[j].high_idx)
@@ -47,26 +52,49 @@ def _complex(ctx: Context, qtype: str, when: str, offset: int) -> list[QA]:
                 if (q, answer) not in taken:
                     seen.add(s)
                     cands.append((j, i, q, answer))
-    order = ctx.rng.permutation(len(cands))[: ctx.max_per_type].tolist() if cands else []
+    if not cands:
+        raise NoQuestion(f"no sentence naming exactly one step with a step {when} it")
+    order = ctx.rng.permutation(len(cands))[: ctx.max_per_type].tolist()
     return [QA(qtype, q, answer, (), (), facts.steps[j].high_idx, i)
             for j, i, q, answer in (cands[p] for p in order)]
 
 
-@register("simple_just_before")
 def simple_just_before(ctx: Context) -> list[QA]:
     return _simple(ctx, "simple_just_before", "before", -1)
 
 
-@register("complex_just_before")
 def complex_just_before(ctx: Context) -> list[QA]:
     return _complex(ctx, "complex_just_before", "before", -1)
 
 
-@register("simple_just_after")
 def simple_just_after(ctx: Context) -> list[QA]:
     return _simple(ctx, "simple_just_after", "after", +1)
 
 
-@register("complex_just_after")
 def complex_just_after(ctx: Context) -> list[QA]:
     return _complex(ctx, "complex_just_after", "after", +1)
+
+
+# -- answer checks (``validate --replay``): one rule for the four types -------------------
+
+_WHEN = re.compile(r"^what did you do just (before|after) you (.+)\?$")
+
+
+def check_temporal(r: dict[str, Any], c: CheckContext) -> str | None:
+    f, qt = c.facts, r["qtype"]
+    m = _WHEN.match(r["question"])
+    j = next((i for i, s in enumerate(f.steps) if s.high_idx == r["high_idx"]), None)
+    if not m or j is None or not qt.endswith(m[1]):
+        return "question does not name a plan step"
+    if not f.unique_step(j):
+        return "named step's text occurs more than once in the plan"
+    if qt.startswith("simple") and m[2] != f.steps[j].text:
+        return "question does not name that step"
+    if qt.startswith("complex"):
+        ann = f.aligned.get(r["annotation_idx"])
+        if not ann or ann[j] != m[2] or f.named_steps[m[2]] != {j}:
+            return "sentence does not name exactly that step"
+    k = j - 1 if m[1] == "before" else j + 1
+    if not 0 <= k < len(f.steps):
+        return "no such step"
+    return None if r["answer"] == f.steps[k].text else f"answer should be {f.steps[k].text!r}"

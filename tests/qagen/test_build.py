@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import shutil
+import sys
 
 import orjson
 import pyarrow as pa
@@ -11,9 +12,8 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from qagen import build as build_mod
 from qagen import buildgen
-from qagen.build import build
+from qagen.build import BuildError, build
 from qagen.cli import app
 from qagen.fileio import write_json, write_parquet
 from qagen.validate import validate
@@ -78,7 +78,7 @@ def test_valid_rebuild_from_release_priors_reproduces_valid_shards(release, repl
 
 
 def test_valid_only_build_needs_priors(replay, tmp_path):
-    with pytest.raises(build_mod.BuildError, match="priors"):
+    with pytest.raises(BuildError, match="priors"):
         build(replay, tmp_path / "v", alfred=False, splits=["valid_seen"], progress=False)
 
 
@@ -98,13 +98,13 @@ def test_holdout_drops_summaries_of_the_set(replay, release, tmp_path):
 
 def test_interrupted_build_leaves_nothing_that_validates(replay, release, tmp_path, monkeypatch):
     out = _copy(release, tmp_path)  # a finished release, rebuilt and interrupted half way
-    real = buildgen.Workers.write
+    real = buildgen.generate_rows
 
-    def dying(self, *a, **k):  # every shard of the new build written, then the interrupt
-        real(self, *a, **k)
+    def dying(*a, **k):  # every question of the new build drawn, then the interrupt
+        real(*a, **k)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(buildgen.Workers, "write", dying)
+    monkeypatch.setattr(sys.modules["qagen.build"], "generate_rows", dying)
     with pytest.raises(KeyboardInterrupt):
         build(replay, out, alfred=False, seed=5, progress=False)
     assert not validate(out).ok

@@ -1,0 +1,156 @@
+"""Generation on the executor: any number of workers, any chunking, local processes or Ray give
+the same bytes, and the same rows as plain ``qagen.generate``."""
+
+from __future__ import annotations
+
+import sys
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from qagen import buildgen
+from qagen.build import DICT_COLUMNS, build, load_split, split_summary
+from qagen.fileio import write_parquet
+from qagen.generate import episode_rng, generate
+from qagen.priors import Priors
+from qagen.questions import SentencePool
+from qagen.rows import sort_by_question_id
+from qagen.schema import EITHER_OR_QTYPES, QA_ARROW_SCHEMA, QUESTION_QTYPES, SUMMARY_QTYPES, YES_NO_QTYPES
+from qagen.shards import chunked_by
+
+from .qa_synth import write_replay
+
+build_module = sys.modules["qagen.build"]
+
+
+@pytest.fixture(scope="module")
+def replay(tmp_path_factory):
+    return write_replay(tmp_path_factory.mktemp("replay"))
+
+
+@pytest.fixture(scope="module")
+def single(replay, tmp_path_factory):
+    out = tmp_path_factory.mktemp("single")
+    build(replay, out, alfred=False, progress=False, workers=1)
+    return out
+
+
+def _files(root):
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(("workers", "chunk"), [(2, buildgen.CHUNK), (3, 7), (2, 1)])
+def test_workers_and_chunks_do_not_change_a_byte(replay, single, tmp_path, monkeypatch, workers, chunk):
+    # Chunk borders of 7 and 1 episodes fall inside every split and line up with no row group.
+    monkeypatch.setattr(buildgen, "CHUNK", chunk)
+    build(replay, tmp_path / "par", alfred=False, progress=False, workers=workers)
+    assert _files(tmp_path / "par") == _files(single)
+
+
+def test_ray_executor_gives_the_local_bytes(replay, single, tmp_path):
+    pytest.importorskip("ray")
+    build(replay, tmp_path / "ray", alfred=False, progress=False, workers=2, executor="ray")
+    assert _files(tmp_path / "ray") == _files(single)
+
+
+def test_cli_takes_the_executor(replay, single, tmp_path):
+    from typer.testing import CliRunner
+
+    from qagen.cli import app
+
+    args = ["build", "--replay", str(replay), "--no-ingest", "--no-progress"]
+    r = CliRunner().invoke(app, [*args, "--out", str(tmp_path / "c"), "--executor", "local",
+                                 "--workers", "2"])
+    assert r.exit_code == 0, r.output
+    assert _files(tmp_path / "c") == _files(single)
+    r = CliRunner().invoke(app, [*args, "--out", str(tmp_path / "d"), "--executor", "slurm"])
+    assert r.exit_code == 1 and "unknown executor" in r.output
+
+
+def test_a_failing_chunk_fails_the_build(replay, tmp_path, monkeypatch):
+    def boom(*a, **k):
+        raise ValueError("bad episode")
+
+    monkeypatch.setattr(buildgen, "generate_episode", boom)  # forked workers inherit the patch
+    with pytest.raises(ValueError, match="bad episode"):
+        build(replay, tmp_path / "bad", alfred=False, progress=False, workers=2)
+    assert not (tmp_path / "bad" / "manifest.json").exists()
+
+
+def test_shard_rows_are_plain_generate_rows_sorted(replay, single):
+    pri = Priors.load(single / "priors.json")
+    for split in ("train", "valid_seen", "valid_unseen"):
+        se = load_split(replay, split)
+        pool = SentencePool.build(f for _, _, f in se.usable)
+        rows = [r for ep, vis, facts in se.usable
+                for r in generate(ep, vis, episode_rng(0, ep.episode_id), 10, priors=pri, pool=pool,
+                                  facts=facts)]
+        rows.sort(key=lambda r: r["question_id"])
+        got = pq.read_table(single / split / "part-00000.parquet").to_pylist()
+        assert got == rows, split
+
+
+def _gen_order_table(ids: list[str]) -> pa.Table:
+    n = len(ids)
+    cols = {c: [""] * n for c in QA_ARROW_SCHEMA.names}
+    cols.update(question_id=ids, choices=[[]] * n, objects=[[]] * n, high_idx=[-1] * n,
+                annotation_idx=[-1] * n)
+    return pa.table(cols, schema=QA_ARROW_SCHEMA)
+
+
+def test_sort_falls_back_when_episode_order_is_not_question_id_order():
+    # Episodes sorted by id ("a" < "a-b"), but "a-b/..." < "a/..." because "-" sorts before "/".
+    ids = ["a/object_yes_no/00", "a/object_yes_no/01", "a-b/object_yes_no/00"]
+    got = sort_by_question_id(_gen_order_table(ids))
+    assert got.column("question_id").to_pylist() == sorted(ids)
+    ordered = sort_by_question_id(_gen_order_table(sorted(ids)))
+    assert ordered.column("question_id").to_pylist() == sorted(ids)
+
+
+def _summary_by_rows(table: pa.Table) -> dict:
+    """The split summary counted row by row in Python."""
+    counts = {q: 0 for q in QUESTION_QTYPES + SUMMARY_QTYPES}
+    balance: dict[str, dict[str, int]] = {}
+    for r in table.to_pylist():
+        counts[r["qtype"]] += 1
+        if r["qtype"] in YES_NO_QTYPES:
+            b = balance.setdefault(r["qtype"], {"yes": 0, "no": 0})
+            b[r["answer"]] += 1
+        elif r["qtype"] in EITHER_OR_QTYPES:
+            b = balance.setdefault(r["qtype"], {"first": 0, "second": 0})
+            b["first" if r["choices"][0] == r["answer"] else "second"] += 1
+    eps = len({r["episode_id"] for r in table.to_pylist()})
+    return {"episodes": eps, "rows": table.num_rows, "counts": counts,
+            "balance": dict(sorted(balance.items()))}
+
+
+def test_split_summary_matches_a_row_by_row_count(single):
+    t = pq.read_table(single / "train" / "part-00000.parquet")
+    assert split_summary(t, QUESTION_QTYPES + SUMMARY_QTYPES) == _summary_by_rows(t)
+
+
+def test_rows_gathered_in_pieces_write_the_bytes_of_one_chunk(single, tmp_path):
+    t = pq.read_table(single / "train" / "part-00000.parquet").combine_chunks()
+    pieces = pa.concat_tables([t.slice(0, 7), t.slice(7, 150), t.slice(157)])  # borders off the groups
+    assert pieces.column("question").num_chunks == 3
+    opts = {"use_dictionary": DICT_COLUMNS, "row_group_size": 64, "compression_level": 3}
+    write_parquet(tmp_path / "one.parquet", t, **opts)
+    write_parquet(tmp_path / "pieces.parquet", chunked_by(pieces, 64), **opts)
+    assert (tmp_path / "one.parquet").read_bytes() == (tmp_path / "pieces.parquet").read_bytes()
+    assert [c.num_chunks for c in chunked_by(pieces, 64).columns][0] == -(-t.num_rows // 64)
+
+
+def test_interrupted_after_the_shards_leaves_no_manifest(replay, single, tmp_path, monkeypatch):
+    real = build_module._write_splits
+
+    def dying(*a, **k):  # every shard of the new build written, then the interrupt
+        real(*a, **k)
+        raise KeyboardInterrupt
+
+    out = tmp_path / "copy"
+    build(replay, out, alfred=False, progress=False, workers=1)
+    monkeypatch.setattr(build_module, "_write_splits", dying)
+    with pytest.raises(KeyboardInterrupt):
+        build(replay, out, alfred=False, seed=5, progress=False, workers=1)
+    assert not (out / "manifest.json").exists()
