@@ -23,9 +23,10 @@ import pyarrow.parquet as pq
 from qagen.alfred import AlfredNotFound, AlfredSource
 from qagen.episode import INTERACT_ACTIONS
 from qagen.fileio import read_json, write_bytes, write_json
-from qagen.ingest import episodes_path, read_episodes
+from qagen.ingest import read_episodes
+from qagen.replay_tables import episodes_path, scenes_path, states_path
 
-from .run import layout_of, scenes_path, states_path
+from .run import layout_of
 
 FLOORS = {
     "goto_pose": 0.995,

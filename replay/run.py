@@ -28,6 +28,7 @@ from qagen.episode import Episode
 from qagen.executor import map_items
 from qagen.fileio import read_json, write_json, write_parquet
 from qagen.ingest import ingest, read_episodes
+from qagen.replay_tables import scenes_path, states_path
 
 from . import backends
 from .base import BackendUnavailable, ReplayError, SceneLayout
@@ -37,12 +38,9 @@ REPLAY_VERSION = "1"
 _RUN_ONLY = ("replayed", "reused")  # differ between a fresh run and a rerun: kept out of the manifest
 
 
-def states_path(out: str | Path, split: str) -> Path:
-    return Path(out) / "states" / f"{split}.parquet"
-
-
-def scenes_path(out: str | Path, split: str) -> Path:
-    return Path(out) / "scenes" / f"{split}.parquet"
+def _of(r, split: str) -> dict[str, str]:
+    """The scenes-table columns an ingested row names."""
+    return {"episode_id": r.episode_id, "split": split, "task_path": r.task_path, "scene": r.scene}
 
 
 def layout_of(src: AlfredSource, scene: str) -> SceneLayout:
@@ -139,20 +137,9 @@ def replay_split(
     reused: list[str] = []
     for r in rows:
         if r.status != "ok":
-            scene_rows.append(
-                scene_row(
-                    r.episode_id,
-                    split,
-                    r.task_path,
-                    r.scene,
-                    [],
-                    backend,
-                    "quarantined",
-                    f"ingest: {r.reason}",
-                    0,
-                    "",
-                )
-            )
+            scene_rows.append(scene_row(**_of(r, split), object_types=[], backend=backend,
+                                        status="quarantined", reason=f"ingest: {r.reason}", n_states=0,
+                                        input_sha256=""))
             continue
         if r.scene not in layouts:
             layouts[r.scene] = layout_of(src, r.scene)
@@ -180,26 +167,11 @@ def replay_split(
         if status == "ok":
             types, cols = payload
             parts.append(cols)
-            scene_rows.append(
-                scene_row(
-                    r.episode_id,
-                    split,
-                    r.task_path,
-                    r.scene,
-                    types,
-                    backend,
-                    "ok",
-                    "",
-                    len(cols["state_idx"]),
-                    sha,
-                )
-            )
+            scene_rows.append(scene_row(**_of(r, split), object_types=types, backend=backend, status="ok",
+                                        reason="", n_states=len(cols["state_idx"]), input_sha256=sha))
         else:
-            scene_rows.append(
-                scene_row(
-                    r.episode_id, split, r.task_path, r.scene, [], backend, "quarantined", payload, 0, sha
-                )
-            )
+            scene_rows.append(scene_row(**_of(r, split), object_types=[], backend=backend,
+                                        status="quarantined", reason=payload, n_states=0, input_sha256=sha))
     table = states_table(parts)
     if reused and prev_states is not None:
         keep = prev_states.filter(pc.is_in(prev_states["episode_id"], pa.array(reused)))

@@ -72,6 +72,7 @@ def states_columns(rep: EpisodeReplay) -> dict[str, list]:
 
 
 def scene_row(
+    *,
     episode_id: str,
     split: str,
     task_path: str,
