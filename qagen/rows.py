@@ -46,9 +46,16 @@ def row_dict(ep: Episode, q: QA, k: int) -> dict[str, Any]:
 
 
 def in_question_id_order(qas: list[tuple[int, QA]]) -> list[tuple[int, QA]]:
-    """An episode's (k, QA) in the order of their question ids: by qtype, then k as written
-    (``…/100`` sorts before ``…/11``)."""
-    return sorted(qas, key=lambda kq: (kq[1].qtype, f"{kq[0]:02d}"))
+    """An episode's (k, QA), each qtype's with k ascending (as the generator gives them), in
+    the order of their question ids: by qtype, then k as written (``…/100`` < ``…/11``)."""
+    by: dict[str, list[tuple[int, QA]]] = {}
+    for kq in qas:
+        by.setdefault(kq[1].qtype, []).append(kq)
+    out: list[tuple[int, QA]] = []
+    for q in sorted(by):
+        group = by[q]
+        out += sorted(group, key=lambda kq: f"{kq[0]:02d}") if group[-1][0] >= 100 else group
+    return out
 
 
 def rows_batch(episodes: Iterable[tuple[Episode, list[tuple[int, QA]]]]) -> pa.RecordBatch:
@@ -73,7 +80,8 @@ def rows_batch(episodes: Iterable[tuple[Episode, list[tuple[int, QA]]]]) -> pa.R
     cols: dict[str, Any] = {c: pa.array(v, pa.string()).take(which)
                             for c, v in zip(EPISODE_COLUMNS, ep_cols, strict=True)}
     cols.update(zip(QA._fields, qa_cols, strict=True))
-    cols["category"] = [_category(q) for q in cols["qtype"]]
+    category = {q: _category(q) for q in set(cols["qtype"])}
+    cols["category"] = [category[q] for q in cols["qtype"]]
     cols["qtype"] = pa.array(cols["qtype"], pa.string())
     k2 = pc.utf8_lpad(pc.cast(pa.array(ks, pa.int64()), pa.string()), width=2, padding="0")
     cols["question_id"] = pc.binary_join_element_wise(cols["episode_id"], cols["qtype"], k2, "/")
