@@ -11,11 +11,11 @@ the inputs and the seed, so a rebuild is byte-identical.
 
 from __future__ import annotations
 
-import contextlib
+import functools
 import gc
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from .alfred import AlfredNotFound, AlfredSource, default_alfred_path
 from .buildgen import GenParams, SplitRows, generate_rows
@@ -33,10 +33,32 @@ from .schema import OOD_QTYPES, OOD_SPLIT, QA_SPLITS, SCHEMA_VERSION
 from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards
 from .visibility import replay_backends
 
+T = TypeVar("T")
 PRIORS_FILE = "priors.json"
 # releases/v1 (generator 1.0) is frozen byte for byte, manifest included: the per-reason counts
 # of types that asked nothing go into manifests of later generator versions (or on request).
 FROZEN_MANIFESTS = ("1.0",)
+
+
+def _without_cyclic_gc(fn: Callable[..., T]) -> Callable[..., T]:
+    """Run ``fn`` with the cyclic garbage collector off, and on again once its frame (and the
+    episodes it loaded, freed by reference counting) is gone. A build holds millions of small
+    long-lived objects and makes few reference cycles: measured, with the collector on the same
+    build took 1.9x as long (it rescans them over and over, and in a forked worker its scans
+    copy every inherited page), and switched on while they are alive its first pass alone takes
+    seconds."""
+
+    @functools.wraps(fn)
+    def run(*args: Any, **kwargs: Any) -> T:
+        was = gc.isenabled()
+        gc.disable()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            if was:
+                gc.enable()
+
+    return run
 
 
 class BuildError(RuntimeError):
@@ -44,6 +66,7 @@ class BuildError(RuntimeError):
     message says what happened."""
 
 
+@_without_cyclic_gc
 def build(
     replay: str | Path,
     out: str | Path,
@@ -77,14 +100,13 @@ def build(
     for s in splits:  # before any work: a missing table is the user's error
         require_tables(replay, s)
     hold, hold_info = _holdout_episodes(Path(holdout) if holdout else None, holdout_set)
-    with _cyclic_gc_off():
-        loaded = {s: load_split(replay, s, progress) for s in splits}
-        pri = Priors.load(priors) if priors is not None else _fit_priors(loaded["train"], max_per_type)
-        pri.save(out / PRIORS_FILE)
-        pools = {s: SentencePool.build(u.facts for u in loaded[s].usable) for s in splits}
-        params = GenParams(pri, seed, max_per_type, hold)
-        rows = generate_rows({s: loaded[s].usable for s in splits}, pools, params, executor=executor,
-                             workers=workers, progress=progress)
+    loaded = {s: load_split(replay, s, progress) for s in splits}
+    pri = Priors.load(priors) if priors is not None else _fit_priors(loaded["train"], max_per_type)
+    pri.save(out / PRIORS_FILE)
+    pools = {s: SentencePool.build(u.facts for u in loaded[s].usable) for s in splits}
+    params = GenParams(pri, seed, max_per_type, hold)
+    rows = generate_rows({s: loaded[s].usable for s in splits}, pools, params, executor=executor,
+                         workers=workers, progress=progress)
     if skip_counts is None:
         skip_counts = GENERATOR_VERSION not in FROZEN_MANIFESTS
     shards, summaries = _write_splits(out, rows, loaded, include_ood, skip_counts)
@@ -108,20 +130,6 @@ def build(
     }
     write_json(out / "manifest.json", manifest)
     return manifest
-
-
-@contextlib.contextmanager
-def _cyclic_gc_off() -> Iterator[None]:
-    """No cyclic garbage collection while the episodes are loaded and their questions drawn.
-    A build holds millions of small long-lived objects and makes few reference cycles: the
-    collector would rescan them over and over (measured: a quarter of the build's time)."""
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
 
 
 def _check_args(splits: Iterable[str], max_per_type: int, workers: int | None, priors) -> list[str]:
