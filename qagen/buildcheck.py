@@ -32,7 +32,7 @@ def check_build_inputs(replay: str | Path, out: str | Path, *, alfred: Any, spli
         raise DataError(f"--replay {replay}: no such folder; make it with "
                         f"`replay --splits {','.join(chosen)} --out {replay}`")
     from .ingest import episodes_path  # Arrow loads here: the checks above answer at once
-    from .visibility import scenes_path, states_path
+    from .replay_tables import scenes_path, states_path
 
     for s in chosen:
         for p in (states_path(replay, s), scenes_path(replay, s)):

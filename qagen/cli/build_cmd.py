@@ -30,6 +30,7 @@ def build(
     progress: bool = typer.Option(True, help="progress bars (off a terminal: one line per stage)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output at all"),
     workers: int = typer.Option(0, help="worker processes (0: one per core); the output is the same for any"),
+    executor: str = typer.Option("local", help="where generation runs: local processes or ray (same output)"),
 ) -> None:
     """Generate the nine question types and two summaries for every usable episode, as Parquet shards.
 
@@ -43,7 +44,7 @@ def build(
     # a wrong input is told before the build's own modules load (they take a second)
     check_build_inputs(replay, out, alfred=alfred if ingest else False, splits=splits,
                        max_per_type=max_per_type, priors=priors, holdout=holdout, holdout_set=holdout_set,
-                       workers=workers or None, force=force)
+                       workers=workers or None, force=force, executor=executor)
     from qagen.build import build as run_build
     from qagen.schema import OOD_SPLIT
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import shutil
+import sys
 
 import orjson
 import pyarrow as pa
@@ -99,13 +100,13 @@ def test_holdout_drops_summaries_of_the_set(replay, release, tmp_path):
 
 def test_interrupted_build_leaves_nothing_that_validates(replay, release, tmp_path, monkeypatch):
     out = _copy(release, tmp_path)  # a finished release, rebuilt and interrupted half way
-    real = buildgen.Workers.write
+    real = buildgen.generate_rows
 
-    def dying(self, *a, **k):  # every shard of the new build written, then the interrupt
-        real(self, *a, **k)
+    def dying(*a, **k):  # every question of the new build drawn, then the interrupt
+        real(*a, **k)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(buildgen.Workers, "write", dying)
+    monkeypatch.setattr(sys.modules["qagen.build"], "generate_rows", dying)
     before = _files(out)
     with pytest.raises(KeyboardInterrupt):
         build(replay, out, alfred=False, seed=5, progress=False, force=True)
