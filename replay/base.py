@@ -48,6 +48,11 @@ class StateRow:
     # Pixel (u, v) in the 300x300 frame of the centre of low action k's target (the receptacle for
     # PutObject) as the backend places it; None for navigation, the final state, or when unknown.
     target_xy: tuple[float, float] | None = None
+    # The frame-clipped pixel box [u1, v1, u2, v2] of that target as the backend places it.
+    target_bbox: tuple[float, float, float, float] | None = None
+    # Objects within the visibility rule widened by a safety margin (a superset of
+    # visible_object_ids; the geometry backend's NEAR_* margins), sorted.
+    near_object_ids: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,9 @@ class EpisodeReplay:
     object_types: tuple[str, ...]  # every type present at the start of the episode, sorted
     backend: str
     states: tuple[StateRow, ...]
+    object_ids: tuple[str, ...] = ()  # every object instance placed at the start (known position)
+    unplaced_types: tuple[str, ...] = ()  # object_types of which some instance may lack a position
+    model_version: str = ""  # the backend's model version (geometry: REPLAY_MODEL_VERSION)
 
 
 class Backend(Protocol):

@@ -22,11 +22,9 @@ IMAGE_SIZE = 300
 FOCAL = (IMAGE_SIZE / 2) / math.tan(math.radians(FOV_DEG / 2))
 VISIBILITY_DISTANCE = 1.5
 
-_C, _S = math.cos(math.radians(FOV_DEG / 2)), math.sin(math.radians(FOV_DEG / 2))
-# Inward normals of the four side planes of the view frustum, in camera coordinates (right, up, forward).
 _F = np.array([-1.0, -1 / 3, 1 / 3, 1.0])
 _GRID = np.stack(np.meshgrid(_F, _F, _F, indexing="ij"), axis=-1).reshape(-1, 3)  # unit-box samples
-_PLANES = np.array([[-_C, 0.0, _S], [_C, 0.0, _S], [0.0, -_C, _S], [0.0, _C, _S]])
+_CORNERS = np.stack(np.meshgrid([-1.0, 1.0], [-1.0, 1.0], [-1.0, 1.0], indexing="ij"), axis=-1).reshape(-1, 3)
 
 
 def frames(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -44,9 +42,14 @@ def frames(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return eye, np.stack([right, up, fwd], axis=1)
 
 
-def project(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Pixel coordinates (S, N, 2) of world points (N, 3) seen from poses (S, 5); NaN behind the camera."""
-    eye, axes = frames(poses)
+def project(
+    points: np.ndarray,
+    poses: np.ndarray | None = None,
+    cam_frames: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """Pixel coordinates (S, N, 2) of world points (N, 3) seen from poses (S, 5) (or their
+    ``frames``); NaN behind the camera."""
+    eye, axes = cam_frames if cam_frames is not None else frames(poses)
     d = np.asarray(points, dtype=np.float64)[None, :, :] - eye[:, None, :]
     cam = np.einsum("snk,sak->sna", d, axes)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -58,54 +61,121 @@ def project(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return np.stack([u, v], axis=-1)
 
 
-def boxes_visible(
-    centres: np.ndarray,
-    half: np.ndarray,
-    poses: np.ndarray,
-    max_distance: float = VISIBILITY_DISTANCE,
-    cam_frames: tuple[np.ndarray, np.ndarray] | None = None,
-) -> np.ndarray:
-    """(S, N) bool: axis-aligned box n (centre, half extents) is in view from pose s.
+def side_planes(half_fov_deg: float) -> np.ndarray:
+    """(4, 3) inward normals of the frustum's side planes, camera coordinates (right, up, forward)."""
+    c, s = math.cos(math.radians(half_fov_deg)), math.sin(math.radians(half_fov_deg))
+    return np.array([[-c, 0.0, s], [c, 0.0, s], [0.0, -c, s], [0.0, c, s]])
 
-    In view means some of the box is inside the 60° frustum and the box lies within
-    ``max_distance`` of the eye the way AI2-THOR 2.1 measures it: its candidates are the colliders
-    touching a capsule of that radius that runs from the eye straight down, so a box below eye
-    level counts by its horizontal distance from the eye and one above it by the distance to the
-    eye. There is no occlusion model: walls and doors do not block the view (see the README's
-    limitations). ``cam_frames`` may pass ``frames(poses)`` already computed.
+
+def pairs_visible(
+    d: np.ndarray,
+    box_axes: np.ndarray,
+    cam_axes: np.ndarray,
+    max_distance: float = VISIBILITY_DISTANCE,
+    half_fov_deg: float = FOV_DEG / 2,
+    pair_state: np.ndarray | None = None,
+    pair_box: np.ndarray | None = None,
+) -> np.ndarray:
+    """(P,) bool for P (state, box) pairs: box p is in view from its state's camera.
+
+    ``d`` (P, 3) is box centre minus eye; ``box_axes`` the boxes' half-axis vectors (rows, world
+    coordinates) and ``cam_axes`` the cameras' right/up/forward rows (``frames``), either one
+    (P, 3, 3) a pair or indexed by ``pair_box`` / ``pair_state`` (P,).
+
+    In view means some of the box is inside the frustum (``half_fov_deg`` either side of the view
+    axis, horizontally and vertically) and the box lies within ``max_distance`` of the eye the way
+    AI2-THOR 2.1 measures it: its candidates are the colliders touching a capsule of that radius
+    that runs from the eye straight down, so a box below eye level counts by its horizontal distance
+    from the eye and one above it by the distance to the eye. There is no occlusion model.
     """
-    centres = np.asarray(centres, dtype=np.float64)
-    half = np.asarray(half, dtype=np.float64)
-    S, N = len(poses), len(centres)
-    if S == 0 or N == 0:
-        return np.zeros((S, N), dtype=bool)
-    eye, axes = cam_frames if cam_frames is not None else frames(poses)
-    d = centres[None, :, :] - eye[:, None, :]  # (S, N, 3)
-    gap = np.maximum(np.abs(d) - half[None, :, :], 0.0)
+    P = len(d)
+    if P == 0:
+        return np.zeros(0, dtype=bool)
+    hull = np.abs(box_axes).sum(axis=1)  # half extents of the world-aligned hulls
+    hw = hull if pair_box is None else hull[pair_box]
+    gap = np.maximum(np.abs(d) - hw, 0.0)
     # the capsule reaches down from the eye: only a box wholly above the eye has a vertical gap
-    gap[..., 1] = np.maximum(d[..., 1] - half[None, :, 1], 0.0)
-    near = (gap * gap).sum(axis=2) <= max_distance * max_distance
-    cc = np.matmul(d, axes.transpose(0, 2, 1))  # (S, N, 3) box centres in camera coordinates
+    gap[:, 1] = np.maximum(d[:, 1] - hw[:, 1], 0.0)
+    near = np.einsum("pk,pk->p", gap, gap) <= max_distance * max_distance
+    idx = np.flatnonzero(near)
+    out = np.zeros(P, dtype=bool)
+    if not len(idx):
+        return out
+    cam = cam_axes[idx if pair_state is None else pair_state[idx]]
+    cc = np.einsum("pk,pak->pa", d[idx], cam)  # box centres in camera coordinates
+    box = box_axes[idx if pair_box is None else pair_box[idx]]
+    ac = np.matmul(box, cam.transpose(0, 2, 1))  # box half-axes in camera coordinates
+    planes = side_planes(half_fov_deg)
     # plane by plane: the box's most inward corner on the inner side of each side plane
-    normals = np.abs(np.matmul(_PLANES[None], axes))  # (S, 4, 3) |world-space normals|
-    reach = np.matmul(cc, _PLANES.T) + np.matmul(half[None], normals.transpose(0, 2, 1))
-    cand = near & np.all(reach >= 0.0, axis=2)
+    reach = cc @ planes.T + np.abs(ac @ planes.T).sum(axis=1)
+    cand = np.all(reach >= 0.0, axis=1)
     # The plane tests alone let a big box beside the frustum through (it reaches into each half
     # space, just not into their intersection). A box whose centre is in view is in view; for the
     # others that pass, sample a 4x4x4 grid over the box (its faces included) and need a sample in
     # view, as AI2-THOR needs one of an object's visibility points in the viewport.
-    tan = _S / _C
+    tan = math.tan(math.radians(half_fov_deg))
     centred = _in_view(cc, tan)
-    out = cand & centred
-    si, ni = np.nonzero(cand & ~centred)
-    if len(si):
-        pts = centres[ni][:, None, :] + half[ni][:, None, :] * _GRID[None]  # (P, 64, 3)
-        pc = np.matmul(pts - eye[si][:, None, :], axes[si].transpose(0, 2, 1))
-        out[si, ni] = _in_view(pc, tan).any(axis=1)
+    hit = cand & centred
+    rest = np.flatnonzero(cand & ~centred)
+    if len(rest):
+        pts = cc[rest][:, None, :] + np.einsum("gj,pja->pga", _GRID, ac[rest])  # (R, 64, 3)
+        hit[rest] = _in_view(pts, tan).any(axis=1)
+    out[idx] = hit
     return out
 
 
+def as_axes(half: np.ndarray) -> np.ndarray:
+    """Half extents (N, 3) of world-aligned boxes → their half-axis vectors (N, 3, 3)."""
+    half = np.asarray(half, dtype=np.float64)
+    return half[:, :, None] * np.eye(3)[None]
+
+
+def boxes_visible(
+    centres: np.ndarray,
+    box_axes: np.ndarray,
+    poses: np.ndarray,
+    max_distance: float = VISIBILITY_DISTANCE,
+    half_fov_deg: float = FOV_DEG / 2,
+    cam_frames: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """(S, N) bool: box n (centre, half-axis vectors (N, 3, 3), or half extents (N, 3) of a
+    world-aligned box) is in view from pose s; see ``pairs_visible``."""
+    centres = np.asarray(centres, dtype=np.float64)
+    box_axes = np.asarray(box_axes, dtype=np.float64)
+    if box_axes.ndim == 2:
+        box_axes = as_axes(box_axes)
+    S, N = len(poses), len(centres)
+    if S == 0 or N == 0:
+        return np.zeros((S, N), dtype=bool)
+    eye, axes = cam_frames if cam_frames is not None else frames(poses)
+    d = (centres[None, :, :] - eye[:, None, :]).reshape(-1, 3)
+    a = np.broadcast_to(box_axes[None], (S, N, 3, 3)).reshape(-1, 3, 3)
+    c = np.broadcast_to(axes[:, None], (S, N, 3, 3)).reshape(-1, 3, 3)
+    return pairs_visible(d, a, c, max_distance, half_fov_deg).reshape(S, N)
+
+
+def box_pixels(
+    centre: np.ndarray,
+    box_axes: np.ndarray,
+    pose: np.ndarray | None = None,
+    cam_frames: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[float, ...] | None:
+    """The frame-clipped pixel box [u1, v1, u2, v2] a box (centre (3,), half-axes (3, 3)) covers
+    from one pose (or its ``frames``); None when a corner is behind the camera or the box misses
+    the frame."""
+    corners = centre[None, :] + _CORNERS @ box_axes  # (8, 3)
+    one = None if pose is None else np.asarray(pose, dtype=np.float64)[None, :]
+    uv = project(corners, one, cam_frames)[0]
+    if not np.all(np.isfinite(uv)):
+        return None
+    lo = np.clip(uv.min(axis=0), 0.0, IMAGE_SIZE)
+    hi = np.clip(uv.max(axis=0), 0.0, IMAGE_SIZE)
+    if np.any(hi <= lo):
+        return None
+    return tuple(round(float(v), 2) for v in (lo[0], lo[1], hi[0], hi[1]))
+
+
 def _in_view(cam: np.ndarray, tan: float) -> np.ndarray:
-    """Camera-coordinate points (..., 3) inside the square frustum."""
+    """Camera-coordinate points (..., 3) inside the square frustum of half-angle atan(tan)."""
     z = cam[..., 2]
     return (z > 1e-6) & (np.abs(cam[..., 0]) <= tan * z) & (np.abs(cam[..., 1]) <= tan * z)

@@ -111,5 +111,25 @@ def report(
     typer.echo(render_markdown(rep))
 
 
+@app.command()
+def calibrate(
+    alfred: Path = typer.Option(None, help="ALFRED data (else $ALFRED_DATA)"),
+    out: Path = typer.Option(..., help="calibration JSON to write (shipped: replay/data/calibration.json)"),
+    work: Path = typer.Option(Path("build/calibrate"), help="folder for the ingest and the cached evidence"),
+    workers: int = typer.Option(None, help="worker processes (default: all cores)"),
+) -> None:
+    """Fit the geometry model's object boxes and slice positions to ALFRED's recorded target boxes.
+
+    Example: replay calibrate --alfred ../shared/alfred --out replay/data/calibration.json
+    """
+    from .calibrate import calibrate as fit
+
+    try:
+        cal = fit(alfred, out, work=work, workers=workers)
+    except AlfredNotFound as e:
+        _fail(str(e))
+    typer.echo(f"wrote {out}: {len(cal['types'])} types, {len(cal['slices'])} slice types")
+
+
 def main() -> None:
     app()

@@ -1,17 +1,32 @@
 """What the geometry backend knows about AI2-THOR object types: sizes, pivots, containers, slices,
 and AI2-THOR's own objectId format.
 
-The sizes are approximate full extents (x, y, z in metres, x/z taken as the horizontal footprint)
-of the AI2-THOR 2.1 assets, written from the assets' typical proportions — not measured in the
-simulator, which cannot run here. ``pivot`` says where the object's transform (the position in
-``object_poses`` and in its objectId) sits in its box: "bottom" (mugs, bottles, furniture standing
-on the floor), "center" (fruit, cutlery, boxes) or "top" (a hand towel hangs from its holder).
+The hand sizes below are approximate full extents (x, y, z in metres, in the object's own frame,
+x/z the horizontal footprint) of the AI2-THOR 2.1 assets, written from the assets' typical
+proportions. ``pivot`` says where the object's transform (the position in ``object_poses`` and in
+its objectId) sits in its box: "bottom" (mugs, bottles, furniture standing on the floor), "center"
+(fruit, cutlery, boxes) or "top" (a hand towel hangs from its holder).
+
+For movable types the shipped calibration (``replay/data/calibration.json``, made by
+``replay calibrate`` from ALFRED's recorded target boxes in train) replaces the hand size and pivot
+with fitted ones, and says where the slices of a sliced object lie; ``box_of`` applies it.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 from decimal import ROUND_HALF_UP, Decimal
+from importlib import resources
+
+import numpy as np
+import orjson
+
+# Bumped whenever the geometry model (sizes, pivots, rotations, slices, visibility rule) changes:
+# replays of different model versions are not comparable. Written to the replay's manifest.json
+# ("replay_model_version") and to the stamp beside each states table.
+REPLAY_MODEL_VERSION = "2"
+CALIBRATION_FILE = "data/calibration.json"
 
 # type → (size x, size y, size z, pivot)
 _S = dict[str, tuple[float, float, float, str]]
@@ -163,14 +178,57 @@ SLICES: dict[str, tuple[str, int]] = {
 
 @functools.cache
 def size_of(obj_type: str) -> tuple[float, float, float, str]:
+    """The hand size and pivot of a type (``box_of`` gives the calibrated box)."""
     return MOVABLE.get(obj_type) or STATIC.get(obj_type) or _DEFAULT
 
 
+def hand_box(obj_type: str) -> tuple[np.ndarray, np.ndarray]:
+    """(full size (3,), box centre relative to the pivot (3,)) from the hand table, object frame."""
+    sx, sy, sz, pivot = size_of(obj_type)
+    lift = {"bottom": sy / 2, "top": -sy / 2}.get(pivot, 0.0)
+    return np.array([sx, sy, sz]), np.array([0.0, lift, 0.0])
+
+
 @functools.cache
-def centre_offset(obj_type: str) -> float:
-    """Height of the box centre above the object's pivot."""
-    _, h, _, pivot = size_of(obj_type)
-    return {"bottom": h / 2, "top": -h / 2}.get(pivot, 0.0)
+def calibration() -> dict:
+    """The shipped calibration (empty when the package has none: hand sizes everywhere)."""
+    f = resources.files("replay").joinpath(CALIBRATION_FILE)
+    return orjson.loads(f.read_bytes()) if f.is_file() else {}
+
+
+@functools.cache
+def box_of(obj_type: str) -> tuple[np.ndarray, np.ndarray]:
+    """(full size (3,), box centre relative to the pivot (3,)) in the object's frame: calibrated
+    for the types the calibration fitted, else the hand table. Read-only arrays."""
+    fit = calibration().get("types", {}).get(obj_type)
+    size, centre = (np.array(fit["size"]), np.array(fit["centre"])) if fit else hand_box(obj_type)
+    size.setflags(write=False)
+    centre.setflags(write=False)
+    return size, centre
+
+
+def slice_offset_of(fit: dict | None, index: int) -> list[float]:
+    """Offset of slice ``index`` in its parent's frame in one slice type's calibration entry."""
+    offs = (fit or {}).get("offsets") or []
+    return offs[index] if index < len(offs) and offs[index] is not None else [0.0, 0.0, 0.0]
+
+
+def slice_offset(piece_type: str, index: int) -> np.ndarray:
+    """Where slice ``index`` of a sliced object lies, in its parent's frame, relative to the
+    parent's pivot (zeros where the calibration says nothing)."""
+    return np.array(slice_offset_of(calibration().get("slices", {}).get(piece_type), index), dtype=float)
+
+
+def rotation(rx: float, ry: float, rz: float) -> np.ndarray:
+    """Unity's rotation matrix of Euler angles in degrees (z, then x, then y; left-handed, y up):
+    columns are the object's local x, y, z axes in world coordinates."""
+    cx, sx = math.cos(math.radians(rx)), math.sin(math.radians(rx))
+    cy, sy = math.cos(math.radians(ry)), math.sin(math.radians(ry))
+    cz, sz = math.cos(math.radians(rz)), math.sin(math.radians(rz))
+    ry_m = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+    rx_m = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
+    rz_m = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+    return ry_m @ rx_m @ rz_m
 
 
 def _coord(v: float) -> str:

@@ -8,7 +8,12 @@ Per split and backend:
   each episode inside the box ± 5 px (floor 90 %), median centre error over all pickups (< 10 px);
 - each receptacle visible from its ``-openable.json`` pose (floor 95 %; geometry model only: the
   simulator backends' tables do not hold those poses);
-- the distribution of distinct types seen per episode, and of objects visible per state.
+- the distribution of distinct types seen per episode, and of objects visible per state;
+- the calibration evidence: every interaction's ``target_bbox`` against the box ALFRED recorded —
+  median IoU, width and height ratio (ours / recorded) and centre error, overall, for movable and
+  static targets and per type; targets whose recorded box the frame edge cuts are reported apart
+  (the frame shrinks the recorded box). Floors: median IoU ≥ 0.55 overall and for movable
+  targets, and no movable type with ≥ 20 interactions below 0.30.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ from qagen.episode import INTERACT_ACTIONS
 from qagen.fileio import read_json, write_bytes, write_json
 from qagen.ingest import episodes_path, read_episodes
 
+from .base import object_type
+from .objects import MOVABLE
 from .run import layout_of, scenes_path, states_path
 
 FLOORS = {
@@ -35,6 +42,8 @@ FLOORS = {
 }
 MAX_MEDIAN_PICKUP_ERROR_PX = 10.0
 BBOX_SLACK_PX = 5
+MIN_MEDIAN_IOU = 0.55  # overall and for movable targets (not cut by the frame edge)
+MIN_TYPE_IOU, MIN_TYPE_N = 0.30, 20  # every movable type with that many interactions
 
 
 class ReplayMissing(FileNotFoundError):
@@ -73,6 +82,7 @@ def _split_report(out: Path, split: str, src: AlfredSource | None) -> dict[str, 
             "visible_types",
             "target_u",
             "target_v",
+            "target_bbox",
         ],
     ).to_pydict()
     by_ep: dict[str, list[int]] = defaultdict(list)
@@ -89,6 +99,7 @@ def _split_report(out: Path, split: str, src: AlfredSource | None) -> dict[str, 
         types_per_ep: list[int] = []
         vis_per_state: list[int] = []
         agent_y: dict[str, float] = {}
+        boxes: list[tuple[str, list[float], tuple[int, ...]]] = []  # (target type, ours, recorded)
         for s in rows:
             c["episodes"] += 1
             if s["status"] != "ok":
@@ -123,6 +134,8 @@ def _split_report(out: Path, split: str, src: AlfredSource | None) -> dict[str, 
                 tgt = la.receptacle_object_id if la.action == "PutObject" else la.object_id
                 c["target_total"] += 1
                 c["target_ok"] += tgt in st["visible_object_ids"][i]
+                if la.bbox is not None and st["target_bbox"][i] is not None:
+                    boxes.append((object_type(tgt), st["target_bbox"][i], la.bbox))
                 if la.action != "PickupObject" or la.bbox is None:
                     continue
                 u, v = st["target_u"][i], st["target_v"][i]
@@ -167,6 +180,7 @@ def _split_report(out: Path, split: str, src: AlfredSource | None) -> dict[str, 
             "visible_objects_per_state": {f"p{p}": float(np.percentile(vp, p)) for p in pct}
             | {"mean": float(vp.mean())},
         }
+        m["boxes"] = box_evidence(boxes)
         m["passes"] = _passes(m)
         result[backend] = m
     return result
@@ -178,7 +192,61 @@ def _passes(m: dict[str, Any]) -> dict[str, bool | None]:
     }
     e = m["median_pickup_error_px"]
     out["median_pickup_error_px"] = None if e is None else e < MAX_MEDIAN_PICKUP_ERROR_PX
+    b = m["boxes"]
+    for key in ("all", "movable"):
+        v = b[key]["median_iou"]
+        out[f"median_iou_{key}"] = None if v is None else v >= MIN_MEDIAN_IOU
+    weak = [t for t, r in b["types"].items() if r["movable"] and r["n"] >= MIN_TYPE_N]
+    ok = all(b["types"][t]["median_iou"] >= MIN_TYPE_IOU for t in weak)
+    out["movable_type_iou"] = ok if weak else None
     return out
+
+
+def box_evidence(boxes: list[tuple[str, list[float], tuple[int, ...]]]) -> dict[str, Any]:
+    """Projected target boxes against the recorded ones: medians overall, movable / static, cut by
+    the frame edge (apart), and per type (not cut)."""
+    from .calibrate import cut_by_edge, iou, recorded_edges
+
+    if not boxes:
+        empty = _box_stats(np.zeros((0, 4)), np.zeros((0, 4)))
+        return {"all": empty, "movable": empty, "static": empty, "edge_cut": empty, "types": {}}
+    types = np.array([b[0] for b in boxes])
+    ours = np.array([b[1] for b in boxes], dtype=np.float64)
+    rec = np.array([b[2] for b in boxes])
+    cut = cut_by_edge(rec)
+    rec = recorded_edges(rec)
+    movable = np.array([t in MOVABLE for t in types])
+    out = {
+        "all": _box_stats(ours[~cut], rec[~cut]),
+        "movable": _box_stats(ours[~cut & movable], rec[~cut & movable]),
+        "static": _box_stats(ours[~cut & ~movable], rec[~cut & ~movable]),
+        "edge_cut": _box_stats(ours[cut], rec[cut]),
+        "types": {},
+    }
+    ious = iou(ours, rec)
+    for t in sorted(set(types[~cut].tolist())):
+        sel = ~cut & (types == t)
+        med = float(np.median(ious[sel]))
+        out["types"][t] = {"n": int(sel.sum()), "median_iou": med, "movable": t in MOVABLE}
+    return out
+
+
+def _box_stats(ours: np.ndarray, rec: np.ndarray) -> dict[str, Any]:
+    from .calibrate import iou
+
+    if not len(ours):
+        keys = ("median_iou", "width_ratio", "height_ratio", "centre_error_px")
+        return {"n": 0, **dict.fromkeys(keys)}
+    w = (ours[:, 2] - ours[:, 0]) / (rec[:, 2] - rec[:, 0])
+    h = (ours[:, 3] - ours[:, 1]) / (rec[:, 3] - rec[:, 1])
+    ce = np.hypot(*((ours[:, :2] + ours[:, 2:]) / 2 - (rec[:, :2] + rec[:, 2:]) / 2).T)
+    return {
+        "n": len(ours),
+        "median_iou": float(np.median(iou(ours, rec))),
+        "width_ratio": float(np.median(w)),
+        "height_ratio": float(np.median(h)),
+        "centre_error_px": float(np.median(ce)),
+    }
 
 
 def fidelity_report(
@@ -194,7 +262,12 @@ def fidelity_report(
     except AlfredNotFound:
         src = None  # the receptacle check needs the layouts; everything else reads the replay folder
     rep = {
-        "floors": {**FLOORS, "median_pickup_error_px": MAX_MEDIAN_PICKUP_ERROR_PX},
+        "floors": {
+            **FLOORS,
+            "median_pickup_error_px": MAX_MEDIAN_PICKUP_ERROR_PX,
+            "median_iou": MIN_MEDIAN_IOU,
+            "movable_type_iou": [MIN_TYPE_IOU, MIN_TYPE_N],
+        },
         "splits": {s: _split_report(out, s, src) for s in splits},
     }
     if write:
@@ -250,5 +323,40 @@ def render_markdown(rep: dict[str, Any]) -> str:
                 + " | ".join(f"{t[k]:g}" for k in ("p0", "p10", "p25", "p50", "p75", "p90", "p100"))
                 + f" | {t['mean']:.1f} | {v['p50']:g} | {v['mean']:.1f} |"
             )
+    lines += [
+        "",
+        f"Target boxes against ALFRED's recorded ones (not cut by the frame edge; floors: median IoU "
+        f"≥ {f['median_iou']:g} overall and movable, every movable type with ≥ {f['movable_type_iou'][1]} "
+        f"interactions ≥ {f['movable_type_iou'][0]:g}):",
+        "",
+        "| split | backend | targets | median IoU | movable | static | width ratio | height ratio "
+        "| centre error px | edge-cut targets | their IoU | worst movable types |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for split, by in rep["splits"].items():
+        for backend, m in by.items():
+            b = m["boxes"]
+            worst = sorted(
+                (r["median_iou"], t) for t, r in b["types"].items() if r["movable"] and r["n"] >= MIN_TYPE_N
+            )[:3]
+            lines.append(
+                f"| {split} | {backend} | {b['all']['n']} | {_fmt(b['all']['median_iou'], False)} | "
+                f"{_fmt(b['movable']['median_iou'], False)} | {_fmt(b['static']['median_iou'], False)} | "
+                f"{_fmt(b['all']['width_ratio'], False)} | {_fmt(b['all']['height_ratio'], False)} | "
+                f"{_fmt(b['all']['centre_error_px'], False)} | {b['edge_cut']['n']} | "
+                f"{_fmt(b['edge_cut']['median_iou'], False)} | "
+                + ", ".join(f"{t} {v:.2f}" for v, t in worst)
+                + " |"
+            )
+    lines += ["", "Median IoU per type (not cut by the frame edge; * movable):", ""]
+    splits = list(rep["splits"])
+    lines += ["| type | " + " | ".join(splits) + " |", "| --- |" + " ---: |" * len(splits)]
+    rows: dict[str, list[str]] = {}
+    for j, split in enumerate(splits):
+        for m in rep["splits"][split].values():
+            for t, r in m["boxes"]["types"].items():
+                cells = rows.setdefault(t + ("*" if r["movable"] else ""), ["–"] * len(splits))
+                cells[j] = f"{r['median_iou']:.2f} ({r['n']})"
+    lines += [f"| {t} | " + " | ".join(c) + " |" for t, c in sorted(rows.items())]
     lines.append("")
     return "\n".join(lines)

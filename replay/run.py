@@ -31,6 +31,7 @@ from qagen.ingest import ingest, read_episodes
 
 from . import backends
 from .base import BackendUnavailable, ReplayError, SceneLayout
+from .objects import REPLAY_MODEL_VERSION
 from .tables import SCENES_SCHEMA, STATES_SCHEMA, scene_row, scenes_table, states_columns, states_table
 
 REPLAY_VERSION = "1"
@@ -91,7 +92,12 @@ def replay_item(item: tuple[bytes, str]) -> tuple[str, Any]:
         return "quarantined", f"replay: {type(e).__name__}: {e}"
     if len(rep.states) != len(ep.low_actions) + 1:
         return "quarantined", f"replay: {len(rep.states)} states for {len(ep.low_actions)} low actions"
-    return "ok", (list(rep.object_types), states_columns(rep))
+    extra = {
+        "object_ids": list(rep.object_ids),
+        "unplaced_types": list(rep.unplaced_types),
+        "model_version": rep.model_version,
+    }
+    return "ok", (list(rep.object_types), states_columns(rep), extra)
 
 
 # -- the stage --------------------------------------------------------------------------------
@@ -105,7 +111,11 @@ def _previous(out: Path, split: str, backend: str) -> tuple[dict[str, dict], pa.
     if not (stamp_p.exists() and sc_p.exists() and st_p.exists()):
         return {}, None
     stamp = read_json(stamp_p)
-    if stamp.get("replay_version") != REPLAY_VERSION or stamp.get("backend") != backend:
+    if (
+        stamp.get("replay_version") != REPLAY_VERSION
+        or stamp.get("replay_model_version") != REPLAY_MODEL_VERSION
+        or stamp.get("backend") != backend
+    ):
         return {}, None
     try:
         scenes = pq.read_table(sc_p)
@@ -178,7 +188,7 @@ def replay_split(
     parts = []
     for (r, sha), (status, payload) in zip(todo_meta, results, strict=True):
         if status == "ok":
-            types, cols = payload
+            types, cols, extra = payload
             parts.append(cols)
             scene_rows.append(
                 scene_row(
@@ -192,6 +202,7 @@ def replay_split(
                     "",
                     len(cols["state_idx"]),
                     sha,
+                    **extra,
                 )
             )
         else:
@@ -212,7 +223,8 @@ def replay_split(
     sc = scenes_table(scene_rows)
     write_parquet(scenes_path(out, split), sc)
     write_json(
-        states_path(out, split).with_suffix(".json"), {"replay_version": REPLAY_VERSION, "backend": backend}
+        states_path(out, split).with_suffix(".json"),
+        {"replay_version": REPLAY_VERSION, "replay_model_version": REPLAY_MODEL_VERSION, "backend": backend},
     )
     statuses = sc.column("status").to_pylist()
     return {
@@ -267,6 +279,7 @@ def run_replay(
             _WORKER.pop("key", None)
     manifest = {
         "replay_version": REPLAY_VERSION,
+        "replay_model_version": REPLAY_MODEL_VERSION,
         "backend": {s: name for s in splits},
         "backend_choice": {"asked": backend, "used": name, "why": why},
         "splits": {s: {k: v for k, v in c.items() if k not in _RUN_ONLY} for s, c in counts.items()},
@@ -277,7 +290,8 @@ def run_replay(
     prev = out / "manifest.json"
     if prev.exists():  # keep the entries of splits replayed by an earlier call
         old = read_json(prev)
-        if old.get("replay_version") == REPLAY_VERSION:
+        same = (old.get("replay_version"), old.get("replay_model_version"))
+        if same == (REPLAY_VERSION, REPLAY_MODEL_VERSION):
             for key in ("backend", "splits"):
                 manifest[key] = {**old.get(key, {}), **manifest[key]}
             manifest["inputs"] = {**old.get("inputs", {}), **manifest["inputs"]}

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 
 from .base import EpisodeReplay
@@ -30,6 +31,8 @@ STATES_SCHEMA = pa.schema(
         ("visible_types", pa.list_(pa.string())),
         ("target_u", pa.float64()),  # pixel of low action k's target centre (see StateRow.target_xy)
         ("target_v", pa.float64()),
+        ("target_bbox", pa.list_(pa.float64(), 4)),  # [u1, v1, u2, v2] of that target, frame-clipped
+        ("near_objects", pa.list_(pa.string())),  # within the widened rule: a superset of visible
     ]
 )
 SCENES_SCHEMA = pa.schema(
@@ -44,31 +47,44 @@ SCENES_SCHEMA = pa.schema(
         ("reason", pa.string()),
         ("n_states", pa.int32()),
         ("input_sha256", pa.string()),  # of the episode + layout the row was replayed from
+        ("object_ids", pa.list_(pa.string())),  # every instance placed at the start (known position)
+        ("unplaced_types", pa.list_(pa.string())),  # object_types of which an instance may lack one
+        ("model_version", pa.string()),  # the backend's model version (geometry: REPLAY_MODEL_VERSION)
     ]
 )
 # The JSON Schemas ship inside the qagen package (``schemas/`` at the repo root links there).
 SCHEMA_DIR = Path(__file__).resolve().parent.parent / "qagen" / "schemas"
 
 
-def states_columns(rep: EpisodeReplay) -> dict[str, list]:
-    """Column lists of one replay's states (cheap to pickle back from a worker)."""
+def _strings(lists: list[tuple[str, ...]]) -> pa.ListArray:
+    offsets = np.zeros(len(lists) + 1, dtype=np.int32)
+    np.cumsum([len(x) for x in lists], out=offsets[1:])
+    return pa.ListArray.from_arrays(pa.array(offsets), pa.array([v for x in lists for v in x], pa.string()))
+
+
+def states_columns(rep: EpisodeReplay) -> pa.Table:
+    """One replay's states as a table (built in the worker, from flat arrays: cheap to send back)."""
     st = rep.states
-    return {
-        "episode_id": [rep.episode_id] * len(st),
-        "split": [rep.split] * len(st),
-        "state_idx": [s.state_idx for s in st],
-        "high_idx": [s.high_idx for s in st],
-        "action": [s.action for s in st],
-        "x": [s.x for s in st],
-        "y": [s.y for s in st],
-        "z": [s.z for s in st],
-        "rotation": [s.rotation for s in st],
-        "horizon": [s.horizon for s in st],
-        "visible_object_ids": [list(s.visible_object_ids) for s in st],
-        "visible_types": [list(s.visible_types) for s in st],
-        "target_u": [s.target_xy[0] if s.target_xy else None for s in st],
-        "target_v": [s.target_xy[1] if s.target_xy else None for s in st],
+    n = len(st)
+    cols = {
+        "episode_id": pa.array([rep.episode_id] * n, pa.string()),
+        "split": pa.array([rep.split] * n, pa.string()),
+        "state_idx": pa.array([s.state_idx for s in st], pa.int32()),
+        "high_idx": pa.array([s.high_idx for s in st], pa.int32()),
+        "action": pa.array([s.action for s in st], pa.string()),
+        "x": pa.array([s.x for s in st], pa.float64()),
+        "y": pa.array([s.y for s in st], pa.float64()),
+        "z": pa.array([s.z for s in st], pa.float64()),
+        "rotation": pa.array([s.rotation for s in st], pa.float64()),
+        "horizon": pa.array([s.horizon for s in st], pa.float64()),
+        "visible_object_ids": _strings([s.visible_object_ids for s in st]),
+        "visible_types": _strings([s.visible_types for s in st]),
+        "target_u": pa.array([s.target_xy[0] if s.target_xy else None for s in st], pa.float64()),
+        "target_v": pa.array([s.target_xy[1] if s.target_xy else None for s in st], pa.float64()),
+        "target_bbox": pa.array([s.target_bbox for s in st], STATES_SCHEMA.field("target_bbox").type),
+        "near_objects": _strings([s.near_object_ids for s in st]),
     }
+    return pa.table(cols, schema=STATES_SCHEMA)
 
 
 def scene_row(
@@ -82,6 +98,9 @@ def scene_row(
     reason: str,
     n_states: int,
     input_sha256: str,
+    object_ids: list[str] | tuple = (),
+    unplaced_types: list[str] | tuple = (),
+    model_version: str = "",
 ) -> dict[str, Any]:
     return {
         "episode_id": episode_id,
@@ -94,14 +113,18 @@ def scene_row(
         "reason": reason,
         "n_states": n_states,
         "input_sha256": input_sha256,
+        "object_ids": list(object_ids),
+        "unplaced_types": list(unplaced_types),
+        "model_version": model_version,
     }
 
 
-def states_table(parts: list[dict[str, list]]) -> pa.Table:
-    """Concatenate per-episode column dicts, ordered by episode_id (states are already in order)."""
-    parts = sorted(parts, key=lambda p: p["episode_id"][0] if p["episode_id"] else "")
-    cols = {n: [v for p in parts for v in p[n]] for n in STATES_SCHEMA.names}
-    return pa.table(cols, schema=STATES_SCHEMA)
+def states_table(parts: list[pa.Table]) -> pa.Table:
+    """Concatenate per-episode tables (``states_columns``), ordered by episode_id (states are in order)."""
+    parts = sorted(parts, key=lambda p: p["episode_id"][0].as_py() if p.num_rows else "")
+    if not parts:
+        return STATES_SCHEMA.empty_table()
+    return pa.concat_tables(parts)
 
 
 def scenes_table(rows: list[dict[str, Any]]) -> pa.Table:

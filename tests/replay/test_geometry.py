@@ -94,10 +94,10 @@ def test_held_object_follows_the_agent_and_lands_on_its_receptacle():
 
 
 def test_put_object_position_is_on_the_receptacle():
-    from replay.geometry import SceneState
+    from replay.scene import SceneState
 
     ep = episode(fetch_apple())
-    s = SceneState(ep, LAYOUT)
+    s = SceneState(ep, LAYOUT, follow_poses(ep))
     poses = follow_poses(ep)
     for la in ep.low_actions:
         if la.object_id is not None:

@@ -1,0 +1,301 @@
+"""What the geometry backend knows of a scene as an episode runs: where every object is, what is
+open, what the agent holds.
+
+Objects are placed at:
+
+- movable objects: their restored ``object_poses`` position and rotation, with AI2-THOR's
+  objectId for it;
+- static objects (receptacles, lamps, faucets...): the position written in their objectId, for
+  every id that occurs in the plan or in ``FloorPlanN-openable.json``, turned to face the agent
+  that works them; a static type with no id there (a window, a painting) has no position and is
+  never marked visible.
+
+and follow the episode: a picked-up object (and what it holds) is carried by the agent and
+counts as visible while held; a put object lands on its receptacle (where the view's centre ray
+meets the receptacle's top, inside a container at its centre); open/close change what a
+container hides; slicing replaces an object by its slices, where the calibration puts them.
+Which objects start inside a closed container is not recorded by ALFRED: an object whose
+position lies within a container's box (``Fridge, Cabinet, Drawer, Microwave, Safe, Box``)
+starts inside the nearest such box. Every container starts closed, as AI2-THOR's scenes do.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from qagen.episode import Episode
+
+from . import camera
+from .base import ReplayError, SceneLayout, object_type
+from .objects import (
+    HIDING_CONTAINERS,
+    MOVABLE,
+    SLICES,
+    box_of,
+    hand_box,
+    id_position,
+    rotation,
+    slice_offset,
+    thor_object_id,
+)
+
+# How far outside its box a container still holds an object (object poses sit on shelves, a
+# little proud of the pivot-based box we assume).
+_CONTAIN_MARGIN = 0.05
+
+
+@dataclass
+class _Obj:
+    oid: str
+    type: str
+    pivot: np.ndarray  # (3,) transform position
+    euler: tuple[float, float, float]  # object_poses rotation (degrees); static objects: zeros
+    movable: bool
+    container: str | None = None  # hiding container it is inside
+    parent: str | None = None  # receptacle it rests on / in (moves with a carried receptacle)
+    exists: bool = True
+    moved: bool = False  # no longer where the episode placed it (put, or carried)
+    children: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.rot, self.axes, self.offset, self.half, self.vol_offset, self.vol_half = _frame(
+            self.type, self.euler, self.movable
+        )
+        self.centre = self.pivot + self.offset
+
+    def move_to(self, pivot: np.ndarray) -> None:
+        self.pivot, self.centre, self.moved = pivot, pivot + self.offset, True
+
+
+@functools.cache
+def _frame(obj_type: str, euler: tuple[float, float, float], movable: bool) -> tuple[np.ndarray, ...]:
+    """A type's box turned by ``euler``: rotation (3, 3; columns the local axes), half-axis vectors
+    (3, 3; rows), box centre relative to the pivot (3,), half extents of its world-aligned hull,
+    and the centre and hull of its volume. The volume holds what is inside or on the object; it is
+    the box itself, except for a static type, whose calibrated box may be only the face the agent
+    sees (a cabinet's front): its volume stays the hand box."""
+    rot = rotation(*euler)
+    size, offset = box_of(obj_type)
+    axes = (rot * (size / 2)).T
+    vsize, voffset = (size, offset) if movable else hand_box(obj_type)
+    vol = (rot @ voffset, np.abs((rot * (vsize / 2)).T).sum(axis=0))
+    out = (rot, axes, rot @ offset, np.abs(axes).sum(axis=0), *vol)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+class SceneState:
+    """Where every known object is, what is open, what the agent holds."""
+
+    def __init__(self, ep: Episode, layout: SceneLayout, poses: np.ndarray):
+        """``poses``: ``geometry.follow_poses(ep)`` (static objects face the agent that works them)."""
+        self.objs: dict[str, _Obj] = {}
+        self.open: set[str] = set()
+        self.held: str | None = None
+        for p in ep.object_poses:
+            oid = thor_object_id(p.object_type, p.x, p.y, p.z)
+            if oid not in self.objs:
+                euler = (p.rx, p.ry, p.rz)
+                self.objs[oid] = _Obj(oid, p.object_type, np.array([p.x, p.y, p.z]), euler, True)
+        static_ids = set(layout.openable)
+        # A static object's rotation is not recorded; its front faces the agent that works it: it
+        # turns to the agent's heading at the plan's first interaction with it, else at the pose
+        # -openable.json stores for it (the calibrated static boxes are measured in that frame).
+        facing = {oid: float(v[2]) % 360 for oid, v in layout.openable.items()}
+        for la in reversed(ep.low_actions):
+            for i in (la.object_id, la.receptacle_object_id):
+                if i:
+                    static_ids.add(i)
+                    facing[i] = float(poses[la.idx, 3])
+        for h in ep.high_pddl:
+            static_ids.update(
+                h.planner[k] for k in ("objectId", "receptacleObjectId") if isinstance(h.planner.get(k), str)
+            )
+        for oid in sorted(static_ids):
+            # a movable object exists only through object_poses: a plan id of a movable type that
+            # matches none of them names an object the episode never placed
+            if oid in self.objs or self._is_piece(oid) or object_type(oid) in MOVABLE:
+                continue
+            pos = id_position(oid)
+            if pos is None:
+                continue
+            t = object_type(oid)
+            self.objs[oid] = _Obj(oid, t, np.array(pos), (0.0, facing.get(oid, 0.0), 0.0), False)
+        self._infer_containment()
+        self._release_contradicted(ep)
+
+    @staticmethod
+    def _is_piece(oid: str) -> bool:
+        parts = oid.split("|")
+        return len(parts) > 4 and object_type(oid) != parts[0] and parts[0] in SLICES
+
+    def _infer_containment(self) -> None:
+        boxes = [o for o in self.objs.values() if o.type in HIDING_CONTAINERS]
+        if not boxes:
+            return
+        movable = [o for o in self.objs.values() if o.movable]
+        if not movable:
+            return
+        c = np.stack([b.pivot + b.vol_offset for b in boxes])
+        h = np.stack([b.vol_half for b in boxes]) + np.array([_CONTAIN_MARGIN, 0.02, _CONTAIN_MARGIN])
+        p = np.stack([o.pivot for o in movable])
+        d = p[:, None, :] - c[None, :, :]  # (movable, boxes, 3)
+        inside = np.all(np.abs(d) <= h[None, :, :], axis=2)
+        inside &= np.array([[o.oid != b.oid for b in boxes] for o in movable])  # a Box is not in itself
+        dist = np.where(inside, np.einsum("mbk,mbk->mb", d, d), np.inf)
+        for m in np.flatnonzero(inside.any(axis=1)):
+            o, box = movable[m], boxes[int(np.argmin(dist[m]))]
+            o.container = o.parent = box.oid
+            box.children.append(o.oid)
+
+    def _release_contradicted(self, ep: Episode) -> None:
+        """Take out of its container every object the plan picks up (first time) while the inferred
+        container is closed: ALFRED's planner only picks up what it sees, so it never was inside."""
+        opened: set[str] = set()
+        done: set[str] = set()
+        for la in ep.low_actions:
+            if la.action == "OpenObject":
+                opened.add(la.object_id)
+            elif la.action == "CloseObject":
+                opened.discard(la.object_id)
+            elif la.action == "PickupObject":
+                oid = la.object_id
+                base = oid.rsplit("|", 1)[0] if self._is_piece(oid) else oid
+                if base in done:
+                    continue
+                done.add(base)
+                o = self.objs.get(base)
+                chain, c = [], o.container if o is not None else None
+                while c is not None and c not in chain:
+                    chain.append(c)
+                    c = self.objs[c].container
+                if chain and not all(c in opened for c in chain):
+                    self._detach(o)
+
+    # -- queries -------------------------------------------------------------------------
+    def hidden(self, o: _Obj) -> bool:
+        seen: set[str] = set()
+        while o.container is not None and o.container not in seen:
+            if o.container not in self.open:
+                return True
+            seen.add(o.container)
+            o = self.objs[o.container]
+        return False
+
+    def carried(self) -> list[str]:
+        """The held object and everything resting in it."""
+        if self.held is None:
+            return []
+        out, todo = [], [self.held]
+        while todo:
+            oid = todo.pop()
+            out.append(oid)
+            todo.extend(self.objs[oid].children)
+        return out
+
+    def snapshot(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Objects that can be seen now (not hidden, not carried): ids, box centres (N, 3) and
+        half-axis vectors (N, 3, 3)."""
+        carried = set(self.carried())
+        live = [o for o in self.objs.values() if o.exists and o.oid not in carried and not self.hidden(o)]
+        live.sort(key=lambda o: o.oid)
+        if not live:
+            return [], np.zeros((0, 3)), np.zeros((0, 3, 3))
+        return [o.oid for o in live], np.array([o.centre for o in live]), np.array([o.axes for o in live])
+
+    def get(self, oid: str, k: int) -> _Obj:
+        o = self.objs.get(oid)
+        if o is None and self._is_piece(oid):
+            parent = self.objs.get(oid.rsplit("|", 1)[0])
+            if parent is not None and not parent.exists:  # a slice beyond the pieces made
+                o = self._add_piece(parent, oid)
+        if o is None or not o.exists:
+            raise ReplayError(f"low action {k}: object {oid} is not in the scene")
+        return o
+
+    # -- effects -------------------------------------------------------------------------
+    def _detach(self, o: _Obj) -> None:
+        if o.parent is not None and o.parent in self.objs:
+            kids = self.objs[o.parent].children
+            if o.oid in kids:
+                kids.remove(o.oid)
+        o.parent = o.container = None
+
+    def _move_tree(self, o: _Obj, delta: np.ndarray) -> None:
+        o.move_to(o.pivot + delta)
+        for c in o.children:
+            self._move_tree(self.objs[c], delta)
+
+    def _add_piece(self, parent: _Obj, oid: str) -> _Obj:
+        """Slice ``<parent>|<Type>Sliced_<i>``: where the calibration puts slice i, in the parent's frame."""
+        t = object_type(oid)
+        i = int(oid.rsplit("_", 1)[1]) if oid.rsplit("_", 1)[1].isdigit() else 0
+        pivot = parent.pivot + parent.rot @ slice_offset(t, i)
+        piece = _Obj(oid, t, pivot, parent.euler, True, parent.container, parent.parent, moved=parent.moved)
+        if parent.parent is not None:
+            self.objs[parent.parent].children.append(oid)
+        self.objs[oid] = piece
+        return piece
+
+    def apply(self, k: int, action: str, oid: str | None, rid: str | None, pose: np.ndarray) -> None:
+        if action == "PickupObject":
+            o = self.get(oid, k)
+            if self.held is not None:
+                raise ReplayError(f"low action {k}: PickupObject {oid} while holding {self.held}")
+            if self.hidden(o):
+                raise ReplayError(f"low action {k}: PickupObject {oid} inside closed {o.container}")
+            self._detach(o)
+            self.held = oid
+        elif action == "PutObject":
+            if self.held is None:
+                raise ReplayError(f"low action {k}: PutObject with empty hands")
+            o = self.objs[self.held]
+            if oid is not None and oid != self.held:
+                raise ReplayError(f"low action {k}: PutObject {oid} while holding {self.held}")
+            if rid is None:
+                raise ReplayError(f"low action {k}: PutObject without receptacleObjectId")
+            r = self.get(rid, k)
+            self._move_tree(o, self._landing(o, r, pose) - o.pivot)
+            o.parent = r.oid
+            o.container = r.oid if r.type in HIDING_CONTAINERS else None
+            r.children.append(o.oid)
+            self.held = None
+        elif action in ("OpenObject", "CloseObject"):
+            r = self.get(oid, k)
+            (self.open.add if action == "OpenObject" else self.open.discard)(r.oid)
+        elif action == "SliceObject":
+            o = self.get(oid, k)
+            if o.type in SLICES:
+                o.exists = False
+                piece_type, n = SLICES[o.type]
+                for i in range(n):
+                    self._add_piece(o, f"{oid}|{piece_type}_{i}")
+        elif action in ("ToggleObjectOn", "ToggleObjectOff"):
+            self.get(oid, k)
+
+    def _landing(self, o: _Obj, r: _Obj, pose: np.ndarray) -> np.ndarray:
+        """Pivot position of ``o`` put on / in ``r``."""
+        rc, rh = r.pivot + r.vol_offset, r.vol_half
+        if r.type in HIDING_CONTAINERS:
+            spot = rc.copy()
+        else:
+            # where the view's centre ray meets the receptacle's top, kept inside its footprint
+            top = rc[1] + rh[1]
+            eye, axes = camera.frames(pose[None, :])
+            e, f = eye[0], axes[0, 2]
+            t = (top - e[1]) / f[1] if f[1] < -1e-6 else None
+            hit = e + t * f if t is not None and t > 0 else rc
+            spot = np.array(
+                [
+                    np.clip(hit[0], rc[0] - rh[0], rc[0] + rh[0]),
+                    top,
+                    np.clip(hit[2], rc[2] - rh[2], rc[2] + rh[2]),
+                ]
+            )
+        # the box's centre at the spot (in a container) or its bottom on it (on a receptacle)
+        lift = np.array([0.0, 0.0 if r.type in HIDING_CONTAINERS else o.half[1], 0.0])
+        return spot + lift - o.offset
