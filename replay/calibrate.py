@@ -149,19 +149,9 @@ def collect_evidence(
 
 # -- projection of many boxes -------------------------------------------------------------------
 def project_boxes(centre: np.ndarray, axes: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """(n, 4) frame-clipped pixel boxes of n boxes (centres (n, 3), half-axes (n, 3, 3)) seen
-    from n poses; NaN where a corner is behind the camera."""
+    """(n, 4) frame-clipped pixel boxes of n boxes seen from n poses (``camera.project_boxes``)."""
     eye, cam = camera.frames(poses)
-    corners = centre[:, None, :] + np.einsum("cj,nja->nca", camera._CORNERS, axes)
-    cc = np.einsum("nck,nak->nca", corners - eye[:, None, :], cam)
-    z = cc[..., 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = camera.IMAGE_SIZE / 2 + camera.FOCAL * cc[..., 0] / z
-        v = camera.IMAGE_SIZE / 2 - camera.FOCAL * cc[..., 1] / z
-    bad = np.any(z <= 1e-6, axis=1)
-    out = np.clip(np.stack([u.min(1), v.min(1), u.max(1), v.max(1)], axis=1), 0, camera.IMAGE_SIZE)
-    out[bad] = np.nan
-    return out
+    return camera.project_boxes(centre, axes, eye, cam)
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -96,13 +96,13 @@ def pairs_visible(
     gap = np.maximum(np.abs(d) - hw, 0.0)
     # the capsule reaches down from the eye: only a box wholly above the eye has a vertical gap
     gap[:, 1] = np.maximum(d[:, 1] - hw[:, 1], 0.0)
-    near = np.einsum("pk,pk->p", gap, gap) <= max_distance * max_distance
+    near = (gap * gap).sum(axis=1) <= max_distance * max_distance
     idx = np.flatnonzero(near)
     out = np.zeros(P, dtype=bool)
     if not len(idx):
         return out
     cam = cam_axes[idx if pair_state is None else pair_state[idx]]
-    cc = np.einsum("pk,pak->pa", d[idx], cam)  # box centres in camera coordinates
+    cc = (d[idx][:, None, :] * cam).sum(axis=2)  # box centres in camera coordinates
     box = box_axes[idx if pair_box is None else pair_box[idx]]
     ac = np.matmul(box, cam.transpose(0, 2, 1))  # box half-axes in camera coordinates
     planes = side_planes(half_fov_deg)
@@ -118,7 +118,7 @@ def pairs_visible(
     hit = cand & centred
     rest = np.flatnonzero(cand & ~centred)
     if len(rest):
-        pts = cc[rest][:, None, :] + np.einsum("gj,pja->pga", _GRID, ac[rest])  # (R, 64, 3)
+        pts = cc[rest][:, None, :] + np.matmul(_GRID[None], ac[rest])  # (R, 64, 3)
         hit[rest] = _in_view(pts, tan).any(axis=1)
     out[idx] = hit
     return out
@@ -163,16 +163,37 @@ def box_pixels(
     """The frame-clipped pixel box [u1, v1, u2, v2] a box (centre (3,), half-axes (3, 3)) covers
     from one pose (or its ``frames``); None when a corner is behind the camera or the box misses
     the frame."""
-    corners = centre[None, :] + _CORNERS @ box_axes  # (8, 3)
-    one = None if pose is None else np.asarray(pose, dtype=np.float64)[None, :]
-    uv = project(corners, one, cam_frames)[0]
-    if not np.all(np.isfinite(uv)):
+    eye, cam = cam_frames if cam_frames is not None else frames(np.asarray(pose, dtype=np.float64)[None])
+    b = project_boxes(centre[None], box_axes[None], eye[:1], cam[:1])[0]
+    if not np.all(np.isfinite(b)) or b[2] <= b[0] or b[3] <= b[1]:
         return None
-    lo = np.clip(uv.min(axis=0), 0.0, IMAGE_SIZE)
-    hi = np.clip(uv.max(axis=0), 0.0, IMAGE_SIZE)
-    if np.any(hi <= lo):
-        return None
-    return tuple(round(float(v), 2) for v in (lo[0], lo[1], hi[0], hi[1]))
+    return tuple(round(float(v), 2) for v in b)
+
+
+def project_at(points: np.ndarray, eye: np.ndarray, cam: np.ndarray) -> np.ndarray:
+    """(n, 2) pixels of n world points, point i seen from camera i (eye (n, 3), axes (n, 3, 3));
+    NaN behind the camera."""
+    d = points - eye
+    c = (d[:, None, :] * cam).sum(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = IMAGE_SIZE / 2 + FOCAL * np.stack([c[:, 0], -c[:, 1]], 1) / c[:, 2:3]
+    uv[c[:, 2] <= 1e-6] = np.nan
+    return uv
+
+
+def project_boxes(centre: np.ndarray, box_axes: np.ndarray, eye: np.ndarray, cam: np.ndarray) -> np.ndarray:
+    """(n, 4) frame-clipped pixel boxes [u1, v1, u2, v2] of n boxes (centres (n, 3), half-axes
+    (n, 3, 3)), box i seen from camera i; NaN where a corner is behind the camera (an empty box,
+    u2 <= u1 or v2 <= v1, where it misses the frame)."""
+    corners = centre[:, None, :] + np.matmul(_CORNERS[None], box_axes)  # (n, 8, 3)
+    cc = np.matmul(corners - eye[:, None, :], cam.transpose(0, 2, 1))
+    z = cc[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = IMAGE_SIZE / 2 + FOCAL * cc[..., 0] / z
+        v = IMAGE_SIZE / 2 - FOCAL * cc[..., 1] / z
+    out = np.clip(np.stack([u.min(1), v.min(1), u.max(1), v.max(1)], axis=1), 0, IMAGE_SIZE)
+    out[np.any(z <= 1e-6, axis=1)] = np.nan
+    return out
 
 
 def _in_view(cam: np.ndarray, tan: float) -> np.ndarray:

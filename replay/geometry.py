@@ -11,6 +11,8 @@ objects pass the same rule widened by ``NEAR_RANGE_MARGIN`` and ``NEAR_ANGLE_MAR
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from qagen.episode import Episode
@@ -79,8 +81,7 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     scene = SceneState(ep, layout, poses)
     instances = scene_instances(scene)
     L = len(ep.low_actions)
-    targets: list[tuple[float, float] | None] = [None] * (L + 1)
-    boxes: list[tuple[float, ...] | None] = [None] * (L + 1)
+    tk, tc, ta = [], [], []  # state, box centre and half-axes of each interaction's target
     carried: list[tuple[str, ...]] = [()] * (L + 1)
     # Object positions only change at interactions: the states between two interactions (an
     # "epoch") see one snapshot of the scene. Every (state, object) pair of every epoch is then
@@ -104,11 +105,9 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
             la = ep.low_actions[k]
             o = scene.objs.get(_target(la)) if _target(la) else None
             if o is not None and o.exists:
-                frame = (eye[k : k + 1], cam[k : k + 1])
-                uv = camera.project(o.centre[None, :], cam_frames=frame)[0, 0]
-                if np.all(np.isfinite(uv)):
-                    targets[k] = (round(float(uv[0]), 2), round(float(uv[1]), 2))
-                boxes[k] = camera.box_pixels(o.centre, o.axes, cam_frames=frame)
+                tk.append(k)
+                tc.append(o.centre)
+                ta.append(o.axes)
             scene.apply(k, la.action, la.object_id, la.receptacle_object_id, poses[k])
         start = end
     s_idx, o_idx, d_all = np.concatenate(st), np.concatenate(obj), np.concatenate(d)
@@ -124,6 +123,7 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     )
     near = np.flatnonzero(near)
     vis = near[camera.pairs_visible(d_all[near], a_obj, cam, pair_state=s_idx[near], pair_box=o_idx[near])]
+    targets, boxes = _target_pixels(tk, tc, ta, eye, cam, L + 1)
     near_ids = _per_state(s_idx[near], o_idx[near], ids, L + 1)
     vis_ids = _per_state(s_idx[vis], o_idx[vis], ids, L + 1)
     rows = []
@@ -163,6 +163,25 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
         unplaced_types=tuple(sorted(set(scene_inventory(ep, layout)) - _placed_types(ep))),
         model_version=REPLAY_MODEL_VERSION,
     )
+
+
+def _target_pixels(tk, tc, ta, eye, cam, n):
+    """Per state: the target centre's pixel and the target's frame-clipped pixel box (or None)."""
+    targets: list[tuple[float, float] | None] = [None] * n
+    boxes: list[tuple[float, ...] | None] = [None] * n
+    if not tk:
+        return targets, boxes
+    k = np.array(tk)
+    centres = np.array(tc)
+    uv = camera.project_at(centres, eye[k], cam[k]).round(2).tolist()
+    bb = camera.project_boxes(centres, np.array(ta), eye[k], cam[k]).round(2).tolist()
+    for i, s in enumerate(tk):
+        if all(math.isfinite(v) for v in uv[i]):
+            targets[s] = tuple(uv[i])
+        b = bb[i]
+        if all(math.isfinite(v) for v in b) and b[2] > b[0] and b[3] > b[1]:
+            boxes[s] = tuple(b)
+    return targets, boxes
 
 
 def _per_state(s_idx: np.ndarray, o_idx: np.ndarray, ids: list[str], n: int) -> list[tuple[str, ...]]:

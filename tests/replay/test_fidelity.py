@@ -41,3 +41,49 @@ def test_report_files(report, work_dir):
     assert (work_dir / "report.json").exists()
     md = (work_dir / "report.md").read_text()
     assert "| valid_seen | geometry |" in md and "| valid_unseen | geometry |" in md
+
+
+@pytest.mark.parametrize("split", SPLITS)
+def test_target_boxes_agree_with_the_recorded_ones(report, split):
+    from replay.report import MIN_MEDIAN_IOU, MIN_TYPE_IOU, MIN_TYPE_N
+
+    b = report["splits"][split]["geometry"]["boxes"]
+    assert b["all"]["n"] > 700 and b["movable"]["n"] > 300 and b["edge_cut"]["n"] > 300
+    assert b["all"]["median_iou"] >= MIN_MEDIAN_IOU
+    assert b["movable"]["median_iou"] >= MIN_MEDIAN_IOU
+    weak = {t: r["median_iou"] for t, r in b["types"].items() if r["movable"] and r["n"] >= MIN_TYPE_N}
+    assert len(weak) >= 5 and min(weak.values()) >= MIN_TYPE_IOU, weak
+    assert 0.8 <= b["all"]["width_ratio"] <= 1.25 and 0.8 <= b["all"]["height_ratio"] <= 1.25
+    assert b["all"]["centre_error_px"] < 10
+
+
+@pytest.mark.parametrize("split", SPLITS)
+def test_near_objects_hold_the_visible_ones_and_more(report, work_dir, split):
+    import pyarrow.parquet as pq
+
+    cols = ["visible_object_ids", "near_objects"]
+    st = pq.read_table(work_dir / "states" / f"{split}.parquet", columns=cols)
+    vis, near = st["visible_object_ids"].to_pylist(), st["near_objects"].to_pylist()
+    assert all(set(v) <= set(n) for v, n in zip(vis, near, strict=True))
+    extra = sum(len(n) - len(v) for v, n in zip(vis, near, strict=True))
+    assert extra > 0.2 * sum(len(v) for v in vis)  # the margin widens the sets, not by a trifle
+
+
+def test_scene_rows_carry_the_instances_and_the_model_version(report, work_dir):
+    import pyarrow.parquet as pq
+
+    from replay.objects import REPLAY_MODEL_VERSION
+    from replay.run import REPLAY_VERSION
+
+    for split in SPLITS:
+        sc = pq.read_table(work_dir / "scenes" / f"{split}.parquet").to_pylist()
+        for r in sc:
+            assert r["model_version"] == REPLAY_MODEL_VERSION
+            assert set(r["unplaced_types"]) <= set(r["object_types"])
+            placed = {i.split("|")[0] for i in r["object_ids"]}
+            # every type not listed as unplaced has its instances among the object ids
+            assert set(r["object_types"]) - set(r["unplaced_types"]) <= placed
+    from qagen.fileio import read_json
+
+    m = read_json(work_dir / "manifest.json")
+    assert (m["replay_version"], m["replay_model_version"]) == (REPLAY_VERSION, REPLAY_MODEL_VERSION)

@@ -216,3 +216,156 @@ def test_visibility_distance_is_measured_from_the_eye_down():
 def test_receptacles_are_visible_from_their_layout_pose():
     views = dict(receptacle_views(LAYOUT, 0.9))
     assert views == {COUNTER: True, FRIDGE: True}
+
+
+# -- oriented boxes, calibration, near objects, target boxes ----------------------------------
+def test_a_quarter_turn_swaps_the_footprint_and_a_roll_stands_a_box_up():
+    from replay.objects import box_of
+    from replay.scene import _frame
+
+    size, _ = box_of("Knife")
+    assert size[0] > 5 * size[2]  # the calibrated knife lies along its local x
+    hull0 = _frame("Knife", (0.0, 0.0, 0.0), True)[3]
+    hull90 = _frame("Knife", (0.0, 90.0, 0.0), True)[3]
+    assert hull0 == pytest.approx(size / 2)
+    assert hull90 == pytest.approx(size[[2, 1, 0]] / 2)
+    hull_roll = _frame("Knife", (0.0, 0.0, 90.0), True)[3]  # rolled about z: x turns to y
+    assert hull_roll == pytest.approx(size[[1, 0, 2]] / 2)
+
+
+def test_object_poses_rotation_turns_the_box_in_the_scene():
+    turned = [
+        {"objectName": "Knife_1", "position": {"x": 1.0, "y": 0.91, "z": -0.2}, "rotation": {"y": 90}},
+        {"objectName": "Knife_2", "position": {"x": 1.0, "y": 0.91, "z": 0.3}, "rotation": {"y": 0}},
+    ]
+    ep = episode([low("RotateRight", 0)], poses=turned)
+    s = SceneStateOf(ep)
+    a, b = s.objs["Knife|+01.00|+00.91|-00.20"], s.objs["Knife|+01.00|+00.91|+00.30"]
+    assert a.half[2] > 5 * a.half[0] and b.half[0] > 5 * b.half[2]
+
+
+def SceneStateOf(ep):
+    from replay.scene import SceneState
+
+    return SceneState(ep, LAYOUT, follow_poses(ep))
+
+
+def test_static_objects_face_the_agent_that_works_them():
+    ep = episode([low("RotateRight", 0), low("PickupObject", 0, MUG), low("PutObject", 0, MUG, COUNTER)])
+    s = SceneStateOf(ep)
+    assert s.objs[COUNTER].euler == (0.0, 90.0, 0.0)  # the agent faced +x when it used the counter
+    assert s.objs[FRIDGE].euler == (0.0, 0.0, 0.0)  # not used: the heading -openable.json stores
+
+
+def test_near_objects_are_a_superset_of_the_visible_ones():
+    far = [
+        {"objectName": "Mug_1", "position": {"x": 0.0, "y": 0.9, "z": 0.5}, "rotation": {"y": 0}},
+        # ahead, 1.65 m away horizontally: beyond the 1.5 m rule, within its 0.3 m margin
+        {"objectName": "Mug_2", "position": {"x": 0.0, "y": 0.9, "z": 1.7}, "rotation": {"y": 0}},
+        # ahead but 35 degrees to the side: outside the 30 degree half-angle, inside 40
+        {"objectName": "Mug_3", "position": {"x": 0.85, "y": 0.9, "z": 1.0}, "rotation": {"y": 0}},
+        {"objectName": "Mug_4", "position": {"x": 0.0, "y": 0.9, "z": -1.0}, "rotation": {"y": 0}},
+    ]
+    rep = replay_episode(episode([low("MoveAhead", 0)], poses=far), LAYOUT)
+    s0 = rep.states[0]
+    near, vis = set(s0.near_object_ids), set(s0.visible_object_ids)
+    assert vis <= near
+    assert "Mug|+00.00|+00.90|+00.50" in vis
+    assert {"Mug|+00.00|+00.90|+01.70", "Mug|+00.85|+00.90|+01.00"} <= near - vis
+    assert "Mug|+00.00|+00.90|-01.00" not in near  # behind the agent
+    for s in rep.states:
+        assert set(s.visible_object_ids) <= set(s.near_object_ids)
+        assert list(s.near_object_ids) == sorted(s.near_object_ids)
+
+
+def test_target_bbox_holds_the_target_pixel_and_is_clipped_to_the_frame():
+    rep = replay_episode(episode(fetch_apple()), LAYOUT)
+    for s in rep.states:
+        assert (s.target_bbox is None) == (s.target_xy is None)
+        if s.target_bbox is not None:
+            u1, v1, u2, v2 = s.target_bbox
+            assert 0 <= u1 < u2 <= 300 and 0 <= v1 < v2 <= 300
+            u, v = s.target_xy
+            assert u1 - 1e-6 <= u <= u2 + 1e-6 and v1 - 1e-6 <= v <= v2 + 1e-6
+    assert rep.states[1].target_bbox is not None and rep.states[3].target_bbox is None
+
+
+def test_slices_lie_where_the_calibration_puts_them():
+    from replay.objects import calibration, slice_offset
+
+    fit = calibration()["slices"]["TomatoSliced"]
+    i = max(range(len(fit["offsets"])), key=lambda j: fit["n"][j] if fit["offsets"][j] else -1)
+    ep = episode(
+        [
+            low("RotateRight", 0),
+            low("PickupObject", 0, KNIFE),
+            low("SliceObject", 0, MUG.replace("Mug", "Tomato")),
+        ],
+        poses=[
+            {"objectName": "Tomato_1", "position": {"x": 1.0, "y": 0.9, "z": 0.2}, "rotation": {"y": 90}},
+            {"objectName": "Knife_2", "position": {"x": 1.0, "y": 0.91, "z": -0.2}, "rotation": {"y": 0}},
+        ],
+    )
+    s = SceneStateOf(ep)
+    for la in ep.low_actions:
+        s.apply(la.idx, la.action, la.object_id, la.receptacle_object_id, follow_poses(ep)[la.idx])
+    parent = s.objs["Tomato|+01.00|+00.90|+00.20"]
+    piece = s.objs[f"Tomato|+01.00|+00.90|+00.20|TomatoSliced_{i}"]
+    want = parent.pivot + parent.rot @ slice_offset("TomatoSliced", i)
+    assert piece.pivot == pytest.approx(want)
+    assert np.linalg.norm(piece.pivot - parent.pivot) > 0.005  # not at the parent's pivot
+
+
+def test_scene_rows_name_every_placed_instance_and_the_unplaced_types():
+    rep = replay_episode(episode(fetch_apple()), LAYOUT)
+    assert {APPLE, MUG, KNIFE, FRIDGE, COUNTER} <= set(rep.object_ids)
+    assert list(rep.object_ids) == sorted(rep.object_ids)
+    # object_poses holds every Apple, Mug and Knife; Window, Fridge and CounterTop are static
+    assert rep.unplaced_types == ("CounterTop", "Fridge", "Window")
+    from replay.objects import REPLAY_MODEL_VERSION
+
+    assert rep.model_version == REPLAY_MODEL_VERSION
+
+
+def test_the_box_fit_recovers_a_known_box_from_its_projections():
+    """Evidence made from a known box (random rotations and views, recorded boxes rounded to
+    pixels as ALFRED's are): the fit, started from the wrong footprint, finds the box again."""
+    import pyarrow as pa
+
+    from replay import calibrate
+
+    rng = np.random.default_rng(0)
+    size, centre = np.array([0.30, 0.03, 0.06]), np.array([0.0, 0.02, 0.0])
+    rows = []
+    while len(rows) < 120:
+        pose = [0.0, 0.9, 0.0, float(rng.choice([0, 90, 180, 270])), float(rng.choice([30, 45, 60]))]
+        eye, cam = camera.frames(np.array([pose]))
+        # an object 0.5-1.2 m ahead, below the eye, turned at random about y
+        ahead = eye[0] + cam[0, 2] * rng.uniform(0.5, 1.2) + cam[0, 0] * rng.uniform(-0.2, 0.2)
+        pivot, euler = ahead, [0.0, float(rng.uniform(0, 360)), 0.0]
+        rot = calibrate.rotation(*euler)
+        b = camera.project_boxes((pivot + rot @ centre)[None], ((rot * size / 2).T)[None], eye, cam)[0]
+        if not np.all(np.isfinite(b)) or b.min() <= 2 or b.max() >= 297:
+            continue
+        rec = [int(np.floor(b[0])), int(np.floor(b[1])), int(np.ceil(b[2])) - 1, int(np.ceil(b[3])) - 1]
+        rows.append({"pivot": list(pivot), "euler": euler, "pose": pose, "bbox": rec, "piece": -1})
+    s = calibrate._Samples(pa.Table.from_pylist(rows))
+    p, _ = calibrate.fit_box(s, size[[2, 1, 0]] * 1.5, np.zeros(3))
+    assert np.exp(p[:3]) == pytest.approx(size, rel=0.15)
+    assert calibrate._median_iou(s, np.exp(p[:3]), p[3:]) > 0.85
+
+
+def test_shipped_calibration_has_its_provenance():
+    from replay.calibrate import MIN_SAMPLES
+    from replay.objects import MOVABLE, REPLAY_MODEL_VERSION, calibration
+
+    cal = calibration()
+    assert cal["replay_model_version"] == REPLAY_MODEL_VERSION
+    assert cal["fitted_on"]["split"] == "train"
+    assert set(cal["fitted_on"]["alfred_sha256"]) >= {"json_2.1.0_train.tar.zst", "layouts_splits.tar.zst"}
+    assert all(len(v) == 64 for v in cal["fitted_on"]["alfred_sha256"].values())
+    for t, fit in cal["types"].items():
+        assert fit["n"] >= MIN_SAMPLES and len(fit["size"]) == 3 and min(fit["size"]) > 0
+        assert fit["median_iou_fit"] >= fit["median_iou_hand"] - 0.02, t
+        if t not in MOVABLE:  # a static box is kept only where the valid splits agree
+            assert fit["valid"]["median_iou_fit"] > fit["valid"]["median_iou_hand"], t
