@@ -88,40 +88,56 @@ def pairs_visible(
     that runs from the eye straight down, so a box below eye level counts by its horizontal distance
     from the eye and one above it by the distance to the eye. There is no occlusion model.
     """
+    rule = [(max_distance, half_fov_deg)]
+    return pairs_in_view(d, box_axes, cam_axes, rule, pair_state, pair_box)[0]
+
+
+def pairs_in_view(
+    d: np.ndarray,
+    box_axes: np.ndarray,
+    cam_axes: np.ndarray,
+    rules: list[tuple[float, float]],
+    pair_state: np.ndarray | None = None,
+    pair_box: np.ndarray | None = None,
+) -> list[np.ndarray]:
+    """``pairs_visible`` under several rules (max_distance, half_fov_deg) at once, one (P,) bool
+    array a rule: the pairs' camera coordinates are computed once for all of them."""
     P = len(d)
+    outs = [np.zeros(P, dtype=bool) for _ in rules]
     if P == 0:
-        return np.zeros(0, dtype=bool)
+        return outs
     hull = np.abs(box_axes).sum(axis=1)  # half extents of the world-aligned hulls
     hw = hull if pair_box is None else hull[pair_box]
     gap = np.maximum(np.abs(d) - hw, 0.0)
     # the capsule reaches down from the eye: only a box wholly above the eye has a vertical gap
     gap[:, 1] = np.maximum(d[:, 1] - hw[:, 1], 0.0)
-    near = (gap * gap).sum(axis=1) <= max_distance * max_distance
-    idx = np.flatnonzero(near)
-    out = np.zeros(P, dtype=bool)
+    dist2 = (gap * gap).sum(axis=1)
+    idx = np.flatnonzero(dist2 <= max(r for r, _ in rules) ** 2)
     if not len(idx):
-        return out
+        return outs
+    dist2 = dist2[idx]
     cam = cam_axes[idx if pair_state is None else pair_state[idx]]
     cc = (d[idx][:, None, :] * cam).sum(axis=2)  # box centres in camera coordinates
     box = box_axes[idx if pair_box is None else pair_box[idx]]
     ac = np.matmul(box, cam.transpose(0, 2, 1))  # box half-axes in camera coordinates
-    planes = side_planes(half_fov_deg)
-    # plane by plane: the box's most inward corner on the inner side of each side plane
-    reach = cc @ planes.T + np.abs(ac @ planes.T).sum(axis=1)
-    cand = np.all(reach >= 0.0, axis=1)
-    # The plane tests alone let a big box beside the frustum through (it reaches into each half
-    # space, just not into their intersection). A box whose centre is in view is in view; for the
-    # others that pass, sample a 4x4x4 grid over the box (its faces included) and need a sample in
-    # view, as AI2-THOR needs one of an object's visibility points in the viewport.
-    tan = math.tan(math.radians(half_fov_deg))
-    centred = _in_view(cc, tan)
-    hit = cand & centred
-    rest = np.flatnonzero(cand & ~centred)
-    if len(rest):
-        pts = cc[rest][:, None, :] + np.matmul(_GRID[None], ac[rest])  # (R, 64, 3)
-        hit[rest] = _in_view(pts, tan).any(axis=1)
-    out[idx] = hit
-    return out
+    for out, (max_distance, half_fov_deg) in zip(outs, rules, strict=True):
+        planes = side_planes(half_fov_deg)
+        # plane by plane: the box's most inward corner on the inner side of each side plane
+        reach = cc @ planes.T + np.abs(ac @ planes.T).sum(axis=1)
+        cand = np.all(reach >= 0.0, axis=1) & (dist2 <= max_distance * max_distance)
+        # The plane tests alone let a big box beside the frustum through (it reaches into each
+        # half space, just not into their intersection). A box whose centre is in view is in view;
+        # for the others that pass, sample a 4x4x4 grid over the box (its faces included) and need
+        # a sample in view, as AI2-THOR needs one of an object's visibility points in the viewport.
+        tan = math.tan(math.radians(half_fov_deg))
+        centred = _in_view(cc, tan)
+        hit = cand & centred
+        rest = np.flatnonzero(cand & ~centred)
+        if len(rest):
+            pts = cc[rest][:, None, :] + np.matmul(_GRID[None], ac[rest])  # (R, 64, 3)
+            hit[rest] = _in_view(pts, tan).any(axis=1)
+        out[idx] = hit
+    return outs
 
 
 def as_axes(half: np.ndarray) -> np.ndarray:

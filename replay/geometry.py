@@ -71,6 +71,10 @@ class GeometryBackend:
         return replay_episode(episode, layout)
 
 
+# the interactions that change what can be seen (a toggle changes nothing the model tracks)
+_CHANGES = frozenset({"PickupObject", "PutObject", "OpenObject", "CloseObject", "SliceObject"})
+
+
 def _target(la) -> str | None:
     return la.receptacle_object_id if la.action == "PutObject" else la.object_id
 
@@ -88,7 +92,8 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     # tested in one pass, first against the widened rule, then the pairs near enough against the rule.
     st, obj, d, box_axes, ids = [], [], [], [], []
     start = 0
-    cuts = [la.idx + 1 for la in ep.low_actions if la.object_id is not None] + [L + 1]
+    interactions = [la.idx for la in ep.low_actions if la.object_id is not None]
+    cuts = [la.idx + 1 for la in ep.low_actions if la.action in _CHANGES] + [L + 1]
     for end in cuts:
         if end <= start:
             continue
@@ -100,8 +105,8 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
         d.append((centres[None, :, :] - eye[start:end, None, :]).reshape(-1, 3))
         box_axes.append(axes)
         carried[start:end] = [tuple(scene.carried())] * n
-        k = end - 1
-        if k < L:
+        # the epoch's interactions: toggles, then the one that ends it
+        for k in (i for i in interactions if start <= i < end):
             la = ep.low_actions[k]
             o = scene.objs.get(_target(la)) if _target(la) else None
             if o is not None and o.exists:
@@ -112,17 +117,11 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
         start = end
     s_idx, o_idx, d_all = np.concatenate(st), np.concatenate(obj), np.concatenate(d)
     a_obj = np.concatenate(box_axes) if ids else np.zeros((0, 3, 3))
-    near = camera.pairs_visible(
-        d_all,
-        a_obj,
-        cam,
-        camera.VISIBILITY_DISTANCE + NEAR_RANGE_MARGIN,
-        camera.FOV_DEG / 2 + NEAR_ANGLE_MARGIN_DEG,
-        s_idx,
-        o_idx,
-    )
-    near = np.flatnonzero(near)
-    vis = near[camera.pairs_visible(d_all[near], a_obj, cam, pair_state=s_idx[near], pair_box=o_idx[near])]
+    rules = [
+        (camera.VISIBILITY_DISTANCE + NEAR_RANGE_MARGIN, camera.FOV_DEG / 2 + NEAR_ANGLE_MARGIN_DEG),
+        (camera.VISIBILITY_DISTANCE, camera.FOV_DEG / 2),
+    ]
+    near, vis = (np.flatnonzero(m) for m in camera.pairs_in_view(d_all, a_obj, cam, rules, s_idx, o_idx))
     targets, boxes = _target_pixels(tk, tc, ta, eye, cam, L + 1)
     near_ids = _per_state(s_idx[near], o_idx[near], ids, L + 1)
     vis_ids = _per_state(s_idx[vis], o_idx[vis], ids, L + 1)
