@@ -67,6 +67,11 @@ class EpisodeReplay:
     unplaced_types: tuple[str, ...] = ()  # object_types of which some instance may lack a position
     model_version: str = ""  # the backend's model version (geometry: REPLAY_MODEL_VERSION)
 
+    def __post_init__(self) -> None:
+        # a backend that lists no instances vouches for no type: every type may hold an unplaced one
+        if not self.object_ids:
+            object.__setattr__(self, "unplaced_types", tuple(self.object_types))
+
 
 class Backend(Protocol):
     name: str

@@ -120,11 +120,11 @@ def pairs_in_view(
     cc = (d[idx][:, None, :] * cam).sum(axis=2)  # box centres in camera coordinates
     box = box_axes[idx if pair_box is None else pair_box[idx]]
     ac = np.matmul(box, cam.transpose(0, 2, 1))  # box half-axes in camera coordinates
-    for out, (max_distance, half_fov_deg) in zip(outs, rules, strict=True):
-        planes = side_planes(half_fov_deg)
-        # plane by plane: the box's most inward corner on the inner side of each side plane
-        reach = cc @ planes.T + np.abs(ac @ planes.T).sum(axis=1)
-        cand = np.all(reach >= 0.0, axis=1) & (dist2 <= max_distance * max_distance)
+    # plane by plane (4 a rule): the box's most inward corner on the inner side of each side plane
+    planes = np.concatenate([side_planes(fov) for _, fov in rules]).T  # (3, 4 R)
+    reach = (cc @ planes + np.abs(ac @ planes).sum(axis=1)).reshape(len(idx), len(rules), 4)
+    for r, (out, (max_distance, half_fov_deg)) in enumerate(zip(outs, rules, strict=True)):
+        cand = np.all(reach[:, r] >= 0.0, axis=1) & (dist2 <= max_distance * max_distance)
         # The plane tests alone let a big box beside the frustum through (it reaches into each
         # half space, just not into their intersection). A box whose centre is in view is in view;
         # for the others that pass, sample a 4x4x4 grid over the box (its faces included) and need

@@ -369,3 +369,32 @@ def test_shipped_calibration_has_its_provenance():
         assert fit["median_iou_fit"] >= fit["median_iou_hand"] - 0.02, t
         if t not in MOVABLE:  # a static box is kept only where the valid splits agree
             assert fit["valid"]["median_iou_fit"] > fit["valid"]["median_iou_hand"], t
+
+
+def test_evidence_rows_hold_what_the_fit_needs():
+    from replay.calibrate import episode_evidence
+
+    ep = episode(fetch_apple())
+    rows = episode_evidence(ep, LAYOUT)
+    pick = [r for r in rows if r["action"] == "PickupObject"]
+    assert len(pick) == 1 and pick[0]["object_id"] == APPLE and pick[0]["bbox"] == [100, 100, 140, 140]
+    assert pick[0]["movable"] and not pick[0]["moved"] and pick[0]["piece"] == -1
+    assert pick[0]["pose"] == follow_poses(ep)[1].tolist()
+    rep = replay_episode(ep, LAYOUT)
+    assert tuple(pick[0]["model_bbox"]) == rep.states[1].target_bbox  # the same box the table holds
+
+
+def test_cli_calibrate_has_help_with_an_example():
+    from typer.testing import CliRunner
+
+    from replay.cli import app
+
+    r = CliRunner().invoke(app, ["calibrate", "--help"])
+    assert r.exit_code == 0 and "Example: replay calibrate" in r.output
+
+
+def test_a_backend_that_lists_no_instances_vouches_for_no_type():
+    from replay.base import EpisodeReplay
+
+    rep = EpisodeReplay("e", "valid_seen", "FloorPlan7", ("Apple", "Mug"), "cache", ())
+    assert rep.unplaced_types == ("Apple", "Mug") and rep.object_ids == ()
