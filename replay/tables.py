@@ -56,35 +56,52 @@ SCENES_SCHEMA = pa.schema(
 SCHEMA_DIR = Path(__file__).resolve().parent.parent / "qagen" / "schemas"
 
 
-def _strings(lists: list[tuple[str, ...]]) -> pa.ListArray:
-    offsets = np.zeros(len(lists) + 1, dtype=np.int32)
-    np.cumsum([len(x) for x in lists], out=offsets[1:])
-    return pa.ListArray.from_arrays(pa.array(offsets), pa.array([v for x in lists for v in x], pa.string()))
+_LISTS = ("visible_object_ids", "visible_types", "near_objects")
+_SCALARS = ("episode_id", "split", "state_idx", "high_idx", "action", "x", "y", "z", "rotation", "horizon")
 
 
-def states_columns(rep: EpisodeReplay) -> pa.Table:
-    """One replay's states as a table (built in the worker, from flat arrays: cheap to send back)."""
+def states_columns(rep: EpisodeReplay) -> dict[str, list]:
+    """One replay's states as flat column lists (cheap to pickle back from a worker): the list
+    columns as all their items in a row plus each state's count, ``<name>_n``."""
     st = rep.states
     n = len(st)
-    cols = {
-        "episode_id": pa.array([rep.episode_id] * n, pa.string()),
-        "split": pa.array([rep.split] * n, pa.string()),
-        "state_idx": pa.array([s.state_idx for s in st], pa.int32()),
-        "high_idx": pa.array([s.high_idx for s in st], pa.int32()),
-        "action": pa.array([s.action for s in st], pa.string()),
-        "x": pa.array([s.x for s in st], pa.float64()),
-        "y": pa.array([s.y for s in st], pa.float64()),
-        "z": pa.array([s.z for s in st], pa.float64()),
-        "rotation": pa.array([s.rotation for s in st], pa.float64()),
-        "horizon": pa.array([s.horizon for s in st], pa.float64()),
-        "visible_object_ids": _strings([s.visible_object_ids for s in st]),
-        "visible_types": _strings([s.visible_types for s in st]),
-        "target_u": pa.array([s.target_xy[0] if s.target_xy else None for s in st], pa.float64()),
-        "target_v": pa.array([s.target_xy[1] if s.target_xy else None for s in st], pa.float64()),
-        "target_bbox": pa.array([s.target_bbox for s in st], STATES_SCHEMA.field("target_bbox").type),
-        "near_objects": _strings([s.near_object_ids for s in st]),
+    cols: dict[str, list] = {
+        "episode_id": [rep.episode_id] * n,
+        "split": [rep.split] * n,
+        "state_idx": [s.state_idx for s in st],
+        "high_idx": [s.high_idx for s in st],
+        "action": [s.action for s in st],
+        "x": [s.x for s in st],
+        "y": [s.y for s in st],
+        "z": [s.z for s in st],
+        "rotation": [s.rotation for s in st],
+        "horizon": [s.horizon for s in st],
+        "target_u": [s.target_xy[0] if s.target_xy else None for s in st],
+        "target_v": [s.target_xy[1] if s.target_xy else None for s in st],
+        "target_bbox": [s.target_bbox for s in st],
     }
-    return pa.table(cols, schema=STATES_SCHEMA)
+    for name, attr in zip(_LISTS, ("visible_object_ids", "visible_types", "near_object_ids"), strict=True):
+        lists = [getattr(s, attr) for s in st]
+        cols[name] = [v for x in lists for v in x]
+        cols[name + "_n"] = [len(x) for x in lists]
+    return cols
+
+
+def states_table(parts: list[dict[str, list]]) -> pa.Table:
+    """Concatenate per-episode columns (``states_columns``), ordered by episode_id (states are in order)."""
+    parts = sorted(parts, key=lambda p: p["episode_id"][0] if p["episode_id"] else "")
+    arrays = {}
+    for name in STATES_SCHEMA.names:
+        typ = STATES_SCHEMA.field(name).type
+        values = [v for p in parts for v in p[name]]
+        if name in _LISTS:
+            offsets = np.zeros(sum(len(p[name + "_n"]) for p in parts) + 1, dtype=np.int32)
+            np.cumsum([c for p in parts for c in p[name + "_n"]], out=offsets[1:])
+            flat = pa.array(values, pa.string())
+            arrays[name] = pa.ListArray.from_arrays(pa.array(offsets), flat, type=typ)
+        else:
+            arrays[name] = pa.array(values, typ)
+    return pa.table(arrays, schema=STATES_SCHEMA)
 
 
 def scene_row(
@@ -117,14 +134,6 @@ def scene_row(
         "unplaced_types": list(unplaced_types),
         "model_version": model_version,
     }
-
-
-def states_table(parts: list[pa.Table]) -> pa.Table:
-    """Concatenate per-episode tables (``states_columns``), ordered by episode_id (states are in order)."""
-    parts = sorted(parts, key=lambda p: p["episode_id"][0].as_py() if p.num_rows else "")
-    if not parts:
-        return STATES_SCHEMA.empty_table()
-    return pa.concat_tables(parts)
 
 
 def scenes_table(rows: list[dict[str, Any]]) -> pa.Table:
