@@ -39,6 +39,7 @@ from qagen.replay_tables import scenes_path, states_path
 
 from . import backends
 from .base import BackendUnavailable, ReplayError, SceneLayout
+from .objects import REPLAY_MODEL_VERSION
 from .tables import SCENES_SCHEMA, STATES_SCHEMA, scene_row, scenes_table, states_columns, states_table
 
 REPLAY_VERSION = "1"
@@ -124,7 +125,12 @@ def _replay_one(episode_json: bytes, scene: str) -> tuple[str, Any]:
         return "quarantined", f"replay: {type(e).__name__}: {e}"
     if len(rep.states) != len(ep.low_actions) + 1:
         return "quarantined", f"replay: {len(rep.states)} states for {len(ep.low_actions)} low actions"
-    return "ok", (list(rep.object_types), states_columns(rep))
+    extra = {
+        "object_ids": list(rep.object_ids),
+        "unplaced_types": list(rep.unplaced_types),
+        "model_version": rep.model_version,
+    }
+    return "ok", (list(rep.object_types), states_columns(rep), extra)
 
 
 def parts_dir(out: str | Path, split: str) -> Path:
@@ -141,8 +147,8 @@ def _resumed(part: Path, header: dict[str, Any]) -> tuple[str, Any] | None:
         return None
     status, payload = d.get("result") or (None, None)
     if status == "ok":
-        types, cols = payload
-        return "ok", (types, cols)
+        types, cols, extra = payload
+        return "ok", (types, cols, extra)
     return ("quarantined", payload) if status == "quarantined" else None
 
 
@@ -157,7 +163,11 @@ def _previous(out: Path, split: str, backend: str) -> tuple[dict[str, dict], pa.
     if not (stamp_p.exists() and sc_p.exists() and st_p.exists()):
         return {}, None
     stamp = read_json(stamp_p)
-    if stamp.get("replay_version") != REPLAY_VERSION or stamp.get("backend") != backend:
+    if (
+        stamp.get("replay_version") != REPLAY_VERSION
+        or stamp.get("replay_model_version") != REPLAY_MODEL_VERSION
+        or stamp.get("backend") != backend
+    ):
         return {}, None
     try:
         scenes = pq.read_table(sc_p)
@@ -213,7 +223,8 @@ def replay_split(
         if force:
             shutil.rmtree(parts, ignore_errors=True)
         for i, (r, sha) in enumerate(todo_meta):
-            header = {"replay_version": REPLAY_VERSION, "backend": backend, "input_sha256": sha}
+            header = {"replay_version": REPLAY_VERSION, "replay_model_version": REPLAY_MODEL_VERSION,
+                      "backend": backend, "input_sha256": sha}
             path = parts / f"{r.episode_id}.json"
             got = None if force else _resumed(path, header)
             if got is not None:
@@ -235,10 +246,11 @@ def replay_split(
     parts = []
     for (r, sha), (status, payload) in zip(todo_meta, results, strict=True):
         if status == "ok":
-            types, cols = payload
+            types, cols, extra = payload
             parts.append(cols)
             scene_rows.append(scene_row(**_of(r, split), object_types=types, backend=backend, status="ok",
-                                        reason="", n_states=len(cols["state_idx"]), input_sha256=sha))
+                                        reason="", n_states=len(cols["state_idx"]), input_sha256=sha,
+                                        **extra))
         else:
             scene_rows.append(scene_row(**_of(r, split), object_types=[], backend=backend,
                                         status="quarantined", reason=payload, n_states=0, input_sha256=sha))
@@ -254,7 +266,8 @@ def replay_split(
     sc = scenes_table(scene_rows)
     write_parquet(scenes_path(out, split), sc)
     write_json(
-        states_path(out, split).with_suffix(".json"), {"replay_version": REPLAY_VERSION, "backend": backend}
+        states_path(out, split).with_suffix(".json"),
+        {"replay_version": REPLAY_VERSION, "replay_model_version": REPLAY_MODEL_VERSION, "backend": backend},
     )
     if resumable:  # the tables hold every result now
         shutil.rmtree(parts_dir(out, split), ignore_errors=True)
@@ -335,6 +348,7 @@ def _run(
         close_worker_backend()
     manifest = {
         "replay_version": REPLAY_VERSION,
+        "replay_model_version": REPLAY_MODEL_VERSION,
         "backend": {s: name for s in splits},
         "backend_choice": {"asked": backend, "used": name, "why": why},
         **settings,
@@ -346,7 +360,8 @@ def _run(
     prev = out / "manifest.json"
     if prev.exists():  # keep the entries of splits replayed by an earlier call
         old = read_json(prev)
-        if old.get("replay_version") == REPLAY_VERSION:
+        same = (old.get("replay_version"), old.get("replay_model_version"))
+        if same == (REPLAY_VERSION, REPLAY_MODEL_VERSION):
             for key in ("backend", "splits"):
                 manifest[key] = {**old.get(key, {}), **manifest[key]}
             manifest["inputs"] = {**old.get("inputs", {}), **manifest["inputs"]}

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 
 from .base import EpisodeReplay
@@ -30,6 +31,8 @@ STATES_SCHEMA = pa.schema(
         ("visible_types", pa.list_(pa.string())),
         ("target_u", pa.float64()),  # pixel of low action k's target centre (see StateRow.target_xy)
         ("target_v", pa.float64()),
+        ("target_bbox", pa.list_(pa.float64(), 4)),  # [u1, v1, u2, v2] of that target, frame-clipped
+        ("near_objects", pa.list_(pa.string())),  # within the widened rule: a superset of visible
     ]
 )
 SCENES_SCHEMA = pa.schema(
@@ -44,18 +47,27 @@ SCENES_SCHEMA = pa.schema(
         ("reason", pa.string()),
         ("n_states", pa.int32()),
         ("input_sha256", pa.string()),  # of the episode + layout the row was replayed from
+        ("object_ids", pa.list_(pa.string())),  # every instance placed at the start (known position)
+        ("unplaced_types", pa.list_(pa.string())),  # object_types of which an instance may lack one
+        ("model_version", pa.string()),  # the backend's model version (geometry: REPLAY_MODEL_VERSION)
     ]
 )
 # The JSON Schemas ship inside the qagen package (``schemas/`` at the repo root links there).
 SCHEMA_DIR = Path(__file__).resolve().parent.parent / "qagen" / "schemas"
 
 
+_LISTS = ("visible_object_ids", "visible_types", "near_objects")
+_SCALARS = ("episode_id", "split", "state_idx", "high_idx", "action", "x", "y", "z", "rotation", "horizon")
+
+
 def states_columns(rep: EpisodeReplay) -> dict[str, list]:
-    """Column lists of one replay's states (cheap to pickle back from a worker)."""
+    """One replay's states as flat column lists (cheap to pickle back from a worker): the list
+    columns as all their items in a row plus each state's count, ``<name>_n``."""
     st = rep.states
-    return {
-        "episode_id": [rep.episode_id] * len(st),
-        "split": [rep.split] * len(st),
+    n = len(st)
+    cols: dict[str, list] = {
+        "episode_id": [rep.episode_id] * n,
+        "split": [rep.split] * n,
         "state_idx": [s.state_idx for s in st],
         "high_idx": [s.high_idx for s in st],
         "action": [s.action for s in st],
@@ -64,11 +76,32 @@ def states_columns(rep: EpisodeReplay) -> dict[str, list]:
         "z": [s.z for s in st],
         "rotation": [s.rotation for s in st],
         "horizon": [s.horizon for s in st],
-        "visible_object_ids": [list(s.visible_object_ids) for s in st],
-        "visible_types": [list(s.visible_types) for s in st],
         "target_u": [s.target_xy[0] if s.target_xy else None for s in st],
         "target_v": [s.target_xy[1] if s.target_xy else None for s in st],
+        "target_bbox": [s.target_bbox for s in st],
     }
+    for name, attr in zip(_LISTS, ("visible_object_ids", "visible_types", "near_object_ids"), strict=True):
+        lists = [getattr(s, attr) for s in st]
+        cols[name] = [v for x in lists for v in x]
+        cols[name + "_n"] = [len(x) for x in lists]
+    return cols
+
+
+def states_table(parts: list[dict[str, list]]) -> pa.Table:
+    """Concatenate per-episode columns (``states_columns``), ordered by episode_id (states are in order)."""
+    parts = sorted(parts, key=lambda p: p["episode_id"][0] if p["episode_id"] else "")
+    arrays = {}
+    for name in STATES_SCHEMA.names:
+        typ = STATES_SCHEMA.field(name).type
+        values = [v for p in parts for v in p[name]]
+        if name in _LISTS:
+            offsets = np.zeros(sum(len(p[name + "_n"]) for p in parts) + 1, dtype=np.int32)
+            np.cumsum([c for p in parts for c in p[name + "_n"]], out=offsets[1:])
+            flat = pa.array(values, pa.string())
+            arrays[name] = pa.ListArray.from_arrays(pa.array(offsets), flat, type=typ)
+        else:
+            arrays[name] = pa.array(values, typ)
+    return pa.table(arrays, schema=STATES_SCHEMA)
 
 
 def scene_row(
@@ -83,6 +116,9 @@ def scene_row(
     reason: str,
     n_states: int,
     input_sha256: str,
+    object_ids: list[str] | tuple = (),
+    unplaced_types: list[str] | tuple = (),
+    model_version: str = "",
 ) -> dict[str, Any]:
     return {
         "episode_id": episode_id,
@@ -95,14 +131,10 @@ def scene_row(
         "reason": reason,
         "n_states": n_states,
         "input_sha256": input_sha256,
+        "object_ids": list(object_ids),
+        "unplaced_types": list(unplaced_types),
+        "model_version": model_version,
     }
-
-
-def states_table(parts: list[dict[str, list]]) -> pa.Table:
-    """Concatenate per-episode column dicts, ordered by episode_id (states are already in order)."""
-    parts = sorted(parts, key=lambda p: p["episode_id"][0] if p["episode_id"] else "")
-    cols = {n: [v for p in parts for v in p[n]] for n in STATES_SCHEMA.names}
-    return pa.table(cols, schema=STATES_SCHEMA)
 
 
 def scenes_table(rows: list[dict[str, Any]]) -> pa.Table:
