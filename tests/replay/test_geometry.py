@@ -390,7 +390,7 @@ def test_cli_calibrate_has_help_with_an_example():
     from replay.cli import app
 
     r = CliRunner().invoke(app, ["calibrate", "--help"])
-    assert r.exit_code == 0 and "Example: replay calibrate" in r.output
+    assert r.exit_code == 0 and "Example" in r.output and "replay calibrate --alfred" in r.output
 
 
 def test_a_backend_that_lists_no_instances_vouches_for_no_type():
