@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tarfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,17 +53,15 @@ class RawTrajectory:
     data: bytes
 
 
-def _stream_tar_zst(path: Path) -> Iterator[tarfile.TarInfo | tuple[tarfile.TarInfo, bytes]]:
+def _stream_tar_zst(path: Path) -> Iterator[tuple[tarfile.TarInfo, Callable[[], bytes]]]:
+    """(member, read) for each file of the archive; ``read()`` gives its bytes until the
+    next member is taken (the stream moves on: a member not read is skipped)."""
     dctx = zstandard.ZstdDecompressor(max_window_size=_ZSTD_WINDOW)
     with open(path, "rb") as fh, dctx.stream_reader(fh) as reader:
         with tarfile.open(fileobj=reader, mode="r|") as tar:
             for member in tar:
-                if not member.isfile():
-                    continue
-                f = tar.extractfile(member)
-                if f is None:
-                    continue
-                yield member, f.read()
+                if member.isfile():
+                    yield member, tar.extractfile(member).read
 
 
 class AlfredSource:
@@ -102,30 +100,36 @@ class AlfredSource:
         return out
 
     # -- trajectories ---------------------------------------------------------------
-    def iter_split(self, split: str) -> Iterator[RawTrajectory]:
-        """Every traj_data.json of a split, in archive (or sorted file) order.
+    def iter_split(self, split: str, part: int = 0, parts: int = 1) -> Iterator[RawTrajectory]:
+        """Every traj_data.json of a split, in archive (or sorted file) order; with ``parts``,
+        only every ``parts``-th one from the ``part``-th on (the others are skipped unread).
 
         Archives are not guaranteed sorted and holding a whole split's bytes to sort them
         would cost gigabytes, so callers that need an order sort what they keep (ingest does).
         """
         if split not in SPLITS:
             raise ValueError(f"unknown split {split!r}; expected one of {', '.join(SPLITS)}")
+        if not 0 <= part < parts:
+            raise ValueError(f"part {part} of {parts}: expected 0 <= part < parts")
         if self.kind == "archives":
             archive = self.path / f"json_2.1.0_{split}.tar.zst"
             if not archive.exists():
                 raise AlfredNotFound(f"{archive} is missing")
             prefix = f"data/json_2.1.0/{split}/"
-            for member, data in _stream_tar_zst(archive):
+            i = -1
+            for member, read in _stream_tar_zst(archive):
                 name = member.name.lstrip("./")
                 if not name.endswith("traj_data.json") or not name.startswith(prefix):
                     continue
-                rel = name[len(prefix) : -len("/traj_data.json")]
-                yield RawTrajectory(split, rel, f"{archive.name}:{name}", data)
+                i += 1
+                if i % parts == part:
+                    rel = name[len(prefix) : -len("/traj_data.json")]
+                    yield RawTrajectory(split, rel, f"{archive.name}:{name}", read())
         else:
             d = self.path / "data" / "json_2.1.0" / split
             if not d.is_dir():
                 raise AlfredNotFound(f"{d} is missing")
-            for f in sorted(d.rglob("traj_data.json")):
+            for f in sorted(d.rglob("traj_data.json"))[part::parts]:
                 rel = str(f.parent.relative_to(d))
                 yield RawTrajectory(split, rel, str(f), f.read_bytes())
 
@@ -135,10 +139,10 @@ class AlfredSource:
             files: dict[str, bytes] = {}
             archive = self.path / "layouts_splits.tar.zst"
             if self.kind == "archives" and archive.exists():
-                for member, data in _stream_tar_zst(archive):
+                for member, read in _stream_tar_zst(archive):
                     name = member.name.lstrip("./")
                     if name.endswith(".json"):
-                        files[name] = data
+                        files[name] = read()
             else:
                 for sub in ("gen/layouts", "data/splits"):
                     for f in sorted((self.path / sub).glob("*.json")):

@@ -118,7 +118,10 @@ class Episode:
         return asdict(self)
 
     def to_json(self) -> bytes:
-        return orjson.dumps(self.to_dict(), option=orjson.OPT_SORT_KEYS)
+        """``to_dict()`` as key-sorted JSON, without building it: ``asdict`` deep-copies every
+        nested dict and was most of ingest's time."""
+        opts = orjson.OPT_SORT_KEYS | orjson.OPT_PASSTHROUGH_DATACLASS
+        return orjson.dumps(self, default=_fields, option=opts)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Episode:
@@ -157,6 +160,11 @@ class Episode:
     @classmethod
     def from_json(cls, data: bytes | str) -> Episode:
         return cls.from_dict(orjson.loads(data))
+
+
+def _fields(record: Any) -> dict[str, Any]:
+    # orjson writes dataclass fields in declaration order; as a dict they are sorted like to_dict's
+    return {name: getattr(record, name) for name in record.__dataclass_fields__}
 
 
 # -- parsing ------------------------------------------------------------------------

@@ -14,10 +14,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pyarrow as pa
-from tqdm.auto import tqdm
 
 from .alfred import AlfredSource
 from .episode import Episode, EpisodeError, parse_episode
+from .executor import default_workers, map_items
 from .fileio import read_json, read_parquet, write_json, write_parquet
 
 EPISODES_SCHEMA = pa.schema(
@@ -69,14 +69,29 @@ def _row(raw) -> IngestRow:
                      ep.qa_view().to_json())
 
 
-def ingest_split(source: AlfredSource, split: str, progress: bool = True) -> list[IngestRow]:
-    rows = [
-        _row(r)
-        for r in tqdm(source.iter_split(split), desc=f"ingest {split}", unit="ep", disable=not progress)
-    ]
-    rows.sort(key=lambda r: r.task_path)
-    _mark_duplicates(rows)
-    return rows
+def _ingest_part(job: tuple[str, str, int, int]) -> list[IngestRow]:
+    """The rows of one part of a split: every ``parts``-th trajectory of its archive. Each
+    worker decompresses the whole archive (~0.2 ms an episode) and parses only its own part
+    (~1 ms an episode): parsing, not decompression, is where ingest's time goes."""
+    path, split, part, parts = job
+    return [_row(r) for r in AlfredSource(path).iter_split(split, part, parts)]
+
+
+def _ingest_splits(source: AlfredSource, splits: list[str], progress: bool,
+                   workers: int | None) -> dict[str, list[IngestRow]]:
+    """Each split's rows sorted by task path (duplicates quarantined), all splits' parts
+    parsed in one pool of ``workers`` (default: one per core)."""
+    n = workers or default_workers()
+    jobs = [(str(source.path), split, k, n) for split in splits for k in range(n)]
+    parts = map_items(_ingest_part, jobs, workers=n, desc=f"ingest {','.join(splits)} ({n} parts each)",
+                      progress=progress, chunksize=1)
+    out: dict[str, list[IngestRow]] = {s: [] for s in splits}
+    for (_, split, _, _), rows in zip(jobs, parts, strict=True):
+        out[split].extend(rows)
+    for rows in out.values():
+        rows.sort(key=lambda r: r.task_path)
+        _mark_duplicates(rows)
+    return out
 
 
 def _mark_duplicates(rows: list[IngestRow]) -> None:
@@ -118,22 +133,23 @@ def ingest(
     work_dir: str | Path,
     progress: bool = True,
     force: bool = False,
+    workers: int | None = None,
 ) -> dict[str, Path]:
     """Write ``<work_dir>/episodes/<split>.parquet`` for each split; skip splits already ingested
     from the same input checksum."""
     src = source if isinstance(source, AlfredSource) else AlfredSource(source)
     out: dict[str, Path] = {}
+    todo: dict[str, dict] = {}
     for split in splits:
-        path = episodes_path(work_dir, split)
+        path = out[split] = episodes_path(work_dir, split)
         stamp_path = path.with_suffix(".json")
         stamp = {"ingest_version": INGEST_VERSION, "inputs": src.checksums([split])}
-        if not force and path.exists() and stamp_path.exists() and read_json(stamp_path) == stamp:
-            out[split] = path
-            continue
-        rows = ingest_split(src, split, progress)
-        write_parquet(path, episodes_table(rows))
-        write_json(stamp_path, stamp)
-        out[split] = path
+        if force or not (path.exists() and stamp_path.exists() and read_json(stamp_path) == stamp):
+            todo[split] = stamp
+    if todo:
+        for split, rows in _ingest_splits(src, list(todo), progress, workers).items():
+            write_parquet(out[split], episodes_table(rows))
+            write_json(out[split].with_suffix(".json"), todo[split])
     return out
 
 

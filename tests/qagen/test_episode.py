@@ -101,6 +101,8 @@ def test_every_valid_trajectory_parses(alfred):
         for raw in alfred.iter_split(split):
             ep = parse_episode(raw.data, split, raw.task_path, raw.source)
             assert ep.steps and ep.low_actions
+            # to_json skips asdict's copies; its bytes are still those of the sorted to_dict
+            assert ep.to_json() == orjson.dumps(ep.to_dict(), option=orjson.OPT_SORT_KEYS)
             assert ep.task_path.endswith(ep.episode_id)
             n += 1
     assert n == 251 + 255

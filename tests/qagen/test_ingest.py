@@ -79,6 +79,27 @@ def test_duplicate_task_ids_are_quarantined(tmp_path):
     assert "duplicate of a/trial_T0000_test" in rows[1].reason
 
 
+def test_parts_parse_in_parallel_to_the_same_table(tmp_path):
+    members = {}
+    for i in range(7):
+        t = small_traj()
+        t["task_id"] = f"trial_T000{i}_test"
+        members[f"task-{6 - i}/trial_T000{i}_test"] = orjson.dumps(t)
+    members["task-x/trial_T0003_test"] = members["task-3/trial_T0003_test"]  # a duplicate task_id
+    members["task-y/trial_T0009_bad"] = b"{"
+    _write_archive(tmp_path / "alfred", "valid_seen", members)
+    src = AlfredSource(tmp_path / "alfred")
+    parts = [[r.task_path for r in src.iter_split("valid_seen", k, 3)] for k in range(3)]
+    assert sorted(sum(parts, [])) == sorted(members) and all(parts)
+    paths = [ingest(src, ["valid_seen"], tmp_path / f"w{n}", progress=False, workers=n)["valid_seen"]
+             for n in (1, 3)]
+    tables = [pq.read_table(p) for p in paths]
+    assert tables[0].equals(tables[1])
+    rows = read_episodes(tmp_path / "w3", "valid_seen")
+    assert [r.status for r in rows].count("quarantined") == 2
+    assert [r.task_path for r in rows] == sorted(members)
+
+
 def test_unpacked_tree_reads_like_archives(tmp_path):
     d = tmp_path / "tree" / "data" / "json_2.1.0" / "valid_unseen" / "task" / "trial_T0000_test"
     d.mkdir(parents=True)
