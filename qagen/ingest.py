@@ -148,7 +148,9 @@ def ingest(
             todo[split] = stamp
     if todo:
         for split, rows in _ingest_splits(src, list(todo), progress, workers).items():
-            write_parquet(out[split], episodes_table(rows))
+            # zstd level 3, not fileio's 9: for this work table (read back column by column by
+            # replay and build) it writes in a fifth of the time, 15 MB instead of 11 for train
+            write_parquet(out[split], episodes_table(rows), compression_level=3)
             write_json(out[split].with_suffix(".json"), todo[split])
     return out
 
