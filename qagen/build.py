@@ -20,6 +20,7 @@ from typing import Any, TypeVar
 from .alfred import AlfredNotFound, AlfredSource, default_alfred_path
 from .buildgen import GenParams, SplitRows, generate_rows
 from .counts import split_summary
+from .executor import EXECUTORS
 from .fileio import read_json, write_json
 from .generate import GENERATOR_VERSION
 from .ingest import ingest, ingest_stamp
@@ -93,7 +94,7 @@ def build(
     core); neither changes a byte. ``skip_counts``: write per split, qtype and reason how many
     episodes asked nothing (None: unless the generator version's manifests are frozen)."""
     replay, out = Path(replay), Path(out)
-    splits = _check_args(splits, max_per_type, workers, priors)
+    splits = _check_args(splits, max_per_type, workers, executor, priors)
     out.mkdir(parents=True, exist_ok=True)
     (out / "manifest.json").unlink(missing_ok=True)  # from here until the end, the folder is not a release
     inputs = _alfred_inputs(replay, splits, alfred, progress)
@@ -115,14 +116,7 @@ def build(
         "generator_version": GENERATOR_VERSION,
         "seed": seed,
         "max_per_type": max_per_type,
-        "inputs": {
-            "alfred": inputs,
-            "replay": {s: {"backend": ",".join(replay_backends(replay, s)),
-                           "states_sha256": sha256_file(states_path(replay, s)),
-                           "scenes_sha256": sha256_file(scenes_path(replay, s))} for s in splits},
-            "priors": {"path": PRIORS_FILE, "sha256": sha256_file(out / PRIORS_FILE),
-                       "computed": priors is None},
-        },
+        "inputs": _inputs(replay, out, splits, inputs, computed=priors is None),
         "holdout": hold_info,
         "splits": summaries,
         "shards": shards,
@@ -132,7 +126,19 @@ def build(
     return manifest
 
 
-def _check_args(splits: Iterable[str], max_per_type: int, workers: int | None, priors) -> list[str]:
+def _inputs(replay: Path, out: Path, splits: list[str], alfred: dict[str, str], computed: bool) -> dict:
+    """The manifest's ``inputs``: what the release was built from, by checksum."""
+    return {
+        "alfred": alfred,
+        "replay": {s: {"backend": ",".join(replay_backends(replay, s)),
+                       "states_sha256": sha256_file(states_path(replay, s)),
+                       "scenes_sha256": sha256_file(scenes_path(replay, s))} for s in splits},
+        "priors": {"path": PRIORS_FILE, "sha256": sha256_file(out / PRIORS_FILE), "computed": computed},
+    }
+
+
+def _check_args(splits: Iterable[str], max_per_type: int, workers: int | None, executor: str,
+                priors) -> list[str]:
     chosen = [s for s in QA_SPLITS if s in set(splits)]
     if not chosen:
         raise BuildError(f"no QA split selected; expected some of {', '.join(QA_SPLITS)}")
@@ -140,6 +146,8 @@ def _check_args(splits: Iterable[str], max_per_type: int, workers: int | None, p
         raise BuildError("--max-per-type must be at least 1")
     if workers is not None and workers < 0:
         raise BuildError("--workers must be 0 (one per core) or more")
+    if executor not in EXECUTORS:
+        raise BuildError(f"unknown executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
     if priors is None and "train" not in chosen:
         raise BuildError("priors come from train: add train to --splits or pass --priors "
                          "<release>/priors.json")

@@ -187,13 +187,13 @@ class TrainEpisode(NamedTuple):
 
     @classmethod
     def of(cls, facts: EpisodeFacts, vis: Visibility, universe: tuple[str, ...]) -> TrainEpisode:
-        """``universe``: :func:`object_universe` of the train episodes, as the generator will
+        """``universe``: :func:`train_universe` of the train episodes, as the generator will
         see it in :attr:`Priors.object_universe`."""
         return cls(facts.episode_id, tuple((s.verb, s.text) for s in facts.steps), facts.done, vis.seen,
                    tuple(object_negatives(vis, universe)))
 
 
-def object_universe(visibilities: Iterable[Visibility]) -> tuple[str, ...]:
+def train_universe(visibilities: Iterable[Visibility]) -> tuple[str, ...]:
     """The object types negatives are drawn from: every type seen in a usable train episode
     (the same set as :attr:`Priors.object_universe` of the priors fitted on them)."""
     return tuple(sorted(set().union(*(v.seen for v in visibilities))))
@@ -279,7 +279,7 @@ def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
                    max_per_type: int = 10) -> Priors:
     """Priors from the usable train episodes (``facts``: their :class:`EpisodeFacts`) and
     their visibility: the build's entry point."""
-    universe = object_universe(vis[f.episode_id] for f in facts)
+    universe = train_universe(vis[f.episode_id] for f in facts)
     return fit_priors([TrainEpisode.of(f, vis[f.episode_id], universe) for f in facts], max_per_type)
 
 
@@ -318,4 +318,4 @@ def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10, threads
     return pri
 
 
-__all__ = ["PRIORS_VERSION", "Priors", "TrainEpisode", "compute_priors", "fit_priors", "object_universe"]
+__all__ = ["PRIORS_VERSION", "Priors", "TrainEpisode", "compute_priors", "fit_priors", "train_universe"]
