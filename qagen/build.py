@@ -21,6 +21,8 @@ from .alfred import AlfredNotFound, AlfredSource, default_alfred_path
 from .buildcheck import check_build_inputs
 from .buildgen import GenParams, SplitRows, generate_rows
 from .counts import split_summary
+from .errors import UsageError
+from .executor import EXECUTORS
 from .fileio import read_json, write_json
 from .generate import GENERATOR_VERSION
 from .ingest import ingest, ingest_stamp
@@ -98,6 +100,8 @@ def build(
     where generation runs (``local`` processes or ``ray``), ``workers`` how many (None: one per
     core); neither changes a byte. ``skip_counts``: write per split, qtype and reason how many
     episodes asked nothing (None: unless the generator version's manifests are frozen)."""
+    if executor not in EXECUTORS:
+        raise UsageError(f"--executor {executor!r}: expected one of {', '.join(EXECUTORS)}")
     splits = check_build_inputs(replay, out, alfred=alfred, splits=splits, max_per_type=max_per_type,
                                 priors=priors, holdout=holdout, holdout_set=holdout_set, workers=workers,
                                 force=force)
@@ -129,14 +133,7 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
         "generator_version": GENERATOR_VERSION,
         "seed": seed,
         "max_per_type": max_per_type,
-        "inputs": {
-            "alfred": inputs,
-            "replay": {s: {"backend": ",".join(replay_backends(replay, s)),
-                           "states_sha256": sha256_file(states_path(replay, s)),
-                           "scenes_sha256": sha256_file(scenes_path(replay, s))} for s in splits},
-            "priors": {"path": PRIORS_FILE, "sha256": sha256_file(out / PRIORS_FILE),
-                       "computed": priors is None},
-        },
+        "inputs": _inputs(replay, out, splits, inputs, computed=priors is None),
         "holdout": hold_info,
         "splits": summaries,
         "shards": shards,
@@ -144,6 +141,17 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
     }
     write_json(out / "manifest.json", manifest)
     return manifest
+
+
+def _inputs(replay: Path, out: Path, splits: list[str], alfred: dict[str, str], computed: bool) -> dict:
+    """The manifest's ``inputs``: what the release was built from, by checksum."""
+    return {
+        "alfred": alfred,
+        "replay": {s: {"backend": ",".join(replay_backends(replay, s)),
+                       "states_sha256": sha256_file(states_path(replay, s)),
+                       "scenes_sha256": sha256_file(scenes_path(replay, s))} for s in splits},
+        "priors": {"path": PRIORS_FILE, "sha256": sha256_file(out / PRIORS_FILE), "computed": computed},
+    }
 
 
 
