@@ -226,11 +226,16 @@ def _holdout_section(holdout: dict[str, Any] | None) -> str:
     if holdout is None:
         return "_`holdout.json` is not in this release yet (`qagen holdout RELEASE` writes it)._"
     counted = ", ".join(holdout.get("counted_on", []))
+    # version 2 draws from the types a task picks up or carries; version 1 from every type
+    pool = "types"
+    if "movable" in holdout:
+        pool = "movable types (named as object or movable receptacle by a task path)"
     lines = [
         "For the paper's zero-shot protocol (train on questions about every object, but on no summary that "
         "mentions a held-out object; then summarize episodes that do), `holdout.json` holds three disjoint "
-        f"sets of five AI2-THOR object types, drawn with seed {holdout['seed']} from the 30 most common "
-        "types after the 10 most common. *Most common* = the number of episodes (over "
+        f"sets of five AI2-THOR object types, drawn with seed {holdout['seed']} from the "
+        f"{len(holdout.get('candidates', []))} most common {pool} after the "
+        f"{len(holdout.get('top_excluded', []))} most common. *Most common* = the number of episodes (over "
         f"{counted}) whose long summary mentions the type. A type is mentioned when one of its words "
         "(listed per set; the type name split into words plus the names annotators use, e.g. *keys* for "
         "KeyChain) occurs as whole words, singular or plural. Each set lists, per split, the episode ids "

@@ -1,10 +1,14 @@
 """Held-out object sets for the paper's zero-shot protocol (``<release>/holdout.json``).
 
 A model is trained on questions about every object but on no summary that mentions a held-out
-object, then asked to summarize episodes that do. Candidates are the 30 object types whose
-words appear in the most episodes' long summaries, after the 10 most common (too frequent to
-hold out without losing much of the training set). Three disjoint sets of five are drawn from
-them with a seeded permutation.
+object, then asked to summarize episodes that do. The paper holds out objects the robot moves,
+so candidates are *movable* types: those an ALFRED task picks up or carries, read from the
+task paths (``<task_type>-<object>-<movable receptacle>-<receptacle>-<scene>``; fields 2 and 3,
+state suffixes dropped). A receptacle such as Sofa or BathtubBasin is never held out. Of the
+movable types, the 30 whose words appear in the most episodes' long summaries are the
+candidates, after the 2 most common (Knife and ButterKnife: a knife is in every slicing task,
+too frequent to hold out without losing much of the training set). Three disjoint sets of
+five are drawn from them with a permutation seeded by ``seed``.
 
 A type is "mentioned" when one of its words — the type name split into words, the generator's
 name for it (``qagen.text.words_of_type``), plus the names people use for it in ALFRED's
@@ -29,8 +33,9 @@ from .schema import QA_SPLITS
 from .stats import ReleaseError, read_manifest, read_split, release_splits
 from .text import words_of_type
 
-HOLDOUT_VERSION = 1
-N_SKIP, N_CANDIDATES, N_SETS, SET_SIZE = 10, 30, 3, 5
+# Version 2: candidates are movable types (version 1 ranked every type and mixed in receptacles).
+HOLDOUT_VERSION = 2
+N_SKIP, N_CANDIDATES, N_SETS, SET_SIZE = 2, 30, 3, 5
 STATE_SUFFIXES = ("Sliced", "Cracked")  # AI2-THOR's types for an object after a state change
 
 # Names annotators use beside the split type name (from reading ALFRED's high_descs).
@@ -133,12 +138,34 @@ def _object_types(release: Path, splits: list[str], manifest: dict) -> list[str]
     return sorted(t for t in types if not t.endswith(STATE_SUFFIXES))
 
 
+def movable_types(release: Path, splits: list[str], manifest: dict) -> list[str]:
+    """Types some task of the release picks up or carries: the object and the movable receptacle
+    of its task paths (``pick_two_obj_and_place-AppleSliced-Bowl-Fridge-1`` -> Apple, Bowl)."""
+    types: set[str] = set()
+    for split in splits:
+        col = read_split(release, split, ["task_path"], manifest).column("task_path")
+        for path in pc.unique(col).to_pylist():
+            fields = (path or "").split("/")[0].split("-")
+            if len(fields) < 5:
+                raise ReleaseError(
+                    f"{release}/{split}: field task_path: {path!r} is not "
+                    "<task_type>-<object>-<movable>-<receptacle>-<scene>/<trial>"
+                )
+            for t in fields[1:3]:
+                for suffix in STATE_SUFFIXES:
+                    t = t.removesuffix(suffix)
+                if t and t != "None":
+                    types.add(t)
+    return sorted(types)
+
+
 def make_holdout(release: str | os.PathLike, seed: int = 0) -> dict[str, Any]:
     """The held-out object sets of a release (see the module docstring); deterministic in ``seed``."""
     release = Path(release)
     manifest = read_manifest(release)
     splits = [s for s in release_splits(release, manifest) if s in QA_SPLITS]
-    types = _object_types(release, splits, manifest)
+    movable = set(movable_types(release, splits, manifest))
+    types = [t for t in _object_types(release, splits, manifest) if t in movable]
     words = {t: type_words(t) for t in types}
     wanted = {t: [_plurals(_normalize(w)) for w in ws] for t, ws in words.items()}
     episodes: dict[str, dict[str, set[str]]] = {}  # split -> type -> episode ids mentioning it
@@ -155,7 +182,7 @@ def make_holdout(release: str | os.PathLike, seed: int = 0) -> dict[str, Any]:
     candidates = ranked[N_SKIP : N_SKIP + N_CANDIDATES]
     if len(candidates) < N_SETS * SET_SIZE:
         raise ReleaseError(
-            f"{release}: only {len(ranked)} object types are mentioned in long summaries; "
+            f"{release}: only {len(ranked)} movable object types are mentioned in long summaries; "
             f"need at least {N_SKIP + N_SETS * SET_SIZE} for {N_SETS} held-out sets of {SET_SIZE}"
         )
     perm = np.random.default_rng(seed).permutation(len(candidates))
@@ -169,6 +196,7 @@ def make_holdout(release: str | os.PathLike, seed: int = 0) -> dict[str, Any]:
         "version": HOLDOUT_VERSION,
         "seed": seed,
         "counted_on": splits,
+        "movable": sorted(movable),
         "top_excluded": ranked[:N_SKIP],
         "candidates": candidates,
         "candidate_episodes": {t: n_eps[t] for t in candidates},

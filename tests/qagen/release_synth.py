@@ -33,12 +33,13 @@ def _words(t: str) -> str:
     return "".join(" " + c.lower() if c.isupper() and i else c.lower() for i, c in enumerate(t))
 
 
-def row(split, ep, qtype, k, question, answer, choices=(), objects=(), high_idx=-1, ann=-1):
+def row(split, ep, qtype, k, question, answer, choices=(), objects=(), high_idx=-1, ann=-1, task="X-None-Y"):
+    """One QA row; ``task`` is the task path's <object>-<movable receptacle>-<receptacle>."""
     return {
         "question_id": f"{ep}/{qtype}/{k:02d}",
         "split": split,
         "episode_id": ep,
-        "task_path": f"pick_and_place_simple-X-None-Y-1/{ep}",
+        "task_path": f"pick_and_place_simple-{task}-1/{ep}",
         "scene": "FloorPlan1",
         "task_type": "pick_and_place_simple",
         "qtype": qtype,
@@ -144,7 +145,9 @@ def episode_rows(split: str, i: int, rng: np.random.Generator, leak: frozenset[s
     )
     long_text = " ".join(f"Walk to the counter. Pick up the {o}s." for o in objs)
     rows.append(row(split, ep, "long_summary", 0, "Describe step by step what you did.", long_text, ann=0))
-    return rows
+    # ALFRED's task path names the object the task picks up (here: the first type seen).
+    task = f"{seen[0]}-None-CounterTop"
+    return [{**r, "task_path": f"pick_and_place_simple-{task}-1/{ep}"} for r in rows]
 
 
 def write_rows(path: Path, rows_by_split: dict[str, list[dict]], rows_per_shard: int = 5000, **meta) -> Path:

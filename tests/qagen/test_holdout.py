@@ -65,9 +65,23 @@ def _independent_mentions(release: Path, words: dict[str, list[str]]) -> dict[st
     return out
 
 
+def _task_objects(release: Path) -> set[str]:
+    """The object and movable receptacle named by each QA split's task paths."""
+    out: set[str] = set()
+    for p in sorted(release.glob("*/*.parquet")):
+        if p.parent.name == "ood":
+            continue
+        for tp in pq.read_table(p, columns=["task_path"]).column("task_path").to_pylist():
+            _, obj, movable, _, _ = tp.split("/")[0].split("-")
+            out |= {re.sub("(Sliced|Cracked)$", "", obj), movable} - {"None"}
+    return out
+
+
 def test_sets_follow_the_protocol(release):
     h = holdout.make_holdout(release, seed=0)
-    assert h["version"] == 1 and h["seed"] == 0
+    assert h["version"] == 2 and h["seed"] == 0
+    movable = _task_objects(release)
+    assert h["movable"] == sorted(movable)
     types = sorted(
         {
             t
@@ -77,11 +91,12 @@ def test_sets_follow_the_protocol(release):
             if not t.endswith(("Sliced", "Cracked"))
         }
     )
+    assert set(types) - movable, "the fixture must have types no task moves"
     mentions = _independent_mentions(release, {t: holdout.type_words(t) for t in types})
-    n = Counter({t: sum(len(mentions[s][t]) for s in mentions) for t in types})
-    ranked = sorted((t for t in types if n[t]), key=lambda t: (-n[t], t))
-    assert h["top_excluded"] == ranked[:10]
-    assert h["candidates"] == ranked[10:40] and len(h["candidates"]) == 30
+    n = Counter({t: sum(len(mentions[s][t]) for s in mentions) for t in types if t in movable})
+    ranked = sorted((t for t in n if n[t]), key=lambda t: (-n[t], t))
+    assert h["top_excluded"] == ranked[:2]
+    assert h["candidates"] == ranked[2:32] and len(h["candidates"]) == 30
     assert len(h["sets"]) == 3
     seen: set[str] = set()
     for i, s in enumerate(h["sets"]):
@@ -102,6 +117,32 @@ def test_state_variants_are_not_candidates(tmp_path):
     rows += [row("train", "e0", "object_yes_no", 1, "was there an egg?", "no", objects=["EggCracked", "Egg"])]
     rel = write_rows(tmp_path / "r", {"train": rows})
     assert holdout._object_types(rel, ["train"], read_json(rel / "manifest.json")) == ["Egg"]
+
+
+def test_receptacles_are_never_held_out(tmp_path):
+    """A receptacle mentioned in every summary is no candidate; the movable types are, in rank order."""
+    movable = [f"Thing{c}" for c in "ABCDEFGHIJKLMNOPQ"]  # 17 = 2 skipped + 15 for three sets of five
+    rows = []
+    for i, t in enumerate(movable):
+        for k in range(len(movable) - i):  # ThingA in 17 episodes, ThingQ in 1: a strict ranking
+            ep = f"e{i:02d}_{k:02d}"
+            rows += [
+                row("train", ep, "object_yes_no", 0, "q", "yes", objects=[t, "Sofa"], task=f"{t}-None-Sofa"),
+                row("train", ep, "long_summary", 0, "narrate", f"go to the sofa, pick up the {_split(t)}",
+                    task=f"{t}-None-Sofa"),
+            ]
+    rel = write_rows(tmp_path / "r", {"train": rows})
+    h = holdout.make_holdout(rel, seed=0)
+    assert "Sofa" not in h["movable"] and "Sofa" not in h["candidates"] + h["top_excluded"]
+    assert h["top_excluded"] == movable[:2] and h["candidates"] == movable[2:]
+    assert sorted(t for s in h["sets"] for t in s["types"]) == movable[2:]
+    bad = write_rows(tmp_path / "bad", {"train": [row("train", "e", "long_summary", 0, "q", "a", task="X")]})
+    with pytest.raises(ReleaseError, match="task_path"):
+        holdout.make_holdout(bad)
+
+
+def _split(t: str) -> str:
+    return re.sub(r"(?<=[a-z])(?=[A-Z])", " ", t).lower()
 
 
 def test_seeded_and_deterministic(release):
@@ -132,8 +173,27 @@ def test_too_few_types_is_a_clean_error(tmp_path):
 @pytest.mark.skipif(not (RELEASE_V1 / "holdout.json").exists(), reason="releases/v1 has no holdout.json yet")
 def test_committed_holdout_is_current():
     committed = read_json(RELEASE_V1 / "holdout.json")
+    if committed["version"] != holdout.HOLDOUT_VERSION:
+        # releases/v1 is frozen with a version-1 holdout (receptacles mixed in); the next release
+        # writes the current version, and then this test compares it.
+        pytest.skip(f"{RELEASE_V1}: holdout.json is version {committed['version']}")
     assert committed == holdout.make_holdout(RELEASE_V1, committed["seed"])
     for s in committed["sets"]:
         assert len(s["types"]) == 5 and all(
             s["episodes"][sp] for sp in ("train", "valid_seen", "valid_unseen")
         )
+
+
+@pytest.mark.skipif(not (RELEASE_V1 / "manifest.json").exists(), reason="releases/v1 not built")
+def test_release_v1_sets_are_movable_objects():
+    h = holdout.make_holdout(RELEASE_V1, 0)
+    held = [t for s in h["sets"] for t in s["types"]]
+    assert len(set(held)) == 15 and set(held) <= set(h["movable"])
+    # the receptacles the version-1 sets held out, and ALFRED's big ones, are never candidates
+    receptacles = ("BathtubBasin", "Sofa", "Shelf", "Dresser", "Toilet", "CounterTop", "Cabinet", "Drawer")
+    for receptacle in receptacles:
+        assert receptacle not in h["movable"] and receptacle not in h["candidates"]
+    assert {"Apple", "Mug", "KeyChain", "Bowl"} <= set(h["candidates"])
+    assert h["top_excluded"] == ["Knife", "ButterKnife"]
+    for s in h["sets"]:
+        assert all(len(s["episodes"][sp]) >= 10 for sp in ("train", "valid_seen", "valid_unseen"))
