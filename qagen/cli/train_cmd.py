@@ -47,7 +47,10 @@ def train(
     questions_per_type: int = typer.Option(1, help="questions of each type per episode per epoch"),
     train_qtypes: str = typer.Option(None, help="comma-separated qtypes to train on (default: all)"),
     holdout_set: int = typer.Option(None, help="zero-shot: holdout set id in <release>/holdout.json"),
-    holdout_qa: str = typer.Option("keep", help="keep | drop the QA rows of held-out train episodes"),
+    holdout_qa: str = typer.Option(
+        "keep", help="QA rows of held-out train episodes: keep | drop | temporal | nontemporal (only those)"
+    ),
+    holdout_file: Path = typer.Option(None, help="holdout sets file (default: <release>/holdout.json)"),
     threads: int = typer.Option(None, help="torch threads"),
     resume: bool = typer.Option(False, help="continue from <out>/checkpoints/last.json"),
 ) -> None:
@@ -79,6 +82,7 @@ def train(
             train_qtypes=tuple(q for q in train_qtypes.split(",") if q) if train_qtypes else None,
             holdout_set=holdout_set,
             holdout_qa=holdout_qa,
+            holdout_file=str(holdout_file) if holdout_file else None,
             threads=threads,
         )
         result = run_train(cfg, resume=resume)
@@ -104,6 +108,8 @@ def eval_(
     qtypes: str = typer.Option(None, help="comma-separated qtypes (default: all)"),
     batch_size: int = typer.Option(64),
     holdout_set: int = typer.Option(None, help="report zero-shot long summaries for this set"),
+    holdout_file: Path = typer.Option(None, help="holdout sets file (default: the one trained with)"),
+    with_held_out: bool = typer.Option(False, help="score every held-out episode besides the sample"),
     threads: int = typer.Option(None, help="torch threads"),
 ) -> None:
     """Predict answers for valid_seen / valid_unseen / ood and score them like the paper's Table 1.
@@ -125,6 +131,8 @@ def eval_(
             qtypes=tuple(q for q in qtypes.split(",") if q) if qtypes else None,
             batch_size=batch_size,
             holdout_set=holdout_set,
+            holdout_file=str(holdout_file) if holdout_file else None,
+            with_held_out=with_held_out,
             threads=threads,
         )
     except _DOMAIN_ERRORS as e:

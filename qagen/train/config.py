@@ -14,7 +14,9 @@ from qagen.schema import CATEGORY
 
 FEATURE_KINDS = ("symbolic", "blind", "precomputed")
 QUESTION_SOURCES = ("static", "online")
-HOLDOUT_QA = ("keep", "drop")
+# What a held-out train episode keeps besides losing its summaries: every question, none, only
+# the four temporal types, or only the five yes/no and either/or types (the paper's Table 3 arms).
+HOLDOUT_QA = ("keep", "drop", "temporal", "nontemporal")
 FRAME_POOLS = ("pick", "max")
 # Model names that are random-initialised from a T5 config (no download); anything else is a path.
 CONFIG_MODELS = ("tiny", "t5-small-config", "t5-base-config")
@@ -45,6 +47,7 @@ class TrainConfig:
     train_qtypes: tuple[str, ...] | None = None  # train only these qtypes (None: all, summaries included)
     holdout_set: int | None = None
     holdout_qa: str = "keep"
+    holdout_file: str | None = None  # None: <release>/holdout.json
     threads: int | None = None  # torch intra-op threads (None: torch's default)
     device: str = "cpu"
     progress: bool = True
@@ -111,6 +114,7 @@ SHAPE_FIELDS = (
     "max_episodes",
     "holdout_set",
     "holdout_qa",
+    "holdout_file",
     "seed",
     "questions",
     "train_qtypes",

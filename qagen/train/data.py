@@ -18,7 +18,15 @@ import pyarrow.parquet as pq
 import torch
 
 from qagen.fileio import read_json
-from qagen.schema import CATEGORY, QA_SPLITS, QUESTION_QTYPES, SUMMARY_QTYPES
+from qagen.schema import (
+    CATEGORY,
+    EITHER_OR_QTYPES,
+    QA_SPLITS,
+    QUESTION_QTYPES,
+    SUMMARY_QTYPES,
+    TEMPORAL_QTYPES,
+    YES_NO_QTYPES,
+)
 
 COLUMNS = ("question_id", "split", "episode_id", "task_path", "qtype", "question", "answer")
 
@@ -83,11 +91,18 @@ def sample_episodes(episode_ids, n: int | None, seed: int) -> list[str]:
     return sorted(sorted(ids, key=lambda e: stable_int(seed, "episodes", e))[:n])
 
 
-def read_holdout(release: str | Path, set_id: int) -> dict:
-    path = Path(release) / "holdout.json"
+def holdout_path(release: str | Path, holdout_file: str | Path | None = None) -> Path:
+    return Path(holdout_file) if holdout_file else Path(release) / "holdout.json"
+
+
+def read_holdout(release: str | Path, set_id: int, holdout_file: str | Path | None = None) -> dict:
+    """One set of the holdout file (``<release>/holdout.json`` unless ``holdout_file``), episode
+    lists as sets, plus the file's ``type_words`` (the words of every candidate type)."""
+    path = holdout_path(release, holdout_file)
     if not path.exists():
         raise FileNotFoundError(f"{path}: holdout file not found (needed by --holdout-set)")
-    sets = read_json(path).get("sets")
+    data = read_json(path)
+    sets = data.get("sets")
     if not isinstance(sets, list):
         raise ValueError(f"{path}: field 'sets' missing or not a list")
     for s in sets:
@@ -95,14 +110,33 @@ def read_holdout(release: str | Path, set_id: int) -> dict:
             eps = s.get("episodes")
             if not isinstance(eps, dict):
                 raise ValueError(f"{path}: sets[id={set_id}].episodes missing")
-            return {**s, "episodes": {k: set(v) for k, v in eps.items()}}
+            return {
+                **s,
+                "episodes": {k: set(v) for k, v in eps.items()},
+                "type_words": data.get("type_words", {}),
+            }
     raise ValueError(f"{path}: no holdout set with id {set_id}")
 
 
+HELD_QA_QTYPES = {
+    "keep": frozenset(QUESTION_QTYPES),
+    "drop": frozenset(),
+    "temporal": frozenset(TEMPORAL_QTYPES),
+    "nontemporal": frozenset(YES_NO_QTYPES + EITHER_OR_QTYPES),
+}
+
+
+def held_qa_qtypes(qa: str) -> frozenset[str]:
+    """The question types a held-out train episode keeps under ``--holdout-qa qa``."""
+    if qa not in HELD_QA_QTYPES:
+        raise ValueError(f"holdout_qa: {qa!r} is not one of {', '.join(HELD_QA_QTYPES)}")
+    return HELD_QA_QTYPES[qa]
+
+
 def apply_holdout(df: pd.DataFrame, held: set[str], qa: str) -> pd.DataFrame:
-    """Drop the summary rows of held-out train episodes, and their QA rows too when qa="drop"."""
-    is_held = df["episode_id"].isin(held)
-    drop = is_held if qa == "drop" else is_held & df["qtype"].isin(SUMMARY_QTYPES)
+    """Drop every summary row of held-out train episodes and those of their question rows
+    that ``qa`` does not keep (:func:`held_qa_qtypes`)."""
+    drop = df["episode_id"].isin(held) & ~df["qtype"].isin(held_qa_qtypes(qa))
     return df[~drop].reset_index(drop=True)
 
 
@@ -252,6 +286,8 @@ __all__ = [
     "collate",
     "epoch_examples",
     "group_by_episode",
+    "held_qa_qtypes",
+    "holdout_path",
     "read_holdout",
     "read_manifest",
     "read_split",

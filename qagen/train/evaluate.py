@@ -6,9 +6,13 @@ of valid_unseen (``unseen``), picked by a hash of the question id, so the frames
 but say nothing about the (always "no") answer.
 
 Zero-shot protocol: with a holdout set (the checkpoint's, or ``holdout_set``), the report
-adds long-summary accuracy on the held-out valid episodes next to the other episodes.
-Whether the held-out train episodes' QA rows were trained is the checkpoint's
-``holdout_qa`` (keep / drop): the paper's transfer result compares the two runs.
+adds, for the held-out valid episodes next to the other episodes, long-summary exact match,
+ROUGE/BLEU, and object recall: of the held-out types a reference long summary names, the share
+the generated one names too (and the same for the other candidate types, the yardstick of
+naming objects at all). ``with_held_out`` scores every held-out episode of the set besides the
+``max_episodes`` sample. Which QA rows of the held-out train episodes were trained is the
+checkpoint's ``holdout_qa`` (keep / drop / temporal / nontemporal): the paper's transfer
+result compares those runs.
 """
 
 from __future__ import annotations
@@ -22,13 +26,16 @@ import torch
 from tqdm.auto import tqdm
 
 from qagen.fileio import write_bytes, write_json, write_parquet
+from qagen.holdout import type_words
 from qagen.schema import CATEGORY, OOD_SPLIT, SUMMARY_QTYPES
 
 from .checkpoint import load_checkpoint
 from .data import (
+    HELD_QA_QTYPES,
     Example,
     batches,
     collate,
+    held_qa_qtypes,
     read_holdout,
     read_split,
     sample_episodes,
@@ -36,7 +43,7 @@ from .data import (
     to_examples,
 )
 from .features import FeatureSource, features_from_description
-from .metrics import exact_match, markdown_table, score_group, score_predictions
+from .metrics import exact_match, markdown_table, object_recall, pct, score_group, score_predictions
 from .tokenizer import detokenize
 from .trainer import check_features
 
@@ -59,11 +66,12 @@ PRED_SCHEMA = pa.schema(
 )
 
 
-def _eval_examples(release, split: str, src: FeatureSource, max_episodes, seed: int, qtypes):
+def _eval_examples(release, split: str, src: FeatureSource, max_episodes, seed: int, qtypes, extra=()):
+    """The rows of a seeded sample of ``max_episodes`` episodes, plus every episode in ``extra``."""
     df = read_split(release, split)
     if qtypes:
         df = df[df["qtype"].isin(qtypes)]
-    keep = set(sample_episodes(df["episode_id"], max_episodes, seed))
+    keep = set(sample_episodes(df["episode_id"], max_episodes, seed)) | set(extra)
     exs = to_examples(df[df["episode_id"].isin(keep)])
     return check_features(src, exs)
 
@@ -134,6 +142,8 @@ def evaluate(
     qtypes=None,
     batch_size: int = 64,
     holdout_set: int | None = None,
+    holdout_file: str | None = None,
+    with_held_out: bool = False,
     threads: int | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
@@ -146,8 +156,13 @@ def evaluate(
         release=release or cfg.release,
         replay=replay or cfg.replay,
         features_dir=features_dir or cfg.features_dir,
+        holdout_file=holdout_file or cfg.holdout_file,
         progress=progress,
     )
+    hs = holdout_set if holdout_set is not None else cfg.holdout_set
+    holdout = read_holdout(cfg.release, hs, cfg.holdout_file) if hs is not None else None
+    if with_held_out and holdout is None:
+        raise ValueError("with_held_out needs a holdout set (the checkpoint's or holdout_set)")
     src = features_from_description(ck.features, cfg)
     model = ck.model.to(cfg.device)
     out = Path(out)
@@ -155,7 +170,8 @@ def evaluate(
     skipped: list[dict[str, str]] = []
     pools: dict[str, list[Example]] = {}
     for split in [s for s in splits if s != OOD_SPLIT]:
-        exs, bad = _eval_examples(cfg.release, split, src, max_episodes, cfg.seed, qtypes)
+        extra = holdout["episodes"].get(split, ()) if with_held_out else ()
+        exs, bad = _eval_examples(cfg.release, split, src, max_episodes, cfg.seed, qtypes, extra)
         pools[split], skipped = exs, skipped + bad
     if OOD_SPLIT in splits:
         ood = to_examples(read_split(cfg.release, OOD_SPLIT))
@@ -210,34 +226,51 @@ def evaluate(
         "scores": score_predictions([r for r in rows if r["split"] != OOD_SPLIT]),
         "ood": score_predictions([r for r in rows if r["split"] == OOD_SPLIT]),
     }
-    hs = holdout_set if holdout_set is not None else cfg.holdout_set
-    if hs is not None:
-        report["zero_shot"] = zero_shot(
-            rows, read_holdout(cfg.release, hs), cfg.holdout_qa if cfg.holdout_set == hs else None
-        )
+    if holdout is not None:
+        # "reference": trained without a holdout (the held-out summaries included); None: another set
+        trained = cfg.holdout_qa if cfg.holdout_set == hs else None
+        if cfg.holdout_set is None:
+            trained = "reference"
+        report["zero_shot"] = zero_shot(rows, holdout, trained)
     write_json(out / "metrics.json", report)
     write_bytes(out / "metrics.md", render_markdown(report).encode())
     return report
 
 
 def zero_shot(rows: list[dict[str, Any]], holdout: dict[str, Any], holdout_qa: str | None) -> dict[str, Any]:
-    """Long-summary accuracy on held-out valid episodes vs the rest, per column."""
+    """Per column, on the held-out valid episodes and on the others: long-summary metrics
+    (exact match, ROUGE, BLEU) and object recall of the held-out types and of the other
+    candidate types; on the held-out episodes also QA accuracy per category."""
+    types = list(holdout.get("types", []))
+    words = holdout.get("type_words", {})
+    held_words = {t: words.get(t) or type_words(t) for t in types}
+    other_words = {t: w for t, w in words.items() if t not in held_words}
     out: dict[str, Any] = {
         "set": holdout.get("id"),
-        "types": holdout.get("types", []),
+        "types": types,
         "words": holdout.get("words", []),
         "trained_qa_of_held_out": holdout_qa,
+        "held_qa_qtypes": sorted(held_qa_qtypes(holdout_qa)) if holdout_qa in HELD_QA_QTYPES else None,
     }
     for split, column in (("valid_seen", "seen"), ("valid_unseen", "unseen")):
         held = holdout["episodes"].get(split, set())
-        ls = [r for r in rows if r["split"] == split and r["qtype"] == "long_summary"]
+        part = [r for r in rows if r["split"] == split]
         for name, sel in (
-            ("held_out", [r for r in ls if r["episode_id"] in held]),
-            ("other", [r for r in ls if r["episode_id"] not in held]),
+            ("held_out", [r for r in part if r["episode_id"] in held]),
+            ("other", [r for r in part if r["episode_id"] not in held]),
         ):
-            out.setdefault(column, {})[name] = score_group(
-                [r["prediction"] for r in sel], [r["answer"] for r in sel], "long_summary"
-            )
+            ls = [r for r in sel if r["qtype"] == "long_summary"]
+            preds, refs = [r["prediction"] for r in ls], [r["answer"] for r in ls]
+            m = score_group(preds, refs, "long_summary")
+            m["held_out_recall"] = object_recall(preds, refs, held_words)
+            m["other_types_recall"] = object_recall(preds, refs, other_words)
+            if name == "held_out":  # did the arm learn the questions it kept?
+                qa: dict[str, list[bool]] = {}
+                for r in sel:
+                    if r["qtype"] not in SUMMARY_QTYPES:
+                        qa.setdefault(r["category"], []).append(r["correct"])
+                m["qa"] = {c: {"n": len(v), "accuracy": sum(v) / len(v)} for c, v in sorted(qa.items())}
+            out.setdefault(column, {})[name] = m
     return out
 
 
@@ -252,16 +285,20 @@ def render_markdown(report: dict[str, Any]) -> str:
     zs = report.get("zero_shot")
     if zs:
         text += (
-            f"\n**Zero-shot long summaries** (holdout set {zs['set']}, QA rows of held-out train episodes "
-            f"{zs['trained_qa_of_held_out'] or 'unknown'})\n\n"
-            "| column | held-out acc % (n) | other acc % (n) |\n|---|---:|---:|\n"
+            f"\n**Zero-shot long summaries** (holdout set {zs['set']}: {', '.join(zs['types'])}; QA rows of "
+            f"held-out train episodes: {zs['trained_qa_of_held_out'] or 'unknown'})\n\n"
+            "| column | episodes | n | exact match % | held-out recall % (n) | other-types recall % (n) "
+            "| ROUGE-L | BLEU |\n|---|---|---:|---:|---:|---:|---:|---:|\n"
         )
         for c in ("seen", "unseen"):
-            h, o = zs[c]["held_out"], zs[c]["other"]
-            text += (
-                f"| {c} | {100 * h.get('accuracy', 0):.1f} ({h['n']}) | "
-                f"{100 * o.get('accuracy', 0):.1f} ({o['n']}) |\n"
-            )
+            for name in ("held_out", "other"):
+                m = zs[c][name]
+                hr, orc = m["held_out_recall"], m["other_types_recall"]
+                text += (
+                    f"| {c} | {name} | {m['n']} | {pct(m, 'accuracy')} | "
+                    f"{pct(hr, 'recall')} ({hr['n']}) | {pct(orc, 'recall')} ({orc['n']}) | "
+                    f"{pct(m, 'rougeL')} | {pct(m, 'bleu')} |\n"
+                )
     if report["skipped"]:
         text += f"\n{len(report['skipped'])} episodes skipped (no features); see metrics.json.\n"
     return text

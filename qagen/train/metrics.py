@@ -5,7 +5,9 @@
   lower-cases and re-spaces punctuation, which must not count as an error;
 - unigram precision, for answers longer than one word: the share of predicted words found in
   the reference, counts clipped as in BLEU;
-- ROUGE-1/2/L F-measure (``rouge-score``) and corpus BLEU (``sacrebleu``, lower-cased) for summaries.
+- ROUGE-1/2/L F-measure (``rouge-score``) and corpus BLEU (``sacrebleu``, lower-cased) for summaries;
+- object recall, for the zero-shot protocol: of the (summary, object type) pairs where the reference
+  names the type, the share where the prediction names it too (``qagen.holdout``'s whole-word rule).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import Any
 import sacrebleu
 from rouge_score import rouge_scorer
 
+from qagen.holdout import summary_mentions
 from qagen.schema import CATEGORY, QTYPES, SUMMARY_QTYPES
 
 _PUNCT = re.compile(r"[^\w\s]")
@@ -56,6 +59,26 @@ def bleu(preds: Sequence[str], refs: Sequence[str]) -> float:
     return float(sacrebleu.corpus_bleu(list(preds), [list(refs)], lowercase=True).score)
 
 
+def object_recall(
+    preds: Sequence[str], refs: Sequence[str], type_words: dict[str, Sequence[str]]
+) -> dict[str, Any]:
+    """Pooled recall of object types: n = (reference, type) pairs that name the type, hits = those
+    whose prediction names it too; per type as well. A type counts as named by
+    :func:`qagen.holdout.summary_mentions` (whole words, plural allowed, the type's aliases)."""
+    per: dict[str, list[int]] = {t: [0, 0] for t in sorted(type_words)}
+    for p, r in zip(preds, refs, strict=True):
+        for t, words in type_words.items():
+            if summary_mentions(r, words):
+                per[t][1] += 1
+                per[t][0] += summary_mentions(p, words)
+    hits, n = sum(h for h, _ in per.values()), sum(c for _, c in per.values())
+    out: dict[str, Any] = {"n": n, "hits": hits}
+    out["per_type"] = {t: {"hits": h, "n": c} for t, (h, c) in per.items()}
+    if n:
+        out["recall"] = hits / n
+    return out
+
+
 def score_group(preds: Sequence[str], refs: Sequence[str], qtype: str) -> dict[str, Any]:
     """Metrics of one (split, qtype) cell."""
     out: dict[str, Any] = {"n": len(refs)}
@@ -87,7 +110,7 @@ def score_predictions(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dic
     return out
 
 
-def _pct(m: dict[str, Any] | None, key: str) -> str:
+def pct(m: dict[str, Any] | None, key: str) -> str:
     if not m or key not in m:
         return "–"
     v = m[key] if key == "bleu" else 100 * m[key]
@@ -107,7 +130,7 @@ def markdown_table(
     ]
     for k in [*keys, *cats]:
         cells = [
-            f"{_pct(scores.get(c, {}).get(k), 'accuracy')} ({scores.get(c, {}).get(k, {}).get('n', 0)})"
+            f"{pct(scores.get(c, {}).get(k), 'accuracy')} ({scores.get(c, {}).get(k, {}).get('n', 0)})"
             for c in columns
         ]
         name = k.replace("category:", "all ") if k.startswith("category:") else k
@@ -122,7 +145,7 @@ def markdown_table(
         for k, c in text_rows:
             m = scores[c][k]
             lines.append(
-                f"| {k} | {c} | {_pct(m, 'unigram_precision')} | {_pct(m, 'rouge1')} | "
-                f"{_pct(m, 'rouge2')} | {_pct(m, 'rougeL')} | {_pct(m, 'bleu')} |"
+                f"| {k} | {c} | {pct(m, 'unigram_precision')} | {pct(m, 'rouge1')} | "
+                f"{pct(m, 'rouge2')} | {pct(m, 'rougeL')} | {pct(m, 'bleu')} |"
             )
     return "\n".join(lines) + "\n"

@@ -20,6 +20,7 @@ from .data import (
     collate,
     epoch_examples,
     group_by_episode,
+    held_qa_qtypes,
     read_holdout,
     read_split,
     sample_episodes,
@@ -34,6 +35,13 @@ from .tokenizer import build_word_tokenizer, load_tokenizer
 GRAD_CLIP = 1.0  # long-summary targets make early gradients spiky; clipping keeps Adam stable
 
 
+def held_train_episodes(cfg: TrainConfig) -> set[str]:
+    """The train episodes whose summaries the run's holdout set removes (empty without one)."""
+    if cfg.holdout_set is None:
+        return set()
+    return read_holdout(cfg.release, cfg.holdout_set, cfg.holdout_file)["episodes"].get("train", set())
+
+
 def train_examples(cfg: TrainConfig) -> tuple[list[Example], dict[str, Any]]:
     """The train rows this run may use: sampled episodes, minus the holdout's summary rows."""
     df = read_split(cfg.release, "train")
@@ -45,7 +53,7 @@ def train_examples(cfg: TrainConfig) -> tuple[list[Example], dict[str, Any]]:
         df = df[df["qtype"].isin(cfg.train_qtypes)]
     info: dict[str, Any] = {"episodes": len(keep)}
     if cfg.holdout_set is not None:
-        held = read_holdout(cfg.release, cfg.holdout_set)["episodes"].get("train", set())
+        held = held_train_episodes(cfg)
         df = apply_holdout(df, held, cfg.holdout_qa)
         info["holdout_train_episodes"] = len(held & keep)
     return to_examples(df), info
@@ -74,12 +82,18 @@ def _tokenizer_texts(examples: list[Example]):
         yield ex.answer
 
 
-def _online_pool(by_episode, online, seed: int, epoch: int) -> dict[str, dict[str, list[Example]]]:
-    """The shards' summaries plus this epoch's freshly generated questions, per episode."""
-    return {
-        ep: {**{q: v for q, v in d.items() if q in SUMMARY_QTYPES}, **online.questions(ep, seed, epoch)}
-        for ep, d in by_episode.items()
-    }
+def _online_pool(
+    by_episode, online, seed: int, epoch: int, held: set[str], held_qtypes: frozenset[str]
+) -> dict[str, dict[str, list[Example]]]:
+    """The shards' summaries (the holdout already removed) plus this epoch's freshly generated
+    questions, per episode; a held-out episode gets only the question types its arm keeps."""
+    out = {}
+    for ep, d in by_episode.items():
+        fresh = online.questions(ep, seed, epoch)
+        if ep in held:
+            fresh = {q: v for q, v in fresh.items() if q in held_qtypes}
+        out[ep] = {**{q: v for q, v in d.items() if q in SUMMARY_QTYPES}, **fresh}
+    return out
 
 
 def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
@@ -123,6 +137,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     history = list(ck.history) if ck else []
     by_episode = group_by_episode(examples)
     online = None
+    held, held_qtypes = held_train_episodes(cfg), held_qa_qtypes(cfg.holdout_qa)
     if cfg.questions == "online":
         online = OnlineQuestions(cfg.release, cfg.replay, set(by_episode))
         for ep in online.missing:
@@ -140,7 +155,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         torch.manual_seed(stable_int(cfg.seed, "torch", epoch) % 2**63)
         model.train()
         total, count = 0.0, 0
-        pool = by_episode if online is None else _online_pool(by_episode, online, cfg.seed, epoch)
+        pool = by_episode
+        if online is not None:
+            pool = _online_pool(by_episode, online, cfg.seed, epoch, held, held_qtypes)
         bar = tqdm(
             batches(epoch_examples(pool, cfg.seed, epoch, cfg.questions_per_type), cfg.batch_size),
             desc=f"epoch {epoch}/{cfg.epochs}",

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from qagen.schema import QUESTION_QTYPES, SUMMARY_QTYPES
+from qagen.fileio import write_json
+from qagen.schema import EITHER_OR_QTYPES, QUESTION_QTYPES, SUMMARY_QTYPES, TEMPORAL_QTYPES, YES_NO_QTYPES
 from qagen.train.data import (
     Example,
     apply_holdout,
@@ -93,6 +94,40 @@ def test_holdout_drops_summaries_and_optionally_qa(corpus):
     assert not drop["episode_id"].isin(held).any()
     with pytest.raises(ValueError, match="no holdout set with id 7"):
         read_holdout(release, 7)
+
+
+@pytest.mark.parametrize(
+    ("qa", "kept"),
+    [
+        ("temporal", set(TEMPORAL_QTYPES)),
+        ("nontemporal", set(YES_NO_QTYPES) | set(EITHER_OR_QTYPES)),
+        ("keep", set(QUESTION_QTYPES)),
+        ("drop", set()),
+    ],
+)
+def test_holdout_arms_keep_only_their_question_types(corpus, qa, kept):
+    release, _ = corpus
+    held = read_holdout(release, 0)["episodes"]["train"]
+    df = read_split(release, "train")
+    out = apply_holdout(df, held, qa)
+    in_held = out[out["episode_id"].isin(held)]
+    before = df[df["episode_id"].isin(held) & df["qtype"].isin(kept)]
+    assert set(in_held["qtype"]) == set(before["qtype"]) <= kept
+    assert in_held["question_id"].tolist() == before["question_id"].tolist()
+    others = df[~df["episode_id"].isin(held)]
+    assert out[~out["episode_id"].isin(held)]["question_id"].tolist() == others["question_id"].tolist()
+
+
+def test_holdout_file_elsewhere_and_bad_arm(corpus, tmp_path):
+    release, _ = corpus
+    write_json(tmp_path / "h.json", {"sets": [{"id": 3, "types": ["Mug"], "episodes": {"train": ["x"]}}],
+                                      "type_words": {"Mug": ["mug"]}})
+    h = read_holdout(release, 3, tmp_path / "h.json")
+    assert h["episodes"] == {"train": {"x"}} and h["type_words"] == {"Mug": ["mug"]}
+    with pytest.raises(FileNotFoundError, match="nothere.json: holdout file not found"):
+        read_holdout(release, 0, tmp_path / "nothere.json")
+    with pytest.raises(ValueError, match="holdout_qa"):
+        apply_holdout(read_split(release, "train"), set(), "some")
 
 
 def test_collate_shares_and_left_pads_frames():

@@ -8,6 +8,7 @@ from qagen.train.metrics import (
     bleu,
     exact_match,
     markdown_table,
+    object_recall,
     rouge,
     score_group,
     score_predictions,
@@ -59,3 +60,28 @@ def test_score_group_and_table():
     md = markdown_table(sc)
     assert "| object_yes_no | 100.0 (1) | 0.0 (1) |" in md
     assert "| object_either_or | 0.0 (1) | – (0) |" in md
+
+
+def test_object_recall_counts_reference_mentions_named_by_the_prediction():
+    words = {"Apple": ["apple"], "KeyChain": ["keychain", "keys", "key chain"], "Mug": ["mug"]}
+    refs = [
+        "go to the table, pick up the apple, go to the fridge",
+        "pick up the keys, put the keys in the box",
+        "pick up the mug, pick up the apple",
+        "go to the sofa",
+    ]
+    preds = [
+        "go to the table, pick up the apples",  # plural counts
+        "pick up the pen, put the pen in the box",  # misses the keys
+        "pick up the mug",  # names the mug, misses the apple
+        "pick up the apple",  # the reference names no type: not counted, not penalized
+    ]
+    r = object_recall(preds, refs, words)
+    assert (r["hits"], r["n"]) == (2, 4) and r["recall"] == pytest.approx(0.5)
+    assert r["per_type"] == {
+        "Apple": {"hits": 1, "n": 2},
+        "KeyChain": {"hits": 0, "n": 1},
+        "Mug": {"hits": 1, "n": 1},
+    }
+    none = object_recall(["a"], ["b"], words)
+    assert none["n"] == 0 and "recall" not in none

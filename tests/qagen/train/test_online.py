@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from qagen.train.data import Example, epoch_examples, group_by_episode
+from qagen.schema import QUESTION_QTYPES
+from qagen.train.data import Example, epoch_examples, group_by_episode, held_qa_qtypes
 from qagen.train.trainer import _online_pool, train
 
 pytestmark = pytest.mark.train
@@ -33,8 +34,24 @@ def test_online_pool_keeps_summaries_and_redraws_questions():
     ]
     by_ep = group_by_episode(static)
     for epoch in (1, 2):
-        ex = epoch_examples(_online_pool(by_ep, FakeOnline(), 0, epoch), 0, epoch)
+        ex = epoch_examples(_online_pool(by_ep, FakeOnline(), 0, epoch, set(), frozenset()), 0, epoch)
         assert sorted(e.question for e in ex) == sorted(["Describe.", f"Epoch {epoch} question?"])
+
+
+class FakeOnlineAllTypes:
+    def questions(self, episode_id, seed, epoch):
+        ep = episode_id
+        return {q: [Example(f"{ep}/{q}/00", "train", ep, "", q, f"{q}?", "a")] for q in QUESTION_QTYPES}
+
+
+@pytest.mark.parametrize("qa", ["keep", "drop", "temporal", "nontemporal"])
+def test_online_pool_gives_held_out_episodes_only_their_arms_qtypes(qa):
+    """Fresh questions must not leak the question types a holdout arm removed."""
+    static = [Example(f"{e}/object_yes_no/00", "train", e, "", "object_yes_no", "q", "no") for e in "ho"]
+    static.append(Example("o/long_summary/00", "train", "o", "", "long_summary", "Describe.", "Walk."))
+    pool = _online_pool(group_by_episode(static), FakeOnlineAllTypes(), 0, 1, {"h"}, held_qa_qtypes(qa))
+    assert set(pool["h"]) == held_qa_qtypes(qa)
+    assert set(pool["o"]) == {"long_summary", *QUESTION_QTYPES}
 
 
 def test_online_needs_release_priors(cfg_factory):

@@ -9,6 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
+from qagen.schema import TEMPORAL_QTYPES
 from qagen.train.evaluate import evaluate
 from qagen.train.trainer import train
 
@@ -125,3 +126,42 @@ def test_train_qtypes_restricts_the_examples(cfg_factory):
     assert TrainConfig.from_dict(cfg_factory(train_qtypes=("object_yes_no",)).to_dict()).train_qtypes == (
         "object_yes_no",
     )
+
+
+def test_zero_shot_arm_with_a_holdout_file_elsewhere(cfg_factory, corpus, tmp_path):
+    """A temporal-only arm trained with its own holdout file; eval scores every held-out episode
+    beside the sample and reports recall of the held-out types in the long summaries."""
+    from qagen.fileio import read_json, write_json
+
+    release, _ = corpus
+    h = read_json(release / "holdout.json")
+    h["sets"][0]["id"] = 5  # not in <release>/holdout.json: the run must read the file given
+    h["type_words"] = {"Apple": ["apple"], "Mug": ["mug"]}
+    write_json(tmp_path / "holdout.json", h)
+    cfg = cfg_factory(holdout_set=5, holdout_qa="temporal", holdout_file=str(tmp_path / "holdout.json"))
+    res = train(cfg)
+    assert res["holdout_train_episodes"] == 1
+    report = evaluate(cfg.out, tmp_path / "e", splits=("valid_seen",), max_episodes=1, with_held_out=True,
+                      progress=False)
+    preds = pq.read_table(tmp_path / "e/predictions/valid_seen.parquet").to_pylist()
+    held = set(h["sets"][0]["episodes"]["valid_seen"])
+    assert held <= {p["episode_id"] for p in preds}
+    zs = report["zero_shot"]
+    assert zs["set"] == 5 and zs["trained_qa_of_held_out"] == "temporal"
+    assert zs["held_qa_qtypes"] == sorted(TEMPORAL_QTYPES)
+    ls = [p for p in preds if p["qtype"] == "long_summary" and p["episode_id"] in held]
+    m = zs["seen"]["held_out"]
+    assert m["n"] == len(ls) == 2 and "rougeL" in m and "bleu" in m
+    want = [p for p in ls if "apple" in p["answer"].lower()]
+    assert m["held_out_recall"]["n"] == len(want)
+    assert m["held_out_recall"]["hits"] == sum("apple" in p["prediction"].lower() for p in want)
+    assert m["other_types_recall"]["n"] == sum("mug" in p["answer"].lower() for p in ls)
+    assert set(m["qa"]) == {p["category"] for p in preds if p["episode_id"] in held} - {"summary"}
+    assert "held-out recall" in (tmp_path / "e/metrics.md").read_text()
+    # the reference arm: no holdout in training, scored on the same set
+    ref = cfg_factory(out=str(tmp_path / "ref"), holdout_file=str(tmp_path / "holdout.json"))
+    train(ref)
+    rep = evaluate(ref.out, tmp_path / "re", splits=("valid_seen",), holdout_set=5, progress=False)
+    assert rep["zero_shot"]["trained_qa_of_held_out"] == "reference"
+    with pytest.raises(ValueError, match="with_held_out needs a holdout set"):
+        evaluate(ref.out, tmp_path / "x", with_held_out=True, progress=False)
