@@ -1,0 +1,58 @@
+"""benchmarks/zero_shot.py end to end on the synthetic corpus: arms, report, resume."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from qagen.fileio import read_json
+
+pytestmark = pytest.mark.train
+
+SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "zero_shot.py"
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("zero_shot_bench", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_arms_report_and_rerun(corpus, tmp_path):
+    release, replay = corpus
+    bench = _bench()
+    argv = [
+        "--release", str(release), "--replay", str(replay), "--out", str(tmp_path / "zs"),
+        "--holdout-file", str(release / "holdout.json"), "--seeds", "0",
+        "--arms", "keep,drop,temporal,reference",
+        "--episodes", "0", "--epochs", "1", "--eval-other", "1",
+    ]  # fmt: skip
+    assert bench.main(argv) == 0
+    rep = read_json(tmp_path / "zs/report.json")
+    runs = rep["seeds"]["0"]["runs"]
+    assert set(runs) == {"keep", "drop", "temporal", "reference"}
+    assert all(r["zero_shot"]["trained_qa_of_held_out"] == a and r["arm"] == a for a, r in runs.items())
+    assert runs["reference"]["holdout_train_episodes"] is None and runs["keep"]["holdout_train_episodes"] == 1
+    # drop trains on fewer rows than keep (the held-out episode's questions go too), temporal in between
+    n = {a: runs[a]["examples_per_epoch"] for a in runs}
+    assert n["drop"] < n["temporal"] < n["keep"] < n["reference"]
+    for r in runs.values():
+        held = r["zero_shot"]["seen"]["held_out"]
+        assert held["n"] == 2 and "rougeL" in held and "n" in held["held_out_recall"]
+        assert any("--holdout-file" in c for c in r["commands"])
+    assert "--holdout-qa drop" in runs["drop"]["commands"][0]
+    assert "--holdout-set" not in runs["reference"]["commands"][0]
+    d = rep["seeds"]["0"]["recall_deltas"]
+    assert set(d) == {"keep-drop", "temporal-drop", "nontemporal-drop", "temporal-nontemporal",
+                      "reference-keep"}
+    assert d["nontemporal-drop"] == {"seen": None, "unseen": None}  # arm not run
+    md = (tmp_path / "zs/report.md").read_text()
+    assert "| keep |" in md and "| reference |" in md and "qagen train" in md
+    # a second invocation reuses the finished runs instead of training again
+    stamp = (tmp_path / "zs/seed0/keep/bench.json").stat().st_mtime_ns
+    assert bench.main(argv) == 0
+    assert (tmp_path / "zs/seed0/keep/bench.json").stat().st_mtime_ns == stamp
+    assert read_json(tmp_path / "zs/report.json")["seeds"]["0"]["runs"] == runs
