@@ -39,10 +39,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from qagen.fileio import read_json, write_bytes, write_json  # noqa: E402
-from qagen.schema import QUESTION_QTYPES  # noqa: E402
+from qagen.schema import TEMPORAL_QTYPES  # noqa: E402
 
 ARMS = ("keep", "drop", "temporal", "nontemporal", "reference")
-EVAL_QTYPES = ("long_summary", *QUESTION_QTYPES)  # short summaries are not part of the protocol
+# The protocol's long summaries, and the temporal questions that show whether an arm learnt the
+# questions it kept (the yes/no and either/or types would triple the eval time on this CPU).
+EVAL_QTYPES = ("long_summary", *TEMPORAL_QTYPES)
 
 
 def _pct(m: dict, key: str) -> str:
@@ -62,7 +64,7 @@ def arm_commands(a, arm: str, seed: int, run: Path, holdout: Path) -> list[str]:
     )
     ev = (
         f"qagen eval {run} --out {run / 'eval'} --splits valid_seen,valid_unseen "
-        f"--max-episodes {a.eval_other} --with-held-out --qtypes {','.join(EVAL_QTYPES)} "
+        f"--max-episodes {a.eval_other} --with-held-out --qtypes {','.join(a.eval_qtypes)} "
         f"--threads {a.threads}"
         + (f" --holdout-set {seed}" if arm == "reference" else "")
     )
@@ -104,7 +106,7 @@ def run_arm(a, arm: str, seed: int, run: Path, holdout: Path) -> dict:
         run / "eval",
         splits=("valid_seen", "valid_unseen"),
         max_episodes=a.eval_other,
-        qtypes=EVAL_QTYPES,
+        qtypes=a.eval_qtypes,
         holdout_set=seed,
         with_held_out=True,
         threads=a.threads,
@@ -209,13 +211,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--arms", default=",".join(ARMS))
     ap.add_argument("--holdout-seed", type=int, default=0, help="seed of make_holdout's set draw")
     ap.add_argument("--holdout-file", help="use this holdout file instead of drawing the sets")
-    ap.add_argument("--eval-other", type=int, default=30, help="other episodes scored per split (seeded)")
+    ap.add_argument("--eval-other", type=int, default=20, help="other episodes scored per split (seeded)")
+    ap.add_argument("--eval-qtypes", default=",".join(EVAL_QTYPES), help="qtypes scored (with long_summary)")
     # 1, not 2: two intra-op threads on the shared 2-core machine ran ~10x slower (see train-results.md)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--progress", action="store_true", help="tqdm bars per epoch")
     a = ap.parse_args(argv)
     a.episodes = a.episodes or None
+    a.eval_qtypes = tuple(q for q in a.eval_qtypes.split(",") if q)
+    if "long_summary" not in a.eval_qtypes:
+        ap.error("--eval-qtypes: must include long_summary")
     seeds = [int(s) for s in a.seeds.split(",") if s]
     arms = [x for x in a.arms.split(",") if x]
     bad = sorted(set(arms) - set(ARMS))
