@@ -226,20 +226,21 @@ def _holdout_section(holdout: dict[str, Any] | None) -> str:
     if holdout is None:
         return "_`holdout.json` is not in this release yet (`qagen holdout RELEASE` writes it)._"
     counted = ", ".join(holdout.get("counted_on", []))
-    # version 2 draws from the types a task picks up or carries; version 1 from every type
-    pool = "types"
-    if "movable" in holdout:
-        pool = "movable types (named as object or movable receptacle by a task path)"
+    # version 1 drew from every type and counted long summaries only (releases/v1's card says so)
+    v1 = "movable" not in holdout
+    pool = "types" if v1 else "movable types (named as object or movable receptacle by a task path)"
+    summaries = "long summary mentions" if v1 else "long summary or short summaries mention"
+    held_by = "long summaries" if v1 else "summaries"
     lines = [
         "For the paper's zero-shot protocol (train on questions about every object, but on no summary that "
         "mentions a held-out object; then summarize episodes that do), `holdout.json` holds three disjoint "
         f"sets of five AI2-THOR object types, drawn with seed {holdout['seed']} from the "
         f"{len(holdout.get('candidates', []))} most common {pool} after the "
         f"{len(holdout.get('top_excluded', []))} most common. *Most common* = the number of episodes (over "
-        f"{counted}) whose long summary mentions the type. A type is mentioned when one of its words "
+        f"{counted}) whose {summaries} the type. A type is mentioned when one of its words "
         "(listed per set; the type name split into words plus the names annotators use, e.g. *keys* for "
         "KeyChain) occurs as whole words, singular or plural. Each set lists, per split, the episode ids "
-        "whose long summaries mention any of its types; `qagen build --holdout holdout.json --holdout-set N` "
+        f"whose {held_by} mention any of its types; `qagen build --holdout holdout.json --holdout-set N` "
         "leaves those episodes' summary rows out and keeps their questions.",
         "",
         "| set | types | " + " | ".join(f"{s} episodes" for s in holdout.get("counted_on", [])) + " |",

@@ -1,11 +1,15 @@
 """Held-out object sets for the paper's zero-shot protocol (``<release>/holdout.json``).
 
 A model is trained on questions about every object but on no summary that mentions a held-out
-object, then asked to summarize episodes that do. The paper holds out objects the robot moves,
+object, then asked to summarize episodes that do. An episode mentions a type when its long
+summary (the plan, in the generator's words) or one of its short summaries (the annotators'
+words) does: annotators call a mug a "cup" and a dish sponge a "sponge" in tasks whose long
+summary names neither, and a short summary kept for training would put a held-out word in
+the decoder's output. The paper holds out objects the robot moves,
 so candidates are *movable* types: those an ALFRED task picks up or carries, read from the
 task paths (``<task_type>-<object>-<movable receptacle>-<receptacle>-<scene>``; fields 2 and 3,
 state suffixes dropped). A receptacle such as Sofa or BathtubBasin is never held out. Of the
-movable types, the 30 whose words appear in the most episodes' long summaries are the
+movable types, the 30 mentioned in the most episodes are the
 candidates, after the 2 most common (Knife and ButterKnife: a knife is in every slicing task,
 too frequent to hold out without losing much of the training set). Three disjoint sets of
 five are drawn from them with a permutation seeded by ``seed``.
@@ -26,10 +30,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.compute as pc
 
 from .fileio import write_json
-from .schema import QA_SPLITS
+from .schema import QA_SPLITS, SUMMARY_QTYPES
 from .stats import ReleaseError, read_manifest, read_split, release_splits
 from .text import words_of_type
 
@@ -119,9 +124,9 @@ def summary_mentions(text: str, words: Iterable[str]) -> bool:
 
 
 def _episode_summaries(release: Path, split: str, manifest: dict) -> dict[str, str]:
-    """episode_id -> its long summaries joined (an episode has one per annotation)."""
+    """episode_id -> its long and short summaries joined."""
     t = read_split(release, split, ["episode_id", "qtype", "answer"], manifest)
-    t = t.filter(pc.equal(t.column("qtype"), "long_summary"))
+    t = t.filter(pc.is_in(t.column("qtype"), pa.array(list(SUMMARY_QTYPES))))
     out: dict[str, list[str]] = {}
     for ep, ans in zip(t.column("episode_id").to_pylist(), t.column("answer").to_pylist(), strict=True):
         out.setdefault(ep, []).append(ans)
@@ -182,7 +187,7 @@ def make_holdout(release: str | os.PathLike, seed: int = 0) -> dict[str, Any]:
     candidates = ranked[N_SKIP : N_SKIP + N_CANDIDATES]
     if len(candidates) < N_SETS * SET_SIZE:
         raise ReleaseError(
-            f"{release}: only {len(ranked)} movable object types are mentioned in long summaries; "
+            f"{release}: only {len(ranked)} movable object types are mentioned in summaries; "
             f"need at least {N_SKIP + N_SETS * SET_SIZE} for {N_SETS} held-out sets of {SET_SIZE}"
         )
     perm = np.random.default_rng(seed).permutation(len(candidates))

@@ -55,7 +55,7 @@ def _independent_mentions(release: Path, words: dict[str, list[str]]) -> dict[st
         per = {t: set() for t in words}
         for p in sorted((release / split).glob("*.parquet")):
             for r in pq.read_table(p).to_pylist():
-                if r["qtype"] != "long_summary":
+                if r["qtype"] not in ("long_summary", "short_summary"):
                     continue
                 for t, ws in words.items():
                     pats = [r"\b" + r"\W+".join(map(re.escape, w.split())) + r"(s|es)?\b" for w in ws]
@@ -136,6 +136,13 @@ def test_receptacles_are_never_held_out(tmp_path):
     assert "Sofa" not in h["movable"] and "Sofa" not in h["candidates"] + h["top_excluded"]
     assert h["top_excluded"] == movable[:2] and h["candidates"] == movable[2:]
     assert sorted(t for s in h["sets"] for t in s["types"]) == movable[2:]
+    # an annotator's short summary alone makes an episode held out ("cup" said of a mug)
+    cup = movable[2]
+    rows.append(row("train", "mug_ep", "short_summary", 0, "q", f"chill the {_split(cup)}", task="Mug-X-Y"))
+    h2 = holdout.make_holdout(write_rows(tmp_path / "r2", {"train": rows}), seed=0)
+    held_with = next(s for s in h2["sets"] if cup in s["types"])
+    assert "mug_ep" in held_with["episodes"]["train"]
+    assert all("mug_ep" not in s["episodes"]["train"] for s in h2["sets"] if s is not held_with)
     bad = write_rows(tmp_path / "bad", {"train": [row("train", "e", "long_summary", 0, "q", "a", task="X")]})
     with pytest.raises(ReleaseError, match="task_path"):
         holdout.make_holdout(bad)
