@@ -165,3 +165,29 @@ def test_zero_shot_arm_with_a_holdout_file_elsewhere(cfg_factory, corpus, tmp_pa
     assert rep["zero_shot"]["trained_qa_of_held_out"] == "reference"
     with pytest.raises(ValueError, match="with_held_out needs a holdout set"):
         evaluate(ref.out, tmp_path / "x", with_held_out=True, progress=False)
+
+
+def test_cli_zero_shot_options(corpus, tmp_path):
+    from qagen.cli import app
+
+    release, replay = corpus
+    run = CliRunner().invoke(
+        app,
+        ["train", "--release", str(release), "--replay", str(replay), "--out", str(tmp_path / "r"),
+         "--epochs", "1", "--threads", "1", "--holdout-set", "0", "--holdout-qa", "nontemporal",
+         "--holdout-file", str(release / "holdout.json")],
+    )  # fmt: skip
+    assert run.exit_code == 0, run.output
+    ev = CliRunner().invoke(
+        app,
+        ["eval", str(tmp_path / "r"), "--out", str(tmp_path / "e"), "--splits", "valid_seen",
+         "--max-episodes", "1", "--with-held-out", "--qtypes", "long_summary"],
+    )  # fmt: skip
+    assert ev.exit_code == 0, ev.output
+    assert "held-out train episodes: nontemporal" in ev.output and "held-out recall" in ev.output
+    bad = CliRunner().invoke(
+        app,
+        ["train", "--release", str(release), "--replay", str(replay), "--out", str(tmp_path / "b"),
+         "--holdout-set", "0", "--holdout-qa", "some"],
+    )  # fmt: skip
+    assert bad.exit_code == 1 and "holdout_qa" in bad.output and "nontemporal" in bad.output
