@@ -101,7 +101,7 @@ def build(
     core); neither changes a byte. ``skip_counts``: write per split, qtype and reason how many
     episodes asked nothing (None: unless the generator version's manifests are frozen)."""
     if executor not in EXECUTORS:
-        raise UsageError(f"--executor {executor!r}: expected one of {', '.join(EXECUTORS)}")
+        raise UsageError(f"--executor: unknown executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
     splits = check_build_inputs(replay, out, alfred=alfred, splits=splits, max_per_type=max_per_type,
                                 priors=priors, holdout=holdout, holdout_set=holdout_set, workers=workers,
                                 force=force)

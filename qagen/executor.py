@@ -39,6 +39,7 @@ def default_workers() -> int:
 
 # -- worker lifetime --------------------------------------------------------------------------
 _exit_hooks: list[Callable[[], Any]] = []
+_exit_hooks_pid: int | None = None  # the process the hooks belong to (a forked child inherits the list)
 _lifetime_pid: int | None = None
 _stopping = False
 
@@ -46,7 +47,10 @@ _stopping = False
 def on_worker_exit(fn: Callable[[], Any]) -> None:
     """Run ``fn()`` once when this process ends: normally, on SIGTERM/SIGINT, or when its
     parent dies. Pool workers leave through ``os._exit``, which skips ``atexit``; this does not."""
-    if not _exit_hooks:
+    global _exit_hooks_pid
+    if _exit_hooks_pid != os.getpid():  # a forked child: the parent's hooks are not its own
+        _exit_hooks.clear()
+        _exit_hooks_pid = os.getpid()
         mp_util.Finalize(None, _run_exit_hooks, exitpriority=100)
     _exit_hooks.append(fn)
 

@@ -148,7 +148,8 @@ def calibrate(
 
     \b
     Example:
-      replay calibrate --alfred ../shared/alfred --out replay/data/calibration.json
+      replay calibrate --alfred ../shared/alfred \\
+          --out replay/data/calibration.json
     """
     from .calibrate import calibrate as fit
 

@@ -114,8 +114,11 @@ def _install_hooks() -> None:
     _HOOKED.add(os.getpid())
     import atexit
 
+    from qagen.executor import on_worker_exit
+
     atexit.register(close_all)
-    multiprocessing.util.Finalize(None, close_all, exitpriority=100)
+    # a pool worker stopped by a signal mid-episode leaves through the executor's exit hooks
+    on_worker_exit(close_all)
     if threading.current_thread() is threading.main_thread():
         with contextlib.suppress(ValueError, OSError):
             if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:

@@ -65,7 +65,7 @@ def test_cli_takes_the_executor(replay, single, tmp_path):
     assert r.exit_code == 0, r.output
     assert _files(tmp_path / "c") == _files(single)
     r = CliRunner().invoke(app, [*args, "--out", str(tmp_path / "d"), "--executor", "slurm"])
-    assert r.exit_code == 1 and "unknown executor" in r.output
+    assert r.exit_code == 2 and "unknown executor" in r.output  # a usage error
 
 
 def test_a_failing_chunk_fails_the_build(replay, tmp_path, monkeypatch):
@@ -141,7 +141,7 @@ def test_rows_gathered_in_pieces_write_the_bytes_of_one_chunk(single, tmp_path):
     assert [c.num_chunks for c in chunked_by(pieces, 64).columns][0] == -(-t.num_rows // 64)
 
 
-def test_interrupted_after_the_shards_leaves_no_manifest(replay, single, tmp_path, monkeypatch):
+def test_interrupted_after_the_shards_leaves_the_old_release(replay, single, tmp_path, monkeypatch):
     real = build_module._write_splits
 
     def dying(*a, **k):  # every shard of the new build written, then the interrupt
@@ -150,7 +150,10 @@ def test_interrupted_after_the_shards_leaves_no_manifest(replay, single, tmp_pat
 
     out = tmp_path / "copy"
     build(replay, out, alfred=False, progress=False, workers=1)
+    before = _files(out)
     monkeypatch.setattr(build_module, "_write_splits", dying)
     with pytest.raises(KeyboardInterrupt):
-        build(replay, out, alfred=False, seed=5, progress=False, workers=1)
-    assert not (out / "manifest.json").exists()
+        build(replay, out, alfred=False, seed=5, progress=False, workers=1, force=True)
+    # the new build was staged beside the old one: nothing of it is left, the old one is whole
+    assert _files(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy"]
