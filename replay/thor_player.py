@@ -22,7 +22,6 @@ import ctypes.util
 import fcntl
 import importlib.metadata
 import importlib.util
-import multiprocessing.util
 import os
 import signal
 import subprocess
