@@ -4,7 +4,9 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 EXTRAS ?= dev,train,audit,stats,loaders,ray,thor
 BUILD ?= build
-RELEASE ?= releases/v1
+# The newest release: `make release` writes it, and stats/audit/show/train-smoke read it. An older
+# one (releases/v1) stays as committed; it is remade by checking out its commit (README, "Releases").
+RELEASE ?= releases/v2
 SPLITS ?= train,valid_seen,valid_unseen
 SEED ?= 0
 MAX_PER_TYPE ?= 10
@@ -39,12 +41,14 @@ build: replay
 validate:
 	$(VENV)/bin/qagen validate $(BUILD)/corpus --alfred "$(ALFRED_DATA)" --replay $(BUILD)/replay
 
-release: data  ## the only way releases/v1 is produced: data → replay → build → validate (+ stats, holdout, audit, card)
+release: data  ## the only way a release is produced: data → replay → build → validate (+ fidelity, stats, holdout, audit, card)
 	rm -rf $(BUILD)/release-replay $(RELEASE).tmp
 	$(VENV)/bin/replay --splits train,valid_seen,valid_unseen --out $(BUILD)/release-replay --alfred "$(ALFRED_DATA)" --backend auto
+	$(VENV)/bin/replay report $(BUILD)/release-replay --alfred "$(ALFRED_DATA)" > /dev/null
 	$(VENV)/bin/qagen build --alfred "$(ALFRED_DATA)" --replay $(BUILD)/release-replay --out $(RELEASE).tmp \
 		--max-per-type 10 --seed 0
 	$(VENV)/bin/qagen validate $(RELEASE).tmp --alfred "$(ALFRED_DATA)" --replay $(BUILD)/release-replay
+	cp $(BUILD)/release-replay/report.json $(RELEASE).tmp/fidelity.json
 	$(VENV)/bin/qagen stats $(RELEASE).tmp
 	$(VENV)/bin/qagen holdout $(RELEASE).tmp --seed 0
 	$(VENV)/bin/qagen audit $(RELEASE).tmp --write-card

@@ -30,7 +30,7 @@ from .outdir import staged_output
 from .priors import Priors, compute_priors
 from .qtypes import TABLE
 from .questions import SentencePool
-from .replay_tables import ReplayTablesMissing, require_tables, scenes_path, states_path
+from .replay_tables import ReplayTablesMissing, replay_model_version, require_tables, scenes_path, states_path
 from .schema import OOD_QTYPES, OOD_SPLIT, QA_SPLITS, SCHEMA_VERSION
 from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards
 from .visibility import replay_backends
@@ -131,9 +131,7 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
         "max_per_type": max_per_type,
         "inputs": {
             "alfred": inputs,
-            "replay": {s: {"backend": ",".join(replay_backends(replay, s)),
-                           "states_sha256": sha256_file(states_path(replay, s)),
-                           "scenes_sha256": sha256_file(scenes_path(replay, s))} for s in splits},
+            "replay": {s: _replay_input(replay, s) for s in splits},
             "priors": {"path": PRIORS_FILE, "sha256": sha256_file(out / PRIORS_FILE),
                        "computed": priors is None},
         },
@@ -145,6 +143,14 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
     write_json(out / "manifest.json", manifest)
     return manifest
 
+
+def _replay_input(replay: Path, split: str) -> dict[str, str]:
+    """The manifest's record of one split's replay tables: backend, checksums, model version."""
+    entry = {"backend": ",".join(replay_backends(replay, split)),
+             "states_sha256": sha256_file(states_path(replay, split)),
+             "scenes_sha256": sha256_file(scenes_path(replay, split))}
+    version = replay_model_version(replay, split)
+    return entry | ({"replay_model_version": version} if version else {})
 
 
 def _fit_priors(train: SplitEpisodes, max_per_type: int) -> Priors:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .fileio import read_json
+
 
 class ReplayTablesMissing(FileNotFoundError):
     """The replay folder lacks a table this stage needs."""
@@ -33,4 +35,22 @@ def require_tables(replay: str | Path, split: str) -> None:
                                       "(or pass --alfred for the episodes)")
 
 
-__all__ = ["ReplayTablesMissing", "episodes_path", "require_tables", "scenes_path", "states_path"]
+def replay_model_version(replay: str | Path, split: str) -> str | None:
+    """The replay model version the split's tables were made with (replay/README.md): the states
+    stamp's ``replay_model_version``, else the distinct ``model_version`` of the scenes' ok rows
+    (comma-joined), else None (a replay older than the field)."""
+    stamp = states_path(replay, split).with_suffix(".json")
+    if stamp.is_file() and read_json(stamp).get("replay_model_version"):
+        return str(read_json(stamp)["replay_model_version"])
+    import pyarrow.parquet as pq
+
+    path = scenes_path(replay, split)
+    if "model_version" not in pq.read_schema(path).names:
+        return None
+    t = pq.read_table(path, columns=["model_version", "status"]).to_pydict()
+    found = sorted({v for v, s in zip(t["model_version"], t["status"], strict=True) if s == "ok" and v})
+    return ",".join(found) or None
+
+
+__all__ = ["ReplayTablesMissing", "episodes_path", "replay_model_version", "require_tables", "scenes_path",
+           "states_path"]

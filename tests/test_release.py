@@ -1,5 +1,7 @@
-"""releases/v1: it validates on its own, stays small, and is exactly what the pipeline rebuilds
-from ALFRED (the committed shards' sha256, re-derived answers)."""
+"""releases/: every release validates on its own and stays small; the newest (highest version)
+is exactly what the pipeline at hand rebuilds from ALFRED (the committed shards' sha256,
+re-derived answers). An older release is reproduced from the commit that made it (README,
+"Releases and versions"), not from this code."""
 
 from __future__ import annotations
 
@@ -9,9 +11,12 @@ from pathlib import Path
 import pytest
 
 from qagen.fileio import read_json
+from qagen.releases import release_dirs, replay_model_versions
 
-RELEASE = Path(__file__).resolve().parent.parent / "releases" / "v1"
-needs_release = pytest.mark.skipif(not (RELEASE / "manifest.json").exists(), reason="releases/v1 not built")
+ROOT = Path(__file__).resolve().parent.parent / "releases"
+RELEASES = release_dirs(ROOT)
+NEWEST = RELEASES[-1] if RELEASES else ROOT / "none"
+needs_release = pytest.mark.skipif(not RELEASES, reason="no release under releases/ yet")
 
 
 def _sha(p: Path) -> str:
@@ -19,30 +24,51 @@ def _sha(p: Path) -> str:
 
 
 @needs_release
-def test_release_validates_with_the_core_alone():
+@pytest.mark.parametrize("release", RELEASES, ids=lambda p: p.name)
+def test_release_validates_with_the_core_alone(release):
     from qagen.validate import validate
 
-    report = validate(RELEASE)
+    report = validate(release)
     assert report.ok, report.text()
 
 
 @needs_release
-def test_release_is_small_and_complete():
-    manifest = read_json(RELEASE / "manifest.json")
-    total = sum(p.stat().st_size for p in RELEASE.rglob("*") if p.is_file())
+@pytest.mark.parametrize("release", RELEASES, ids=lambda p: p.name)
+def test_release_is_small_and_complete(release):
+    manifest = read_json(release / "manifest.json")
+    total = sum(p.stat().st_size for p in release.rglob("*") if p.is_file())
     assert total < 40 * 2**20
     splits = {s["split"] for s in manifest["shards"]}
     assert splits == {"train", "valid_seen", "valid_unseen", "ood"}
-    for name in ("README.md", "holdout.json", "priors.json", "counts.png"):
-        assert (RELEASE / name).is_file(), name
+    for name in ("README.md", "holdout.json", "priors.json", "counts.png", "audit.json"):
+        assert (release / name).is_file(), name
 
 
 @pytest.fixture(scope="module")
-def full_replay(alfred, tmp_path_factory) -> Path:
+def newest() -> Path:
+    """The newest release, once it is known to come from this code (else a failure that says so,
+    before minutes of replay)."""
+    from qagen.generate import GENERATOR_VERSION
+    from replay.objects import REPLAY_MODEL_VERSION
+
+    manifest = read_json(NEWEST / "manifest.json")
+    models = set(replay_model_versions(manifest).values())
+    if manifest["generator_version"] != GENERATOR_VERSION or models != {REPLAY_MODEL_VERSION}:
+        pytest.fail(
+            f"{NEWEST.relative_to(ROOT.parent)} was made by generator {manifest['generator_version']} and replay "
+            f"model {', '.join(sorted(models))}; this code is generator {GENERATOR_VERSION}, replay model "
+            f"{REPLAY_MODEL_VERSION}: make the next release (`make release RELEASE=releases/v{len(RELEASES) + 1}`) "
+            "and commit it"
+        )
+    return NEWEST
+
+
+@pytest.fixture(scope="module")
+def full_replay(newest, alfred, tmp_path_factory) -> Path:
     """All three QA splits replayed from ALFRED with the backend the release names."""
     from replay import run_replay
 
-    manifest = read_json(RELEASE / "manifest.json")
+    manifest = read_json(newest / "manifest.json")
     backends = {v["backend"] for v in manifest["inputs"]["replay"].values()}
     if backends != {"geometry"}:
         pytest.skip(f"release replayed with {backends}; only geometry can rerun here")
@@ -56,27 +82,27 @@ def full_replay(alfred, tmp_path_factory) -> Path:
 @needs_release
 @pytest.mark.alfred
 @pytest.mark.slow
-def test_rebuild_from_alfred_reproduces_every_shard(full_replay, alfred, tmp_path):
+def test_rebuild_from_alfred_reproduces_every_shard(newest, full_replay, alfred, tmp_path):
     from qagen.build import build
 
     out = tmp_path / "rebuilt"
     build(full_replay, out, alfred=alfred, max_per_type=10, seed=0, progress=False)
-    committed = read_json(RELEASE / "manifest.json")
+    committed = read_json(newest / "manifest.json")
     rebuilt = read_json(out / "manifest.json")
     assert [(s["path"], s["sha256"]) for s in rebuilt["shards"]] == [
         (s["path"], s["sha256"]) for s in committed["shards"]
     ]
     for s in committed["shards"]:
-        assert _sha(RELEASE / s["path"]) == s["sha256"] == _sha(out / s["path"])
-    assert _sha(out / "priors.json") == _sha(RELEASE / "priors.json")
+        assert _sha(newest / s["path"]) == s["sha256"] == _sha(out / s["path"])
+    assert _sha(out / "priors.json") == _sha(newest / "priors.json")
     # The replay tables themselves rebuild byte for byte too (the manifest records their sha256).
     assert rebuilt["inputs"]["replay"] == committed["inputs"]["replay"]
-    assert _sha(out / "manifest.json") == _sha(RELEASE / "manifest.json")
+    assert _sha(out / "manifest.json") == _sha(newest / "manifest.json")
 
 
 @needs_release
 @pytest.mark.alfred
-def test_valid_splits_rebuild_with_the_release_priors(full_replay, alfred, tmp_path):
+def test_valid_splits_rebuild_with_the_release_priors(newest, full_replay, alfred, tmp_path):
     from qagen.build import build
 
     out = tmp_path / "valid"
@@ -85,13 +111,13 @@ def test_valid_splits_rebuild_with_the_release_priors(full_replay, alfred, tmp_p
         out,
         alfred=alfred,
         splits=("valid_seen", "valid_unseen"),
-        priors=RELEASE / "priors.json",
+        priors=newest / "priors.json",
         max_per_type=10,
         seed=0,
         include_ood=False,
         progress=False,
     )
-    committed = {s["path"]: s["sha256"] for s in read_json(RELEASE / "manifest.json")["shards"]}
+    committed = {s["path"]: s["sha256"] for s in read_json(newest / "manifest.json")["shards"]}
     shards = read_json(out / "manifest.json")["shards"]
     assert {s["split"] for s in shards} == {"valid_seen", "valid_unseen"}
     for s in shards:
@@ -101,8 +127,8 @@ def test_valid_splits_rebuild_with_the_release_priors(full_replay, alfred, tmp_p
 @needs_release
 @pytest.mark.alfred
 @pytest.mark.slow
-def test_release_answers_rederive_from_alfred(full_replay, alfred):
+def test_release_answers_rederive_from_alfred(newest, full_replay, alfred):
     from qagen.validate import validate
 
-    report = validate(RELEASE, alfred=alfred, replay=full_replay)
+    report = validate(newest, alfred=alfred, replay=full_replay)
     assert report.ok, report.text()

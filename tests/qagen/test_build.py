@@ -221,3 +221,26 @@ def test_a_cap_over_100_still_builds_in_question_id_order(replay, tmp_path):
     assert validate(out).ok
     ids = pq.read_table(out / "train").column("question_id").to_pylist()
     assert ids == sorted(ids)
+
+
+def test_manifest_records_the_replay_model_version(replay, tmp_path):
+    from qagen.replay_tables import scenes_path, states_path
+
+    rp = tmp_path / "replay"
+    shutil.copytree(replay, rp)
+    # no stamp and no model_version in the scenes: the manifest says nothing
+    m = build(rp, tmp_path / "a", alfred=False, progress=False, include_ood=False)
+    assert all("replay_model_version" not in e for e in m["inputs"]["replay"].values())
+    # the scenes' model_version (ok rows) when the stamp has none
+    sc = pq.read_table(scenes_path(rp, "valid_seen"))
+    if "model_version" in sc.schema.names:
+        sc = sc.drop_columns(["model_version"])
+    sc = sc.append_column("model_version", pa.array(["5"] * sc.num_rows))
+    write_parquet(scenes_path(rp, "valid_seen"), sc)
+    # the states stamp wins
+    write_json(states_path(rp, "train").with_suffix(".json"),
+               {"replay_version": "1", "replay_model_version": "7", "backend": "geometry"})
+    m = build(rp, tmp_path / "b", alfred=False, progress=False, include_ood=False)
+    versions = {s: e.get("replay_model_version") for s, e in m["inputs"]["replay"].items()}
+    assert versions == {"train": "7", "valid_seen": "5", "valid_unseen": None}
+    assert validate(tmp_path / "b").ok  # the field fits the manifest schema
