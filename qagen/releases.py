@@ -29,7 +29,8 @@ def release_dirs(root: str | Path) -> list[Path]:
     root = Path(root)
     if not root.is_dir():
         return []
-    found = [p for p in root.iterdir() if p.is_dir() and release_number(p) and (p / "manifest.json").is_file()]
+    found = [p for p in root.iterdir()
+             if p.is_dir() and release_number(p) and (p / "manifest.json").is_file()]
     return sorted(found, key=release_number)
 
 
@@ -50,7 +51,8 @@ def generator_major(manifest: dict[str, Any]) -> int:
 def replay_model_versions(manifest: dict[str, Any]) -> dict[str, str]:
     """The replay model version each split was built from (``inputs.replay.<split>``)."""
     replay = manifest.get("inputs", {}).get("replay", {})
-    return {s: str(e.get("replay_model_version", FIRST_REPLAY_MODEL_VERSION)) for s, e in sorted(replay.items())}
+    first = FIRST_REPLAY_MODEL_VERSION
+    return {s: str(e.get("replay_model_version", first)) for s, e in sorted(replay.items())}
 
 
 __all__ = ["FIRST_REPLAY_MODEL_VERSION", "generator_major", "newest_release", "release_dirs",

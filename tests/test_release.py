@@ -55,10 +55,10 @@ def newest() -> Path:
     models = set(replay_model_versions(manifest).values())
     if manifest["generator_version"] != GENERATOR_VERSION or models != {REPLAY_MODEL_VERSION}:
         pytest.fail(
-            f"{NEWEST.relative_to(ROOT.parent)} was made by generator {manifest['generator_version']} and replay "
-            f"model {', '.join(sorted(models))}; this code is generator {GENERATOR_VERSION}, replay model "
-            f"{REPLAY_MODEL_VERSION}: make the next release (`make release RELEASE=releases/v{len(RELEASES) + 1}`) "
-            "and commit it"
+            f"{NEWEST.relative_to(ROOT.parent)} was made by generator {manifest['generator_version']} and "
+            f"replay model {', '.join(sorted(models))}; this code is generator {GENERATOR_VERSION}, replay "
+            f"model {REPLAY_MODEL_VERSION}: make the next release "
+            f"(`make release RELEASE=releases/v{len(RELEASES) + 1}`) and commit it"
         )
     return NEWEST
 

@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 from qagen.fileio import write_json
-from qagen.releases import generator_major, newest_release, release_dirs, release_number, replay_model_versions
+from qagen.releases import (
+    generator_major,
+    newest_release,
+    release_dirs,
+    release_number,
+    replay_model_versions,
+)
 
 
 def _release(root, name, manifest=True):
