@@ -7,7 +7,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from qagen import card, holdout, stats
+from qagen import card, card_sections, holdout, stats
 from qagen.audit import audit
 from qagen.cli import app
 from qagen.fileio import write_json
@@ -92,9 +92,9 @@ def test_counts_balance_backend_holdout_audit_citation(release):
 def test_backends_per_split_from_the_manifest():
     m = {"inputs": {"replay": {"train": {"backend": "cache,geometry"}, "valid_seen": {"backend": "thor"}}}}
     assert card.find_backends(m) == {"train": ["cache", "geometry"], "valid_seen": ["thor"]}
-    text = card._visibility_section(card.find_backends(m))
+    text = card_sections.visibility_section(card.find_backends(m))
     assert "- `cache`:" in text and "- `geometry`:" in text and "- `thor`:" in text
-    assert "unknown" in card._visibility_section({})
+    assert "unknown" in card_sections.visibility_section({})
 
 
 def test_card_is_deterministic(release):
