@@ -241,10 +241,11 @@ def _pct(v: float | None) -> str:
     return "–" if v is None else f"{v:.3f}"
 
 
-def audit_markdown(result: dict[str, Any]) -> str:
-    """The audit as a Markdown table (one row per qtype and evaluation split) plus notes."""
+def audit_markdown(result: dict[str, Any], verdict_header: str = "verdict") -> str:
+    """The audit as a Markdown table (one row per qtype and evaluation split) plus notes.
+    ``verdict_header``: the last column's title ("" in releases/v1's committed card)."""
     heads = ["qtype", "split", "rows", "chance"] + [BASELINE_TITLES[b] for b in result["baselines"]]
-    heads += ["best", "target", ""]
+    heads += ["best", "target", verdict_header]
     lines = ["| " + " | ".join(heads) + " |", "|---|---|" + "---:|" * (len(heads) - 3) + "---|"]
     notes = []
     # JSON written with sorted keys loses the order; put the contract's order back.
@@ -280,11 +281,11 @@ def audit_markdown(result: dict[str, Any]) -> str:
     if missed:
         out += "\n\nUnexplained misses: " + ", ".join(f"`{m['qtype']}` on `{m['split']}`" for m in missed)
     if "context_baselines" in result:  # audits made before the context baselines have none
-        out += "\n\n" + context_section(result, qtypes)
+        out += "\n\n" + context_section(result, qtypes, verdict_header)
     return out
 
 
-def context_section(result: dict[str, Any], qtypes: list[str]) -> str:
+def context_section(result: dict[str, Any], qtypes: list[str], verdict_header: str = "verdict") -> str:
     t = result["context_targets"]
     text = (
         "Context baselines, fitted on `train`, know the question and *where* the episode happened (room "
@@ -293,7 +294,7 @@ def context_section(result: dict[str, Any], qtypes: list[str]) -> str:
         f"for either/or, the option prior per room type. Targets: best room baseline ≤ {t['yes_no']:.2f} "
         f"(yes/no) and ≤ {t['either_or']:.2f} (either/or); the scene baseline on `{t['scene']['split']}` "
         f"(every such scene is also a train scene) is reported against {t['scene']['target']:.2f}.\n\n"
-        + context_markdown(result, qtypes)
+        + context_markdown(result, qtypes, verdict_header)
         + "\n\nBest context baseline per type:\n\n"
         + context_summary_markdown(result, qtypes)
     )

@@ -13,6 +13,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from .card_changes import changes_section
 from .card_sections import (
     ALFRED_BIBTEX,
     PAPER_BIBTEX,
@@ -24,6 +25,7 @@ from .card_sections import (
     visibility_section,
 )
 from .fileio import read_json, write_bytes
+from .releases import generator_major
 from .schema import OOD_SPLIT, QA_ARROW_SCHEMA, QTYPES, SCHEMA_VERSION
 from .stats import (
     PAPER_TOTALS,
@@ -99,7 +101,7 @@ def example_rows(release: Path, manifest: dict, splits: list[str]) -> list[dict[
     return [out[q] for q in QTYPES if q in out]
 
 
-def _audit_section(audit: dict[str, Any] | None) -> str:
+def _audit_section(audit: dict[str, Any] | None, major: int) -> str:
     from .audit import audit_markdown
 
     if audit is None:
@@ -110,14 +112,50 @@ def _audit_section(audit: dict[str, Any] | None) -> str:
         if not audit["missed"]
         else "Some types miss their target; the notes under the table say why."
     )
-    return (
-        "How far can a model get from the question text alone? Four text-only baselines are fitted on "
+    text_only = (
+        "Four text-only baselines are fitted on "
         "`train` and scored on the validation splits: the answer prior of the type, the majority answer "
         "of the exact question string, a TF-IDF word 1-2-gram logistic regression (yes/no: to the answer; "
         "either/or: to the answer's position), and, for either/or, the option more often an answer in "
-        "train. The paper's corpus let a model without vision reach about 0.63 on object yes/no and about "
-        f"0.5 on action *just before*. {verdict}\n\n" + audit_markdown(audit)
+        "train. "
     )
+    paper = ("The paper's corpus let a model without vision reach about 0.63 on object yes/no and about "
+             "0.5 on action *just before*. ")
+    if major < 2:  # releases/v1's card, as committed (its table's last column has no header)
+        return ("How far can a model get from the question text alone? " + text_only + paper + verdict
+                + "\n\n" + audit_markdown(audit, verdict_header=""))
+    return (
+        "How far can a model get without the episode: from the question text alone, or from the question "
+        "and *where* the episode happened? " + text_only + "Four context baselines, fitted on the same train "
+        "rows, also know the room type and the scene (the second table). " + paper + verdict + " "
+        + _context_verdict(audit) + "\n\n" + audit_markdown(audit)
+    )
+
+
+def _context_verdict(audit: dict[str, Any]) -> str:
+    if "context_baselines" not in audit:
+        return "This audit has no context baselines (`qagen audit RELEASE --write-card` adds them)."
+    t = audit["context_targets"]
+    missed = audit.get("context_missed", [])
+    room = (
+        f"Every room-type baseline stays at or under {t['yes_no']:.2f} (yes/no) and {t['either_or']:.2f} "
+        "(either/or) on both validation splits"
+        if not missed
+        else "Room-type baselines over their target: "
+        + ", ".join(f"`{m['qtype']}` on `{m['split']}` ({m['best']:.3f})" for m in missed)
+    )
+    split, target = t["scene"]["split"], t["scene"]["target"]
+    over = [
+        f"`{q}` ({e['splits'][split]['context']['accuracy']['scene_majority']:.3f})"
+        for q, e in sorted(audit["qtypes"].items())
+        if e["splits"].get(split, {}).get("context", {}).get("scene_meets_target") is False
+    ]
+    scene = (
+        f"the scene baseline on `{split}` stays at or under {target:.2f} on every type"
+        if not over
+        else f"the scene baseline on `{split}` is over {target:.2f} on " + ", ".join(over)
+    )
+    return f"{room}; {scene}."
 
 
 def render_card(release: str | os.PathLike) -> str:
@@ -130,6 +168,7 @@ def render_card(release: str | os.PathLike) -> str:
     holdout = read_json(release / "holdout.json") if (release / "holdout.json").is_file() else None
     audit = read_json(release / "audit.json") if (release / "audit.json").is_file() else None
     backends = find_backends(manifest)
+    major = generator_major(manifest)
     backend_names = ", ".join(sorted({b for v in backends.values() for b in v})) or "unknown"
     qa = [s for s in splits if s != OOD_SPLIT]
     episodes = {s: manifest["splits"][s].get("episodes", 0) for s in qa}
@@ -168,6 +207,8 @@ def render_card(release: str | os.PathLike) -> str:
         f"- rows: {total:,} in {len(manifest.get('shards', []))} Parquet shards; `manifest.json` lists each "
         "shard with its row count and sha256",
         "",
+        *(["## What changed since v1", "", changes_section(release, manifest, splits, audit), ""]
+          if major >= 2 else []),
         "## Loading",
         "",
         "Any Parquet reader works; nothing from this project is needed.",
@@ -228,7 +269,7 @@ def render_card(release: str | os.PathLike) -> str:
         "",
         "## Leakage audit",
         "",
-        _audit_section(audit),
+        _audit_section(audit, major),
         "",
         "## Citation",
         "",

@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import pyarrow.parquet as pq
 import pytest
 import yaml
 from typer.testing import CliRunner
 
-from qagen import card, card_sections, holdout, stats
+from qagen import card, card_changes, card_sections, holdout, stats
 from qagen.audit import audit
 from qagen.cli import app
-from qagen.fileio import write_json
+from qagen.fileio import read_json, write_json
 from qagen.schema import QA_COLUMNS
 
-from .release_synth import RELEASE_V1, write_release
+from .release_synth import RELEASE_V1, row, write_release, write_rows
 
 
 @pytest.fixture(scope="module")
@@ -119,3 +122,74 @@ def test_card_command(tmp_path):
 @pytest.mark.skipif(not (RELEASE_V1 / "manifest.json").exists(), reason="releases/v1 not built yet")
 def test_committed_card_is_current():
     assert (RELEASE_V1 / "README.md").read_text() == card.render_card(RELEASE_V1)
+
+
+def _yn(split, ep, scene, k, t, answer):
+    r = row(split, ep, "object_yes_no", k, f"was there a {t.lower()}?", answer, objects=(t,))
+    return r | {"scene": scene}
+
+
+def test_in_scene_negatives_are_counted_from_the_rows(tmp_path):
+    eo = row("train", "t1", "object_either_or", 0, "was there a cup or a bowl?", "bowl", ("cup", "bowl"),
+             ("Cup", "Bowl")) | {"scene": "FloorPlan2"}
+    rel = write_rows(tmp_path / "r", {
+        "train": [_yn("train", "t0", "FloorPlan1", 0, "Apple", "yes"),
+                  _yn("train", "t0", "FloorPlan1", 1, "Mug", "no"),
+                  eo, _yn("train", "t2", "FloorPlan2", 0, "Cup", "yes")],
+        # another episode of FloorPlan1 saw the Mug that t0 was asked about; nobody saw a Kettle there
+        "valid_seen": [_yn("valid_seen", "s0", "FloorPlan1", 0, "Mug", "yes"),
+                       _yn("valid_seen", "s0", "FloorPlan1", 1, "Kettle", "no")],
+    })
+    m = read_json(rel / "manifest.json")
+    got = card_changes.object_negatives(rel, m, ["train", "valid_seen"])
+    assert got == {
+        "train": {"object_yes_no": {"negatives": 1, "in_scene": 1},
+                  "object_either_or": {"negatives": 1, "in_scene": 1}},
+        "valid_seen": {"object_yes_no": {"negatives": 1, "in_scene": 0},
+                       "object_either_or": {"negatives": 0, "in_scene": 0}},
+    }
+
+
+@pytest.fixture(scope="module")
+def release_v2(release, tmp_path_factory):
+    """The synthetic release as if made by generator 2.0."""
+    rel = tmp_path_factory.mktemp("v2") / "r"
+    shutil.copytree(release, rel)
+    m = read_json(rel / "manifest.json")
+    write_json(rel / "manifest.json", m | {"generator_version": "2.0"})
+    write_json(rel / "audit.json", read_json(release / "audit.json") | {"generator_version": "2.0"})
+    card.write_card(rel)
+    return rel
+
+
+def test_card_of_generator_2_says_what_changed(release, release_v2):
+    text = (release_v2 / "README.md").read_text()
+    changed = _section(text, "What changed since v1")
+    counts = card_changes.object_negatives(release_v2, read_json(release_v2 / "manifest.json"),
+                                           ["train", "valid_seen", "valid_unseen"])
+    vs = counts["valid_seen"]["object_yes_no"]
+    assert f"| valid_seen | {vs['negatives']:,} | {vs['in_scene']:,} (" in changed
+    assert "room type" in changed and "widened by 0.3 m and 10°" in changed and "Cup–Mug" in changed
+    a = read_json(release_v2 / "audit.json")
+    best = a["qtypes"]["object_yes_no"]["splits"]["valid_seen"]["context"]["best"]
+    assert f"| object_yes_no | 0.998 → {best:.3f} |" in changed
+    audit_text = _section(text, "Leakage audit")
+    assert audit_text.lstrip().startswith(
+        "How far can a model get without the episode: from the question text alone, "
+        "or from the question and *where* the episode happened?")
+    assert "room-type baseline" in audit_text.lower() and "scene baseline on `valid_seen`" in audit_text
+    # both audit tables name their last column; the rest of the card is the v1 layout's
+    heads = [ln for ln in audit_text.splitlines() if ln.startswith("| qtype | split |")]
+    assert len(heads) == 2 and all(h.endswith("| target | verdict |") for h in heads)
+    old = (release / "README.md").read_text()
+    assert "What changed since v1" not in old and "| target |  |" in old
+    assert _section(text, "Counts") == _section(old, "Counts")
+
+
+def test_v1_context_numbers_are_the_measured_ones():
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "place-baselines.md").read_text()
+    table = doc.split("### releases/v1, best context baseline per type", 1)[1].split("\n### ", 1)[0]
+    for q, (seen, unseen) in card_changes.V1_CONTEXT_BEST.items():
+        (line,) = [ln for ln in table.splitlines() if ln.startswith(f"| {q} |")]
+        cells = line.split(" | ")
+        assert cells[1].startswith(f"{seen:.3f} (") and cells[2].startswith(f"{unseen:.3f} ("), q
