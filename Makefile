@@ -41,7 +41,7 @@ build: replay
 validate:
 	$(VENV)/bin/qagen validate $(BUILD)/corpus --alfred "$(ALFRED_DATA)" --replay $(BUILD)/replay
 
-release: data  ## the only way a release is produced: data → replay → build → validate (+ fidelity, stats, holdout, audit, card)
+release: data  ## the only way a release is produced: data → replay → build → validate (+ fidelity, stats, holdout, audit, card, README tables)
 	rm -rf $(BUILD)/release-replay $(RELEASE).tmp
 	$(VENV)/bin/replay --splits train,valid_seen,valid_unseen --out $(BUILD)/release-replay --alfred "$(ALFRED_DATA)" --backend auto
 	$(VENV)/bin/replay report $(BUILD)/release-replay --alfred "$(ALFRED_DATA)" > /dev/null
@@ -54,6 +54,7 @@ release: data  ## the only way a release is produced: data → replay → build 
 	$(VENV)/bin/qagen audit $(RELEASE).tmp --write-card
 	$(VENV)/bin/qagen validate $(RELEASE).tmp
 	rm -rf $(RELEASE) && mv $(RELEASE).tmp $(RELEASE)
+	$(PY) scripts/readme_tables.py  # README.md's tables from the release's files
 
 stats:
 	$(VENV)/bin/qagen stats $(RELEASE)

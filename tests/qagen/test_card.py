@@ -14,6 +14,7 @@ from qagen import card, card_changes, card_sections, holdout, stats
 from qagen.audit import audit
 from qagen.cli import app
 from qagen.fileio import read_json, write_json
+from qagen.releases import release_dirs
 from qagen.schema import QA_COLUMNS
 
 from .release_synth import RELEASE_V1, row, write_release, write_rows
@@ -122,6 +123,11 @@ def test_card_command(tmp_path):
 @pytest.mark.skipif(not (RELEASE_V1 / "manifest.json").exists(), reason="releases/v1 not built yet")
 def test_committed_card_is_current():
     assert (RELEASE_V1 / "README.md").read_text() == card.render_card(RELEASE_V1)
+
+
+@pytest.mark.parametrize("release", release_dirs(RELEASE_V1.parent), ids=lambda p: p.name)
+def test_every_committed_card_renders_from_its_release(release):
+    assert (release / "README.md").read_text() == card.render_card(release)
 
 
 def _yn(split, ep, scene, k, t, answer):
