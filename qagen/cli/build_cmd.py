@@ -44,7 +44,7 @@ def build(
     # a wrong input is told before the build's own modules load (they take a second)
     check_build_inputs(replay, out, alfred=alfred if ingest else False, splits=splits,
                        max_per_type=max_per_type, priors=priors, holdout=holdout, holdout_set=holdout_set,
-                       workers=workers or None, force=force, executor=executor)
+                       workers=workers or None, force=force)
     from qagen.build import build as run_build
     from qagen.schema import OOD_SPLIT
 
@@ -55,7 +55,7 @@ def build(
     m = run_build(replay, out, alfred=alfred if ingest else False, splits=splits,
                   max_per_type=max_per_type, seed=seed, priors=priors, holdout=holdout,
                   holdout_set=holdout_set, progress=progress and prog.bars_on(), workers=workers or None,
-                  force=force)
+                  executor=executor, force=force)
     for split, s in m["splits"].items():
         if split == OOD_SPLIT:  # a fixed list (qagen/data/ood.json), not drawn from episodes
             typer.echo(f"{split}: {s['rows']:,} fixed out-of-distribution questions (no episode)")
