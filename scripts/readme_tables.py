@@ -152,6 +152,9 @@ def _f(v, unit: str = "") -> str:
 
 
 def fidelity(release: Path, name: str) -> str:
+    if not (release / "fidelity.json").is_file():
+        return (f"_`{name}` has no `fidelity.json`: `make release RELEASE={name}` keeps the replay's "
+                "report there._\n")
     rep = read_json(release / "fidelity.json")
     f = rep["floors"]
     lines = ["| split | GotoLocation end pose | interaction target visible | first pickup in bbox ± 5 px "

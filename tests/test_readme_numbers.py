@@ -95,6 +95,7 @@ def test_the_audit_table_is_audit_json():
             ln for ln in text.splitlines() if ln.startswith(f"| {q} |")), q
     assert "| object_yes_no | 0.500 | 0.531 (question_majority) | 0.500 (answer_prior) | ≤ 0.55 |" in text
     assert "predates the context baselines" in rt.context(V1, "releases/v1")
+    assert "has no `fidelity.json`" in rt.fidelity(V1, "releases/v1")  # made before make release kept it
 
 
 def _fidelity() -> dict:
