@@ -105,6 +105,8 @@ def counts(release: Path, name: str) -> str:
 
 
 def audit(release: Path, name: str) -> str:
+    if not (release / "audit.json").is_file():
+        return f"_`{name}` has no `audit.json`: `qagen audit {name} --write-card` writes it._\n"
     a = read_json(release / "audit.json")
     splits = a["eval_splits"]
     lines = ["| qtype | chance | " + " | ".join(f"best, {s}" for s in splits) + " | target |",
@@ -128,6 +130,8 @@ def audit(release: Path, name: str) -> str:
 
 
 def context(release: Path, name: str) -> str:
+    if not (release / "audit.json").is_file():
+        return f"_`{name}` has no `audit.json`: `qagen audit {name} --write-card` writes it._\n"
     a = read_json(release / "audit.json")
     if "context_baselines" not in a:
         return (f"_`{name}/audit.json` predates the context baselines (`qagen audit {name} --write-card` "
