@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from qagen.card import READER_TYPES, render_card
+from qagen.card import render_card
+from qagen.card_sections import READER_TYPES
 from qagen.fileio import read_json
 from qagen.schema import QA_ARROW_SCHEMA, QA_COLUMNS
 
