@@ -53,12 +53,14 @@ def newest() -> Path:
 
     manifest = read_json(NEWEST / "manifest.json")
     models = set(replay_model_versions(manifest).values())
+    recorded = all("replay_model_version" in e for e in manifest["inputs"]["replay"].values())
     if manifest["generator_version"] != GENERATOR_VERSION or models != {REPLAY_MODEL_VERSION}:
         pytest.fail(
             f"{NEWEST.relative_to(ROOT.parent)} was made by generator {manifest['generator_version']} and "
-            f"replay model {', '.join(sorted(models))}; this code is generator {GENERATOR_VERSION}, replay "
-            f"model {REPLAY_MODEL_VERSION}: make the next release "
-            f"(`make release RELEASE=releases/v{len(RELEASES) + 1}`) and commit it"
+            f"replay model {', '.join(sorted(models))}"
+            + ("" if recorded else " (its manifest records none: made before the build recorded it)")
+            + f"; this code is generator {GENERATOR_VERSION}, replay model {REPLAY_MODEL_VERSION}: "
+            "make the release of this code (`make release`; RELEASE names the folder) and commit it"
         )
     return NEWEST
 
