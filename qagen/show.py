@@ -112,7 +112,7 @@ class Sources:
             self._grids = {}
             src = self.alfred.path / "layouts_splits.tar.zst"
             files = (
-                ((m.name, d) for m, d in _stream_tar_zst(src))
+                ((m.name, read()) for m, read in _stream_tar_zst(src) if m.name.endswith("-layout.npy"))
                 if self.alfred.kind == "archives"
                 else ((str(f), f.read_bytes()) for f in (self.alfred.path / "gen/layouts").glob("*.npy"))
             )

@@ -84,10 +84,10 @@ def _step_links(steps: list[int]) -> str:
 def scene_objects(inp) -> tuple[list[dict], dict[str, str], str]:
     """Every object with a known position (as the geometry backend places it at the start), its
     status, each inventory type's status (seen / unseen / uncertain), and the rule that decided."""
-    from replay.geometry import SceneState
+    from replay.geometry import SceneState, follow_poses
     from replay.objects import OPENABLE
 
-    state = SceneState(inp.episode, inp.layout)
+    state = SceneState(inp.episode, inp.layout, follow_poses(inp.episode))
     has_near = any(s.get("near_objects") is not None for s in inp.states)
     seen = {_drawn_id(i, state.objs) for s in inp.states for i in s["visible_object_ids"] or ()}
     near = {_drawn_id(i, state.objs) for s in inp.states for i in s.get("near_objects") or ()}

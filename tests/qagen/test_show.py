@@ -119,7 +119,7 @@ def test_page_holds_every_question_and_is_deterministic(kitchen, tmp_path):
     for q in expected:
         shown = q["answer"] if q["qtype"] in ("short_summary", "long_summary") else q["question"]
         assert shown in rows[q["question_id"]], q["question_id"]
-    assert entry["questions"] == len(expected) and entry["rule"] == "none"
+    assert entry["questions"] == len(expected) and entry["rule"] == "near_objects"  # a calibrated replay
     for name in ("map.png", "fidelity.png"):
         assert Image.open(io.BytesIO(files[name])).format == "PNG"
         assert b"tIME" not in files[name] and b"Software" not in files[name]
@@ -137,6 +137,9 @@ def test_conflicts_count_questions_against_the_replay(kitchen):
 
 
 def test_v1_replay_rule_only_seen_or_uncertain(kitchen):
+    # a replay of model version 1 had no near_objects (nor target_bbox) column
+    old = [{k: v for k, v in s.items() if k not in ("near_objects", "target_bbox")} for s in kitchen.states]
+    kitchen = dataclasses.replace(kitchen, states=old)
     objs, types, rule = scene_objects(kitchen)
     assert rule == RULE_NONE
     seen_ids = {i for s in kitchen.states for i in s["visible_object_ids"]}
