@@ -8,9 +8,10 @@ then starts a fresh player and retries the episode once.
 
 Lifetime: the player is a child of the process that started it and dies with it
 (``PR_SET_PDEATHSIG``, Linux), whatever way that process ends. Every live player of a process is
-also closed on a clean way out: ``atexit`` (the main process), :func:`qagen.executor.on_worker_exit`
-(pool workers leave through ``os._exit``, which skips atexit but runs these, also when a signal
-stops them mid-episode) and SIGTERM (made a clean exit when nobody else handles it). Starts are serialised across processes by a file lock,
+also closed on a clean way out: ``atexit`` (the main process),
+:func:`qagen.executor.on_worker_exit` (pool workers leave through ``os._exit``, which skips
+atexit but runs these, also when a signal stops them mid-episode) and SIGTERM (made a clean
+exit when nobody else handles it). Starts are serialised across processes by a file lock,
 so the first start downloads and unpacks the build once.
 """
 
