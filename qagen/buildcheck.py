@@ -41,6 +41,9 @@ def check_build_inputs(replay: str | Path, out: str | Path, *, alfred: Any, spli
                 raise DataError(f"--replay {replay}: {p.relative_to(replay)} is missing (no replay of {s}); "
                                 f"make it with `{remake}`")
             check_parquet(p)
+        if not states_path(replay, s).with_suffix(".json").exists():
+            raise DataError(f"--replay {replay}: states/{s}.json is missing: the replay of {s} did not "
+                            f"finish; make it again with `replay --splits {s} --out {replay}`")
         if episodes_path(replay, s).exists():
             check_parquet(episodes_path(replay, s))
     if isinstance(alfred, (str, Path)) and not Path(alfred).exists():

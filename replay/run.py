@@ -262,6 +262,9 @@ def replay_split(
         table = pa.concat_tables([keep, table]).sort_by(
             [("episode_id", "ascending"), ("state_idx", "ascending")]
         )
+    # The stamp goes first and comes back last: a split stopped between its two tables (a full
+    # disk, Ctrl-C) has none, so neither the next replay nor a build takes it as finished.
+    states_path(out, split).with_suffix(".json").unlink(missing_ok=True)
     write_parquet(states_path(out, split), table.combine_chunks())
     sc = scenes_table(scene_rows)
     write_parquet(scenes_path(out, split), sc)

@@ -114,7 +114,13 @@ def test_a_full_disk_while_writing_replay_tables_keeps_the_old_ones(tmp_path, mo
     _enospc_writer(monkeypatch, lambda p: "/scenes/" in p)
     r = CliRunner().invoke(replay_app, [*args, "--force"])
     _one_line(r, 1, f"{scenes}: no space left on the device")
-    assert scenes.read_bytes() == before and _files(tmp_path / "r") == files  # no temp file left
+    stamp = tmp_path / "r/states/valid_seen.json"
+    # no temp file left, the old scenes intact; the split lost its stamp, so nothing takes it as finished
+    assert scenes.read_bytes() == before and not stamp.exists()
+    assert set(_files(tmp_path / "r")) == set(files) - {"states/valid_seen.json"}
+    r = CliRunner().invoke(qagen_app, ["build", "--replay", str(tmp_path / "r"), "--out", str(tmp_path / "c"),
+                                       "--splits", "valid_seen", "--priors", str(tmp_path / "none.json")])
+    assert r.exit_code == 1 and "states/valid_seen.json is missing" in r.output, r.output
 
 
 def test_force_swaps_a_finished_release_in_one_piece(synth, tmp_path):

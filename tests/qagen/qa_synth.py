@@ -131,5 +131,6 @@ def write_replay(root: Path, sizes: dict[str, int] | None = None, seed: int = 0)
         write_json(episodes_path(root, split).with_suffix(".json"),
                    {"ingest_version": INGEST_VERSION, "inputs": {f"synthetic_{split}": "0" * 64}})
         write_parquet(root / "states" / f"{split}.parquet", pa.Table.from_pylist(states))
+        write_json(root / "states" / f"{split}.json", {"replay_version": "synthetic", "backend": "synthetic"})
         write_parquet(root / "scenes" / f"{split}.parquet", pa.Table.from_pylist(scenes))
     return root

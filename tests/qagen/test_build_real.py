@@ -8,7 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from qagen.build import build, load_split
-from qagen.fileio import write_parquet
+from qagen.fileio import write_json, write_parquet
 from qagen.ingest import ingest, read_episodes
 from qagen.priors import compute_priors
 from qagen.validate import validate
@@ -54,6 +54,7 @@ def _fake_replay(work, split):
                        "status": "ok", "reason": ""})
     write_parquet(work / "states" / f"{split}.parquet", pa.Table.from_pylist(states))
     write_parquet(work / "scenes" / f"{split}.parquet", pa.Table.from_pylist(scenes))
+    write_json(work / "states" / f"{split}.json", {"replay_version": "test", "backend": "test"})
 
 
 def test_corrupted_copies_are_listed_and_the_rest_builds(alfred, tmp_path):
