@@ -29,7 +29,7 @@ from .ood import ood_table
 from .outdir import staged_output
 from .priors import Priors, compute_priors
 from .qtypes import TABLE
-from .questions import SentencePool
+from .questions.actions import room_pools
 from .replay_tables import ReplayTablesMissing, require_tables, scenes_path, states_path
 from .schema import OOD_QTYPES, OOD_SPLIT, QA_SPLITS, SCHEMA_VERSION
 from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards
@@ -117,7 +117,7 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
     loaded = {s: load_split(replay, s, progress) for s in splits}
     pri = Priors.load(priors) if priors is not None else _fit_priors(loaded["train"], max_per_type)
     pri.save(out / PRIORS_FILE)
-    pools = {s: SentencePool.build(u.facts for u in loaded[s].usable) for s in splits}
+    pools = {s: room_pools(u.facts for u in loaded[s].usable) for s in splits}
     params = GenParams(pri, seed, max_per_type, hold)
     rows = generate_rows({s: loaded[s].usable for s in splits}, pools, params, executor=executor,
                          workers=workers, progress=progress)

@@ -19,7 +19,8 @@ def _inside(a: Path, b: Path) -> bool:
 
 def check_build_inputs(replay: str | Path, out: str | Path, *, alfred: Any, splits: Iterable[str] | str,
                        max_per_type: int, priors: str | Path | None, holdout: str | Path | None,
-                       holdout_set: int | None, workers: int | None, force: bool) -> list[str]:
+                       holdout_set: int | None, workers: int | None, force: bool,
+                       executor: str = "local") -> list[str]:  # executor: map_items checks it
     """The QA splits asked for, once every input is known good; else UsageError (a flag to fix)
     or DataError (a file to make or mend), each naming the flag or file."""
     chosen = parse_splits(splits, QA_SPLITS)

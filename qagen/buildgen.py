@@ -72,7 +72,8 @@ def generate_chunk(item: tuple[str, int, int]) -> tuple[pa.RecordBatch, dict[str
     return rows_batch(episodes), skip_counts(skipped)
 
 
-def generate_rows(usable: dict[str, list[UsableEpisode]], pools: dict[str, SentencePool], params: GenParams,
+def generate_rows(usable: dict[str, list[UsableEpisode]], pools: dict[str, dict[int, SentencePool]],
+                  params: GenParams,
                   *, executor: str = "local", workers: int | None = None, progress: bool = False
                   ) -> dict[str, SplitRows]:
     """Per split, the rows of all its usable episodes (sorted by id) in question_id order."""

@@ -9,6 +9,7 @@ asked, balances yes/no, applies the cap, and records why a type asked nothing.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -19,7 +20,7 @@ from .questions import QA, Context, EpisodeFacts, NoQuestion, SentencePool, epis
 from .rows import row_dict
 from .visibility import Visibility
 
-GENERATOR_VERSION = "1.0"
+GENERATOR_VERSION = "2.0"
 DEFAULT_QTYPES = tuple(TABLE)
 # Reasons the base itself gives, beside the generators' own.
 ALL_ASKED = "every question already asked by an earlier type"
@@ -68,7 +69,7 @@ def generate_episode(
     max_per_type: int = 10,
     *,
     priors: Any,
-    pool: SentencePool | None = None,
+    pool: SentencePool | Mapping[int, SentencePool] | None = None,
     facts: EpisodeFacts | None = None,
     qtypes: tuple[str, ...] | None = None,
 ) -> Generated:
@@ -78,6 +79,11 @@ def generate_episode(
         raise ValueError("generate() needs priors: Priors.load(<release>/priors.json) or compute_priors(...)")
     if facts is None:
         facts = episode_facts(episode, visibility.known_types)
+    # Negatives and weights come from the episode's room type (see qagen.priors).
+    room = visibility.room
+    priors = priors.room(room)
+    if isinstance(pool, Mapping):
+        pool = pool.get(room)
     taken: set[tuple[str, str]] = set()
     out: list[tuple[int, QA]] = []
     skipped: dict[str, str] = {}
@@ -120,14 +126,15 @@ def generate(
     max_per_type: int = 10,
     *,
     priors: Any,
-    pool: SentencePool | None = None,
+    pool: SentencePool | Mapping[int, SentencePool] | None = None,
     facts: EpisodeFacts | None = None,
     qtypes: tuple[str, ...] | None = None,
 ) -> list[dict[str, Any]]:
     """One row dict per question (columns of :data:`qagen.schema.QA_ARROW_SCHEMA`).
 
     ``priors``: :class:`qagen.priors.Priors` (a release ships its ``priors.json``); ``pool``:
-    the split's :class:`SentencePool`, without which complex yes/no has no negatives and is
+    the split's sentence pools per room type (:func:`~qagen.questions.actions.room_pools`), without
+    which complex yes/no has no negatives and is
     skipped. Raises :class:`qagen.episode.EpisodeError` for an episode that cannot be described.
     """
     qas = generate_qas(episode, visibility, rng, max_per_type, priors=priors, pool=pool, facts=facts,

@@ -1,4 +1,6 @@
-"""Train statistics the negatives and the de-biasing weights are drawn from.
+"""Train statistics the negatives and the de-biasing weights are drawn from, per room type
+(``qagen.rooms.room_type``: a frame shows the room, so a negative or a weight fitted over all
+rooms lets the room tell the answer):
 
 * how many train episodes saw each object type (object negatives are drawn in that proportion);
 * how often each plan step (verb + arguments, as its converted text) occurs in train plans
@@ -26,13 +28,16 @@ import numpy as np
 from .fileio import read_json, write_json
 from .qtypes import TABLE
 from .questions import EpisodeFacts, object_negatives
+from .questions.objects import IN_SCENE_WEIGHT
 from .visibility import Visibility
 
-PRIORS_VERSION = "1"
+PRIORS_VERSION = "2"
 
 
 @dataclass
-class Priors:
+class RoomPriors:
+    """The priors of one room type, fitted on its train episodes."""
+
     max_per_type: int
     n_episodes: int
     object_seen: dict[str, int]  # type → train episodes in which it was seen
@@ -75,10 +80,8 @@ class Priors:
         value at a time, where numpy's per-call overhead would dominate)."""
         return self._cdfs.get(verb, ([], []))
 
-    # -- persistence ---------------------------------------------------------------------
     def to_json(self) -> dict:
         return {
-            "priors_version": PRIORS_VERSION,
             "max_per_type": self.max_per_type,
             "n_episodes": self.n_episodes,
             "object_seen": dict(sorted(self.object_seen.items())),
@@ -89,11 +92,39 @@ class Priors:
         }
 
     @classmethod
+    def from_json(cls, d: dict) -> RoomPriors:
+        return cls(d["max_per_type"], d["n_episodes"], d["object_seen"], d["step_counts"], d["step_verbs"],
+                   d["object_weights"], d["step_weights"])
+
+
+@dataclass
+class Priors:
+    """Per room type (0 kitchen, 2 living room, 3 bedroom, 4 bathroom) its :class:`RoomPriors`."""
+
+    max_per_type: int
+    rooms: dict[int, RoomPriors]
+
+    @property
+    def n_episodes(self) -> int:
+        return sum(r.n_episodes for r in self.rooms.values())
+
+    def room(self, room: int) -> RoomPriors:
+        """The priors of a room type; a ValueError when train had no episode of it."""
+        r = self.rooms.get(room)
+        if r is None:
+            raise ValueError(f"no train episode of room type {room}: its priors cannot be fitted")
+        return r
+
+    # -- persistence ---------------------------------------------------------------------
+    def to_json(self) -> dict:
+        return {"priors_version": PRIORS_VERSION, "max_per_type": self.max_per_type,
+                "rooms": {str(k): self.rooms[k].to_json() for k in sorted(self.rooms)}}
+
+    @classmethod
     def from_json(cls, d: dict) -> Priors:
         if d.get("priors_version") != PRIORS_VERSION:
             raise ValueError(f"priors version {d.get('priors_version')!r}, expected {PRIORS_VERSION!r}")
-        return cls(d["max_per_type"], d["n_episodes"], d["object_seen"], d["step_counts"], d["step_verbs"],
-                   d["object_weights"], d["step_weights"])
+        return cls(d["max_per_type"], {int(k): RoomPriors.from_json(v) for k, v in d["rooms"].items()})
 
     def save(self, path: str | Path) -> None:
         write_json(path, self.to_json())
@@ -184,18 +215,21 @@ class TrainEpisode(NamedTuple):
     done: frozenset[str]  # EpisodeFacts.done: the steps that are never its negatives (step_negative)
     seen: frozenset[str]  # Visibility.seen: its object positives
     negatives: tuple[str, ...]  # object_negatives(visibility, universe)
+    room: int = 0  # Visibility.room
+    in_scene: frozenset[str] = frozenset()  # its negatives of its own scene (IN_SCENE_WEIGHT)
 
     @classmethod
     def of(cls, facts: EpisodeFacts, vis: Visibility, universe: tuple[str, ...]) -> TrainEpisode:
-        """``universe``: :func:`object_universe` of the train episodes, as the generator will
-        see it in :attr:`Priors.object_universe`."""
+        """``universe``: :func:`object_universe` of the train episodes of its room type, as the
+        generator will see it in :attr:`RoomPriors.object_universe`."""
+        neg = tuple(object_negatives(vis, universe))
         return cls(facts.episode_id, tuple((s.verb, s.text) for s in facts.steps), facts.done, vis.seen,
-                   tuple(object_negatives(vis, universe)))
+                   neg, vis.room, frozenset(neg) & vis.scene)
 
 
 def object_universe(visibilities: Iterable[Visibility]) -> tuple[str, ...]:
     """The object types negatives are drawn from: every type seen in a usable train episode
-    (the same set as :attr:`Priors.object_universe` of the priors fitted on them)."""
+    (of one room type: the same set as :attr:`RoomPriors.object_universe` of its priors)."""
     return tuple(sorted(set().union(*(v.seen for v in visibilities))))
 
 
@@ -205,11 +239,14 @@ def _object_problem(eps: Sequence[TrainEpisode], seen: dict[str, int]):
     E, T = len(eps), len(types)
     P = np.zeros((E, T), bool)
     N = np.zeros((E, T), bool)
-    for M, of in ((P, attrgetter("seen")), (N, attrgetter("negatives"))):
+    S = np.zeros((E, T), bool)
+    for M, of in ((P, attrgetter("seen")), (N, attrgetter("negatives")), (S, attrgetter("in_scene"))):
         cols = [[idx[t] for t in of(ep) if t in idx] for ep in eps]
         rows = np.repeat(np.arange(E), [len(c) for c in cols])
         M[rows, np.fromiter((i for c in cols for i in c), dtype=np.int64, count=len(rows))] = True
-    return types, P, N, np.array([seen[t] for t in types], float)
+    # The negatives' draw weights, as object_negatives' generator draws them.
+    f_w = np.array([seen[t] for t in types], float)[None, :] * np.where(S, IN_SCENE_WEIGHT, 1.0)
+    return types, P, N, f_w
 
 
 def _object_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
@@ -278,12 +315,19 @@ def _step_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
 def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
                    max_per_type: int = 10) -> Priors:
     """Priors from the usable train episodes (``facts``: their :class:`EpisodeFacts`) and
-    their visibility: the build's entry point."""
-    universe = object_universe(vis[f.episode_id] for f in facts)
-    return fit_priors([TrainEpisode.of(f, vis[f.episode_id], universe) for f in facts], max_per_type)
+    their visibility: the build's entry point. Each room type's object universe is the types
+    seen in its own train episodes."""
+    by_room: dict[int, list[EpisodeFacts]] = {}
+    for f in facts:
+        by_room.setdefault(vis[f.episode_id].room, []).append(f)
+    eps = []
+    for fs in by_room.values():
+        universe = object_universe(vis[f.episode_id] for f in fs)
+        eps += [TrainEpisode.of(f, vis[f.episode_id], universe) for f in fs]
+    return fit_priors(eps, max_per_type)
 
 
-def _problem(weights: str, pri: Priors, eps: Sequence[TrainEpisode]):
+def _problem(weights: str, pri: RoomPriors, eps: Sequence[TrainEpisode]):
     """The arrays a fit of ``weights`` ("object" or "step") works on, shared by its qtypes."""
     if weights == "object":
         return _object_problem(eps, pri.object_seen)
@@ -295,17 +339,24 @@ _FIT = {"object": _object_fit, "step": _step_fit}
 
 def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10, threads: int = 2) -> Priors:
     """Priors from what :class:`TrainEpisode` keeps of each usable train episode, in any
-    order: the counts, then one weight fit per qtype whose :data:`qagen.qtypes.TABLE` entry
-    names a :class:`~qagen.qtypes.PriorFit`. The fits run in ``threads`` threads (numpy
-    releases the GIL for its array work); a fit does the same operations in any thread, so
-    the floats never change."""
-    eps = sorted(episodes, key=lambda e: e.episode_id)
-    if not eps:
+    order: per room type, the counts, then one weight fit per qtype whose
+    :data:`qagen.qtypes.TABLE` entry names a :class:`~qagen.qtypes.PriorFit`. The fits run in
+    ``threads`` threads (numpy releases the GIL for its array work); a fit does the same
+    operations in any thread, so the floats never change."""
+    if not episodes:
         raise ValueError("no usable train episodes to compute priors from")
+    by_room: dict[int, list[TrainEpisode]] = {}
+    for e in episodes:
+        by_room.setdefault(e.room, []).append(e)
+    return Priors(max_per_type, {r: _fit_room(by_room[r], max_per_type, threads) for r in sorted(by_room)})
+
+
+def _fit_room(episodes: Sequence[TrainEpisode], max_per_type: int, threads: int) -> RoomPriors:
+    eps = sorted(episodes, key=lambda e: e.episode_id)
     seen = Counter(t for e in eps for t in e.seen)
     counts = Counter(t for e in eps for _, t in e.steps)
     verbs = {t: v for e in eps for v, t in e.steps}
-    pri = Priors(max_per_type, len(eps), dict(sorted(seen.items())), dict(sorted(counts.items())),
+    pri = RoomPriors(max_per_type, len(eps), dict(sorted(seen.items())), dict(sorted(counts.items())),
                  dict(sorted(verbs.items())))
     fits = {q.name: q.prior for q in TABLE.values() if q.prior is not None}
     with ThreadPoolExecutor(max_workers=max(1, threads)) as ex:
@@ -318,4 +369,5 @@ def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10, threads
     return pri
 
 
-__all__ = ["PRIORS_VERSION", "Priors", "TrainEpisode", "compute_priors", "fit_priors", "object_universe"]
+__all__ = ["PRIORS_VERSION", "Priors", "RoomPriors", "TrainEpisode", "compute_priors", "fit_priors",
+           "object_universe"]

@@ -20,20 +20,26 @@ from .load import SplitEpisodes, load_split
 from .priors import Priors
 from .qtypes import TABLE
 from .questions import CheckContext
+from .questions.actions import names_step
 from .schema import OOD_SPLIT
 
 COLUMNS = ["split", "episode_id", "task_path", "question_id", "qtype", "question", "answer", "choices",
            "objects", "high_idx", "annotation_idx"]
 
 
-def split_sentences(se: SplitEpisodes) -> dict[str, tuple[set[str], set[str]]]:
-    """sentence → (episode ids that wrote it, step texts it describes), over a split's usable episodes."""
-    out: dict[str, tuple[set[str], set[str]]] = {}
+def split_sentences(se: SplitEpisodes) -> dict[int, dict[str, tuple[set[str], set[str]]]]:
+    """room type → sentence → (episode ids that wrote it, step texts it describes), over a
+    split's usable episodes, of the sentences that name their step's object (the sentences
+    :func:`qagen.questions.actions.room_pools` draws complex negatives from)."""
+    out: dict[int, dict[str, tuple[set[str], set[str]]]] = {}
     for u in se.usable:
         f = u.facts
+        room = out.setdefault(u.visibility.room, {})
         for sents in f.aligned.values():
             for step, s in zip(f.steps, sents, strict=True):
-                e, t = out.setdefault(s, (set(), set()))
+                if not names_step(s, step):
+                    continue
+                e, t = room.setdefault(s, (set(), set()))
                 e.add(f.episode_id)
                 t.add(step.text)
     return out
@@ -48,7 +54,7 @@ def check_row(r: dict[str, Any], c: CheckContext) -> str | None:
 def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
              replay: str | Path | None = None, priors: Priors | None = None) -> None:
     """Check every row of ``table`` against its episode. ``priors``: the release's
-    ``priors.json`` (the object types negatives may come from)."""
+    ``priors.json`` (per room type, the object types negatives may come from)."""
     if replay is None:
         report.add("re-deriving answers needs --replay (the replay folder the release was built from)")
         return
@@ -84,7 +90,9 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
             with_rows.add(r["episode_id"])
             if r["task_path"] != u.episode.task_path:
                 report.add(f"{r['question_id']}: task_path differs from the episode's")
-            why = check_row(r, CheckContext(u.facts, u.visibility, priors, sentences))
+            room = u.visibility.room
+            c = CheckContext(u.facts, u.visibility, priors.room(room), sentences.get(room, {}))
+            why = check_row(r, c)
             if why:
                 report.add(f"{r['question_id']}: {why}")
         for eid in sorted(set(usable) - with_rows)[:5]:

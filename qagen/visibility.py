@@ -13,8 +13,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from replay.base import object_type
+
 from .fileio import read_parquet
 from .replay_tables import ReplayTablesMissing, scenes_path, states_path
+from .rooms import room_type
 
 
 @dataclass(frozen=True)
@@ -25,20 +28,39 @@ class Visibility:
     backend: str = ""
     status: str = "ok"  # "ok" | "quarantined"
     reason: str = ""
+    # Types with an instance near the frustum (the visibility rule widened by +0.3 m and +10°)
+    # at some state; None where the replay did not record it (then no in-scene type is ever
+    # sure to be unseen). A superset of ``seen``.
+    near: frozenset[str] | None = None
+    unplaced: frozenset[str] = frozenset()  # scene types without a known position
+    scene_name: str = ""  # "FloorPlan202"
 
     @property
     def known_types(self) -> tuple[str, ...]:
         return tuple(sorted(self.seen | self.scene))
 
+    @property
+    def room(self) -> int:
+        """The room type (``qagen.rooms.room_type``) of the episode's scene."""
+        return room_type(self.scene_name)
 
-def _seen_by_episode(states: pa.Table) -> dict[str, set[str]]:
+    @property
+    def maybe_seen(self) -> frozenset[str]:
+        """Types the robot may have seen: seen, near, or without a known position. Every other
+        type of the scene is surely unseen."""
+        if self.near is None:
+            return self.seen | self.scene
+        return self.seen | self.near | self.unplaced
+
+
+def _seen_by_episode(states: pa.Table, column: str = "visible_types") -> dict[str, set[str]]:
     """episode_id → the types visible in any of its states. ``episode_id`` and the
     ``visible_types`` elements are dictionary-encoded, so the (episode, type) pairs are
     de-duplicated as integer codes, never as strings (a full train split has ~10^6 states)."""
     states = states.unify_dictionaries().combine_chunks()
     if not states.num_rows:
         return {}
-    eid, lists = states.column("episode_id").chunk(0), states.column("visible_types").chunk(0)
+    eid, lists = states.column("episode_id").chunk(0), states.column(column).chunk(0)
     types = lists.flatten()  # the list elements (offsets respected), a dictionary array
     ep_code = eid.indices.take(pc.list_parent_indices(lists)).to_numpy()
     hit = np.zeros((len(eid.dictionary), len(types.dictionary)), bool)
@@ -55,18 +77,45 @@ def load_visibility(replay: str | Path, split: str) -> dict[str, Visibility]:
     for p in (states_path(replay, split), scenes_path(replay, split)):
         if not p.exists():
             raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {split} --out {replay}` first")
-    states = read_parquet(states_path(replay, split), columns=["episode_id", "visible_types"],
-                          read_dictionary=["episode_id", "visible_types.list.element"])
+    states = read_parquet(states_path(replay, split), columns=["episode_id", "visible_types", "near_objects"],
+                          read_dictionary=["episode_id", "visible_types.list.element",
+                                           "near_objects.list.element"])
     seen = _seen_by_episode(states)
-    scenes = read_parquet(scenes_path(replay, split),
-                          columns=["episode_id", "object_types", "backend", "status", "reason"]).to_pydict()
+    # A replay from before near_objects: no in-scene type is sure to be unseen.
+    near = _near_by_episode(states) if "near_objects" in states.column_names else None
+    scenes = read_parquet(scenes_path(replay, split), columns=[
+        "episode_id", "scene", "object_types", "backend", "status", "reason", "unplaced_types"]).to_pydict()
+    unplaced = scenes.get("unplaced_types") or [()] * len(scenes["episode_id"])
     return {
         eid: Visibility(eid, frozenset(seen.get(eid, ())), frozenset(types or ()), backend or "",
-                        status or "ok", reason or "")
-        for eid, types, backend, status, reason in zip(
-            scenes["episode_id"], scenes["object_types"], scenes["backend"], scenes["status"],
-            scenes["reason"], strict=True)
+                        status or "ok", reason or "",
+                        None if near is None else frozenset(near.get(eid, ())) | seen.get(eid, set()),
+                        frozenset(unp or ()), scene or "")
+        for eid, scene, types, backend, status, reason, unp in zip(
+            scenes["episode_id"], scenes["scene"], scenes["object_types"], scenes["backend"],
+            scenes["status"], scenes["reason"], unplaced, strict=True)
     }
+
+
+def _near_by_episode(states: pa.Table) -> dict[str, set[str]]:
+    """episode_id → the types of the objects in ``near_objects`` at any state (ids mapped to
+    their type once per distinct id, pairs de-duplicated as integer codes)."""
+    states = states.unify_dictionaries().combine_chunks()
+    if not states.num_rows:
+        return {}
+    eid, lists = states.column("episode_id").chunk(0), states.column("near_objects").chunk(0)
+    ids = lists.flatten()
+    t_names = sorted({object_type(i) for i in ids.dictionary.to_pylist()})
+    code = {t: k for k, t in enumerate(t_names)}
+    id_type = np.array([code[object_type(i)] for i in ids.dictionary.to_pylist()] or [0], np.int64)
+    ep_code = eid.indices.take(pc.list_parent_indices(lists)).to_numpy()
+    hit = np.zeros((len(eid.dictionary), max(1, len(t_names))), bool)
+    hit[ep_code, id_type[ids.indices.to_numpy()]] = True
+    ep_names = eid.dictionary.to_pylist()
+    out: dict[str, set[str]] = {}
+    for e, t in zip(*(a.tolist() for a in np.nonzero(hit)), strict=True):
+        out.setdefault(ep_names[e], set()).add(t_names[t])
+    return out
 
 
 def replay_backends(replay: str | Path, split: str) -> list[str]:

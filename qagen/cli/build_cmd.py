@@ -55,7 +55,7 @@ def build(
     m = run_build(replay, out, alfred=alfred if ingest else False, splits=splits,
                   max_per_type=max_per_type, seed=seed, priors=priors, holdout=holdout,
                   holdout_set=holdout_set, progress=progress and prog.bars_on(), workers=workers or None,
-                  force=force)
+                  force=force, executor=executor)
     for split, s in m["splits"].items():
         if split == OOD_SPLIT:  # a fixed list (qagen/data/ood.json), not drawn from episodes
             typer.echo(f"{split}: {s['rows']:,} fixed out-of-distribution questions (no episode)")

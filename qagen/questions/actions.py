@@ -1,9 +1,12 @@
 """Action questions: "did you {step}?", "did you {human sentence}?", "did you {A} or {B}?".
 
-A negative is the same verb with other arguments, drawn by the train frequency of that step
-and never something the episode did (plan step or low-level interaction:
-:func:`step_negative`). A complex negative is a human sentence from another episode of the
-same split describing such a step (:func:`sentence_negative`).
+A negative is the same verb with other arguments, drawn by the frequency of that step in
+train episodes of the episode's room type (its :class:`~qagen.priors.RoomPriors`) and never
+something the episode did (plan step or low-level interaction: :func:`step_negative`). A
+complex negative is a human sentence from another episode of the same split and room type
+describing such a step (:func:`sentence_negative`). Complex questions use only sentences that
+name their step's object or a confusable partner (:func:`names_step`): "go to the counter"
+may describe a walk to a stove too, and "pick it up" names nothing.
 """
 
 from __future__ import annotations
@@ -12,10 +15,13 @@ import re
 from bisect import bisect_right
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
+from ..confusable import names_type
+from ..rooms import room_type
 from .base import (
     QA,
     CheckContext,
@@ -38,11 +44,14 @@ class SentencePool:
 
     @classmethod
     def build(cls, facts: Iterable[EpisodeFacts]) -> SentencePool:
+        """The pool of these episodes' sentences that name their step's object."""
         desc: dict[str, set[str]] = {}
         verb_of: dict[str, str] = {}
         for f in facts:
             for sents in f.aligned.values():
                 for step, s in zip(f.steps, sents, strict=True):
+                    if not names_step(s, step):
+                        continue
                     desc.setdefault(s, set()).add(step.text)
                     verb_of[step.text] = step.verb
         by_text: dict[str, list[str]] = {}
@@ -60,6 +69,25 @@ class SentencePool:
             texts = [t for t in self.by_text if self.verb_of[t] == verb]
             self._cdf[key] = (texts, np.cumsum([priors.step_count(t) for t in texts], dtype=float).tolist())
         return self._cdf[key]
+
+
+def room_pools(facts: Iterable[EpisodeFacts]) -> dict[int, SentencePool]:
+    """A split's sentence pools, one per room type: a complex negative comes from the room."""
+    by_room: dict[int, list[EpisodeFacts]] = {}
+    for f in facts:
+        by_room.setdefault(room_type(f.episode.scene), []).append(f)
+    return {r: SentencePool.build(fs) for r, fs in sorted(by_room.items())}
+
+
+@lru_cache(maxsize=1 << 18)
+def _names(sentence: str, obj: str) -> bool:
+    return names_type(sentence, obj)
+
+
+def names_step(sentence: str, step) -> bool:
+    """Whether a human sentence for a plan step names the step's object (its first argument)
+    or a type confusable with it: the sentences complex questions may use."""
+    return _names(sentence, step.args[0])
 
 
 def step_negative(facts: EpisodeFacts, text: str) -> bool:
@@ -184,7 +212,10 @@ def complex_action_yes_no(ctx: Context) -> list[QA]:
     own = facts.sentences
     taken = ctx.extra.get("taken", set())
     k = ctx.max_per_type // 2
-    cands = [(j, i) for i in sorted(facts.aligned) for j in range(len(facts.steps))]
+    cands = [(j, i) for i in sorted(facts.aligned) for j in range(len(facts.steps))
+             if names_step(facts.aligned[i][j], facts.steps[j])]
+    if not cands:
+        raise NoQuestion("no annotation sentence names its step's object")
     sw = ctx.priors.step_weights.get("simple_action_yes_no", {})
     step_w = [sw.get(s.text, 1.0) for s in facts.steps]
     w = [step_w[j] for j, _ in cands]
@@ -240,10 +271,12 @@ def check_complex_action_yes_no(r: dict[str, Any], c: CheckContext) -> str | Non
     if r["answer"] == "yes":
         j = _plan_step(r, c)
         ann = c.facts.aligned.get(r["annotation_idx"])
-        return None if j is not None and ann and ann[j] == s else "sentence is not that annotation's step"
+        if j is None or not ann or ann[j] != s:
+            return "sentence is not that annotation's step"
+        return None if names_step(s, c.facts.steps[j]) else "sentence does not name its step's object"
     eps, described = c.sentences.get(s, (set(), set()))
     if not eps - {c.facts.episode_id}:
-        return "negative sentence comes from no other episode of the split"
+        return "negative sentence comes from no other episode of the split and room type naming its object"
     if not sentence_negative(c.facts, s, described):
         return "negative sentence describes something this episode did"
     return None
@@ -263,4 +296,4 @@ def check_simple_action_either_or(r: dict[str, Any], c: CheckContext) -> str | N
 _DID = re.compile(r"^did you (.+)\?$")
 _EITHER = re.compile(r"^did you (.+) or (.+)\?$")
 
-__all__ = ["SentencePool", "sentence_negative", "step_negative"]
+__all__ = ["SentencePool", "names_step", "room_pools", "sentence_negative", "step_negative"]

@@ -1,10 +1,12 @@
 """Object questions: "was there a/an X?" and "was there a/an A or a/an B?".
 
-Positives are types the robot saw; negatives (:func:`object_negatives`) are types absent
-from the scene altogether, drawn in proportion to how often each type is seen in train
-episodes. Positives are drawn with per-type weights fitted on train (``qagen.priors``) so
-that every type is a "yes" about as often as a "no": a blind model cannot learn that common
-types mean "yes".
+Positives are types the robot saw; negatives (:func:`object_negatives`) are types plausible
+for the room that the robot surely did not see: types of the episode's own scene that never
+came near the view, first (``IN_SCENE_WEIGHT``), and types of other train scenes of the same
+room type. They are drawn in proportion to how often each type is seen in train episodes of
+that room type. Positives are drawn with per-type weights fitted per room type on train
+(``qagen.priors``) so that within a room type every type is a "yes" about as often as a "no":
+neither the text nor the room tells the answer.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Any
 
+from ..confusable import base_type, confusable, confusable_with
 from ..text import with_article, words_of_type
 from ..visibility import Visibility
 from .base import QA, CheckContext, Context, NoQuestion, balanced_first, shuffled, weighted_order
@@ -54,20 +57,38 @@ def _universe(universe: tuple[str, ...]) -> _Universe:
     return _Universe(universe)
 
 
+# How much likelier a surely-unseen type of the episode's own scene is drawn as a negative
+# than a type of another scene of the room type: a type of the scene is then a "yes" in some
+# of its episodes and a "no" in others, so knowing the scene tells less (measured in
+# docs/v2-negatives.md).
+IN_SCENE_WEIGHT = 20.0
+
+
 def object_negatives(vis: Visibility, universe) -> list[str]:
-    """The episode's object negatives, sorted: the types of ``universe`` (the train types,
-    :attr:`qagen.priors.Priors.object_universe`) absent from the scene whose name neither
-    contains nor is contained in a present type's name (no "was there a lamp?" → "no" beside a
-    desk lamp, no "sink" beside a sink basin).
+    """The episode's object negatives, sorted: the types of ``universe`` (the types seen in
+    train episodes of the episode's room type, :attr:`qagen.priors.RoomPriors.object_universe`)
+    the robot surely did not see, which are
+
+    * types of its own scene whose every instance has a known position and none came within
+      the widened visibility rule at any state (``Visibility.maybe_seen`` lists the others), and
+    * types absent from its scene,
+
+    less every type whose name contains or is contained in the name of a type it may have seen
+    (no "was there a lamp?" → "no" beside a desk lamp, no "sink" beside a sink basin) and every
+    type confusable with one it may have seen (:mod:`qagen.confusable`: no "cup" → "no" where
+    a mug was in view).
 
     The one rule for object negatives: the generator draws from it, the priors fit balances
     against it, and ``validate --replay`` checks every "no" against it."""
     u = _universe(universe if isinstance(universe, tuple) else tuple(universe))
     out = 0
     rules_out = u.rules_out
-    for t in vis.scene | vis.seen:
+    maybe = vis.maybe_seen
+    for t in maybe:
         out |= rules_out(t)
-    return [t for t, b in zip(u.types, u.bits, strict=True) if not out & b]
+    partners = set().union(*(confusable_with(t) for t in maybe)) if maybe else set()
+    return [t for t, b in zip(u.types, u.bits, strict=True)
+            if not out & b and t not in partners and base_type(t) not in partners]
 
 
 def _draws(ctx: Context, qtype: str, k_of) -> tuple[list[str], list[str]]:
@@ -76,6 +97,8 @@ def _draws(ctx: Context, qtype: str, k_of) -> tuple[list[str], list[str]]:
         vis = ctx.visibility
         ctx.extra["objects"] = sorted(vis.seen), object_negatives(vis, pri.object_universe)
     pos, neg = ctx.extra["objects"]
+    if k_of(1 << 30, 1 << 30) <= 0:  # the cap alone leaves no pair
+        raise NoQuestion("cap below one pair")
     if not pos:
         raise NoQuestion("no object type seen")
     if not neg:
@@ -85,7 +108,8 @@ def _draws(ctx: Context, qtype: str, k_of) -> tuple[list[str], list[str]]:
         raise NoQuestion("cap below one pair")
     ow = pri.object_weights.get(qtype, {})  # what object_pos_weight reads, without a call per type
     pos_w = [ow.get(t, 1.0) for t in pos]
-    neg_w = [pri.object_seen[t] for t in neg]
+    scene = ctx.visibility.scene
+    neg_w = [pri.object_seen[t] * (IN_SCENE_WEIGHT if t in scene else 1.0) for t in neg]
     return weighted_order(ctx.rng, pos, pos_w)[:k], weighted_order(ctx.rng, neg, neg_w)[:k]
 
 
@@ -123,7 +147,7 @@ def check_object_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
     if r["answer"] == "yes" and t not in c.visibility.seen:
         return f"{t} answered yes but never visible"
     if r["answer"] == "no" and not _is_negative(c, t):
-        return f"{t} answered no but it is no object negative of this episode (in the scene or named like it)"
+        return f"{t} answered no but is no object negative of this episode (maybe seen, or named like one)"
     return None
 
 
@@ -137,5 +161,7 @@ def check_object_either_or(r: dict[str, Any], c: CheckContext) -> str | None:
     if len(seen) != 1 or r["answer"] != type_phrase(seen[0]):
         return f"expected exactly one seen option, got {seen}"
     if not _is_negative(c, other[0]):
-        return f"{other[0]} is no object negative of this episode (in the scene or named like it)"
+        return f"{other[0]} is no object negative of this episode (maybe seen, or named like one)"
+    if confusable(*r["objects"]):
+        return f"{r['objects'][0]} and {r['objects'][1]} are confusable"
     return None

@@ -22,7 +22,7 @@ class OnlineQuestions:
             from qagen.build import load_split
             from qagen.generate import generate
             from qagen.priors import Priors
-            from qagen.questions import SentencePool
+            from qagen.questions.actions import room_pools
         except ImportError as e:  # the generator is another issue's module
             raise RuntimeError(
                 f"--questions online needs qagen.generate, which cannot be imported: {e}"
@@ -35,7 +35,7 @@ class OnlineQuestions:
         self._generate = generate
         self.priors = Priors.load(priors)
         split = load_split(Path(replay), "train")
-        self.pool = SentencePool.build(f for _, _, f in split.usable)
+        self.pool = room_pools(f for _, _, f in split.usable)
         self.usable = {
             ep.episode_id: (ep, vis, f) for ep, vis, f in split.usable if ep.episode_id in episode_ids
         }

@@ -1,8 +1,11 @@
 """Hand-made episodes and replay tables for the generator tests (no ALFRED data).
 
 ``write_replay(dir)`` writes ``episodes/``, ``states/`` and ``scenes/`` tables for three
-splits of small kitchen and bathroom episodes, in the layouts ``qagen.ingest`` and the replay
-stage write, so ``qagen.build`` runs on them as on the real thing.
+splits of small kitchen, bathroom and bedroom episodes (scenes numbered by room as AI2-THOR's
+are), in the layouts ``qagen.ingest`` and the replay stage write, so ``qagen.build`` runs on
+them as on the real thing. As in a calibrated replay, each episode has types that came near
+the view without being visible (``near_objects``) and types without a known position
+(``unplaced_types``); the rest of its scene was surely never seen.
 """
 
 from __future__ import annotations
@@ -37,6 +40,9 @@ RECEPS = {
     "bathroom": ["CounterTop", "Toilet", "BathtubBasin", "SinkBasin", "TowelHolder"],
     "bedroom": ["Desk", "Dresser", "Shelf", "SideTable", "Bed", "TVStand"],
 }
+FLOOR = {"kitchen": 1, "bathroom": 401, "bedroom": 301}  # two scenes per room type
+# Statics the fallback replay lists without a position: never a negative in their own scene.
+UNPLACED = {"Cabinet", "Sink", "Mirror", "Shelf"}
 _VERBS = ["walk to", "go over to", "head to", "turn and go to", "move to"]
 
 
@@ -98,7 +104,7 @@ def make_traj(i: int, split: str, rng: np.random.Generator) -> dict:
         "task_id": f"trial_T{ {'train': 1, 'valid_seen': 2, 'valid_unseen': 3}[split]}{i:04d}",
         "task_type": "pick_heat_then_place_in_recep" if heat else "pick_and_place_simple",
         "pddl_params": {"object_target": obj, "parent_target": dst},
-        "scene": {"floor_plan": f"FloorPlan{1 + i % 3}", "scene_num": 1 + i % 3,
+        "scene": {"floor_plan": f"FloorPlan{FLOOR[room] + i % 2}", "scene_num": FLOOR[room] + i % 2,
                   "init_action": {"x": 0.0, "y": 0.9, "z": 0.0, "rotation": 0, "horizon": 30},
                   "object_poses": [], "object_toggles": [], "dirty_and_empty": False, "random_seed": i},
         "plan": {"high_pddl": high, "low_actions": low},
@@ -111,6 +117,7 @@ def write_replay(root: Path, sizes: dict[str, int] | None = None, seed: int = 0)
     root.mkdir(parents=True, exist_ok=True)
     for split, n in sizes.items():
         rng = np.random.default_rng([seed, len(split), n])
+        near_rng = np.random.default_rng([seed, len(split), n, 1])  # the draws above stay as they were
         rows, states, scenes = [], [], []
         for i in range(n):
             traj, room, used = make_traj(i, split, rng)
@@ -119,13 +126,16 @@ def write_replay(root: Path, sizes: dict[str, int] | None = None, seed: int = 0)
             rows.append(IngestRow(ep.episode_id, split, tp, ep.scene, "ok", "", ep.source, ep.to_json()))
             inventory = sorted(t for t in ROOMS[room] if t in used or rng.random() < 0.85)
             seen = sorted(set(used) | {t for t in inventory if rng.random() < 0.5})
+            near = sorted(set(seen) | {t for t in inventory if near_rng.random() < 0.3})
             for k in range(3):
                 vis = sorted({t for t in seen if (hash(t) + k) % 3 != 0 or t in used}) if k < 2 else seen
                 states.append({"episode_id": ep.episode_id, "split": split, "state_idx": k, "high_idx": 0,
                                "action": "MoveAhead", "x": 0.0, "y": 0.9, "z": 0.0, "rotation": 0.0,
-                               "horizon": 30.0, "visible_object_ids": [], "visible_types": vis})
+                               "horizon": 30.0, "visible_object_ids": [], "visible_types": vis,
+                               "near_objects": [_oid(t, i) for t in near] if k == 1 else []})
             scenes.append({"episode_id": ep.episode_id, "split": split, "task_path": tp, "scene": ep.scene,
-                           "object_types": inventory, "backend": "synthetic", "status": "ok", "reason": ""})
+                           "object_types": inventory, "backend": "synthetic", "status": "ok", "reason": "",
+                           "unplaced_types": sorted(UNPLACED & set(inventory))})
         rows.sort(key=lambda r: r.task_path)
         write_parquet(episodes_path(root, split), episodes_table(rows))
         write_json(episodes_path(root, split).with_suffix(".json"),

@@ -14,7 +14,7 @@ from qagen.build import DICT_COLUMNS, build, load_split, split_summary
 from qagen.fileio import write_parquet
 from qagen.generate import episode_rng, generate
 from qagen.priors import Priors
-from qagen.questions import SentencePool
+from qagen.questions.actions import room_pools
 from qagen.rows import sort_by_question_id
 from qagen.schema import EITHER_OR_QTYPES, QA_ARROW_SCHEMA, QUESTION_QTYPES, SUMMARY_QTYPES, YES_NO_QTYPES
 from qagen.shards import chunked_by
@@ -82,7 +82,7 @@ def test_shard_rows_are_plain_generate_rows_sorted(replay, single):
     pri = Priors.load(single / "priors.json")
     for split in ("train", "valid_seen", "valid_unseen"):
         se = load_split(replay, split)
-        pool = SentencePool.build(f for _, _, f in se.usable)
+        pool = room_pools(f for _, _, f in se.usable)
         rows = [r for ep, vis, facts in se.usable
                 for r in generate(ep, vis, episode_rng(0, ep.episode_id), 10, priors=pri, pool=pool,
                                   facts=facts)]

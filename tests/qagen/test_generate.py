@@ -10,7 +10,8 @@ import pytest
 from qagen.build import load_split
 from qagen.generate import episode_rng, generate
 from qagen.priors import Priors, compute_priors
-from qagen.questions import SentencePool, type_phrase
+from qagen.questions import type_phrase
+from qagen.questions.actions import room_pools
 from qagen.schema import EITHER_OR_QTYPES, TEMPORAL_QTYPES, YES_NO_QTYPES
 
 from .qa_synth import write_replay
@@ -22,7 +23,7 @@ def synth(tmp_path_factory):
     splits = {s: load_split(root, s) for s in ("train", "valid_seen", "valid_unseen")}
     tr = splits["train"].usable
     pri = compute_priors([f for _, _, f in tr], {e.episode_id: v for e, v, _ in tr})
-    pools = {s: SentencePool.build(f for _, _, f in se.usable) for s, se in splits.items()}
+    pools = {s: room_pools(f for _, _, f in se.usable) for s, se in splits.items()}
     return root, splits, pri, pools
 
 
@@ -51,7 +52,7 @@ def test_object_answers_true_and_either_or_has_exactly_one_seen(synth):
                 (t,) = r["objects"]
                 assert (t in vis.seen) == (r["answer"] == "yes")
                 if r["answer"] == "no":
-                    assert t not in vis.scene  # negatives are absent from the scene entirely
+                    assert t not in vis.maybe_seen  # surely unseen: not near, position known
             if r["qtype"] == "object_either_or":
                 seen = [t for t in r["objects"] if t in vis.seen]
                 assert len(seen) == 1 and r["answer"] == type_phrase(seen[0])
@@ -79,15 +80,16 @@ def test_action_negatives_never_done_even_at_low_level(synth):
     assert heated
 
 
-def test_complex_negatives_come_from_other_episodes_and_name_no_plan_step(synth):
+def test_complex_negatives_come_from_other_episodes_of_the_room_and_name_no_plan_step(synth):
     _, splits, _, pools = synth
-    for ep, _, facts, rows in _all(synth):
+    for ep, vis, facts, rows in _all(synth):
         for r in rows:
             if r["qtype"] == "complex_action_yes_no" and r["answer"] == "no":
                 s = r["question"][len("did you "):-1]
                 assert s not in facts.sentences
-                assert not (pools[ep.split].described[s] & facts.done)
-                others = [f for _, _, f in splits[ep.split].usable if f.episode.episode_id != ep.episode_id]
+                assert not (pools[ep.split][vis.room].described[s] & facts.done)
+                others = [f for _, v, f in splits[ep.split].usable
+                          if f.episode.episode_id != ep.episode_id and v.room == vis.room]
                 assert any(s in f.sentences for f in others)
 
 
@@ -148,7 +150,8 @@ def test_priors_weights_flatten_per_type_answers(synth):
     """Leak regression: drawing positives uniformly makes frequently seen types mostly "yes";
     the fitted weights bring P(yes | type) back towards 0.5."""
     _, splits, pri, pools = synth
-    flat = Priors.from_json({**pri.to_json(), "object_weights": {}})
+    d = pri.to_json()
+    flat = Priors.from_json({**d, "rooms": {r: {**x, "object_weights": {}} for r, x in d["rooms"].items()}})
 
     def skew(p):
         yes, tot = Counter(), Counter()

@@ -69,7 +69,8 @@ def test_a_tenth_type_is_one_table_entry(replay, tmp_path, monkeypatch):
     train = m["splits"]["train"]
     assert train["counts"]["last_step_yes_no"] > 0
     assert train["balance"]["last_step_yes_no"]["yes"] == train["balance"]["last_step_yes_no"]["no"]
-    assert "last_step_yes_no" in Priors.load(tmp_path / "r" / "priors.json").step_weights  # its prior fit ran
+    rooms = Priors.load(tmp_path / "r" / "priors.json").rooms.values()
+    assert all("last_step_yes_no" in r.step_weights for r in rooms)  # its prior fit ran, per room type
     table = pq.read_table(tmp_path / "r" / "train")
     rows = table.filter(pc.equal(table.column("qtype"), "last_step_yes_no"))
     assert set(rows.column("category").to_pylist()) == {"action"}
@@ -116,8 +117,10 @@ def test_reasons_name_the_cause(replay, tmp_path):
     assert "cap below one pair" in reasons["simple_action_yes_no"]
 
 
-def test_v1_manifests_stay_without_the_counts(replay, tmp_path):
-    assert GENERATOR_VERSION == "1.0"  # when this changes, the counts are in every manifest
-    m = build(replay, tmp_path / "v1", alfred=False, progress=False)
+def test_v2_manifests_carry_the_counts_v1_manifests_did_not(replay, tmp_path):
+    assert GENERATOR_VERSION.startswith("2.")  # v1 (1.0) manifests stay as they were, without them
+    m = build(replay, tmp_path / "v2", alfred=False, progress=False)
+    assert "skipped" in orjson.loads((tmp_path / "v2" / "manifest.json").read_bytes())["splits"]["train"]
+    assert "skipped" in m["splits"]["valid_seen"]
+    m = build(replay, tmp_path / "v1", alfred=False, progress=False, skip_counts=False)
     assert all("skipped" not in s for s in m["splits"].values())
-    assert "skipped" not in orjson.loads((tmp_path / "v1" / "manifest.json").read_bytes())["splits"]["train"]
