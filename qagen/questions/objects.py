@@ -122,7 +122,10 @@ def object_yes_no(ctx: Context) -> list[QA]:
 
 
 def object_either_or(ctx: Context) -> list[QA]:
-    m = ctx.max_per_type
+    # Half the cap, as yes/no: with up to ten pairs an episode asks about nearly every type it
+    # saw, and a type seen in every episode of its room is then the answer whenever offered
+    # (the option prior per room type scored .69 on valid_unseen; .45 with five).
+    m = ctx.max_per_type // 2
     seen, absent = _draws(ctx, "object_either_or", lambda p, n: min(m, p, n))
     out = []
     for s, a, first in zip(seen, absent, balanced_first(ctx.rng, len(seen)), strict=True):
