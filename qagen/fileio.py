@@ -61,10 +61,13 @@ def read_json(path: str | os.PathLike) -> Any:
 
 def read_parquet(path: str | os.PathLike, columns: list[str] | None = None,
                  read_dictionary: list[str] | None = None) -> pa.Table:
-    """One Parquet file (the columns that it has of ``columns``), read without the dataset
+    """One Parquet file (what it has of ``columns`` and ``read_dictionary``), read without the dataset
     layer that ``pq.read_table`` goes through: its first use in a process costs ~0.2 s, paid
     again in every build worker."""
     try:
+        if read_dictionary:  # only the columns it has: pyarrow fails on a missing one
+            have = set(pq.read_schema(path).names)
+            read_dictionary = [c for c in read_dictionary if c.split(".", 1)[0] in have]
         with pq.ParquetFile(path, read_dictionary=read_dictionary) as f:
             if columns is not None:
                 have = set(f.schema_arrow.names)
