@@ -24,6 +24,7 @@ VISIBILITY_DISTANCE = 1.5
 
 _F = np.array([-1.0, -1 / 3, 1 / 3, 1.0])
 _GRID = np.stack(np.meshgrid(_F, _F, _F, indexing="ij"), axis=-1).reshape(-1, 3)  # unit-box samples
+_GRID_CORNERS = np.flatnonzero(np.all(np.abs(_GRID) == 1.0, axis=1))  # the box's corners among them
 _CORNERS = np.stack(np.meshgrid([-1.0, 1.0], [-1.0, 1.0], [-1.0, 1.0], indexing="ij"), axis=-1).reshape(-1, 3)
 
 
@@ -116,13 +117,17 @@ def pairs_in_view(
     if not len(idx):
         return outs
     dist2 = dist2[idx]
-    cam = cam_axes[idx if pair_state is None else pair_state[idx]]
-    cc = (d[idx][:, None, :] * cam).sum(axis=2)  # box centres in camera coordinates
-    box = box_axes[idx if pair_box is None else pair_box[idx]]
-    ac = np.matmul(box, cam.transpose(0, 2, 1))  # box half-axes in camera coordinates
+    cams = idx if pair_state is None else pair_state[idx]
+    boxes = idx if pair_box is None else pair_box[idx]
+    cc = (d[idx][:, None, :] * cam_axes[cams]).sum(axis=2)  # box centres in camera coordinates
+    # A box's half-axes in camera coordinates depend only on the box and the camera's turn, and
+    # most pairs share both with others: they are computed once per distinct (camera, box).
+    combo, pair_combo = np.unique(cams * len(box_axes) + boxes, return_inverse=True)
+    ac = np.matmul(box_axes[combo % len(box_axes)], cam_axes[combo // len(box_axes)].transpose(0, 2, 1))
     # plane by plane (4 a rule): the box's most inward corner on the inner side of each side plane
     planes = np.concatenate([side_planes(fov) for _, fov in rules]).T  # (3, 4 R)
-    reach = (cc @ planes + np.abs(ac @ planes).sum(axis=1)).reshape(len(idx), len(rules), 4)
+    spread = np.abs(ac @ planes).sum(axis=1)
+    reach = (cc @ planes + spread[pair_combo]).reshape(len(idx), len(rules), 4)
     for r, (out, (max_distance, half_fov_deg)) in enumerate(zip(outs, rules, strict=True)):
         cand = np.all(reach[:, r] >= 0.0, axis=1) & (dist2 <= max_distance * max_distance)
         # The plane tests alone let a big box beside the frustum through (it reaches into each
@@ -134,8 +139,16 @@ def pairs_in_view(
         hit = cand & centred
         rest = np.flatnonzero(cand & ~centred)
         if len(rest):
-            pts = cc[rest][:, None, :] + np.matmul(_GRID[None], ac[rest])  # (R, 64, 3)
-            hit[rest] = _in_view(pts, tan).any(axis=1)
+            # nearly every such box has a corner in view: the other samples are tried only for
+            # the few that have none (the same outcome, for an eighth of the work)
+            box = ac[pair_combo[rest]]
+            corners = cc[rest][:, None, :] + np.matmul(_GRID[_GRID_CORNERS][None], box)  # (n, 8, 3)
+            seen = _in_view(corners, tan).any(axis=1)
+            left = np.flatnonzero(~seen)
+            if len(left):
+                pts = cc[rest[left]][:, None, :] + np.matmul(_GRID[None], box[left])  # (n, 64, 3)
+                seen[left] = _in_view(pts, tan).any(axis=1)
+            hit[rest] = seen
         out[idx] = hit
     return outs
 

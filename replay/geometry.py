@@ -90,20 +90,25 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     # Object positions only change at interactions: the states between two interactions (an
     # "epoch") see one snapshot of the scene. Every (state, object) pair of every epoch is then
     # tested in one pass, first against the widened rule, then the pairs near enough against the rule.
-    st, obj, d, box_axes, ids = [], [], [], [], []
+    st, obj, d = [], [], []
+    boxes: dict[int, int] = {}  # id(object) → its box: an object keeps its box while it moves
+    objs: list[_Obj] = []
     start = 0
     interactions = [la.idx for la in ep.low_actions if la.object_id is not None]
     cuts = [la.idx + 1 for la in ep.low_actions if la.action in _CHANGES] + [L + 1]
     for end in cuts:
         if end <= start:
             continue
-        oids, centres, axes = scene.snapshot()
-        n, m = end - start, len(oids)
-        st.append(np.repeat(np.arange(start, end), m))
-        obj.append(np.tile(np.arange(len(ids), len(ids) + m), n))
-        ids.extend(oids)
+        live = scene.snapshot()
+        for o in live:
+            if id(o) not in boxes:
+                boxes[id(o)] = len(objs)
+                objs.append(o)
+        n = end - start
+        st.append(np.repeat(np.arange(start, end), len(live)))
+        obj.append(np.tile(np.array([boxes[id(o)] for o in live], dtype=np.int64), n))
+        centres = np.array([o.centre for o in live]) if live else np.zeros((0, 3))
         d.append((centres[None, :, :] - eye[start:end, None, :]).reshape(-1, 3))
-        box_axes.append(axes)
         carried[start:end] = [tuple(scene.carried())] * n
         # the epoch's interactions: toggles, then the one that ends it
         for k in (i for i in interactions if start <= i < end):
@@ -116,12 +121,18 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
             scene.apply(k, la.action, la.object_id, la.receptacle_object_id, poses[k])
         start = end
     s_idx, o_idx, d_all = np.concatenate(st), np.concatenate(obj), np.concatenate(d)
-    a_obj = np.concatenate(box_axes) if ids else np.zeros((0, 3, 3))
+    ids = [o.oid for o in objs]
+    a_obj = np.array([o.axes for o in objs]) if objs else np.zeros((0, 3, 3))
+    # a camera's axes follow from its rotation and horizon alone: each state's camera is named
+    # by the first state turned the same way, so that pairs_in_view sees which ones are alike
+    firsts: dict[tuple[float, float], int] = {}
+    same_cam = np.array([firsts.setdefault(t, k) for k, t in enumerate(map(tuple, poses[:, 3:5].tolist()))])
     rules = [
         (camera.VISIBILITY_DISTANCE + NEAR_RANGE_MARGIN, camera.FOV_DEG / 2 + NEAR_ANGLE_MARGIN_DEG),
         (camera.VISIBILITY_DISTANCE, camera.FOV_DEG / 2),
     ]
-    near, vis = (np.flatnonzero(m) for m in camera.pairs_in_view(d_all, a_obj, cam, rules, s_idx, o_idx))
+    in_view = camera.pairs_in_view(d_all, a_obj, cam, rules, same_cam[s_idx], o_idx)
+    near, vis = (np.flatnonzero(m) for m in in_view)
     targets, boxes = _target_pixels(tk, tc, ta, eye, cam, L + 1)
     near_ids = _per_state(s_idx[near], o_idx[near], ids, L + 1)
     vis_ids = _per_state(s_idx[vis], o_idx[vis], ids, L + 1)

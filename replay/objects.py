@@ -231,6 +231,7 @@ def rotation(rx: float, ry: float, rz: float) -> np.ndarray:
     return ry_m @ rx_m @ rz_m
 
 
+@functools.cache  # a scene's objects often stand at the same coordinates from episode to episode
 def _coord(v: float) -> str:
     # Unity (Mono) formats the float position with "+00.00;-00.00": the float is first taken to
     # 7 significant digits, then rounded half away from zero; a negative that rounds to zero

@@ -197,15 +197,12 @@ class SceneState:
             todo.extend(self.objs[oid].children)
         return out
 
-    def snapshot(self) -> tuple[list[str], np.ndarray, np.ndarray]:
-        """Objects that can be seen now (not hidden, not carried): ids, box centres (N, 3) and
-        half-axis vectors (N, 3, 3)."""
+    def snapshot(self) -> list[_Obj]:
+        """Objects that can be seen now (not hidden, not carried), sorted by id."""
         carried = set(self.carried())
         live = [o for o in self.objs.values() if o.exists and o.oid not in carried and not self.hidden(o)]
         live.sort(key=lambda o: o.oid)
-        if not live:
-            return [], np.zeros((0, 3)), np.zeros((0, 3, 3))
-        return [o.oid for o in live], np.array([o.centre for o in live]), np.array([o.axes for o in live])
+        return live
 
     def get(self, oid: str, k: int) -> _Obj:
         o = self.objs.get(oid)
