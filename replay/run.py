@@ -43,6 +43,7 @@ from .objects import REPLAY_MODEL_VERSION
 from .tables import SCENES_SCHEMA, STATES_SCHEMA, scene_row, scenes_table, states_columns, states_table
 
 REPLAY_VERSION = "1"
+CHUNK = 64  # episodes a worker replays per call
 _RUN_ONLY = ("replayed", "reused")  # differ between a fresh run and a rerun: kept out of the manifest
 VISIBILITY_ENV = "AI2THOR_VISIBILITY_DISTANCE"  # ai2thor 2.1.0 would send it with every action
 
@@ -109,6 +110,21 @@ def replay_item(item: tuple) -> tuple[str, Any]:
         path, header = item[2]
         write_bytes(path, orjson.dumps({**header, "result": result}))
     return result
+
+
+def replay_chunk(items: list[tuple]) -> tuple[list[tuple[str, Any]], pa.Table]:
+    """Some episodes (``replay_item``'s items) → their results, with an ok one's state columns
+    replaced by its number of states, and all their states as one table: a few buffers to send
+    back and join, not every state's values as Python objects."""
+    results, parts = [], []
+    for item in items:
+        status, payload = replay_item(item)
+        if status == "ok":
+            types, cols, extra = payload
+            parts.append(cols)
+            payload = (types, len(cols["state_idx"]), extra)
+        results.append((status, payload))
+    return results, states_table(parts)
 
 
 def _replay_one(episode_json: bytes, scene: str) -> tuple[str, Any]:
@@ -217,51 +233,62 @@ def replay_split(
             continue
         todo.append((r.episode, r.scene))
         todo_meta.append((r, sha))
-    done: dict[int, tuple[str, Any]] = {}
+    done: dict[int, tuple[str, Any]] = {}  # results a killed run left in parts/
+    runs: list[pa.Table] = []  # states tables, each sorted by episode id
     if resumable:
         parts = parts_dir(out, split)
         if force:
             shutil.rmtree(parts, ignore_errors=True)
+        resumed = []
         for i, (r, sha) in enumerate(todo_meta):
             header = {"replay_version": REPLAY_VERSION, "replay_model_version": REPLAY_MODEL_VERSION,
                       "backend": backend, "input_sha256": sha}
             path = parts / f"{r.episode_id}.json"
             got = None if force else _resumed(path, header)
-            if got is not None:
-                done[i] = got
-            else:
+            if got is None:
                 todo[i] = (*todo[i], (path, header))
+            elif got[0] == "ok":
+                types, cols, extra = got[1]
+                resumed.append(cols)
+                done[i] = ("ok", (types, len(cols["state_idx"]), extra))
+            else:
+                done[i] = got
+        runs.append(states_table(resumed))
+    # in episode-id order, so that the chunks' tables follow one another in the table's order
+    left = sorted((i for i in range(len(todo)) if i not in done), key=lambda i: todo_meta[i][0].episode_id)
+    results = dict(done)
+    size = 1 if backend == "thor" else CHUNK  # a thor episode takes seconds: one a call
+    chunks = [left[j : j + size] for j in range(0, len(left), size)]
     mapped = map_items(
-        replay_item,
-        [x for i, x in enumerate(todo) if i not in done],
+        replay_chunk,
+        [[todo[i] for i in c] for c in chunks],
         workers=workers,
         executor=executor,
-        desc=f"replay {split}",
+        desc=f"replay {split} ({size} episodes a chunk)",
         progress=progress,
+        chunksize=1,
         initializer=_init_worker,
         initargs=(backend, cache_dir, opts, layouts),
+        unit="chunks",
     )
-    it = iter(mapped)
-    results = [done[i] if i in done else next(it) for i in range(len(todo))]
-    parts = []
-    for (r, sha), (status, payload) in zip(todo_meta, results, strict=True):
+    for c, (got, table) in zip(chunks, mapped, strict=True):
+        results.update(zip(c, got, strict=True))
+        runs.append(table)
+    for (r, sha), (status, payload) in zip(todo_meta, [results[i] for i in range(len(todo))], strict=True):
         if status == "ok":
-            types, cols, extra = payload
-            parts.append(cols)
+            types, n_states, extra = payload
             scene_rows.append(scene_row(**_of(r, split), object_types=types, backend=backend, status="ok",
-                                        reason="", n_states=len(cols["state_idx"]), input_sha256=sha,
-                                        **extra))
+                                        reason="", n_states=n_states, input_sha256=sha, **extra))
         else:
             scene_rows.append(scene_row(**_of(r, split), object_types=[], backend=backend,
                                         status="quarantined", reason=payload, n_states=0, input_sha256=sha))
-    table = states_table(parts)
     if reused and prev_states is not None:
         keep = prev_states.filter(pc.is_in(prev_states["episode_id"], pa.array(reused)))
         # Parquet reads lists back as list<element>; rebuild them as written so the bytes match
-        keep = pa.Table.from_pylist(keep.to_pylist(), schema=STATES_SCHEMA)
-        table = pa.concat_tables([keep, table]).sort_by(
-            [("episode_id", "ascending"), ("state_idx", "ascending")]
-        )
+        runs.append(pa.Table.from_pylist(keep.to_pylist(), schema=STATES_SCHEMA))
+    table = pa.concat_tables(runs) if runs else states_table([])
+    if len(runs) > len(chunks):  # runs besides the chunks': merge them
+        table = table.sort_by([("episode_id", "ascending"), ("state_idx", "ascending")])
     write_parquet(states_path(out, split), table.combine_chunks())
     sc = scenes_table(scene_rows)
     write_parquet(scenes_path(out, split), sc)
