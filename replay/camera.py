@@ -128,8 +128,9 @@ def pairs_in_view(
     planes = np.concatenate([side_planes(fov) for _, fov in rules]).T  # (3, 4 R)
     spread = np.abs(ac @ planes).sum(axis=1)
     reach = (cc @ planes + spread[pair_combo]).reshape(len(idx), len(rules), 4)
+    inside = reach.min(axis=2) >= 0.0  # (pairs, rules): inside all 4 planes
     for r, (out, (max_distance, half_fov_deg)) in enumerate(zip(outs, rules, strict=True)):
-        cand = np.all(reach[:, r] >= 0.0, axis=1) & (dist2 <= max_distance * max_distance)
+        cand = inside[:, r] & (dist2 <= max_distance * max_distance)
         # The plane tests alone let a big box beside the frustum through (it reaches into each
         # half space, just not into their intersection). A box whose centre is in view is in view;
         # for the others that pass, sample a 4x4x4 grid over the box (its faces included) and need

@@ -138,7 +138,7 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     vis_ids = _per_state(s_idx[vis], o_idx[vis], ids, L + 1)
     rows = []
     types_of: dict[tuple[str, ...], tuple[str, ...]] = {}  # neighbouring states mostly see the same set
-    for k in range(L + 1):
+    for k, (x, y, z, rotation, horizon) in enumerate(poses.tolist()):
         la = ep.low_actions[k] if k < L else None
         seen, close = vis_ids[k], near_ids[k]
         if carried[k]:  # the held object (and what it holds) counts as visible
@@ -150,11 +150,11 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
                 state_idx=k,
                 high_idx=la.high_idx if la else ep.low_actions[-1].high_idx,
                 action=la.action if la else "End",
-                x=float(poses[k, 0]),
-                y=float(poses[k, 1]),
-                z=float(poses[k, 2]),
-                rotation=float(poses[k, 3]),
-                horizon=float(poses[k, 4]),
+                x=x,
+                y=y,
+                z=z,
+                rotation=rotation,
+                horizon=horizon,
                 visible_object_ids=seen,
                 visible_types=types_of[seen],
                 target_xy=targets[k],
