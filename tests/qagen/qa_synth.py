@@ -144,3 +144,17 @@ def write_replay(root: Path, sizes: dict[str, int] | None = None, seed: int = 0)
         write_json(root / "states" / f"{split}.json", {"replay_version": "synthetic", "backend": "synthetic"})
         write_parquet(root / "scenes" / f"{split}.parquet", pa.Table.from_pylist(scenes))
     return root
+
+
+def fitted(root: Path):
+    """A synthetic replay loaded as the build would: its splits, the priors fitted on its train
+    split, and each split's sentence pools per room type."""
+    from qagen.load import load_split
+    from qagen.priors import compute_priors
+    from qagen.questions.actions import room_pools
+
+    splits = {s: load_split(root, s) for s in ("train", "valid_seen", "valid_unseen")}
+    tr = splits["train"].usable
+    pri = compute_priors([f for _, _, f in tr], {e.episode_id: v for e, v, _ in tr})
+    pools = {s: room_pools(f for _, _, f in se.usable) for s, se in splits.items()}
+    return splits, pri, pools

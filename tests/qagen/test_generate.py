@@ -7,23 +7,18 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from qagen.build import load_split
 from qagen.generate import episode_rng, generate
-from qagen.priors import Priors, compute_priors
+from qagen.priors import Priors
 from qagen.questions import type_phrase
-from qagen.questions.actions import room_pools
 from qagen.schema import EITHER_OR_QTYPES, TEMPORAL_QTYPES, YES_NO_QTYPES
 
-from .qa_synth import write_replay
+from .qa_synth import fitted, write_replay
 
 
 @pytest.fixture(scope="module")
 def synth(tmp_path_factory):
     root = write_replay(tmp_path_factory.mktemp("replay"))
-    splits = {s: load_split(root, s) for s in ("train", "valid_seen", "valid_unseen")}
-    tr = splits["train"].usable
-    pri = compute_priors([f for _, _, f in tr], {e.episode_id: v for e, v, _ in tr})
-    pools = {s: room_pools(f for _, _, f in se.usable) for s, se in splits.items()}
+    splits, pri, pools = fitted(root)
     return root, splits, pri, pools
 
 

@@ -7,23 +7,19 @@ import pytest
 
 from qagen.confusable import confusable, confusable_with
 from qagen.generate import episode_rng, generate
-from qagen.load import load_split
-from qagen.priors import PRIORS_VERSION, Priors, compute_priors
+from qagen.priors import PRIORS_VERSION, Priors
 from qagen.questions import CheckContext, object_negatives
-from qagen.questions.actions import names_step, room_pools
+from qagen.questions.actions import names_step
 from qagen.rederive import check_row, split_sentences
 from qagen.visibility import Visibility
 
-from .qa_synth import write_replay
+from .qa_synth import fitted, write_replay
 
 
 @pytest.fixture(scope="module")
 def synth(tmp_path_factory):
     root = write_replay(tmp_path_factory.mktemp("replay"))
-    splits = {s: load_split(root, s) for s in ("train", "valid_seen", "valid_unseen")}
-    tr = splits["train"].usable
-    pri = compute_priors([f for _, _, f in tr], {e.episode_id: v for e, v, _ in tr})
-    pools = {s: room_pools(f for _, _, f in se.usable) for s, se in splits.items()}
+    splits, pri, pools = fitted(root)
     out = []
     for s, se in splits.items():
         for ep, vis, facts in se.usable:
