@@ -138,32 +138,35 @@ def map_items(
     initializer: Callable[..., Any] | None = None,
     initargs: tuple = (),
     unit: str = "episodes",
+    count: Callable[[T], int] = lambda _x: 1,
 ) -> list[R]:
-    """``[fn(x) for x in items]``, run by ``executor``, counted by a progress bar in ``unit``.
+    """``[fn(x) for x in items]``, run by ``executor``, counted by a progress bar in ``unit``:
+    ``count(x)`` of them an item (an item that is a chunk of episodes counts its episodes).
 
     Any failure (an item's exception, Ctrl-C) stops every worker before it is raised."""
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
     workers = workers or default_workers()
-    with _progress.bar(len(items), desc, unit, enabled=progress) as bar:
+    with _progress.bar(sum(count(x) for x in items), desc, unit, enabled=progress) as bar:
         if executor == "ray":
-            return _map_ray(fn, items, workers, bar, initializer, initargs)
+            return _map_ray(fn, items, workers, bar, initializer, initargs, count)
         if workers <= 1 or len(items) <= 1:
             if initializer is not None:
                 initializer(*initargs)
             out = []
             for x in items:
                 out.append(fn(x))
-                bar.update()
+                bar.update(count(x))
             return out
         pool = ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
                                    initargs=(initializer, initargs))
         try:
             out = []
             size = max(1, min(chunksize, len(items) // (workers * 4) or 1))
-            for r in pool.map(functools.partial(_run_item, fn), items, chunksize=size):
+            for x, r in zip(items, pool.map(functools.partial(_run_item, fn), items, chunksize=size),
+                            strict=False):
                 out.append(r)
-                bar.update()
+                bar.update(count(x))
         except BaseException:
             _stop(pool)
             raise
@@ -171,7 +174,7 @@ def map_items(
         return out
 
 
-def _map_ray(fn, items, workers, bar, initializer, initargs):
+def _map_ray(fn, items, workers, bar, initializer, initargs, count):
     try:
         import ray
     except ImportError as e:  # pragma: no cover - depends on the extra
@@ -201,7 +204,7 @@ def _map_ray(fn, items, workers, bar, initializer, initargs):
                 done, pending = ray.wait(pending, num_returns=1)
                 for ref in done:
                     results[index[ref]] = ray.get(ref)
-                    bar.update(len(batches[index[ref]]))
+                    bar.update(sum(count(x) for x in batches[index[ref]]))
         except BaseException:
             for ref in pending:
                 with contextlib.suppress(Exception):

@@ -1,13 +1,7 @@
 """The replay stage: ingest → replay every episode with one backend → ``states``/``scenes`` tables.
 
-Layout of ``<out>``::
-
-    episodes/<split>.parquet (+ .json)   ingest (qagen.ingest), reused when its inputs are unchanged
-    states/<split>.parquet (+ .json)     one row per episode state; the .json stamp says which backend
-    scenes/<split>.parquet               one row per episode: inventory, backend, ok | quarantined
-    manifest.json                        replay version, backend per split, counts, input checksums
-    parts/<split>/<episode_id>.json      thor only: each episode's result as soon as it is known;
-                                         removed once the split's tables are written
+The layout of ``<out>`` (episodes/, states/, scenes/, manifest.json, thor's parts/) is in
+replay/README.md.
 
 Episodes are independent, so they are mapped over local processes or Ray by
 ``qagen.executor.map_items``; the stage function is the same under both. A rerun reuses the rows
@@ -32,7 +26,7 @@ import pyarrow.parquet as pq
 
 from qagen.alfred import AlfredSource
 from qagen.episode import Episode
-from qagen.executor import map_items
+from qagen.executor import default_workers, map_items
 from qagen.fileio import read_json, write_bytes, write_json, write_parquet
 from qagen.ingest import ingest, read_episodes
 from qagen.replay_tables import scenes_path, states_path
@@ -43,7 +37,7 @@ from .objects import REPLAY_MODEL_VERSION
 from .tables import SCENES_SCHEMA, STATES_SCHEMA, scene_row, scenes_table, states_columns, states_table
 
 REPLAY_VERSION = "1"
-CHUNK = 64  # episodes a worker replays per call
+CHUNK = 64  # episodes a worker replays per call, at most (a thor episode takes seconds: one)
 _RUN_ONLY = ("replayed", "reused")  # differ between a fresh run and a rerun: kept out of the manifest
 VISIBILITY_ENV = "AI2THOR_VISIBILITY_DISTANCE"  # ai2thor 2.1.0 would send it with every action
 
@@ -110,6 +104,10 @@ def replay_item(item: tuple) -> tuple[str, Any]:
         path, header = item[2]
         write_bytes(path, orjson.dumps({**header, "result": result}))
     return result
+
+
+def _chunk_size(n: int, workers: int | None) -> int:
+    return max(1, min(CHUNK, -(-n // (4 * (workers or default_workers())))))  # >= 4 chunks a worker
 
 
 def replay_chunk(items: list[tuple]) -> tuple[list[tuple[str, Any]], pa.Table]:
@@ -257,19 +255,19 @@ def replay_split(
     # in episode-id order, so that the chunks' tables follow one another in the table's order
     left = sorted((i for i in range(len(todo)) if i not in done), key=lambda i: todo_meta[i][0].episode_id)
     results = dict(done)
-    size = 1 if backend == "thor" else CHUNK  # a thor episode takes seconds: one a call
+    size = 1 if backend == "thor" else _chunk_size(len(left), workers)
     chunks = [left[j : j + size] for j in range(0, len(left), size)]
     mapped = map_items(
         replay_chunk,
         [[todo[i] for i in c] for c in chunks],
         workers=workers,
         executor=executor,
-        desc=f"replay {split} ({size} episodes a chunk)",
+        desc=f"replay {split}",
         progress=progress,
         chunksize=1,
         initializer=_init_worker,
         initargs=(backend, cache_dir, opts, layouts),
-        unit="chunks",
+        count=len,
     )
     for c, (got, table) in zip(chunks, mapped, strict=True):
         results.update(zip(c, got, strict=True))
@@ -289,8 +287,7 @@ def replay_split(
     table = pa.concat_tables(runs) if runs else states_table([])
     if len(runs) > len(chunks):  # runs besides the chunks': merge them
         table = table.sort_by([("episode_id", "ascending"), ("state_idx", "ascending")])
-    # The stamp goes first and comes back last: a split stopped between its two tables (a full
-    # disk, Ctrl-C) has none, so neither the next replay nor a build takes it as finished.
+    # The stamp goes first, back last: a split stopped between its tables is not taken as finished.
     states_path(out, split).with_suffix(".json").unlink(missing_ok=True)
     write_parquet(states_path(out, split), table.combine_chunks())
     sc = scenes_table(scene_rows)
