@@ -47,13 +47,17 @@ def serve(world, host: str, port: int, token: str) -> None:
         seq = action.get("sequenceId", seq)
         if not action.get("action"):  # controller.stop() sends {} (then SIGTERMs the player)
             return
-        if action["action"] == "Reset":
-            meta = world.reset(action["sceneName"]).metadata
-            continue
-        a = {k: v for k, v in action.items() if k != "sequenceId"}
-        if isinstance(a.get("rotation"), dict):  # the 2.1.0 controller turns a scalar rotation into {"y": r}
-            a["rotation"] = a["rotation"]["y"]
-        meta = world.step(a).metadata
+        meta = answer(world, action)
+
+
+def answer(world, action: dict) -> dict:
+    """The metadata a player sends back for one action of the 2.1.0 controller."""
+    if action["action"] == "Reset":
+        return world.reset(action["sceneName"]).metadata
+    a = {k: v for k, v in action.items() if k != "sequenceId"}
+    if isinstance(a.get("rotation"), dict):  # the 2.1.0 controller turns a scalar rotation into {"y": r}
+        a["rotation"] = a["rotation"]["y"]
+    return world.step(a).metadata
 
 
 def main() -> None:

@@ -19,6 +19,7 @@ import urllib.request
 import pytest
 
 from replay.thor import AI2THOR_VERSION, QUALITY, ThorBackend
+from tests.replay.fake_unity import answer
 from tests.replay.thor_fakes import VISIBLE, FakeController, make_episode
 
 controller_mod = pytest.importorskip("ai2thor.controller", reason="needs the thor extra (ai2thor 2.1.0)")
@@ -42,13 +43,7 @@ def _fake_player(ctl, world: FakeController, received: list) -> None:
         seq = action.get("sequenceId", seq)
         if not action.get("action"):  # controller.stop() sends {}
             return
-        if action["action"] == "Reset":
-            meta = world.reset(action["sceneName"]).metadata
-            continue
-        a = {k: v for k, v in action.items() if k != "sequenceId"}
-        if isinstance(a.get("rotation"), dict):  # the 2.1.0 controller turns a scalar rotation into {"y": r}
-            a["rotation"] = a["rotation"]["y"]
-        meta = world.step(a).metadata
+        meta = answer(world, action)
 
 
 def test_real_controller_and_server(tmp_path):
