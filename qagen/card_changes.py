@@ -123,6 +123,14 @@ def changes_section(release: Path, manifest: dict[str, Any], splits: list[str],
         "negative while its partner was seen; complex action questions use only annotation sentences that "
         "name the step's object or its partner. The pairs: "
         + ", ".join(f"{a}–{b}" for a, b in pairs) + ".",
+        "- **Five object either/or pairs per episode** (v1: up to ten). With ten, an episode asks about "
+        "nearly every type it saw, so a type seen in every episode of its room type (a bathroom's toilet) "
+        "would be the answer whenever offered; with five, the per-room weights can balance it. The nine "
+        "question types stay above 85 % of the paper's counts.",
+        "- **What is still answerable from the place.** On valid_seen, whose scenes are all train scenes, "
+        "the object questions still follow from the scene: within one scene most types are seen in nearly "
+        "every episode or in nearly none. Priors fitted per scene were tried and made it worse "
+        "(qagen's `docs/v2-negatives.md`); the table below and the audit say where the targets are missed.",
         "- **The audit measures the place.** Besides the text-only baselines, context baselines fitted on "
         "train know the room type and the scene (Leakage audit, below). Their best accuracy per type, on "
         "`releases/v1` (measured once, qagen's `docs/place-baselines.md`) and on this release:",
