@@ -37,6 +37,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import torch
 
+from qagen.replay_tables import states_path
 from qagen.rooms import room_type
 
 from .data import shard_paths
@@ -79,10 +80,6 @@ class FeatureSource:
 
 
 # ---------------------------------------------------------------- symbolic
-
-
-def states_path(replay: str | Path, split: str) -> Path:
-    return Path(replay) / "states" / f"{split}.parquet"
 
 
 def read_states(replay: str | Path, split: str) -> dict[str, tuple[list[str], list[list[str]]]]:

@@ -16,11 +16,8 @@ from pathlib import Path
 import orjson
 import pyarrow.parquet as pq
 
+from qagen.replay_tables import episodes_path
 from replay.base import object_type
-
-
-def episodes_path(replay: str | Path, split: str) -> Path:
-    return Path(replay) / "episodes" / f"{split}.parquet"
 
 
 def state_targets(episode: dict) -> list[list[str]]:
