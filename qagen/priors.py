@@ -5,9 +5,10 @@ rooms lets the room tell the answer):
 * how many train episodes saw each object type (object negatives are drawn in that proportion);
 * how often each plan step (verb + arguments, as its converted text) occurs in train plans
   (action negatives are drawn in that proportion);
-* per-type and per-step weights for drawing *positives*, fitted on train so that the expected
-  number of "yes" answers of each type/step equals its expected number of "no" answers. Without
-  them a blind model learns "common type → yes" (the paper's object yes/no blind score is .63).
+* per-type and per-step weights for drawing *positives* (and per object type a factor on its
+  draw as a *negative*), fitted on train so that the expected number of "yes" answers of each
+  type/step equals its expected number of "no" answers. Without them a blind model learns
+  "common type → yes" (the paper's object yes/no blind score is .63).
 
 Saved as ``priors.json`` in a release so valid splits can be rebuilt without train.
 """
@@ -36,7 +37,8 @@ PRIORS_VERSION = "2"
 
 @dataclass
 class RoomPriors:
-    """The priors of one room type, fitted on its train episodes."""
+    """The priors of one room type, fitted on its train episodes. ``object_neg_weights`` (new in
+    generator 2.1; absent in older priors, read as 1) scale each type's draw as a negative."""
 
     max_per_type: int
     n_episodes: int
@@ -45,6 +47,8 @@ class RoomPriors:
     step_verbs: dict[str, str]  # step text → verb
     object_weights: dict[str, dict[str, float]] = field(default_factory=dict)  # qtype → type → weight
     step_weights: dict[str, dict[str, float]] = field(default_factory=dict)  # qtype → text → weight
+    # qtype → type → factor on its negative draw weight (absent: 1)
+    object_neg_weights: dict[str, dict[str, float]] = field(default_factory=dict)
 
     # -- lookups used by the generators ----------------------------------------------
     @cached_property
@@ -89,12 +93,13 @@ class RoomPriors:
             "step_verbs": dict(sorted(self.step_verbs.items())),
             "object_weights": {q: _rounded(w) for q, w in sorted(self.object_weights.items())},
             "step_weights": {q: _rounded(w) for q, w in sorted(self.step_weights.items())},
+            "object_neg_weights": {q: _rounded(w) for q, w in sorted(self.object_neg_weights.items())},
         }
 
     @classmethod
     def from_json(cls, d: dict) -> RoomPriors:
         return cls(d["max_per_type"], d["n_episodes"], d["object_seen"], d["step_counts"], d["step_verbs"],
-                   d["object_weights"], d["step_weights"])
+                   d["object_weights"], d["step_weights"], d.get("object_neg_weights", {}))
 
 
 @dataclass
@@ -196,15 +201,22 @@ def _inclusion(mask: np.ndarray, w: np.ndarray, k: np.ndarray, iters: int = 4, w
     return pi
 
 
-def _fit(yes_of, no: np.ndarray, n: int, rounds: int = 30) -> np.ndarray:
-    """Multiplicative updates w ← w·sqrt(no/yes) until expected yes ≈ expected no per item."""
-    w = np.ones(n)
-    for _ in range(rounds):
-        yes = yes_of(w)
-        ratio = np.where((yes > 0) & (no > 0), no / np.maximum(yes, 1e-12), np.where(yes > 0, 1e-3, 1.0))
-        w = np.clip(w * np.sqrt(ratio), 1e-4, 1e4)
-        w /= np.median(w)
-    return w
+# The fits run until the weights stop moving, unbounded in practice: a type a room's episodes
+# nearly always (or never) see needs a weight far from 1, and the old bounds of 1e-4…1e4 left
+# such types one-sided (measured in docs/v2-negatives.md).
+_ROUNDS = 60
+_BOUND = 1e12
+
+
+def _scaled(w: np.ndarray, factor: np.ndarray) -> np.ndarray:
+    w = np.clip(w * factor, 1 / _BOUND, _BOUND)
+    return w / np.median(w)
+
+
+def _ratio(yes: np.ndarray, no: np.ndarray) -> np.ndarray:
+    """no / yes per item; an item never a "no" has its positives pushed down, one never a "yes"
+    is left alone."""
+    return np.where((yes > 0) & (no > 0), no / np.maximum(yes, 1e-12), np.where(yes > 0, 1e-3, 1.0))
 
 
 class TrainEpisode(NamedTuple):
@@ -249,13 +261,21 @@ def _object_problem(eps: Sequence[TrainEpisode], seen: dict[str, int]):
     return types, P, N, f_w
 
 
-def _object_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
+def _object_fit(problem, div: int, max_per_type: int) -> tuple[dict[str, float], dict[str, float]]:
+    """Per type a weight for drawing it as a positive and a factor on its weight as a negative,
+    fitted together so that its expected "yes" and "no" counts meet: positive weights alone
+    cannot balance a type that is a candidate negative far more often than it is seen (a cart
+    in a bathroom), so each round moves both sides a quarter of the log-ratio."""
     types, P, N, f_w = problem
     k = np.minimum(max_per_type // div, np.minimum(P.sum(1), N.sum(1))).astype(float)
-    no = _inclusion(N, f_w, k).sum(0)
-    work = _Work(P)
-    w = _fit(lambda w, k=k: _inclusion(P, w, k, work=work).sum(0), no, len(types))
-    return dict(zip(types, w.tolist(), strict=True))
+    pos_work, neg_work = _Work(P), _Work(N)
+    w, v = np.ones(len(types)), np.ones(len(types))
+    for _ in range(_ROUNDS):
+        yes = _inclusion(P, w, k, work=pos_work).sum(0)
+        no = _inclusion(N, f_w * v[None, :], k, work=neg_work).sum(0)
+        step = _ratio(yes, no) ** 0.25
+        w, v = _scaled(w, step), _scaled(v, 1 / step)
+    return dict(zip(types, w.tolist(), strict=True)), dict(zip(types, v.tolist(), strict=True))
 
 
 def _step_problem(eps: Sequence[TrainEpisode], counts: dict[str, int], verbs: dict[str, str]):
@@ -304,11 +324,9 @@ def _step_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
         return yes, no
 
     w = np.ones(len(texts))
-    for _ in range(30):
+    for _ in range(_ROUNDS):
         yes, no = expected(w)
-        ratio = np.where((yes > 0) & (no > 0), no / np.maximum(yes, 1e-12), 1.0)
-        w = np.clip(w * np.sqrt(ratio), 1e-4, 1e4)
-        w /= np.median(w)
+        w = _scaled(w, np.sqrt(np.where((yes > 0) & (no > 0), no / np.maximum(yes, 1e-12), 1.0)))
     return dict(zip(texts, w.tolist(), strict=True))
 
 
@@ -364,7 +382,9 @@ def _fit_room(episodes: Sequence[TrainEpisode], max_per_type: int, threads: int)
         problems = {w: p.result() for w, p in problems.items()}  # waited for here, never in a pool thread
         weights = {q: ex.submit(_FIT[f.weights], problems[f.weights], f.per, max_per_type)
                    for q, f in fits.items()}
-        pri.object_weights = {q: w.result() for q, w in weights.items() if fits[q].weights == "object"}
+        objects = {q: w.result() for q, w in weights.items() if fits[q].weights == "object"}
+        pri.object_weights = {q: pos for q, (pos, _) in objects.items()}
+        pri.object_neg_weights = {q: neg for q, (_, neg) in objects.items()}
         pri.step_weights = {q: w.result() for q, w in weights.items() if fits[q].weights == "step"}
     return pri
 

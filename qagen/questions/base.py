@@ -210,9 +210,11 @@ def weighted_order(rng: np.random.Generator, items: list, weights: list[float] |
         if n:
             rng.random()  # the same draw as rng.random(1): one item still uses up one number
         return list(items)
-    w = np.maximum(np.asarray(weights, dtype=float), 1e-12)
-    keys = rng.random(n) ** (1.0 / w)
-    keys *= -1.0
+    w = np.maximum(np.asarray(weights, dtype=float), 1e-300)
+    # Ascending -log(u) / w is descending u ** (1 / w), the textbook key, without its underflow
+    # to 0 for tiny weights (which tied them and let list order decide among them).
+    keys = -np.log(rng.random(n))
+    keys /= w
     return [items[i] for i in keys.argsort(kind="stable").tolist()]  # ints index a list fastest
 
 

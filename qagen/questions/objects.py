@@ -4,9 +4,9 @@ Positives are types the robot saw; negatives (:func:`object_negatives`) are type
 for the room that the robot surely did not see: types of the episode's own scene that never
 came near the view, first (``IN_SCENE_WEIGHT``), and types of other train scenes of the same
 room type. They are drawn in proportion to how often each type is seen in train episodes of
-that room type. Positives are drawn with per-type weights fitted per room type on train
-(``qagen.priors``) so that within a room type every type is a "yes" about as often as a "no":
-neither the text nor the room tells the answer.
+that room type, times a per-type factor, and positives with per-type weights, both fitted per
+room type on train (``qagen.priors``) so that within a room type every type is a "yes" about
+as often as a "no": neither the text nor the room tells the answer.
 """
 
 from __future__ import annotations
@@ -109,7 +109,8 @@ def _draws(ctx: Context, qtype: str, k_of) -> tuple[list[str], list[str]]:
     ow = pri.object_weights.get(qtype, {})  # what object_pos_weight reads, without a call per type
     pos_w = [ow.get(t, 1.0) for t in pos]
     scene = ctx.visibility.scene
-    neg_w = [pri.object_seen[t] * (IN_SCENE_WEIGHT if t in scene else 1.0) for t in neg]
+    nw = pri.object_neg_weights.get(qtype, {})  # priors before generator 2.1 have none: 1
+    neg_w = [pri.object_seen[t] * (IN_SCENE_WEIGHT if t in scene else 1.0) * nw.get(t, 1.0) for t in neg]
     return weighted_order(ctx.rng, pos, pos_w)[:k], weighted_order(ctx.rng, neg, neg_w)[:k]
 
 

@@ -146,7 +146,8 @@ def test_priors_weights_flatten_per_type_answers(synth):
     the fitted weights bring P(yes | type) back towards 0.5."""
     _, splits, pri, pools = synth
     d = pri.to_json()
-    flat = Priors.from_json({**d, "rooms": {r: {**x, "object_weights": {}} for r, x in d["rooms"].items()}})
+    flat = Priors.from_json({**d, "rooms": {r: {**x, "object_weights": {}, "object_neg_weights": {}}
+                                            for r, x in d["rooms"].items()}})
 
     def skew(p):
         yes, tot = Counter(), Counter()

@@ -1,0 +1,66 @@
+"""The object prior fit balances both sides (positive weights and negative factors), and the
+weighted draws it steers stay random for tiny weights."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from qagen.priors import Priors, TrainEpisode, _inclusion, _object_problem, fit_priors
+from qagen.questions.base import weighted_order
+
+
+def _episodes(n: int = 400, seed: int = 0) -> list[TrainEpisode]:
+    """A room of twenty types each seen in about half the episodes and one rare type R (seen in
+    a tenth) that is always of the episode's own scene, so drawn as a negative twenty times
+    likelier (``IN_SCENE_WEIGHT``) whenever unseen; every unseen type is a negative."""
+    rng = np.random.default_rng(seed)
+    types = [f"T{i:02d}" for i in range(20)]
+    eps = []
+    for e in range(n):
+        seen = {t for t in types if rng.random() < 0.5} | ({"R"} if rng.random() < 0.1 else set())
+        neg = tuple(sorted(set(types) - seen)) + (() if "R" in seen else ("R",))
+        step = ("PickupObject", f"pick up the t{e % 3}")
+        eps.append(TrainEpisode(f"ep{e:04d}", (step,), frozenset({step[1]}), frozenset(seen), neg, 0,
+                                frozenset({"R"}) - seen))
+    return eps
+
+
+def _expected(eps, pri: Priors, qtype: str, factors: bool = True):
+    room = pri.room(0)
+    types, P, N, f_w = _object_problem(eps, room.object_seen)
+    k = np.minimum(5, np.minimum(P.sum(1), N.sum(1))).astype(float)
+    w = np.array([room.object_weights[qtype][t] for t in types])
+    v = np.array([room.object_neg_weights[qtype][t] if factors else 1.0 for t in types])
+    return _inclusion(P, w, k).sum(0), _inclusion(N, f_w * v[None, :], k).sum(0), P.sum(0)
+
+
+def test_joint_fit_balances_types_positive_weights_alone_cannot():
+    eps = _episodes()
+    pri = fit_priors(eps, 10, threads=1)
+    yes, no, seen = _expected(eps, pri, "object_yes_no")
+    assert np.abs(yes - no).sum() < 0.03 * (yes.sum() + no.sum())
+    # Without the negative factors R ("R" sorts first) would be a "no" several times more often
+    # than it is ever seen: no positive weight could balance it.
+    _, no_flat, _ = _expected(eps, pri, "object_yes_no", factors=False)
+    assert no_flat[0] > 2 * seen[0]
+    # The factors survive priors.json, and priors without them (before generator 2.1) read as 1.
+    d = pri.to_json()
+    again = Priors.from_json(d)
+    assert again.to_json() == d and again.room(0).object_neg_weights["object_yes_no"]["R"] < 0.2
+    old = Priors.from_json({**d, "rooms": {r: {k: v for k, v in x.items() if k != "object_neg_weights"}
+                                           for r, x in d["rooms"].items()}})
+    assert old.room(0).object_neg_weights == {}
+
+
+def test_weighted_order_keeps_tiny_weights_random():
+    """Keys u ** (1 / w) underflow to 0 for weights near 1e-12 and tie, so list order decided
+    among such items; the log keys keep the draw random and proportional."""
+    firsts = Counter(weighted_order(np.random.default_rng(s), ["a", "b", "c"], [1e-14, 1e-14, 2e-14])[0]
+                     for s in range(3000))
+    assert set(firsts) == {"a", "b", "c"}
+    assert abs(firsts["c"] / 3000 - 0.5) < 0.05 and abs(firsts["a"] / 3000 - 0.25) < 0.05
+    # Ordinary weights: heavier first, as before.
+    order = weighted_order(np.random.default_rng(1), list(range(5)), [1e6, 1, 1, 1, 1])
+    assert order[0] == 0
