@@ -123,6 +123,13 @@ def changes_section(release: Path, manifest: dict[str, Any], splits: list[str],
         "negative while its partner was seen; complex action questions use only annotation sentences that "
         "name the step's object or its partner. The pairs: "
         + ", ".join(f"{a}–{b}" for a, b in pairs) + ".",
+        "- **Both sides of the object draws are fitted** (generator 2.1). Per room type, each object type "
+        "has a weight for being drawn as a positive and a factor on its weight as a negative, fitted "
+        "together on train so that its expected \"yes\" and \"no\" counts meet. Positive weights alone "
+        "(generator 2.0) could not balance a type that is a candidate negative far more often than it is "
+        "seen (a cart in a bathroom, a statue in a kitchen). With ten object yes/no questions per episode "
+        "exact balance per type is out of reach (the train episodes' candidates cannot supply it without "
+        "dropping questions); the fit gets close to the best those candidates allow.",
         "- **Five object either/or pairs per episode** (v1: up to ten). With ten, an episode asks about "
         "nearly every type it saw, so a type seen in every episode of its room type (a bathroom's toilet) "
         "would be the answer whenever offered; with five, the per-room weights can balance it. The nine "
