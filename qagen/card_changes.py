@@ -127,9 +127,13 @@ def changes_section(release: Path, manifest: dict[str, Any], splits: list[str],
         "has a weight for being drawn as a positive and a factor on its weight as a negative, fitted "
         "together on train so that its expected \"yes\" and \"no\" counts meet. Positive weights alone "
         "(generator 2.0) could not balance a type that is a candidate negative far more often than it is "
-        "seen (a cart in a bathroom, a statue in a kitchen). With ten object yes/no questions per episode "
-        "exact balance per type is out of reach (the train episodes' candidates cannot supply it without "
-        "dropping questions); the fit gets close to the best those candidates allow.",
+        "seen (a cart in a bathroom, a statue in a kitchen).",
+        "- **Object yes/no asks at most 45 % of an episode's candidate negatives** (generator 2.2). With "
+        "fewer candidates every one is drawn whatever its weight, and the fit cannot balance: a bathroom "
+        "has 6–11 candidate negatives, and asking five of them left its types 70 % one answer on train "
+        "(50 % now). This costs 6 % of the object yes/no rows on train, 8 % on valid_seen and 11 % on "
+        "valid_unseen. From 2.2 on, each question type also draws from its own random stream, so a "
+        "change to one type's draws leaves the others' questions as they were.",
         "- **Five object either/or pairs per episode** (v1: up to ten). With ten, an episode asks about "
         "nearly every type it saw, so a type seen in every episode of its room type (a bathroom's toilet) "
         "would be the answer whenever offered; with five, the per-room weights can balance it. The nine "

@@ -1,9 +1,9 @@
 """Questions for one episode: ``generate(episode, visibility, rng, max_per_type, priors=...)``.
 
 The same function builds the static corpus and serves trainers that draw fresh questions
-every epoch. The types of :data:`qagen.qtypes.TABLE` draw from ``rng`` one after another in
-table order; this base does what every type shares: it drops questions an earlier type
-asked, balances yes/no, applies the cap, and records why a type asked nothing.
+every epoch. The types of :data:`qagen.qtypes.TABLE` run in table order, each drawing from its
+own stream spawned from ``rng``; this base does what every type shares: it drops questions an
+earlier type asked, balances yes/no, applies the cap, and records why a type asked nothing.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from .questions import QA, Context, EpisodeFacts, NoQuestion, SentencePool, epis
 from .rows import row_dict
 from .visibility import Visibility
 
-GENERATOR_VERSION = "2.1"
+GENERATOR_VERSION = "2.2"
 DEFAULT_QTYPES = tuple(TABLE)
 # Reasons the base itself gives, beside the generators' own.
 ALL_ASKED = "every question already asked by an earlier type"
@@ -88,9 +88,13 @@ def generate_episode(
     out: list[tuple[int, QA]] = []
     skipped: dict[str, str] = {}
     ctx = Context(facts, visibility, rng, max_per_type, priors, pool, {"taken": taken})  # shared by all types
-    for qt in TABLE.values():
+    # Each type draws from its own stream (spawned in table order, whichever types are asked),
+    # so a change to one type's draws leaves every other type's questions as they were.
+    streams = rng.spawn(len(TABLE))
+    for qt, stream in zip(TABLE.values(), streams, strict=True):
         if qtypes is not None and qt.name not in qtypes:
             continue
+        ctx.rng = stream
         try:
             drawn = qt.generate(ctx)
         except NoQuestion as e:
@@ -104,7 +108,7 @@ def generate_episode(
                 unique[key] = q
         qas = list(unique.values())
         if qt.answers == "yes_no":
-            qas = _balance(rng, qas)
+            qas = _balance(stream, qas)
         if not qas:
             skipped[qt.name] = NOTHING if not drawn else ALL_ASKED if not unique else NO_PAIR
         for k, q in enumerate(qas[:max_per_type]):

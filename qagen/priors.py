@@ -261,13 +261,15 @@ def _object_problem(eps: Sequence[TrainEpisode], seen: dict[str, int]):
     return types, P, N, f_w
 
 
-def _object_fit(problem, div: int, max_per_type: int) -> tuple[dict[str, float], dict[str, float]]:
+def _object_fit(problem, fit, max_per_type: int) -> tuple[dict[str, float], dict[str, float]]:
     """Per type a weight for drawing it as a positive and a factor on its weight as a negative,
     fitted together so that its expected "yes" and "no" counts meet: positive weights alone
     cannot balance a type that is a candidate negative far more often than it is seen (a cart
     in a bathroom), so each round moves both sides a quarter of the log-ratio."""
     types, P, N, f_w = problem
-    k = np.minimum(max_per_type // div, np.minimum(P.sum(1), N.sum(1))).astype(float)
+    n = N.sum(1)
+    n = n if fit.negatives is None else fit.negatives(n)
+    k = np.minimum(max_per_type // fit.per, np.minimum(P.sum(1), n)).astype(float)
     pos_work, neg_work = _Work(P), _Work(N)
     w, v = np.ones(len(types)), np.ones(len(types))
     for _ in range(_ROUNDS):
@@ -307,10 +309,10 @@ def _step_problem(eps: Sequence[TrainEpisode], counts: dict[str, int], verbs: di
     return texts, vidx, cnt, verb_names, U, M, done_e, done_s, Z
 
 
-def _step_fit(problem, div: int, max_per_type: int) -> dict[str, float]:
+def _step_fit(problem, fit, max_per_type: int) -> dict[str, float]:
     texts, vidx, cnt, verb_names, U, M, done_e, done_s, Z = problem
     E, L = M.shape
-    k = np.minimum(max_per_type // div, M.sum(1)).astype(float)
+    k = np.minimum(max_per_type // fit.per, M.sum(1)).astype(float)
     work = _Work(M)
 
     def expected(w):
@@ -380,8 +382,10 @@ def _fit_room(episodes: Sequence[TrainEpisode], max_per_type: int, threads: int)
     with ThreadPoolExecutor(max_workers=max(1, threads)) as ex:
         problems = {w: ex.submit(_problem, w, pri, eps) for w in sorted({f.weights for f in fits.values()})}
         problems = {w: p.result() for w, p in problems.items()}  # waited for here, never in a pool thread
-        weights = {q: ex.submit(_FIT[f.weights], problems[f.weights], f.per, max_per_type)
-                   for q, f in fits.items()}
+        # One fit per distinct PriorFit (same problem and limits, same weights).
+        done = {f: ex.submit(_FIT[f.weights], problems[f.weights], f, max_per_type)
+                for f in dict.fromkeys(fits.values())}
+        weights = {q: done[f] for q, f in fits.items()}
         objects = {q: w.result() for q, w in weights.items() if fits[q].weights == "object"}
         pri.object_weights = {q: pos for q, (pos, _) in objects.items()}
         pri.object_neg_weights = {q: neg for q, (_, neg) in objects.items()}

@@ -12,8 +12,9 @@ disagree with this table.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 from .questions import actions, objects, summary, temporal
 from .questions.base import Check, Generator
@@ -25,10 +26,13 @@ Answers = Literal["yes_no", "either_or", "open"]
 class PriorFit(NamedTuple):
     """How :func:`qagen.priors.fit_priors` weights a type's positives: ``weights`` "object"
     (per object type) or "step" (per plan step text), fitted for ``max_per_type // per``
-    positives per episode, so that each type/step is a "yes" (or the answer) as often as not."""
+    positives per episode (and, for objects, at most ``negatives(n)`` of an episode's n candidate
+    negatives), so that each type/step is a "yes" (or the answer) as often as not. The
+    generator draws with the same limits."""
 
     weights: Literal["object", "step"]
     per: int
+    negatives: Callable[[Any], Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -49,7 +53,7 @@ def _table(*types: QType) -> dict[str, QType]:
 # and a question an earlier type asked is not asked again.
 TABLE: dict[str, QType] = _table(
     QType("object_yes_no", "object", "yes_no", objects.object_yes_no, objects.check_object_yes_no,
-          PriorFit("object", 2)),
+          PriorFit("object", 2, objects.yes_no_negatives)),
     QType("object_either_or", "object", "either_or", objects.object_either_or, objects.check_object_either_or,
           PriorFit("object", 2)),
     QType("simple_action_yes_no", "action", "yes_no", actions.simple_action_yes_no,

@@ -6,7 +6,9 @@ came near the view, first (``IN_SCENE_WEIGHT``), and types of other train scenes
 room type. They are drawn in proportion to how often each type is seen in train episodes of
 that room type, times a per-type factor, and positives with per-type weights, both fitted per
 room type on train (``qagen.priors``) so that within a room type every type is a "yes" about
-as often as a "no": neither the text nor the room tells the answer.
+as often as a "no": neither the text nor the room tells the answer. Yes/no asks at most 45 %
+of an episode's candidate negatives (:func:`yes_no_negatives`), so that the weights, not a
+shortage of candidates, decide which types are asked.
 """
 
 from __future__ import annotations
@@ -91,21 +93,22 @@ def object_negatives(vis: Visibility, universe) -> list[str]:
             if not out & b and t not in partners and base_type(t) not in partners]
 
 
-def _draws(ctx: Context, qtype: str, k_of) -> tuple[list[str], list[str]]:
+def _draws(ctx: Context, qtype: str, cap: int, limit=None) -> tuple[list[str], list[str]]:
+    """k positives and k negatives, k = min(cap, positives, ``limit(negatives)``)."""
     pri = ctx.priors
     if "objects" not in ctx.extra:  # shared by both object types of the episode
         vis = ctx.visibility
         ctx.extra["objects"] = sorted(vis.seen), object_negatives(vis, pri.object_universe)
     pos, neg = ctx.extra["objects"]
-    if k_of(1 << 30, 1 << 30) <= 0:  # the cap alone leaves no pair
+    if cap <= 0:
         raise NoQuestion("cap below one pair")
     if not pos:
         raise NoQuestion("no object type seen")
     if not neg:
         raise NoQuestion("no object type can be a negative")
-    k = k_of(len(pos), len(neg))
+    k = min(cap, len(pos), len(neg) if limit is None else limit(len(neg)))
     if k <= 0:
-        raise NoQuestion("cap below one pair")
+        raise NoQuestion("too few candidate negatives to draw from")
     ow = pri.object_weights.get(qtype, {})  # what object_pos_weight reads, without a call per type
     pos_w = [ow.get(t, 1.0) for t in pos]
     scene = ctx.visibility.scene
@@ -114,9 +117,17 @@ def _draws(ctx: Context, qtype: str, k_of) -> tuple[list[str], list[str]]:
     return weighted_order(ctx.rng, pos, pos_w)[:k], weighted_order(ctx.rng, neg, neg_w)[:k]
 
 
+def yes_no_negatives(n):
+    """How many "no" an episode with ``n`` candidate negatives may ask (an int or an array):
+    at most 45 %. With fewer candidates than that every one is drawn whatever its weight, and
+    the fit cannot balance the types: a bathroom has 6–11 candidates, and asking five of them
+    left its types 70 % one answer on train (docs/v2-negatives.md has the measured curve)."""
+    return n * 9 // 20
+
+
 def object_yes_no(ctx: Context) -> list[QA]:
     half = ctx.max_per_type // 2
-    yes, no = _draws(ctx, "object_yes_no", lambda p, n: min(half, p, n))
+    yes, no = _draws(ctx, "object_yes_no", half, yes_no_negatives)
     qas = [QA("object_yes_no", f"was there {with_article(type_phrase(t))}?", ans, objects=(t,))
            for ts, ans in ((yes, "yes"), (no, "no")) for t in ts]
     return shuffled(ctx.rng, qas)
@@ -127,7 +138,7 @@ def object_either_or(ctx: Context) -> list[QA]:
     # saw, and a type seen in every episode of its room is then the answer whenever offered
     # (the option prior per room type scored .69 on valid_unseen; .45 with five).
     m = ctx.max_per_type // 2
-    seen, absent = _draws(ctx, "object_either_or", lambda p, n: min(m, p, n))
+    seen, absent = _draws(ctx, "object_either_or", m)
     out = []
     for s, a, first in zip(seen, absent, balanced_first(ctx.rng, len(seen)), strict=True):
         opts = (s, a) if first else (a, s)

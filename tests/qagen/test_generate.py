@@ -134,6 +134,38 @@ def test_deterministic_and_independent_of_other_episodes(synth):
     assert c != a  # the run seed matters
 
 
+def test_each_type_draws_from_its_own_stream(synth):
+    """Asking fewer types (or changing one type's draws) leaves the other types' questions as
+    they were: each type has its own stream, spawned in table order."""
+    _, splits, pri, pools = synth
+    actions = ("simple_action_yes_no", "complex_action_yes_no", "simple_action_either_or")
+    n = 0
+    for ep, vis, facts in splits["train"].usable[:20]:
+        kw = {"priors": pri, "pool": pools["train"], "facts": facts}
+        every = generate(ep, vis, episode_rng(0, ep.episode_id), 10, **kw)
+        only = generate(ep, vis, episode_rng(0, ep.episode_id), 10, qtypes=actions, **kw)
+        assert [r for r in every if r["qtype"] in actions] == only
+        n += len(only)
+    assert n > 50
+
+
+def test_object_yes_no_asks_at_most_45_percent_of_its_candidate_negatives(synth):
+    from qagen.questions import object_negatives
+    from qagen.questions.objects import yes_no_negatives
+
+    limited = 0
+    for _, vis, _, rows in _all(synth):
+        n = len(object_negatives(vis, pri_universe(synth, vis)))
+        no = sum(r["qtype"] == "object_yes_no" and r["answer"] == "no" for r in rows)
+        assert no <= yes_no_negatives(n) == n * 9 // 20
+        limited += yes_no_negatives(n) < min(5, n, len(vis.seen))
+    assert limited > 0  # the fixture has episodes the limit binds
+
+
+def pri_universe(synth, vis):
+    return synth[2].room(vis.room).object_universe
+
+
 def test_either_or_option_position_is_balanced(synth):
     for _, _, _, rows in _all(synth):
         for q in EITHER_OR_QTYPES:
