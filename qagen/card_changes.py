@@ -134,6 +134,10 @@ def changes_section(release: Path, manifest: dict[str, Any], splits: list[str],
         "(50 % now). This costs 6 % of the object yes/no rows on train, 8 % on valid_seen and 11 % on "
         "valid_unseen. From 2.2 on, each question type also draws from its own random stream, so a "
         "change to one type's draws leaves the others' questions as they were.",
+        "- **Action negatives are fitted too** (generator 2.3). Each plan step has, beside its positive "
+        "weight, a fitted factor on its train count as a same-verb negative for the simple action types: "
+        "every step of a short plan is asked, so a step common in the room (\"go to the countertop\") "
+        "could not be made a \"no\" as often as a \"yes\" by its positive weight alone.",
         "- **Five object either/or pairs per episode** (v1: up to ten). With ten, an episode asks about "
         "nearly every type it saw, so a type seen in every episode of its room type (a bathroom's toilet) "
         "would be the answer whenever offered; with five, the per-room weights can balance it. The nine "

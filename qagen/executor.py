@@ -20,8 +20,9 @@ import multiprocessing.util as mp_util
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import InvalidStateError, ProcessPoolExecutor
 from typing import Any, TypeVar
 
 from . import progress as _progress
@@ -69,6 +70,13 @@ def _on_signal(signum: int, frame: Any) -> None:
     if _stopping:  # the first signal is already unwinding the worker
         return
     _stopping = True
+    # SystemExit can be swallowed on its way out: concurrent.futures' worker catches every
+    # BaseException while it sends a result back, retries the send, and goes on to wait for the
+    # next item, so a worker signalled mid-send (its parent just died) waited forever
+    # (tests/test_lifetime.py caught one about one run in twenty). Whatever unwinding does not
+    # finish within the grace period, the alarm ends.
+    signal.signal(signal.SIGALRM, lambda *_: os._exit(128 + signum))
+    signal.setitimer(signal.ITIMER_REAL, _STOP_GRACE_S)
     raise SystemExit(128 + signum)
 
 
@@ -114,15 +122,32 @@ def _run_item(fn: Callable[[T], R], x: T) -> R:
 def _stop(pool: ProcessPoolExecutor) -> None:
     """SIGTERM every worker of ``pool``, SIGKILL whoever is left after a grace period."""
     procs = list((getattr(pool, "_processes", None) or {}).values())  # no public handle to them
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        with contextlib.suppress(OSError, ValueError):
-            p.terminate()
-    for p in procs:
-        p.join(_STOP_GRACE_S)
-        if p.is_alive():
-            p.kill()
+    # CPython 3.11's pool manager, finding its workers gone, sets an exception on every pending
+    # future, cancelled ones included, and dies printing InvalidStateError: a traceback after
+    # "interrupted" (tests/test_lifetime.py caught it about one run in four). Only that thread's
+    # InvalidStateError is silenced, only until the thread has ended.
+    previous = threading.excepthook
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if not (args.thread is manager and issubclass(args.exc_type, InvalidStateError)):
+            previous(args)
+
+    threading.excepthook = hook
+    try:
+        for p in procs:
+            with contextlib.suppress(OSError, ValueError):
+                p.terminate()
+        for p in procs:
             p.join(_STOP_GRACE_S)
+            if p.is_alive():
+                p.kill()
+                p.join(_STOP_GRACE_S)
+        if manager is not None:
+            manager.join(_STOP_GRACE_S)
+    finally:
+        threading.excepthook = previous
 
 
 # -- the map ----------------------------------------------------------------------------------

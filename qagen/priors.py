@@ -5,8 +5,8 @@ rooms lets the room tell the answer):
 * how many train episodes saw each object type (object negatives are drawn in that proportion);
 * how often each plan step (verb + arguments, as its converted text) occurs in train plans
   (action negatives are drawn in that proportion);
-* per-type and per-step weights for drawing *positives* (and per object type a factor on its
-  draw as a *negative*), fitted on train so that the expected number of "yes" answers of each
+* per-type and per-step weights for drawing *positives* and factors on their draw as a
+  *negative*, fitted on train so that the expected number of "yes" answers of each
   type/step equals its expected number of "no" answers. Without them a blind model learns
   "common type → yes" (the paper's object yes/no blind score is .63).
 
@@ -38,7 +38,8 @@ PRIORS_VERSION = "2"
 @dataclass
 class RoomPriors:
     """The priors of one room type, fitted on its train episodes. ``object_neg_weights`` (new in
-    generator 2.1; absent in older priors, read as 1) scale each type's draw as a negative."""
+    generator 2.1) and ``step_neg_weights`` (2.3) scale each type's / step's draw as a negative;
+    absent in older priors, read as 1."""
 
     max_per_type: int
     n_episodes: int
@@ -47,8 +48,9 @@ class RoomPriors:
     step_verbs: dict[str, str]  # step text → verb
     object_weights: dict[str, dict[str, float]] = field(default_factory=dict)  # qtype → type → weight
     step_weights: dict[str, dict[str, float]] = field(default_factory=dict)  # qtype → text → weight
-    # qtype → type → factor on its negative draw weight (absent: 1)
+    # qtype → type / step text → factor on its draw weight as a negative (absent: 1)
     object_neg_weights: dict[str, dict[str, float]] = field(default_factory=dict)
+    step_neg_weights: dict[str, dict[str, float]] = field(default_factory=dict)
 
     # -- lookups used by the generators ----------------------------------------------
     @cached_property
@@ -74,15 +76,23 @@ class RoomPriors:
     def step_texts(self, verb: str) -> list[str]:
         return self._by_verb.get(verb, [])
 
-    @cached_property
-    def _cdfs(self) -> dict[str, tuple[list[str], list[float]]]:
-        return {v: (ts, np.cumsum([self.step_counts[t] for t in ts], dtype=float).tolist())
-                for v, ts in self._by_verb.items()}
+    def step_neg_weight(self, qtype: str | None, text: str) -> float:
+        return self.step_neg_weights.get(qtype, {}).get(text, 1.0) if qtype else 1.0
 
-    def step_cdf(self, verb: str) -> tuple[list[str], list[float]]:
-        """Train step texts of a verb and their cumulative counts (a list: draws bisect it one
-        value at a time, where numpy's per-call overhead would dominate)."""
-        return self._cdfs.get(verb, ([], []))
+    @cached_property
+    def _cdfs(self) -> dict:
+        return {}
+
+    def step_cdf(self, verb: str, qtype: str | None = None) -> tuple[list[str], list[float]]:
+        """Train step texts of a verb and their cumulative negative draw weights (train count
+        times ``qtype``'s fitted factor; a list: draws bisect it one value at a time, where
+        numpy's per-call overhead would dominate)."""
+        key = (verb, qtype)
+        if key not in self._cdfs:
+            ts = self._by_verb.get(verb, [])
+            weights = [self.step_counts[t] * self.step_neg_weight(qtype, t) for t in ts]
+            self._cdfs[key] = (ts, np.cumsum(weights, dtype=float).tolist())
+        return self._cdfs[key]
 
     def to_json(self) -> dict:
         return {
@@ -94,12 +104,14 @@ class RoomPriors:
             "object_weights": {q: _rounded(w) for q, w in sorted(self.object_weights.items())},
             "step_weights": {q: _rounded(w) for q, w in sorted(self.step_weights.items())},
             "object_neg_weights": {q: _rounded(w) for q, w in sorted(self.object_neg_weights.items())},
+            "step_neg_weights": {q: _rounded(w) for q, w in sorted(self.step_neg_weights.items())},
         }
 
     @classmethod
     def from_json(cls, d: dict) -> RoomPriors:
         return cls(d["max_per_type"], d["n_episodes"], d["object_seen"], d["step_counts"], d["step_verbs"],
-                   d["object_weights"], d["step_weights"], d.get("object_neg_weights", {}))
+                   d["object_weights"], d["step_weights"], d.get("object_neg_weights", {}),
+                   d.get("step_neg_weights", {}))
 
 
 @dataclass
@@ -286,7 +298,6 @@ def _step_problem(eps: Sequence[TrainEpisode], counts: dict[str, int], verbs: di
     verb_names = sorted(set(verbs.values()))
     vidx = np.array([verb_names.index(verbs[t]) for t in texts])
     cnt = np.array([counts[t] for t in texts], float)
-    total_v = np.bincount(vidx, weights=cnt, minlength=len(verb_names))
     E = len(eps)
     plans = [sorted({idx[t] for _, t in ep.steps}) for ep in eps]
     L = max(len(p) for p in plans)
@@ -295,41 +306,48 @@ def _step_problem(eps: Sequence[TrainEpisode], counts: dict[str, int], verbs: di
     for e, p in enumerate(plans):
         U[e, : len(p)] = p
         M[e, : len(p)] = True
-    # Z[e, v]: train mass of verb v the episode did not do (its negatives' normaliser).
-    done_e, done_s = [], []
+    done_e, done_s = [], []  # the steps each episode did (never its negatives)
     for e, ep in enumerate(eps):
         for t in ep.done:
             if t in idx:
                 done_e.append(e)
                 done_s.append(idx[t])
     done_e, done_s = np.array(done_e, int), np.array(done_s, int)
-    Z = np.tile(total_v, (E, 1))
-    np.subtract.at(Z, (done_e, vidx[done_s]), cnt[done_s])
-    Z = np.maximum(Z, 1e-9)
-    return texts, vidx, cnt, verb_names, U, M, done_e, done_s, Z
+    return texts, vidx, cnt, verb_names, U, M, done_e, done_s
 
 
-def _step_fit(problem, fit, max_per_type: int) -> dict[str, float]:
-    texts, vidx, cnt, verb_names, U, M, done_e, done_s, Z = problem
+def _step_expected(problem, k: np.ndarray, w: np.ndarray, v: np.ndarray, work: _Work | None = None):
+    """Expected "yes" and "no" count per step text, drawing ``k`` positives per episode with
+    weights ``w`` and each positive's same-verb negative by train count times ``v``."""
+    texts, vidx, cnt, verb_names, U, M, done_e, done_s = problem
     E, L = M.shape
+    pi = _inclusion(M, w[U], k, work=work)
+    n_v = np.zeros((E, len(verb_names)))
+    np.add.at(n_v, (np.repeat(np.arange(E), L)[M.ravel()], vidx[U[M]]), pi[M])
+    mass = cnt * v
+    # z[e, verb]: negative mass of the verb the episode did not do (its draws' normaliser).
+    z = np.tile(np.bincount(vidx, weights=mass, minlength=len(verb_names)), (E, 1))
+    np.subtract.at(z, (done_e, vidx[done_s]), mass[done_s])
+    r = n_v / np.maximum(z, 1e-9)
+    own = np.bincount(done_s, weights=r[done_e, vidx[done_s]], minlength=len(texts))
+    no = mass * (r.sum(0)[vidx] - own)
+    yes = np.bincount(U[M], weights=pi[M], minlength=len(texts))
+    return yes, no
+
+
+def _step_fit(problem, fit, max_per_type: int) -> tuple[dict[str, float], dict[str, float]]:
+    """Per step text a weight for drawing it as a positive and a factor on its train count as
+    a negative, fitted together as the object ones (:func:`_object_fit`): a step repeated in its
+    plans ("go to the countertop" twice) is drawn as a negative by its count but asked once."""
+    texts, M = problem[0], problem[5]
     k = np.minimum(max_per_type // fit.per, M.sum(1)).astype(float)
     work = _Work(M)
-
-    def expected(w):
-        pi = _inclusion(M, w[U], k, work=work)
-        n_v = np.zeros((E, len(verb_names)))
-        np.add.at(n_v, (np.repeat(np.arange(E), L)[M.ravel()], vidx[U[M]]), pi[M])
-        r = n_v / Z
-        own = np.bincount(done_s, weights=r[done_e, vidx[done_s]], minlength=len(texts))
-        no = cnt * (r.sum(0)[vidx] - own)
-        yes = np.bincount(U[M], weights=pi[M], minlength=len(texts))
-        return yes, no
-
-    w = np.ones(len(texts))
+    w, v = np.ones(len(texts)), np.ones(len(texts))
     for _ in range(_ROUNDS):
-        yes, no = expected(w)
-        w = _scaled(w, np.sqrt(np.where((yes > 0) & (no > 0), no / np.maximum(yes, 1e-12), 1.0)))
-    return dict(zip(texts, w.tolist(), strict=True))
+        yes, no = _step_expected(problem, k, w, v, work)
+        step = np.where((yes > 0) & (no > 0), no / np.maximum(yes, 1e-12), 1.0) ** 0.25
+        w, v = _scaled(w, step), _scaled(v, 1 / step)
+    return dict(zip(texts, w.tolist(), strict=True)), dict(zip(texts, v.tolist(), strict=True))
 
 
 def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
@@ -389,7 +407,9 @@ def _fit_room(episodes: Sequence[TrainEpisode], max_per_type: int, threads: int)
         objects = {q: w.result() for q, w in weights.items() if fits[q].weights == "object"}
         pri.object_weights = {q: pos for q, (pos, _) in objects.items()}
         pri.object_neg_weights = {q: neg for q, (_, neg) in objects.items()}
-        pri.step_weights = {q: w.result() for q, w in weights.items() if fits[q].weights == "step"}
+        steps = {q: w.result() for q, w in weights.items() if fits[q].weights == "step"}
+        pri.step_weights = {q: pos for q, (pos, _) in steps.items()}
+        pri.step_neg_weights = {q: neg for q, (_, neg) in steps.items()}
     return pri
 
 

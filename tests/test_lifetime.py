@@ -34,6 +34,23 @@ def _stat(pid: int) -> tuple[str, int] | None:
     return None if state in ("Z", "X") else (state, int(ppid))
 
 
+def describe(pids: list[int]) -> list[str]:
+    """What a process is and where it waits, for a failure message."""
+    out = []
+    for p in pids:
+        try:
+            cmd = Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            wchan = Path(f"/proc/{p}/wchan").read_text()
+            status = dict(line.split(":\t", 1) for line in Path(f"/proc/{p}/status").read_text().splitlines()
+                          if ":\t" in line)
+            state, threads, caught = (status.get(k, "?").strip() for k in ("State", "Threads", "SigCgt"))
+            out.append(f"{p} ({cmd.strip()}; state {state}, wchan {wchan}, threads {threads}, "
+                       f"SigCgt {caught})")
+        except OSError:
+            out.append(f"{p} (gone)")
+    return out
+
+
 def children(pid: int) -> list[int]:
     out = []
     for d in Path("/proc").iterdir():
@@ -78,7 +95,11 @@ def _reap():
 
 
 def workers_of(p: subprocess.Popen, n: int = 2, timeout: float = 60) -> list[int]:
-    kids = wait_for(lambda: len(children(p.pid)) >= n and children(p.pid), timeout)
+    def enough():  # one listing: a second could differ (ingest's workers leave as replay's start)
+        kids = children(p.pid)
+        return kids if len(kids) >= n else None
+
+    kids = wait_for(enough, timeout)
     _STARTED.extend([p.pid, *(kids or [])])
     err = p.stderr.read() if p.poll() is not None else ""
     assert kids and len(kids) >= n, f"no {n} workers appeared (exit {p.poll()}): {err}"
@@ -111,6 +132,35 @@ def test_map_items_workers_die_with_a_killed_parent(tmp_path, how):
     os.kill(p.pid, getattr(signal, how))
     p.wait(10)
     assert wait_for(lambda: not alive(kids), 5), f"workers {alive(kids)} outlived their parent"
+
+
+SWALLOWING_MAP = textwrap.dedent("""
+    import os, time
+    from qagen.executor import map_items
+
+    def swallows(x):
+        # As concurrent.futures' worker does while it sends a result back: every BaseException
+        # is caught and the worker goes on to a blocking read (here one that never returns).
+        try:
+            time.sleep(60)
+        except BaseException:
+            pass
+        r, _w = os.pipe()
+        os.read(r, 1)
+
+    if __name__ == "__main__":
+        map_items(swallows, list(range(8)), workers=2, progress=False)
+""")
+
+
+def test_a_worker_that_swallows_the_stop_still_dies_with_its_parent(tmp_path):
+    script = tmp_path / "swallowing_map.py"
+    script.write_text(SWALLOWING_MAP)
+    p = start([str(script)], tmp_path)
+    kids = workers_of(p)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(10)
+    assert wait_for(lambda: not alive(kids), 5), f"workers outlived their parent: {describe(alive(kids))}"
 
 
 @pytest.mark.parametrize("where", ["parent", "group"])
@@ -195,7 +245,7 @@ def test_replay_workers_die_with_a_killed_parent(tmp_path):
     kids = workers_of(p)
     os.kill(p.pid, signal.SIGKILL)
     p.wait(10)
-    assert wait_for(lambda: not alive(kids), 5), f"replay workers {alive(kids)} outlived their parent"
+    assert wait_for(lambda: not alive(kids), 5), f"workers outlived their parent: {describe(alive(kids))}"
 
 
 @pytest.mark.slow

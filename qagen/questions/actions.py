@@ -1,8 +1,9 @@
 """Action questions: "did you {step}?", "did you {human sentence}?", "did you {A} or {B}?".
 
 A negative is the same verb with other arguments, drawn by the frequency of that step in
-train episodes of the episode's room type (its :class:`~qagen.priors.RoomPriors`) and never
-something the episode did (plan step or low-level interaction: :func:`step_negative`). A
+train episodes of the episode's room type (its :class:`~qagen.priors.RoomPriors`; for the simple
+types times a fitted per-step factor, so that each step is a "yes" about as often as a "no") and
+never something the episode did (plan step or low-level interaction: :func:`step_negative`). A
 complex negative is a human sentence from another episode of the same split and room type
 describing such a step (:func:`sentence_negative`). Complex questions use only sentences that
 name their step's object or a confusable partner (:func:`names_step`): "go to the counter"
@@ -118,8 +119,8 @@ class _Negatives:
     Draws by inverse CDF and rejects what the episode did or already drew: the candidates are
     thousands, the rejections a handful, so this never sorts the candidate list."""
 
-    def __init__(self, ctx: Context, cdf):
-        self.ctx, self.cdf, self.used = ctx, cdf, set()
+    def __init__(self, ctx: Context, cdf, qtype: str | None = None):
+        self.ctx, self.cdf, self.used, self.qtype = ctx, cdf, set(), qtype
 
     def next(self, verb: str) -> str | None:
         texts, cum = self.cdf(verb)
@@ -137,13 +138,15 @@ class _Negatives:
         rest = [t for t in texts if step_negative(self.ctx.facts, t) and t not in self.used]
         if not rest:
             return None
-        t = weighted_order(self.ctx.rng, rest, [self.ctx.priors.step_count(x) for x in rest])[0]
+        pri = self.ctx.priors
+        t = weighted_order(self.ctx.rng, rest, [pri.step_count(x) * pri.step_neg_weight(self.qtype, x)
+                                                for x in rest])[0]
         self.used.add(t)
         return t
 
 
 def _pairs(ctx: Context, qtype: str, k: int) -> list[tuple[tuple[str, int, str], str]]:
-    neg = _Negatives(ctx, ctx.priors.step_cdf)
+    neg = _Negatives(ctx, lambda verb: ctx.priors.step_cdf(verb, qtype), qtype)
     out = []
     for pos in _positive_texts(ctx, qtype):
         if len(out) == k:

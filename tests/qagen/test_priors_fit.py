@@ -64,3 +64,38 @@ def test_weighted_order_keeps_tiny_weights_random():
     # Ordinary weights: heavier first, as before.
     order = weighted_order(np.random.default_rng(1), list(range(5)), [1e6, 1, 1, 1, 1])
     assert order[0] == 0
+
+
+def _step_episodes(n: int = 300) -> list[TrainEpisode]:
+    """Plans of two go-to steps and a pickup. "go to the x" is walked to twice in its plans, so
+    its train count (what negatives are drawn by) is twice the episodes that do it; every step
+    of a plan this short is asked, so its positive weight cannot make up for that."""
+    eps = []
+    for e in range(n):
+        where = "x" if e % 5 == 0 else "yzw"[e % 3]
+        steps = (("GotoLocation", f"go to the {where}"), ("PickupObject", "pick up the apple"))
+        steps += ((steps[0],) if where == "x" else ())
+        done = frozenset(t for _, t in steps)
+        eps.append(TrainEpisode(f"ep{e:04d}", steps, done, frozenset({"T"}), ("U",), 0))
+    return eps
+
+
+def test_step_fit_balances_a_step_its_count_overdraws_as_a_negative():
+    from qagen.priors import _step_expected, _step_problem
+    from qagen.qtypes import TABLE
+
+    eps = _step_episodes()
+    pri = fit_priors(eps, 10, threads=1).room(0)
+    problem = _step_problem(sorted(eps, key=lambda e: e.episode_id), pri.step_counts, pri.step_verbs)
+    texts, M = problem[0], problem[5]
+    k = np.minimum(10 // TABLE["simple_action_yes_no"].prior.per, M.sum(1)).astype(float)
+    q = "simple_action_yes_no"
+    w = np.array([pri.step_weights[q][t] for t in texts])
+    v = np.array([pri.step_neg_weights[q][t] for t in texts])
+    goto = [i for i, t in enumerate(texts) if t.startswith("go to")]
+    yes, no = (a[goto] for a in _step_expected(problem, k, w, v))
+    assert np.abs(yes - no).max() < 0.05 * yes.max()
+    _, no_flat = (a[goto] for a in _step_expected(problem, k, w, np.ones(len(texts))))
+    x = [texts[i] for i in goto].index("go to the x")
+    assert no_flat[x] > 1.3 * yes[x]  # by counts alone "go to the x" is too often a "no"
+    assert pri.step_cdf("GotoLocation", q) != pri.step_cdf("GotoLocation")  # the draws use the factors
