@@ -14,15 +14,13 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import functools
 import multiprocessing as mp
 import multiprocessing.util as mp_util
 import os
 import signal
 import sys
-import threading
 from collections.abc import Callable, Sequence
-from concurrent.futures import InvalidStateError, ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
 
 from . import progress as _progress
@@ -32,6 +30,7 @@ R = TypeVar("R")
 EXECUTORS = ("local", "ray")
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 _STOP_GRACE_S = 1.0  # after SIGTERM, how long a stopped worker may take before SIGKILL
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
 def default_workers() -> int:
@@ -94,6 +93,7 @@ def worker_lifetime() -> None:
             os._exit(128 + signal.SIGTERM)
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # map_items forks with them blocked
 
 
 class _AfterFork:
@@ -119,35 +119,31 @@ def _run_item(fn: Callable[[T], R], x: T) -> R:
         os._exit(e.code if isinstance(e.code, int) else 1)
 
 
+def _run_chunk(fn: Callable[[T], R], xs: Sequence[T]) -> list[R]:
+    return [_run_item(fn, x) for x in xs]
+
+
 def _stop(pool: ProcessPoolExecutor) -> None:
-    """SIGTERM every worker of ``pool``, SIGKILL whoever is left after a grace period."""
+    """SIGTERM every worker of ``pool``, SIGKILL whoever is left after a grace period.
+
+    Nothing is cancelled first: CPython 3.11's pool manager, finding its workers gone, sets an
+    exception on every pending future and dies on a cancelled one (InvalidStateError) before
+    it closes its queues, leaving its feeder thread blocked on a full pipe, which the exit then
+    waited for (``pool.map`` cancels its futures when its iterator is dropped, so map_items
+    submits chunks itself). The manager is given the grace period to finish its cleanup."""
     procs = list((getattr(pool, "_processes", None) or {}).values())  # no public handle to them
     manager = getattr(pool, "_executor_manager_thread", None)
-    pool.shutdown(wait=False, cancel_futures=True)
-    # CPython 3.11's pool manager, finding its workers gone, sets an exception on every pending
-    # future, cancelled ones included, and dies printing InvalidStateError: a traceback after
-    # "interrupted" (tests/test_lifetime.py caught it about one run in four). Only that thread's
-    # InvalidStateError is silenced, only until the thread has ended.
-    previous = threading.excepthook
-
-    def hook(args: threading.ExceptHookArgs) -> None:
-        if not (args.thread is manager and issubclass(args.exc_type, InvalidStateError)):
-            previous(args)
-
-    threading.excepthook = hook
-    try:
-        for p in procs:
-            with contextlib.suppress(OSError, ValueError):
-                p.terminate()
-        for p in procs:
+    pool.shutdown(wait=False)
+    for p in procs:
+        with contextlib.suppress(OSError, ValueError):
+            p.terminate()
+    for p in procs:
+        p.join(_STOP_GRACE_S)
+        if p.is_alive():
+            p.kill()
             p.join(_STOP_GRACE_S)
-            if p.is_alive():
-                p.kill()
-                p.join(_STOP_GRACE_S)
-        if manager is not None:
-            manager.join(_STOP_GRACE_S)
-    finally:
-        threading.excepthook = previous
+    if manager is not None:
+        manager.join(_STOP_GRACE_S)
 
 
 # -- the map ----------------------------------------------------------------------------------
@@ -186,12 +182,22 @@ def map_items(
         pool = ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
                                    initargs=(initializer, initargs))
         try:
-            out = []
             size = max(1, min(chunksize, len(items) // (workers * 4) or 1))
-            for x, r in zip(items, pool.map(functools.partial(_run_item, fn), items, chunksize=size),
-                            strict=False):
-                out.append(r)
-                bar.update(count(x))
+            starts = range(0, len(items), size)
+            # The first submit forks every worker. A Ctrl-C that reached a child before its
+            # handlers were set hit Python's default handler inside a fork hook (random's
+            # reseed) and printed a traceback; forked with the stop signals blocked, the child
+            # takes them once worker_lifetime has set its handlers and unblocked them.
+            old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+            try:
+                futures = [pool.submit(_run_chunk, fn, items[: size])]
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+            futures += [pool.submit(_run_chunk, fn, items[i : i + size]) for i in starts[1:]]
+            out = []
+            for i, f in zip(starts, futures, strict=True):
+                out += f.result()
+                bar.update(sum(count(x) for x in items[i : i + size]))
         except BaseException:
             _stop(pool)
             raise

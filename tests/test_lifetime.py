@@ -269,6 +269,7 @@ HOOKED_MAP = textwrap.dedent("""
         on_worker_exit(lambda: (Path(folder) / f"closed-{os.getpid()}").write_text("ok"))
 
     def work(x):
+        (Path(sys.argv[1]) / f"started-{os.getpid()}").touch()  # its hook is registered by now
         time.sleep(float(sys.argv[2]))
         return x
 
@@ -288,6 +289,9 @@ def test_on_worker_exit_runs_in_every_worker_however_it_ends(tmp_path, end):
         out, _ = p.communicate(timeout=60)
         assert out.strip() == "[0, 1, 2, 3]"
     else:
+        # Killed once both run an item: a worker killed before its initializer registered the
+        # hook has nothing to run.
+        assert wait_for(lambda: all((tmp_path / f"started-{k}").exists() for k in kids), 30)
         os.kill(p.pid, signal.SIGKILL)
     assert wait_for(lambda: not alive(kids), 5)
     assert sorted(f.name for f in tmp_path.glob("closed-*")) == sorted(f"closed-{k}" for k in kids)
