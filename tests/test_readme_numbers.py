@@ -4,7 +4,6 @@ and the README holds exactly what it renders (or a placeholder for a release not
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import shutil
 import subprocess
@@ -17,12 +16,12 @@ from qagen.fileio import read_json, write_json
 from qagen.releases import newest_release, release_dirs, release_number
 from qagen.schema import QA_SPLITS, QTYPES, QUESTION_QTYPES
 
+from .scripts import load_script
+
 ROOT = Path(__file__).resolve().parent.parent
 V1 = ROOT / "releases" / "v1"
 SPLITS = (*QA_SPLITS, "ood")
-_spec = importlib.util.spec_from_file_location("readme_tables", ROOT / "scripts" / "readme_tables.py")
-rt = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(rt)
+rt = load_script("scripts/readme_tables.py")
 needs_v1 = pytest.mark.skipif(not (V1 / "manifest.json").exists(), reason="no releases/v1")
 
 

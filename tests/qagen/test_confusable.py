@@ -11,6 +11,7 @@ import pytest
 from qagen import confusable as conf
 from qagen.episode import Annotation, HighStep, parse_episode
 
+from ..scripts import load_script
 from .test_episode import small_traj
 
 BASE = parse_episode(small_traj(), "train", "t/trial_T0000_test", "fixture")
@@ -131,13 +132,7 @@ def test_names_type_for_complex_action_sentences():
 @pytest.mark.slow
 def test_shipped_file_is_what_alfred_train_gives(alfred, tmp_path):
     """Regenerating from ALFRED's train split gives the shipped file, byte for byte."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[2] / "scripts" / "confusable.py"
-    spec = importlib.util.spec_from_file_location("confusable_script", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = load_script("scripts/confusable.py", "confusable_script")
     out = tmp_path / "confusable.json"
     assert script.main(["--alfred", str(alfred.path), "--data", str(out)]) == 0
     shipped = resources.files("qagen").joinpath("data/confusable.json").read_bytes()

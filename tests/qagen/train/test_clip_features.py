@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
@@ -12,16 +9,14 @@ from PIL import Image
 
 from qagen.train.features import PrecomputedFeatures
 
+from ...scripts import load_script
+
 pytestmark = pytest.mark.train
 
-SCRIPT = Path(__file__).resolve().parents[3] / "scripts" / "clip_features.py"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("clip_features", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("scripts/clip_features.py")
 
 
 class FakeVisual(torch.nn.Module):

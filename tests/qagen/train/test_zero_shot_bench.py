@@ -2,23 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 from qagen.fileio import read_json
 
+from ...scripts import load_script
+
 pytestmark = pytest.mark.train
 
-SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "zero_shot.py"
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("zero_shot_bench", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/zero_shot.py", "zero_shot_bench")
 
 
 def test_arms_report_and_rerun(corpus, tmp_path):
