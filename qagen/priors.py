@@ -51,6 +51,7 @@ class RoomPriors:
     # qtype → type / step text → factor on its draw weight as a negative (absent: 1)
     object_neg_weights: dict[str, dict[str, float]] = field(default_factory=dict)
     step_neg_weights: dict[str, dict[str, float]] = field(default_factory=dict)
+    _cdfs: dict = field(default_factory=dict, repr=False, compare=False)  # step_cdf's, per (verb, qtype)
 
     # -- lookups used by the generators ----------------------------------------------
     @cached_property
@@ -78,10 +79,6 @@ class RoomPriors:
 
     def step_neg_weight(self, qtype: str | None, text: str) -> float:
         return self.step_neg_weights.get(qtype, {}).get(text, 1.0) if qtype else 1.0
-
-    @cached_property
-    def _cdfs(self) -> dict:
-        return {}
 
     def step_cdf(self, verb: str, qtype: str | None = None) -> tuple[list[str], list[float]]:
         """Train step texts of a verb and their cumulative negative draw weights (train count

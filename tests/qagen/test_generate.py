@@ -153,17 +153,14 @@ def test_object_yes_no_asks_at_most_45_percent_of_its_candidate_negatives(synth)
     from qagen.questions import object_negatives
     from qagen.questions.objects import yes_no_negatives
 
+    pri = synth[2]
     limited = 0
     for _, vis, _, rows in _all(synth):
-        n = len(object_negatives(vis, pri_universe(synth, vis)))
+        n = len(object_negatives(vis, pri.room(vis.room).object_universe))
         no = sum(r["qtype"] == "object_yes_no" and r["answer"] == "no" for r in rows)
         assert no <= yes_no_negatives(n) == n * 9 // 20
         limited += yes_no_negatives(n) < min(5, n, len(vis.seen))
     assert limited > 0  # the fixture has episodes the limit binds
-
-
-def pri_universe(synth, vis):
-    return synth[2].room(vis.room).object_universe
 
 
 def test_either_or_option_position_is_balanced(synth):
