@@ -29,7 +29,8 @@ from .ingest import ingest, ingest_stamp
 from .load import SplitEpisodes, load_split
 from .ood import ood_table
 from .outdir import staged_output
-from .priors import Priors, compute_priors
+from .prior_fit import compute_priors
+from .priors import Priors
 from .qtypes import TABLE
 from .questions.actions import room_pools
 from .replay_tables import ReplayTablesMissing, replay_model_version, require_tables, scenes_path, states_path

@@ -24,7 +24,7 @@ Answers = Literal["yes_no", "either_or", "open"]
 
 
 class PriorFit(NamedTuple):
-    """How :func:`qagen.priors.fit_priors` weights a type's positives: ``weights`` "object"
+    """How :func:`qagen.prior_fit.fit_priors` weights a type's positives: ``weights`` "object"
     (per object type) or "step" (per plan step text), fitted for ``max_per_type // per``
     positives per episode (and, for objects, at most ``negatives(n)`` of an episode's n candidate
     negatives), so that each type/step is a "yes" (or the answer) as often as not. The

@@ -150,7 +150,7 @@ def fitted(root: Path):
     """A synthetic replay loaded as the build would: its splits, the priors fitted on its train
     split, and each split's sentence pools per room type."""
     from qagen.load import load_split
-    from qagen.priors import compute_priors
+    from qagen.prior_fit import compute_priors
     from qagen.questions.actions import room_pools
 
     splits = {s: load_split(root, s) for s in ("train", "valid_seen", "valid_unseen")}

@@ -10,7 +10,7 @@ import pytest
 from qagen.build import build, load_split
 from qagen.fileio import write_json, write_parquet
 from qagen.ingest import ingest, read_episodes
-from qagen.priors import compute_priors
+from qagen.prior_fit import compute_priors
 from qagen.validate import validate
 
 pytestmark = pytest.mark.alfred

@@ -7,7 +7,8 @@ from collections import Counter
 
 import numpy as np
 
-from qagen.priors import Priors, TrainEpisode, _inclusion, _object_problem, fit_priors
+from qagen.prior_fit import TrainEpisode, _inclusion, _object_problem, fit_priors
+from qagen.priors import Priors
 from qagen.questions.base import weighted_order
 
 
@@ -81,7 +82,7 @@ def _step_episodes(n: int = 300) -> list[TrainEpisode]:
 
 
 def test_step_fit_balances_a_step_its_count_overdraws_as_a_negative():
-    from qagen.priors import _step_expected, _step_problem
+    from qagen.prior_fit import _step_expected, _step_problem
     from qagen.qtypes import TABLE
 
     eps = _step_episodes()
