@@ -19,7 +19,7 @@ from typing import Any, TypeVar
 
 from .alfred import AlfredNotFound, AlfredSource, default_alfred_path
 from .buildcheck import check_build_inputs
-from .buildgen import GenParams, SplitRows, generate_rows
+from .buildgen import GenParams, SplitRows, fit_and_pools, generate_rows
 from .counts import split_summary
 from .errors import UsageError
 from .executor import EXECUTORS
@@ -29,10 +29,8 @@ from .ingest import ingest, ingest_stamp
 from .load import SplitEpisodes, load_split
 from .ood import ood_table
 from .outdir import staged_output
-from .prior_fit import compute_priors
 from .priors import Priors
 from .qtypes import TABLE
-from .questions.actions import room_pools
 from .replay_tables import ReplayTablesMissing, replay_model_version, require_tables, scenes_path, states_path
 from .schema import OOD_QTYPES, OOD_SPLIT, QA_SPLITS, SCHEMA_VERSION
 from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards
@@ -120,9 +118,12 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
         require_tables(replay, s)
     hold, hold_info = _holdout_episodes(Path(holdout) if holdout else None, holdout_set)
     loaded = {s: load_split(replay, s, progress) for s in splits}
-    pri = Priors.load(priors) if priors is not None else _fit_priors(loaded["train"], max_per_type)
+    if priors is None and not loaded["train"].usable:
+        raise BuildError("no usable train episodes to compute priors from")
+    pri, pools = fit_and_pools({s: loaded[s].usable for s in splits}, max_per_type,
+                               Priors.load(priors) if priors is not None else None, executor=executor,
+                               workers=workers, progress=progress)
     pri.save(out / PRIORS_FILE)
-    pools = {s: room_pools(u.facts for u in loaded[s].usable) for s in splits}
     params = GenParams(pri, seed, max_per_type, hold)
     rows = generate_rows({s: loaded[s].usable for s in splits}, pools, params, executor=executor,
                          workers=workers, progress=progress)
@@ -160,13 +161,6 @@ def _replay_input(replay: Path, split: str) -> dict[str, str]:
              "scenes_sha256": sha256_file(scenes_path(replay, split))}
     version = replay_model_version(replay, split)
     return entry | ({"replay_model_version": version} if version else {})
-
-
-def _fit_priors(train: SplitEpisodes, max_per_type: int) -> Priors:
-    if not train.usable:
-        raise BuildError("no usable train episodes to compute priors from")
-    return compute_priors([u.facts for u in train.usable], {u.episode.episode_id: u.visibility
-                                                            for u in train.usable}, max_per_type)
 
 
 def _write_splits(out: Path, rows: dict[str, SplitRows], loaded: dict[str, SplitEpisodes], include_ood: bool,

@@ -76,21 +76,22 @@ def named_types(sentence: str) -> set[str]:
     """Types whose words occur in ``sentence`` (longest match wins; see the module doc)."""
     tokens = _TOKEN.findall(sentence.lower())
     lex = _lexicon()
-    spans = [
-        ((i, i + len(form)), t)
-        for i, tok in enumerate(tokens)
-        for form, t in lex.get(tok, ())
-        if tuple(tokens[i : i + len(form)]) == form
-    ]
+    spans = []  # (start, end, type) of every match
+    for i, tok in enumerate(tokens):
+        forms = lex.get(tok)
+        if forms:
+            for form, t in forms:
+                n = len(form)
+                if n == 1 or tuple(tokens[i : i + n]) == form:
+                    spans.append((i, i + n, t))
+    if len(spans) < 2:
+        return {t for _, _, t in spans}
+    # A match strictly inside a longer match of another type does not count.
+    return {t for i, j, t in spans
+            if not any(u != t and a <= i and j <= b and b - a > j - i for a, b, u in spans)}
 
-    def inside(span: tuple[int, int], t: str) -> bool:
-        return any(
-            u != t and a <= span[0] and span[1] <= b and b - a > span[1] - span[0] for (a, b), u in spans
-        )
 
-    return {t for span, t in spans if not inside(span, t)}
-
-
+@lru_cache(maxsize=4096)
 def base_type(t: str) -> str:
     for suf in STATE_SUFFIXES:
         if t.endswith(suf) and len(t) > len(suf):
@@ -210,8 +211,14 @@ def names_type(sentence: str, object_type: str) -> bool:
     """Whether ``sentence`` names ``object_type`` (or its base type) or a confusable partner.
 
     ``object_type`` may be a plan argument ("butterknife")."""
-    t = resolve_type(object_type) or object_type
-    wanted = {base_type(u) for u in (t, *confusable_with(t))}
     # Longest match over every type, so "butter knife" names ButterKnife (and, as its
     # partner, Knife) but never Knife alone; "slice of apple" names Apple through AppleSliced.
+    wanted = _wanted(object_type)
     return any(base_type(u) in wanted for u in named_types(sentence))
+
+
+@lru_cache(maxsize=4096)
+def _wanted(object_type: str) -> frozenset[str]:
+    """The base types whose words name ``object_type``: its own and its partners'."""
+    t = resolve_type(object_type) or object_type
+    return frozenset(base_type(u) for u in (t, *confusable_with(t)))

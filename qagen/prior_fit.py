@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from operator import attrgetter
 from typing import NamedTuple
 
@@ -210,67 +209,62 @@ def _step_fit(problem, fit, max_per_type: int) -> tuple[dict[str, float], dict[s
     return dict(zip(texts, w.tolist(), strict=True)), dict(zip(texts, v.tolist(), strict=True))
 
 
-def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
-                   max_per_type: int = 10) -> Priors:
-    """Priors from the usable train episodes (``facts``: their :class:`EpisodeFacts`) and
-    their visibility: the build's entry point. Each room type's object universe is the types
-    seen in its own train episodes."""
+def room_episodes(facts: Iterable[EpisodeFacts], vis: dict[str, Visibility]) -> dict[int, list[TrainEpisode]]:
+    """Per room type, what the fit reads of its usable train episodes (``facts``: their
+    :class:`EpisodeFacts`, ``vis``: their visibility by episode id): each room type's object
+    universe is the types seen in its own train episodes."""
     by_room: dict[int, list[EpisodeFacts]] = {}
     for f in facts:
         by_room.setdefault(vis[f.episode_id].room, []).append(f)
-    eps = []
-    for fs in by_room.values():
+    out = {}
+    for r, fs in sorted(by_room.items()):
         universe = train_universe(vis[f.episode_id] for f in fs)
-        eps += [TrainEpisode.of(f, vis[f.episode_id], universe) for f in fs]
-    return fit_priors(eps, max_per_type)
+        out[r] = [TrainEpisode.of(f, vis[f.episode_id], universe) for f in fs]
+    return out
 
 
-def _problem(weights: str, pri: RoomPriors, eps: Sequence[TrainEpisode]):
-    """The arrays a fit of ``weights`` ("object" or "step") works on, shared by its qtypes."""
-    if weights == "object":
-        return _object_problem(eps, pri.object_seen)
-    return _step_problem(eps, pri.step_counts, pri.step_verbs)
+def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
+                   max_per_type: int = 10) -> Priors:
+    """Priors from the usable train episodes and their visibility (see :func:`room_episodes`)."""
+    return fit_priors([e for eps in room_episodes(facts, vis).values() for e in eps], max_per_type)
 
 
-_FIT = {"object": _object_fit, "step": _step_fit}
-
-
-def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10, threads: int = 2) -> Priors:
+def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10) -> Priors:
     """Priors from what :class:`TrainEpisode` keeps of each usable train episode, in any
-    order: per room type, the counts, then one weight fit per qtype whose
-    :data:`qagen.qtypes.TABLE` entry names a :class:`~qagen.qtypes.PriorFit`. The fits run in
-    ``threads`` threads (numpy releases the GIL for its array work); a fit does the same
-    operations in any thread, so the floats never change."""
+    order: :func:`fit_room` of each room type's."""
     if not episodes:
         raise ValueError("no usable train episodes to compute priors from")
     by_room: dict[int, list[TrainEpisode]] = {}
     for e in episodes:
         by_room.setdefault(e.room, []).append(e)
-    return Priors(max_per_type, {r: _fit_room(by_room[r], max_per_type, threads) for r in sorted(by_room)})
+    return Priors(max_per_type, {r: fit_room(by_room[r], max_per_type) for r in sorted(by_room)})
 
 
-def _fit_room(episodes: Sequence[TrainEpisode], max_per_type: int, threads: int) -> RoomPriors:
+def fit_room(episodes: Sequence[TrainEpisode], max_per_type: int = 10) -> RoomPriors:
+    """One room type's priors from its train episodes, in any order: the counts, then one
+    weight fit per qtype whose :data:`qagen.qtypes.TABLE` entry names a
+    :class:`~qagen.qtypes.PriorFit` (qtypes with the same PriorFit share one fit)."""
     eps = sorted(episodes, key=lambda e: e.episode_id)
     seen = Counter(t for e in eps for t in e.seen)
     counts = Counter(t for e in eps for _, t in e.steps)
     verbs = {t: v for e in eps for v, t in e.steps}
     pri = RoomPriors(max_per_type, len(eps), dict(sorted(seen.items())), dict(sorted(counts.items())),
-                 dict(sorted(verbs.items())))
+                     dict(sorted(verbs.items())))
     fits = {q.name: q.prior for q in TABLE.values() if q.prior is not None}
-    with ThreadPoolExecutor(max_workers=max(1, threads)) as ex:
-        problems = {w: ex.submit(_problem, w, pri, eps) for w in sorted({f.weights for f in fits.values()})}
-        problems = {w: p.result() for w, p in problems.items()}  # waited for here, never in a pool thread
-        # One fit per distinct PriorFit (same problem and limits, same weights).
-        done = {f: ex.submit(_FIT[f.weights], problems[f.weights], f, max_per_type)
-                for f in dict.fromkeys(fits.values())}
-        weights = {q: done[f] for q, f in fits.items()}
-        objects = {q: w.result() for q, w in weights.items() if fits[q].weights == "object"}
-        pri.object_weights = {q: pos for q, (pos, _) in objects.items()}
-        pri.object_neg_weights = {q: neg for q, (_, neg) in objects.items()}
-        steps = {q: w.result() for q, w in weights.items() if fits[q].weights == "step"}
-        pri.step_weights = {q: pos for q, (pos, _) in steps.items()}
-        pri.step_neg_weights = {q: neg for q, (_, neg) in steps.items()}
+    problems = {"object": lambda: _object_problem(eps, pri.object_seen),
+                "step": lambda: _step_problem(eps, pri.step_counts, pri.step_verbs)}
+    problem = {w: problems[w]() for w in sorted({f.weights for f in fits.values()})}
+    done = {f: _FIT[f.weights](problem[f.weights], f, max_per_type) for f in dict.fromkeys(fits.values())}
+    for q, f in fits.items():
+        pos, neg = done[f]
+        if f.weights == "object":
+            pri.object_weights[q], pri.object_neg_weights[q] = pos, neg
+        else:
+            pri.step_weights[q], pri.step_neg_weights[q] = pos, neg
     return pri
 
 
-__all__ = ["TrainEpisode", "compute_priors", "fit_priors", "train_universe"]
+_FIT = {"object": _object_fit, "step": _step_fit}
+
+
+__all__ = ["TrainEpisode", "compute_priors", "fit_priors", "fit_room", "room_episodes", "train_universe"]

@@ -42,11 +42,13 @@ class SentencePool:
     by_text: dict[str, list[str]] = field(default_factory=dict)  # step text → sorted sentences
     described: dict[str, frozenset[str]] = field(default_factory=dict)  # sentence → step texts it names
     verb_of: dict[str, str] = field(default_factory=dict)  # step text → verb
+    named: dict[str, frozenset[str]] = field(default_factory=dict)  # sentence → objects (step.args[0]) it names
 
     @classmethod
     def build(cls, facts: Iterable[EpisodeFacts]) -> SentencePool:
         """The pool of these episodes' sentences that name their step's object."""
         desc: dict[str, set[str]] = {}
+        named: dict[str, set[str]] = {}
         verb_of: dict[str, str] = {}
         for f in facts:
             for sents in f.aligned.values():
@@ -54,12 +56,19 @@ class SentencePool:
                     if not names_step(s, step):
                         continue
                     desc.setdefault(s, set()).add(step.text)
+                    named.setdefault(s, set()).add(step.args[0])
                     verb_of[step.text] = step.verb
         by_text: dict[str, list[str]] = {}
         for s in sorted(desc):
             for t in desc[s]:
                 by_text.setdefault(t, []).append(s)
-        return cls(dict(sorted(by_text.items())), {s: frozenset(v) for s, v in desc.items()}, verb_of)
+        return cls(dict(sorted(by_text.items())), {s: frozenset(v) for s, v in desc.items()}, verb_of,
+                   {s: frozenset(v) for s, v in named.items()})
+
+    def names(self, sentence: str, step) -> bool:
+        """:func:`names_step` of a sentence of the pool's own episodes for its step, as the pool
+        found it (a sentence the pool does not hold names nothing)."""
+        return step.args[0] in self.named.get(sentence, ())
 
     _cdf: dict = field(default_factory=dict, repr=False)
 
@@ -215,8 +224,9 @@ def complex_action_yes_no(ctx: Context) -> list[QA]:
     own = facts.sentences
     taken = ctx.extra.get("taken", set())
     k = ctx.max_per_type // 2
+    # The episode's own sentences are in its pool (its split's, of its room type).
     cands = [(j, i) for i in sorted(facts.aligned) for j in range(len(facts.steps))
-             if names_step(facts.aligned[i][j], facts.steps[j])]
+             if pool.names(facts.aligned[i][j], facts.steps[j])]
     if not cands:
         raise NoQuestion("no annotation sentence names its step's object")
     sw = ctx.priors.step_weights.get("simple_action_yes_no", {})

@@ -35,8 +35,9 @@ def _subphrases(phrase: str) -> frozenset[str]:
 
 class _Universe:
     """A universe's types in order, each with a bit, and per type u the bits of the universe
-    types a present u rules out as negatives: u itself and every type whose phrase contains,
-    or is contained in, u's. Built once per universe (the rule masks on first use of each u)."""
+    types a present u rules out as negatives: u itself, every type whose phrase contains, or is
+    contained in, u's, and every type confusable with u (or whose base type is). Built once per
+    universe (the rule masks on first use of each u)."""
 
     def __init__(self, universe: tuple[str, ...]):
         self.types = tuple(sorted(universe))
@@ -48,9 +49,10 @@ class _Universe:
         m = self._masks.get(u)
         if m is None:
             phrase, parts = type_phrase(u), _subphrases(type_phrase(u))
+            partners = confusable_with(u)
             m = self._masks[u] = sum(
                 b for t, b, (p, sub) in zip(self.types, self.bits, self._parts, strict=True)
-                if t == u or p in parts or phrase in sub)
+                if t == u or p in parts or phrase in sub or t in partners or base_type(t) in partners)
         return m
 
 
@@ -85,12 +87,9 @@ def object_negatives(vis: Visibility, universe) -> list[str]:
     u = _universe(universe if isinstance(universe, tuple) else tuple(universe))
     out = 0
     rules_out = u.rules_out
-    maybe = vis.maybe_seen
-    for t in maybe:
+    for t in vis.maybe_seen:
         out |= rules_out(t)
-    partners = set().union(*(confusable_with(t) for t in maybe)) if maybe else set()
-    return [t for t, b in zip(u.types, u.bits, strict=True)
-            if not out & b and t not in partners and base_type(t) not in partners]
+    return [t for t, b in zip(u.types, u.bits, strict=True) if not out & b]
 
 
 def _draws(ctx: Context, qtype: str, cap: int, limit=None) -> tuple[list[str], list[str]]:

@@ -39,7 +39,7 @@ def _expected(eps, pri: Priors, qtype: str, factors: bool = True):
 
 def test_joint_fit_balances_types_positive_weights_alone_cannot():
     eps = _episodes()
-    pri = fit_priors(eps, 10, threads=1)
+    pri = fit_priors(eps, 10)
     yes, no, seen = _expected(eps, pri, "object_yes_no")
     assert np.abs(yes - no).sum() < 0.03 * (yes.sum() + no.sum())
     # Without the negative factors R ("R" sorts first) would be a "no" several times more often
@@ -86,7 +86,7 @@ def test_step_fit_balances_a_step_its_count_overdraws_as_a_negative():
     from qagen.qtypes import TABLE
 
     eps = _step_episodes()
-    pri = fit_priors(eps, 10, threads=1).room(0)
+    pri = fit_priors(eps, 10).room(0)
     problem = _step_problem(sorted(eps, key=lambda e: e.episode_id), pri.step_counts, pri.step_verbs)
     texts, M = problem[0], problem[5]
     k = np.minimum(10 // TABLE["simple_action_yes_no"].prior.per, M.sum(1)).astype(float)
