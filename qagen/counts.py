@@ -7,6 +7,7 @@ from collections import Counter
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
@@ -18,11 +19,14 @@ def split_summary(table: pa.Table, qtypes: Iterable[str]) -> dict[str, Any]:
     one split's rows (grouped in Arrow)."""
     groups = []
     if table.num_rows:
-        ch = table.column("choices")
-        empty = pa.scalar([""], pa.list_(pa.string()))
-        c0 = pc.list_element(pc.if_else(pc.greater(pc.list_value_length(ch), 0), ch, empty), 0)
-        first = pc.fill_null(pc.equal(c0, table.column("answer")), False)
-        t = pa.table({"qtype": table.column("qtype"), "answer": table.column("answer"), "first": first})
+        # Is the answer the first choice? (False without choices.) The first choices of the rows
+        # that have some, scattered back: if_else over the list column took 0.3 s a train split.
+        ch, answer = table.column("choices"), table.column("answer")
+        has = pc.fill_null(pc.greater(pc.list_value_length(ch), 0), False)
+        heads = pc.list_element(ch.filter(has), 0)
+        first = np.zeros(table.num_rows, bool)
+        first[np.flatnonzero(has.to_numpy())] = pc.fill_null(pc.equal(heads, answer.filter(has)), False).to_numpy()
+        t = pa.table({"qtype": table.column("qtype"), "answer": answer, "first": first})
         by = t.group_by(["qtype", "answer", "first"]).aggregate([([], "count_all")]).to_pylist()
         groups = [(r["qtype"], r["answer"], r["first"], r["count_all"]) for r in by]
     ep = table.column("episode_id")
