@@ -1,9 +1,9 @@
 """``qagen build``: episodes + replay tables → ``<out>/<split>/part-NNNNN.parquet`` + ``manifest.json``.
 
 The build is a sequence of library stages, each with one record type at its boundary:
-load (:class:`~qagen.load.SplitEpisodes`) → priors (:class:`~qagen.priors.Priors`) →
-sentence pools → generate (:class:`~qagen.buildgen.SplitRows`, on the executor) → shards →
-manifest. Order of writing makes a half-finished build unmistakable: the old manifest is
+load (:class:`~qagen.load.SplitEpisodes`) → priors (:class:`~qagen.priors.Priors`) and
+sentence pools (one map on the executor) → generate (:class:`~qagen.buildgen.SplitRows`, on the
+executor) → shards → manifest. Order of writing makes a half-finished build unmistakable: the old manifest is
 removed first, shards and ``priors.json`` are written (each atomically), and the manifest,
 which is the only thing ``validate`` trusts, comes last. Every output is a pure function of
 the inputs and the seed, so a rebuild is byte-identical.

@@ -25,7 +25,8 @@ def split_summary(table: pa.Table, qtypes: Iterable[str]) -> dict[str, Any]:
         has = pc.fill_null(pc.greater(pc.list_value_length(ch), 0), False)
         heads = pc.list_element(ch.filter(has), 0)
         first = np.zeros(table.num_rows, bool)
-        first[np.flatnonzero(has.to_numpy())] = pc.fill_null(pc.equal(heads, answer.filter(has)), False).to_numpy()
+        is_first = pc.fill_null(pc.equal(heads, answer.filter(has)), False)
+        first[np.flatnonzero(has.to_numpy())] = is_first.to_numpy()
         t = pa.table({"qtype": table.column("qtype"), "answer": answer, "first": first})
         by = t.group_by(["qtype", "answer", "first"]).aggregate([([], "count_all")]).to_pylist()
         groups = [(r["qtype"], r["answer"], r["first"], r["count_all"]) for r in by]

@@ -42,7 +42,7 @@ class SentencePool:
     by_text: dict[str, list[str]] = field(default_factory=dict)  # step text → sorted sentences
     described: dict[str, frozenset[str]] = field(default_factory=dict)  # sentence → step texts it names
     verb_of: dict[str, str] = field(default_factory=dict)  # step text → verb
-    named: dict[str, frozenset[str]] = field(default_factory=dict)  # sentence → objects (step.args[0]) it names
+    named: dict[str, frozenset[str]] = field(default_factory=dict)  # sentence → the step objects it names
 
     @classmethod
     def build(cls, facts: Iterable[EpisodeFacts]) -> SentencePool:

@@ -91,6 +91,28 @@ def test_shard_rows_are_plain_generate_rows_sorted(replay, single):
         assert got == rows, split
 
 
+def test_fit_and_pools_on_workers_are_the_plain_fit_and_pools(replay):
+    from qagen.prior_fit import compute_priors
+    from qagen.questions.actions import names_step
+
+    usable = {s: load_split(replay, s).usable for s in ("train", "valid_seen", "valid_unseen")}
+    pri, pools = buildgen.fit_and_pools(usable, 10, None, workers=2)
+    train = usable["train"]
+    assert pri.to_json() == compute_priors([f for _, _, f in train], {e.episode_id: v for e, v, _ in train},
+                                           10).to_json()
+    asked = 0
+    for s, se in usable.items():
+        assert pools[s] == room_pools(f for _, _, f in se)
+        for ep, vis, facts in se:  # what complex yes/no reads from the pool instead of names_step
+            for sents in facts.aligned.values():
+                for step, sent in zip(facts.steps, sents, strict=True):
+                    assert pools[s][vis.room].names(sent, step) == names_step(sent, step)
+                    asked += 1
+    assert asked
+    given, _ = buildgen.fit_and_pools(usable, 10, pri, workers=2)  # given priors are not refitted
+    assert given is pri
+
+
 def _gen_order_table(ids: list[str]) -> pa.Table:
     n = len(ids)
     cols = {c: [""] * n for c in QA_ARROW_SCHEMA.names}
