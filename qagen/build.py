@@ -2,10 +2,10 @@
 
 The build is a sequence of library stages, each with one record type at its boundary:
 load (:class:`~qagen.load.SplitEpisodes`) → priors (:class:`~qagen.priors.Priors`) and
-sentence pools (one map on the executor) → generate (:class:`~qagen.buildgen.SplitRows`, on the
-executor) → shards → manifest. Order of writing makes a half-finished build unmistakable: the old manifest is
-removed first, shards and ``priors.json`` are written (each atomically), and the manifest,
-which is the only thing ``validate`` trusts, comes last. Every output is a pure function of
+sentence pools (one map on the executor) → generate (:class:`~qagen.buildgen.SplitRows`, on
+the executor) → shards → manifest. Order of writing makes a half-finished build unmistakable:
+the old manifest is removed first, shards and ``priors.json`` are written (each atomically),
+and the manifest, which is the only thing ``validate`` trusts, comes last. Every output is a pure function of
 the inputs and the seed, so a rebuild is byte-identical.
 """
 

@@ -7,10 +7,11 @@ with :func:`qagen.executor.map_items` (local processes or Ray):
 * :func:`generate_rows`: question generation over chunks of episodes.
 
 Each worker gets what every task reads (the episodes; for generation the split pools and the
-priors) once, through the executor's initializer; a chunk is (split, first, end) and comes back
-as an Arrow batch of its rows with the reasons its episodes' types asked nothing. Every episode has its own
-generator (seeded from the run seed and its id) and the rows are put in question_id order
-afterwards, so neither the executor nor the number of workers can change a byte.
+priors) once, through the executor's initializer; a chunk is (split, first, end) and comes
+back as an Arrow batch of its rows with the reasons its episodes' types asked nothing. Every
+episode has its own generator (seeded from the run seed and its id) and the rows are put in
+question_id order afterwards, so neither the executor nor the number of workers can change a
+byte.
 """
 
 from __future__ import annotations
