@@ -103,7 +103,7 @@ def test_fit_and_pools_on_workers_are_the_plain_fit_and_pools(replay):
     asked = 0
     for s, se in usable.items():
         assert pools[s] == room_pools(f for _, _, f in se)
-        for ep, vis, facts in se:  # what complex yes/no reads from the pool instead of names_step
+        for _, vis, facts in se:  # what complex yes/no reads from the pool instead of names_step
             for sents in facts.aligned.values():
                 for step, sent in zip(facts.steps, sents, strict=True):
                     assert pools[s][vis.room].names(sent, step) == names_step(sent, step)
