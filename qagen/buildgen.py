@@ -1,8 +1,8 @@
 """``qagen build``'s two parallel steps on the shared executor, each a plain function mapped
 with :func:`qagen.executor.map_items` (local processes or Ray):
 
-* :func:`fit_and_pools`: each room type's priors fit and each split's sentence pool per room
-  type, independent tasks of one map (the fit is numpy, the pools plain Python: in one
+* :func:`fit_and_pools`: each room type's priors fit and each split's sentence pools,
+  independent tasks of one map (the fit is numpy, the pools plain Python: in one
   process they took 3.5 s of the build one after the other);
 * :func:`generate_rows`: question generation over chunks of episodes.
 
@@ -26,11 +26,11 @@ from .counts import skip_counts
 from .executor import map_items
 from .generate import episode_rng, generate_episode
 from .load import UsableEpisode
-from .prior_fit import fit_room, room_episodes
+from .prior_fit import fit_room, train_episodes
 from .priors import Priors, RoomPriors
 from .qtypes import TABLE
 from .questions import SentencePool
-from .rooms import room_type
+from .questions.actions import room_pools
 from .rows import in_question_id_order, rows_batch, sort_by_question_id
 from .schema import QA_ARROW_SCHEMA
 
@@ -62,27 +62,27 @@ def _init(work: dict[str, Any]) -> None:
     _work = work
 
 
-def prepare_task(item: tuple) -> RoomPriors | SentencePool:
+def prepare_task(item: tuple[str, Any]) -> RoomPriors | dict[int, SentencePool]:
     """``("fit", room)``: the room type's priors fitted on its usable train episodes;
-    ``("pool", split, room)``: the split's sentence pool of the room type."""
-    if item[0] == "fit":
-        train = [u for u in _work["usable"]["train"] if u.visibility.room == item[1]]
-        eps = room_episodes((u.facts for u in train), {u.episode.episode_id: u.visibility for u in train})
-        return fit_room(eps[item[1]], _work["max_per_type"])
-    _, split, room = item
-    return SentencePool.build(u.facts for u in _work["usable"][split] if room_type(u.episode.scene) == room)
+    ``("pools", split)``: the split's sentence pools per room type."""
+    kind, key = item
+    usable = _work["usable"]
+    if kind == "fit":
+        train = [u for u in usable["train"] if u.visibility.room == key]
+        eps = train_episodes((u.facts for u in train), {u.episode.episode_id: u.visibility for u in train})
+        return fit_room(eps, _work["max_per_type"])
+    return room_pools(u.facts for u in usable[key])
 
 
 def fit_and_pools(usable: dict[str, list[UsableEpisode]], max_per_type: int, priors: Priors | None,
                   *, executor: str = "local", workers: int | None = None, progress: bool = False
                   ) -> tuple[Priors, dict[str, dict[int, SentencePool]]]:
-    """The priors (fitted on ``usable["train"]`` unless given) and per split its sentence pools
-    per room type (:func:`qagen.questions.actions.room_pools`), as one map of independent tasks,
-    the largest first (train's kitchens), one at a time, so that two workers finish together."""
-    sizes = Counter((s, room_type(u.episode.scene)) for s, eps in usable.items() for u in eps)
-    fits = Counter(u.visibility.room for u in usable["train"]) if priors is None else Counter()
-    items = [("fit", r) for r, _ in sorted(fits.items(), key=lambda x: (-x[1], x[0]))]
-    items += [("pool", s, r) for (s, r), _ in sorted(sizes.items(), key=lambda x: (-x[1], x[0]))]
+    """The priors (fitted on ``usable["train"]`` per room type unless given) and per split its
+    sentence pools per room type, as one map of independent tasks, one at a time and the
+    largest first (train's pools, train's kitchens), so that two workers finish together."""
+    rooms = Counter(u.visibility.room for u in usable["train"]) if priors is None else Counter()
+    size = {("fit", r): n for r, n in rooms.items()} | {("pools", s): len(eps) for s, eps in usable.items()}
+    items = sorted(size, key=lambda it: (-size[it], it))  # by episodes read, a task's cost
     try:
         done = map_items(prepare_task, items, workers=workers, executor=executor, desc="priors and pools",
                          progress=progress, chunksize=1, unit="tasks", initializer=_init,
@@ -91,8 +91,8 @@ def fit_and_pools(usable: dict[str, list[UsableEpisode]], max_per_type: int, pri
         _init({})
     result = dict(zip(items, done, strict=True))
     if priors is None:
-        priors = Priors(max_per_type, {r: result["fit", r] for r in sorted(fits)})
-    return priors, {s: {r: result["pool", s, r] for (s2, r) in sorted(sizes) if s2 == s} for s in usable}
+        priors = Priors(max_per_type, {r: result["fit", r] for r in sorted(rooms)})
+    return priors, {s: result["pools", s] for s in usable}
 
 
 def generate_chunk(item: tuple[str, int, int]) -> tuple[pa.RecordBatch, dict[str, dict[str, int]]]:

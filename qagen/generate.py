@@ -139,7 +139,8 @@ def generate(
     ``priors``: :class:`qagen.priors.Priors` (a release ships its ``priors.json``); ``pool``:
     the split's sentence pools per room type (:func:`~qagen.questions.actions.room_pools` of its
     usable episodes, this one among them: complex yes/no asks the sentences its pool holds),
-    without which complex yes/no has no negatives and is skipped. Raises :class:`qagen.episode.EpisodeError` for an episode that cannot be described.
+    without which complex yes/no has no negatives and is skipped. Raises
+    :class:`qagen.episode.EpisodeError` for an episode that cannot be described.
     """
     qas = generate_qas(episode, visibility, rng, max_per_type, priors=priors, pool=pool, facts=facts,
                        qtypes=qtypes)

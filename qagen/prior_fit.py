@@ -209,24 +209,26 @@ def _step_fit(problem, fit, max_per_type: int) -> tuple[dict[str, float], dict[s
     return dict(zip(texts, w.tolist(), strict=True)), dict(zip(texts, v.tolist(), strict=True))
 
 
-def room_episodes(facts: Iterable[EpisodeFacts], vis: dict[str, Visibility]) -> dict[int, list[TrainEpisode]]:
-    """Per room type, what the fit reads of its usable train episodes (``facts``: their
-    :class:`EpisodeFacts`, ``vis``: their visibility by episode id): each room type's object
-    universe is the types seen in its own train episodes."""
-    by_room: dict[int, list[EpisodeFacts]] = {}
-    for f in facts:
-        by_room.setdefault(vis[f.episode_id].room, []).append(f)
-    out = {}
-    for r, fs in sorted(by_room.items()):
-        universe = train_universe(vis[f.episode_id] for f in fs)
-        out[r] = [TrainEpisode.of(f, vis[f.episode_id], universe) for f in fs]
-    return out
+def train_episodes(facts: Iterable[EpisodeFacts], vis: dict[str, Visibility]) -> list[TrainEpisode]:
+    """What the fit reads of the usable train episodes of one room type (``facts``: their
+    :class:`EpisodeFacts`, ``vis``: their visibility by episode id): the room type's object
+    universe is the types seen in these episodes."""
+    facts = list(facts)
+    universe = train_universe(vis[f.episode_id] for f in facts)
+    return [TrainEpisode.of(f, vis[f.episode_id], universe) for f in facts]
 
 
 def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
                    max_per_type: int = 10) -> Priors:
-    """Priors from the usable train episodes and their visibility (see :func:`room_episodes`)."""
-    return fit_priors([e for eps in room_episodes(facts, vis).values() for e in eps], max_per_type)
+    """Priors from the usable train episodes and their visibility: per room type
+    (:attr:`Visibility.room`), :func:`fit_room` of its :func:`train_episodes`."""
+    by_room: dict[int, list[EpisodeFacts]] = {}
+    for f in facts:
+        by_room.setdefault(vis[f.episode_id].room, []).append(f)
+    if not by_room:
+        raise ValueError("no usable train episodes to compute priors from")
+    return Priors(max_per_type, {r: fit_room(train_episodes(fs, vis), max_per_type)
+                                 for r, fs in sorted(by_room.items())})
 
 
 def fit_priors(episodes: Sequence[TrainEpisode], max_per_type: int = 10) -> Priors:
@@ -267,4 +269,4 @@ def fit_room(episodes: Sequence[TrainEpisode], max_per_type: int = 10) -> RoomPr
 _FIT = {"object": _object_fit, "step": _step_fit}
 
 
-__all__ = ["TrainEpisode", "compute_priors", "fit_priors", "fit_room", "room_episodes", "train_universe"]
+__all__ = ["TrainEpisode", "compute_priors", "fit_priors", "fit_room", "train_episodes", "train_universe"]
