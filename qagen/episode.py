@@ -8,9 +8,11 @@ quarantined with its reason instead of failing the run.
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+import msgspec
 import orjson
 
 # Low-action keys that AI2-THOR needs to re-execute a step (ALFRED's replay keeps these).
@@ -124,42 +126,12 @@ class Episode:
         return orjson.dumps(self, default=_fields, option=opts)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Episode:
-        return cls(
-            episode_id=d["episode_id"],
-            split=d["split"],
-            task_path=d["task_path"],
-            scene=d["scene"],
-            scene_num=d["scene_num"],
-            task_type=d["task_type"],
-            pddl_params=d["pddl_params"],
-            init_action=d["init_action"],
-            object_poses=tuple(ObjectPose(**p) for p in d["object_poses"]),
-            object_toggles=tuple(d["object_toggles"]),
-            dirty_and_empty=d["dirty_and_empty"],
-            random_seed=d["random_seed"],
-            high_pddl=tuple(
-                HighStep(h["high_idx"], h["action"], tuple(h["args"]), h["planner"]) for h in d["high_pddl"]
-            ),
-            low_actions=tuple(
-                LowAction(
-                    a["idx"],
-                    a["high_idx"],
-                    a["action"],
-                    a["object_id"],
-                    a["receptacle_object_id"],
-                    tuple(a["bbox"]) if a["bbox"] is not None else None,
-                    a["api"],
-                )
-                for a in d["low_actions"]
-            ),
-            annotations=tuple(Annotation(a["task_desc"], tuple(a["high_descs"])) for a in d["annotations"]),
-            source=d.get("source", ""),
-        )
-
-    @classmethod
     def from_json(cls, data: bytes | str) -> Episode:
-        return cls.from_dict(orjson.loads(data))
+        """The episode ``to_json`` wrote (msgspec builds the records straight from the JSON)."""
+        return _EPISODE_DECODER.decode(data)
+
+
+_EPISODE_DECODER = msgspec.json.Decoder(Episode)
 
 
 def _fields(record: Any) -> dict[str, Any]:
@@ -168,155 +140,202 @@ def _fields(record: Any) -> dict[str, Any]:
 
 
 # -- parsing ------------------------------------------------------------------------
+# The part of traj_data.json an Episode is made from, as msgspec types: decoding checks every
+# type and skips the rest (the images list, the masks: most of the bytes) without building
+# Python objects for it. A field the checks below need but the types cannot express (a known
+# action, an id an interaction needs, indices in order) is checked after decoding.
 
 
-def _get(d: Any, key: str, typ: type | tuple[type, ...], source: str, path: str) -> Any:
-    if not isinstance(d, dict):
-        raise EpisodeError(source, path.rsplit(".", 1)[0] or path, "expected an object")
-    if key not in d:
-        raise EpisodeError(source, path, "missing")
-    v = d[key]
-    if typ is float:
-        typ = (int, float)
-    if not isinstance(v, typ) or (isinstance(v, bool) and typ in ((int, float), int)):
-        tname = typ.__name__ if isinstance(typ, type) else "/".join(t.__name__ for t in typ)
-        raise EpisodeError(source, path, f"expected {tname}, got {type(v).__name__}")
-    return v
+class _Xyz(msgspec.Struct):
+    x: float
+    y: float
+    z: float
+
+
+class _Rotation(msgspec.Struct):
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+
+
+class _Pose(msgspec.Struct):
+    objectName: str  # noqa: N815 (ALFRED's names)
+    position: _Xyz
+    rotation: _Rotation | None = None
+
+
+class _Init(msgspec.Struct):
+    x: float
+    y: float
+    z: float
+    rotation: float
+    horizon: float
+
+
+class _Scene(msgspec.Struct):
+    floor_plan: str
+    scene_num: int
+    init_action: _Init
+    object_poses: list[_Pose]
+    object_toggles: list[Any] = []
+    dirty_and_empty: Any = False
+    random_seed: int = 0
+
+
+class _Discrete(msgspec.Struct):
+    action: str
+    args: list[str]
+
+
+class _High(msgspec.Struct):
+    discrete_action: _Discrete
+    high_idx: int
+    planner_action: dict[str, Any] | None = None
+
+
+class _LowArgs(msgspec.Struct):
+    bbox: Any = None  # "mask", beside it, is skipped
+
+
+class _LowDiscrete(msgspec.Struct):
+    args: _LowArgs | list[Any] | None = None
+
+
+class _Api(msgspec.Struct):
+    action: str
+    objectId: Any = msgspec.UNSET  # noqa: N815
+    receptacleObjectId: Any = msgspec.UNSET  # noqa: N815
+    placeStationary: Any = msgspec.UNSET  # noqa: N815
+    forceAction: Any = msgspec.UNSET  # noqa: N815
+    moveMagnitude: Any = msgspec.UNSET  # noqa: N815
+
+
+class _Low(msgspec.Struct):
+    api_action: _Api
+    high_idx: int
+    discrete_action: _LowDiscrete | None = None
+
+
+class _Plan(msgspec.Struct):
+    high_pddl: list[_High]
+    low_actions: list[_Low]
+
+
+class _Ann(msgspec.Struct):
+    task_desc: str
+    high_descs: list[str]
+
+
+class _Anns(msgspec.Struct):
+    anns: list[_Ann]
+
+
+class _Traj(msgspec.Struct):
+    task_id: str
+    scene: _Scene
+    plan: _Plan | None = None  # absent on the test splits (and so are the fields below)
+    task_type: str | msgspec.UnsetType = msgspec.UNSET
+    pddl_params: dict[str, Any] | msgspec.UnsetType = msgspec.UNSET
+    turk_annotations: _Anns | msgspec.UnsetType = msgspec.UNSET
+
+
+_DECODER = msgspec.json.Decoder(_Traj)
+_AT = re.compile(r"^(.*?)(?: - at `\$(.*)`)?$", re.S)
+_MISSING = re.compile(r"^Object missing required field `(.+)`$")
+
+
+def _checked(data: bytes | dict, source: str) -> _Traj:
+    """Decode (bytes) or convert (a loaded dict) and type-check; an EpisodeError names the field."""
+    try:
+        if isinstance(data, bytes | bytearray):
+            try:
+                bytes(data).decode("utf-8")
+            except UnicodeDecodeError as e:
+                raise EpisodeError(source, "<file>", f"not UTF-8 ({e.reason} at byte {e.start})") from None
+            return _DECODER.decode(data)
+        return msgspec.convert(data, _Traj)
+    except msgspec.ValidationError as e:
+        message, path = _AT.match(str(e)).groups()
+        path = (path or "").lstrip(".")
+        missing = _MISSING.match(message)
+        if missing:
+            path, message = f"{path}.{missing.group(1)}".lstrip("."), "missing"
+        else:
+            message = message[0].lower() + message[1:].replace("`", "")
+        raise EpisodeError(source, path or "<file>", message) from None
+    except msgspec.DecodeError as e:
+        raise EpisodeError(source, "<file>", f"invalid JSON ({e})") from None
 
 
 def parse_episode(data: bytes | dict, split: str, task_path: str, source: str) -> Episode:
     """Parse and check one traj_data.json (bytes or already-loaded dict)."""
-    if isinstance(data, bytes | bytearray):
-        try:
-            text = bytes(data).decode("utf-8")
-        except UnicodeDecodeError as e:
-            raise EpisodeError(source, "<file>", f"not UTF-8 ({e.reason} at byte {e.start})") from None
-        try:
-            d = orjson.loads(text)
-        except orjson.JSONDecodeError as e:
-            raise EpisodeError(source, "<file>", f"invalid JSON ({e})") from None
-    else:
-        d = data
-    if not isinstance(d, dict):
-        raise EpisodeError(source, "<file>", "top level is not an object")
-
-    task_id = _get(d, "task_id", str, source, "task_id")
-    scene = _get(d, "scene", dict, source, "scene")
-    if "plan" not in d:
+    d = _checked(data, source)
+    if d.plan is None:
         raise EpisodeError(source, "plan", "missing (test splits have no plan; nothing to replay)")
-    task_type = _get(d, "task_type", str, source, "task_type")
-    pddl = _get(d, "pddl_params", dict, source, "pddl_params")
-    floor_plan = _get(scene, "floor_plan", str, source, "scene.floor_plan")
-    scene_num = _get(scene, "scene_num", int, source, "scene.scene_num")
-    init = _get(scene, "init_action", dict, source, "scene.init_action")
-    init_action = {
-        k: float(_get(init, k, float, source, f"scene.init_action.{k}"))
-        for k in ("x", "y", "z", "rotation", "horizon")
-    }
-    poses = []
-    for i, p in enumerate(_get(scene, "object_poses", list, source, "scene.object_poses")):
-        base = f"scene.object_poses[{i}]"
-        name = _get(p, "objectName", str, source, f"{base}.objectName")
-        pos = _get(p, "position", dict, source, f"{base}.position")
-        rot = p.get("rotation") or {}
-        poses.append(
-            ObjectPose(
-                name,
-                *(float(_get(pos, k, float, source, f"{base}.position.{k}")) for k in "xyz"),
-                *(float(rot.get(k, 0.0)) for k in "xyz"),
-            )
-        )
-    toggles = (
-        _get(scene, "object_toggles", list, source, "scene.object_toggles")
-        if "object_toggles" in scene
-        else []
+    for name in ("task_type", "pddl_params", "turk_annotations"):
+        if getattr(d, name) is msgspec.UNSET:
+            raise EpisodeError(source, name, "missing")
+    scene, plan = d.scene, d.plan
+    ia = scene.init_action
+    poses = tuple(
+        ObjectPose(p.objectName, p.position.x, p.position.y, p.position.z,
+                   *((p.rotation.x, p.rotation.y, p.rotation.z) if p.rotation else (0.0, 0.0, 0.0)))
+        for p in scene.object_poses
     )
-    dirty = bool(scene.get("dirty_and_empty", False))
-    seed = scene.get("random_seed", 0)
-    if not isinstance(seed, int):
-        raise EpisodeError(source, "scene.random_seed", f"expected int, got {type(seed).__name__}")
-
-    plan = _get(d, "plan", dict, source, "plan")
-    hp = _get(plan, "high_pddl", list, source, "plan.high_pddl")
-    if not hp:
+    if not plan.high_pddl:
         raise EpisodeError(source, "plan.high_pddl", "empty")
     high = []
-    for i, h in enumerate(hp):
+    for i, h in enumerate(plan.high_pddl):
         base = f"plan.high_pddl[{i}]"
-        da = _get(h, "discrete_action", dict, source, f"{base}.discrete_action")
-        action = _get(da, "action", str, source, f"{base}.discrete_action.action")
-        args = _get(da, "args", list, source, f"{base}.discrete_action.args")
-        if not all(isinstance(a, str) for a in args):
-            raise EpisodeError(source, f"{base}.discrete_action.args", "expected a list of strings")
-        hidx = _get(h, "high_idx", int, source, f"{base}.high_idx")
-        if hidx != i:
-            raise EpisodeError(source, f"{base}.high_idx", f"is {hidx}, expected {i}")
-        planner = h.get("planner_action") or {}
-        if not isinstance(planner, dict):
-            raise EpisodeError(source, f"{base}.planner_action", "expected an object")
-        if action == "GotoLocation":
+        if h.high_idx != i:
+            raise EpisodeError(source, f"{base}.high_idx", f"is {h.high_idx}, expected {i}")
+        planner = h.planner_action or {}
+        if h.discrete_action.action == "GotoLocation":
             loc = planner.get("location")
             if not isinstance(loc, str) or len(loc.split("|")) != 5:
                 raise EpisodeError(source, f"{base}.planner_action.location", f"bad location {loc!r}")
-        high.append(HighStep(hidx, action, tuple(args), planner))
+        high.append(HighStep(i, h.discrete_action.action, tuple(h.discrete_action.args), planner))
 
-    la = _get(plan, "low_actions", list, source, "plan.low_actions")
-    if not la:
+    if not plan.low_actions:
         raise EpisodeError(source, "plan.low_actions", "empty")
     lows = []
     last_h = 0
-    for i, a in enumerate(la):
+    for i, a in enumerate(plan.low_actions):
         base = f"plan.low_actions[{i}]"
-        api = _get(a, "api_action", dict, source, f"{base}.api_action")
-        action = _get(api, "action", str, source, f"{base}.api_action.action")
+        api = a.api_action
+        action = api.action
         if action not in NAV_ACTIONS and action not in INTERACT_ACTIONS:
             raise EpisodeError(source, f"{base}.api_action.action", f"unknown action {action!r}")
-        hidx = _get(a, "high_idx", int, source, f"{base}.high_idx")
+        hidx = a.high_idx
         if not (0 <= hidx < len(high)) or hidx < last_h:
             raise EpisodeError(source, f"{base}.high_idx", f"{hidx} out of order or outside the plan")
         last_h = hidx
-        oid = api.get("objectId")
-        rid = api.get("receptacleObjectId")
-        if action in INTERACT_ACTIONS and not isinstance(oid, str):
+        oid = api.objectId if isinstance(api.objectId, str) else None
+        rid = api.receptacleObjectId if isinstance(api.receptacleObjectId, str) else None
+        if action in INTERACT_ACTIONS and oid is None:
             raise EpisodeError(source, f"{base}.api_action.objectId", "missing for an interaction")
         bbox = None
-        dargs = (a.get("discrete_action") or {}).get("args")
-        if isinstance(dargs, dict) and isinstance(dargs.get("bbox"), list) and len(dargs["bbox"]) == 4:
-            bbox = tuple(int(v) for v in dargs["bbox"])
-        keep = {k: api[k] for k in API_KEYS if k in api}
-        lows.append(LowAction(i, hidx, action, oid, rid if isinstance(rid, str) else None, bbox, keep))
-
-    anns_raw = _get(
-        _get(d, "turk_annotations", dict, source, "turk_annotations"),
-        "anns",
-        list,
-        source,
-        "turk_annotations.anns",
-    )
-    anns = []
-    for i, a in enumerate(anns_raw):
-        base = f"turk_annotations.anns[{i}]"
-        td = _get(a, "task_desc", str, source, f"{base}.task_desc")
-        hd = _get(a, "high_descs", list, source, f"{base}.high_descs")
-        if not all(isinstance(s, str) for s in hd):
-            raise EpisodeError(source, f"{base}.high_descs", "expected a list of strings")
-        anns.append(Annotation(td, tuple(hd)))
+        args = a.discrete_action.args if a.discrete_action is not None else None
+        if isinstance(args, _LowArgs) and isinstance(args.bbox, list) and len(args.bbox) == 4:
+            bbox = tuple(int(v) for v in args.bbox)
+        keep = {k: v for k in API_KEYS if (v := getattr(api, k)) is not msgspec.UNSET}
+        lows.append(LowAction(i, hidx, action, oid, rid, bbox, keep))
 
     return Episode(
-        episode_id=task_id,
+        episode_id=d.task_id,
         split=split,
         task_path=task_path,
-        scene=floor_plan,
-        scene_num=scene_num,
-        task_type=task_type,
-        pddl_params=pddl,
-        init_action=init_action,
-        object_poses=tuple(poses),
-        object_toggles=tuple(toggles),
-        dirty_and_empty=dirty,
-        random_seed=seed,
+        scene=scene.floor_plan,
+        scene_num=scene.scene_num,
+        task_type=d.task_type,
+        pddl_params=d.pddl_params,
+        init_action={"x": ia.x, "y": ia.y, "z": ia.z, "rotation": ia.rotation, "horizon": ia.horizon},
+        object_poses=poses,
+        object_toggles=tuple(scene.object_toggles),
+        dirty_and_empty=bool(scene.dirty_and_empty),
+        random_seed=scene.random_seed,
         high_pddl=tuple(high),
         low_actions=tuple(lows),
-        annotations=tuple(anns),
+        annotations=tuple(Annotation(a.task_desc, tuple(a.high_descs)) for a in d.turk_annotations.anns),
         source=source,
     )

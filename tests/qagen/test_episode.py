@@ -74,7 +74,11 @@ def test_small_trajectory_round_trips():
         (lambda d: d["plan"]["high_pddl"][0]["planner_action"].update(location="loc|1"),
          "plan.high_pddl[0].planner_action.location"),
         (lambda d: d["turk_annotations"]["anns"][0].update(high_descs=[1, 2]),
-         "turk_annotations.anns[0].high_descs"),
+         "turk_annotations.anns[0].high_descs[0]"),
+        (lambda d: d["scene"]["object_poses"][0]["position"].pop("y"), "scene.object_poses[0].position.y"),
+        (lambda d: d["scene"].update(scene_num=True), "scene.scene_num"),
+        (lambda d: d["plan"]["low_actions"][1]["discrete_action"].update(args="bbox"),
+         "plan.low_actions[1].discrete_action.args"),
     ],
 )
 def test_damage_names_the_field(damage, field):
@@ -84,6 +88,21 @@ def test_damage_names_the_field(damage, field):
         parse_episode(orjson.dumps(d), "train", "t", "some/traj_data.json")
     assert e.value.field == field
     assert "some/traj_data.json" in str(e.value)
+
+
+def test_damage_says_what_is_wrong():
+    d = copy.deepcopy(small_traj())
+    d["scene"]["init_action"]["x"] = "one"
+    with pytest.raises(EpisodeError) as e:
+        parse_episode(d, "train", "t", "f.json")  # a loaded dict is checked the same way
+    assert e.value.reason == "scene.init_action.x: expected float, got str"
+    d["scene"]["init_action"].pop("x")
+    with pytest.raises(EpisodeError) as e:
+        parse_episode(orjson.dumps(d), "train", "t", "f.json")
+    assert e.value.reason == "scene.init_action.x: missing"
+    with pytest.raises(EpisodeError) as e:
+        parse_episode(b"[1, 2]", "train", "t", "f.json")
+    assert e.value.reason == "<file>: expected object, got array"
 
 
 def test_truncated_and_non_utf8_bytes():
