@@ -138,13 +138,14 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     vis_ids = _per_state(s_idx[vis], o_idx[vis], ids, L + 1)
     rows = []
     types_of: dict[tuple[str, ...], tuple[str, ...]] = {}  # neighbouring states mostly see the same set
+    type_of = {o.oid: o.type for o in scene.objs.values()}  # object_type of each id
     for k, (x, y, z, rotation, horizon) in enumerate(poses.tolist()):
         la = ep.low_actions[k] if k < L else None
         seen, close = vis_ids[k], near_ids[k]
         if carried[k]:  # the held object (and what it holds) counts as visible
             seen, close = tuple(sorted(seen + carried[k])), tuple(sorted(close + carried[k]))
         if seen not in types_of:
-            types_of[seen] = tuple(sorted({object_type(i) for i in seen}))
+            types_of[seen] = tuple(sorted({type_of[i] for i in seen}))
         rows.append(
             StateRow(
                 state_idx=k,

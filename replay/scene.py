@@ -96,6 +96,7 @@ class SceneState:
         self.objs: dict[str, _Obj] = {}
         self.open: set[str] = set()
         self.held: str | None = None
+        self._sorted: list[_Obj] | None = None  # objs by id (objects are added, never removed)
         for p in ep.object_poses:
             oid = thor_object_id(p.object_type, p.x, p.y, p.z)
             if oid not in self.objs:
@@ -145,7 +146,8 @@ class SceneState:
         p = np.stack([o.pivot for o in movable])
         d = p[:, None, :] - c[None, :, :]  # (movable, boxes, 3)
         inside = np.all(np.abs(d) <= h[None, :, :], axis=2)
-        inside &= np.array([[o.oid != b.oid for b in boxes] for o in movable])  # a Box is not in itself
+        ids = np.array([o.oid for o in movable])
+        inside &= ids[:, None] != np.array([b.oid for b in boxes])[None, :]  # a Box is not in itself
         dist = np.where(inside, np.einsum("mbk,mbk->mb", d, d), np.inf)
         for m in np.flatnonzero(inside.any(axis=1)):
             o, box = movable[m], boxes[int(np.argmin(dist[m]))]
@@ -200,9 +202,10 @@ class SceneState:
     def snapshot(self) -> list[_Obj]:
         """Objects that can be seen now (not hidden, not carried), sorted by id."""
         carried = set(self.carried())
-        live = [o for o in self.objs.values() if o.exists and o.oid not in carried and not self.hidden(o)]
-        live.sort(key=lambda o: o.oid)
-        return live
+        if self._sorted is None or len(self._sorted) != len(self.objs):  # slicing adds objects
+            self._sorted = sorted(self.objs.values(), key=lambda o: o.oid)
+        return [o for o in self._sorted if o.exists and o.oid not in carried
+                and (o.container is None or not self.hidden(o))]
 
     def get(self, oid: str, k: int) -> _Obj:
         o = self.objs.get(oid)
