@@ -13,7 +13,6 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import msgspec
-import orjson
 
 # Low-action keys that AI2-THOR needs to re-execute a step (ALFRED's replay keeps these).
 API_KEYS = ("action", "objectId", "receptacleObjectId", "placeStationary", "forceAction", "moveMagnitude")
@@ -120,10 +119,8 @@ class Episode:
         return asdict(self)
 
     def to_json(self) -> bytes:
-        """``to_dict()`` as key-sorted JSON, without building it: ``asdict`` deep-copies every
-        nested dict and was most of ingest's time."""
-        opts = orjson.OPT_SORT_KEYS | orjson.OPT_PASSTHROUGH_DATACLASS
-        return orjson.dumps(self, default=_fields, option=opts)
+        """``to_dict()`` as key-sorted JSON, written by msgspec straight from the records."""
+        return _EPISODE_ENCODER.encode(self)
 
     @classmethod
     def from_json(cls, data: bytes | str) -> Episode:
@@ -132,11 +129,7 @@ class Episode:
 
 
 _EPISODE_DECODER = msgspec.json.Decoder(Episode)
-
-
-def _fields(record: Any) -> dict[str, Any]:
-    # orjson writes dataclass fields in declaration order; as a dict they are sorted like to_dict's
-    return {name: getattr(record, name) for name in record.__dataclass_fields__}
+_EPISODE_ENCODER = msgspec.json.Encoder(order="sorted")
 
 
 # -- parsing ------------------------------------------------------------------------
