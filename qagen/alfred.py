@@ -57,11 +57,8 @@ def _stream_tar_zst(path: Path) -> Iterator[tuple[tarfile.TarInfo, Callable[[], 
     """(member, read) for each file of the archive; ``read()`` gives its bytes until the
     next member is taken (the stream moves on: a member not read is skipped)."""
     dctx = zstandard.ZstdDecompressor(max_window_size=_ZSTD_WINDOW)
-    with open(path, "rb") as fh, dctx.stream_reader(fh, read_size=1 << 20) as reader:
-        # "r:", not the stream mode "r|": tarfile then skips a member by seeking, which the zstd
-        # reader does forward in C (decompressing, not copying into Python bytes); the stream
-        # mode copies every member through Python buffers, 2.5x the time of ingest's part reads
-        with tarfile.open(fileobj=reader, mode="r:") as tar:
+    with open(path, "rb") as fh, dctx.stream_reader(fh) as reader:
+        with tarfile.open(fileobj=reader, mode="r|") as tar:
             for member in tar:
                 if member.isfile():
                     yield member, tar.extractfile(member).read
