@@ -72,8 +72,8 @@ def _row(raw) -> IngestRow:
 
 def _ingest_part(job: tuple[str, str, int, int]) -> list[IngestRow]:
     """The rows of one part of a split: every ``parts``-th trajectory of its archive. Each
-    worker decompresses the whole archive (~0.2 ms an episode) and parses only its own part
-    (~1 ms an episode): parsing, not decompression, is where ingest's time goes."""
+    worker reads the whole archive (zstd and the tar headers, ~0.3 ms an episode) and parses
+    only its own part (~0.7 ms an episode)."""
     path, split, part, parts = job
     return [_row(r) for r in AlfredSource(path).iter_split(split, part, parts)]
 
