@@ -170,7 +170,7 @@ class _Scene(msgspec.Struct):
     scene_num: int
     init_action: _Init
     object_poses: list[_Pose]
-    object_toggles: list[Any] = []
+    object_toggles: list[dict[str, Any]] = []
     dirty_and_empty: Any = False
     random_seed: int = 0
 
@@ -187,7 +187,7 @@ class _High(msgspec.Struct):
 
 
 class _LowArgs(msgspec.Struct):
-    bbox: Any = None  # "mask", beside it, is skipped
+    bbox: list[float] | None = None  # kept when it has 4 numbers; "mask", beside it, is skipped
 
 
 class _LowDiscrete(msgspec.Struct):
@@ -309,7 +309,7 @@ def parse_episode(data: bytes | dict, split: str, task_path: str, source: str) -
             raise EpisodeError(source, f"{base}.api_action.objectId", "missing for an interaction")
         bbox = None
         args = a.discrete_action.args if a.discrete_action is not None else None
-        if isinstance(args, _LowArgs) and isinstance(args.bbox, list) and len(args.bbox) == 4:
+        if isinstance(args, _LowArgs) and args.bbox is not None and len(args.bbox) == 4:
             bbox = tuple(int(v) for v in args.bbox)
         keep = {k: v for k in API_KEYS if (v := getattr(api, k)) is not msgspec.UNSET}
         lows.append(LowAction(i, hidx, action, oid, rid, bbox, keep))

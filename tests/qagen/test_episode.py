@@ -6,6 +6,8 @@ import copy
 
 import orjson
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from qagen.episode import Episode, EpisodeError, parse_episode
 
@@ -125,3 +127,41 @@ def test_every_valid_trajectory_parses(alfred):
             assert ep.task_path.endswith(ep.episode_id)
             n += 1
     assert n == 251 + 255
+
+
+def _paths(node, path=()):
+    """Every (path, value) of a JSON tree, the root included."""
+    yield path, node
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for k, v in items:
+        yield from _paths(v, (*path, k))
+
+
+_JSON = st.recursive(
+    st.none() | st.booleans() | st.integers(-10, 10) | st.floats(allow_nan=False) | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner, max_size=4),
+    max_leaves=8,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_any_damage_is_an_episode_error_or_an_episode(data):
+    """Replacing or removing any one node of a trajectory never raises anything but
+    EpisodeError (ingest quarantines those; anything else would stop the whole run)."""
+    d = copy.deepcopy(small_traj())
+    paths = [p for p, _ in _paths(d) if p]
+    path = data.draw(st.sampled_from(paths))
+    parent = d
+    for k in path[:-1]:
+        parent = parent[k]
+    if isinstance(parent, dict) and data.draw(st.booleans()):
+        del parent[path[-1]]
+    else:
+        parent[path[-1]] = data.draw(_JSON)
+    try:
+        ep = parse_episode(orjson.dumps(d), "train", "t", "f.json")
+    except EpisodeError as e:
+        assert e.field and e.message
+    else:
+        assert Episode.from_json(ep.to_json()) == ep
