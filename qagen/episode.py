@@ -194,13 +194,8 @@ class _LowDiscrete(msgspec.Struct):
     args: _LowArgs | list[Any] | None = None
 
 
-class _Api(msgspec.Struct):
-    action: str
-    objectId: Any = msgspec.UNSET  # noqa: N815
-    receptacleObjectId: Any = msgspec.UNSET  # noqa: N815
-    placeStationary: Any = msgspec.UNSET  # noqa: N815
-    forceAction: Any = msgspec.UNSET  # noqa: N815
-    moveMagnitude: Any = msgspec.UNSET  # noqa: N815
+# api_action: its action, and each other key of API_KEYS as recorded (UNSET where absent)
+_Api = msgspec.defstruct("_Api", [("action", str)] + [(k, Any, msgspec.UNSET) for k in API_KEYS[1:]])
 
 
 class _Low(msgspec.Struct):
@@ -241,7 +236,7 @@ def _checked(data: bytes | dict, source: str) -> _Traj:
     """Decode (bytes) or convert (a loaded dict) and type-check; an EpisodeError names the field."""
     try:
         if isinstance(data, bytes | bytearray):
-            try:
+            try:  # the decoder checks UTF-8 only in what it keeps: a file must be UTF-8 throughout
                 bytes(data).decode("utf-8")
             except UnicodeDecodeError as e:
                 raise EpisodeError(source, "<file>", f"not UTF-8 ({e.reason} at byte {e.start})") from None
@@ -270,11 +265,10 @@ def parse_episode(data: bytes | dict, split: str, task_path: str, source: str) -
             raise EpisodeError(source, name, "missing")
     scene, plan = d.scene, d.plan
     ia = scene.init_action
-    poses = tuple(
-        ObjectPose(p.objectName, p.position.x, p.position.y, p.position.z,
-                   *((p.rotation.x, p.rotation.y, p.rotation.z) if p.rotation else (0.0, 0.0, 0.0)))
-        for p in scene.object_poses
-    )
+    poses = []
+    for p in scene.object_poses:
+        r = p.rotation if p.rotation is not None else _Rotation()
+        poses.append(ObjectPose(p.objectName, p.position.x, p.position.y, p.position.z, r.x, r.y, r.z))
     if not plan.high_pddl:
         raise EpisodeError(source, "plan.high_pddl", "empty")
     high = []
@@ -323,7 +317,7 @@ def parse_episode(data: bytes | dict, split: str, task_path: str, source: str) -
         task_type=d.task_type,
         pddl_params=d.pddl_params,
         init_action={"x": ia.x, "y": ia.y, "z": ia.z, "rotation": ia.rotation, "horizon": ia.horizon},
-        object_poses=poses,
+        object_poses=tuple(poses),
         object_toggles=tuple(scene.object_toggles),
         dirty_and_empty=bool(scene.dirty_and_empty),
         random_seed=scene.random_seed,

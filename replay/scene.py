@@ -180,6 +180,8 @@ class SceneState:
 
     # -- queries -------------------------------------------------------------------------
     def hidden(self, o: _Obj) -> bool:
+        if o.container is None:  # most objects: no walk, no set
+            return False
         seen: set[str] = set()
         while o.container is not None and o.container not in seen:
             if o.container not in self.open:
@@ -204,8 +206,7 @@ class SceneState:
         carried = set(self.carried())
         if self._sorted is None or len(self._sorted) != len(self.objs):  # slicing adds objects
             self._sorted = sorted(self.objs.values(), key=lambda o: o.oid)
-        return [o for o in self._sorted if o.exists and o.oid not in carried
-                and (o.container is None or not self.hidden(o))]
+        return [o for o in self._sorted if o.exists and o.oid not in carried and not self.hidden(o)]
 
     def get(self, oid: str, k: int) -> _Obj:
         o = self.objs.get(oid)
