@@ -10,9 +10,10 @@ tables; every backend writes the same tables, tagged with its name.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
-from qagen.episode import Episode
+if TYPE_CHECKING:  # not at run time: qagen's package, while it loads, imports object_type from here
+    from qagen.episode import Episode
 
 
 class ReplayError(RuntimeError):
