@@ -10,7 +10,7 @@ tables; every backend writes the same tables, tagged with its name.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 if TYPE_CHECKING:  # not at run time: qagen's package, while it loads, imports object_type from here
     from qagen.episode import Episode
@@ -34,8 +34,10 @@ class SceneLayout:
     openable: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
 
 
-@dataclass(frozen=True, slots=True)
-class StateRow:
+class StateRow(NamedTuple):
+    """One state of an episode (a named tuple: a replay makes ~50 an episode, and
+    ``replay.tables.states_columns`` transposes them into columns at once)."""
+
     state_idx: int
     high_idx: int  # of low action k; for the final state, the last one's
     action: str  # api action of low action k; "End" for the final state

@@ -112,14 +112,15 @@ def pairs_in_view(
     gap = np.maximum(np.abs(d) - hw, 0.0)
     # the capsule reaches down from the eye: only a box wholly above the eye has a vertical gap
     gap[:, 1] = np.maximum(d[:, 1] - hw[:, 1], 0.0)
-    dist2 = (gap * gap).sum(axis=1)
+    gap *= gap
+    dist2 = gap[:, 0] + gap[:, 1] + gap[:, 2]  # numpy's order of summing three items
     idx = np.flatnonzero(dist2 <= max(r for r, _ in rules) ** 2)
     if not len(idx):
         return outs
     dist2 = dist2[idx]
     cams = idx if pair_state is None else pair_state[idx]
     boxes = idx if pair_box is None else pair_box[idx]
-    cc = (d[idx][:, None, :] * cam_axes[cams]).sum(axis=2)  # box centres in camera coordinates
+    cc = _rows_dot(d[idx], cam_axes[cams])  # box centres in camera coordinates
     # A box's half-axes in camera coordinates depend only on the box and the camera's turn, and
     # most pairs share both with others: they are computed once per distinct (camera, box).
     combo, pair_combo = np.unique(cams * len(box_axes) + boxes, return_inverse=True)
@@ -128,7 +129,9 @@ def pairs_in_view(
     planes = np.concatenate([side_planes(fov) for _, fov in rules]).T  # (3, 4 R)
     spread = np.abs(ac @ planes).sum(axis=1)
     reach = (cc @ planes + spread[pair_combo]).reshape(len(idx), len(rules), 4)
-    inside = reach.min(axis=2) >= 0.0  # (pairs, rules): inside all 4 planes
+    # (pairs, rules): inside all 4 planes (the least reach of four, without a reduction per pair)
+    r0, r1, r2, r3 = np.moveaxis(reach, 2, 0)
+    inside = np.minimum(np.minimum(r0, r1), np.minimum(r2, r3)) >= 0.0
     for r, (out, (max_distance, half_fov_deg)) in enumerate(zip(outs, rules, strict=True)):
         cand = inside[:, r] & (dist2 <= max_distance * max_distance)
         # The plane tests alone let a big box beside the frustum through (it reaches into each
@@ -224,6 +227,13 @@ def project_boxes(centre: np.ndarray, box_axes: np.ndarray, eye: np.ndarray, cam
     out = np.clip(np.stack([u.min(1), v.min(1), u.max(1), v.max(1)], axis=1), 0, IMAGE_SIZE)
     out[np.any(z <= 1e-6, axis=1)] = np.nan
     return out
+
+
+def _rows_dot(v: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """(n, 3): row i of ``m[i]`` (n, 3, 3) dotted with ``v[i]`` (n, 3), each sum taken left to
+    right as numpy sums three items, without a reduction per element."""
+    x, y, z = v[:, 0:1], v[:, 1:2], v[:, 2:3]
+    return x * m[:, :, 0] + y * m[:, :, 1] + z * m[:, :, 2]
 
 
 def _in_view(cam: np.ndarray, tan: float) -> np.ndarray:

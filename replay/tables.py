@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from .base import EpisodeReplay
+from .base import EpisodeReplay, StateRow
 
 STATES_SCHEMA = pa.schema(
     [
@@ -57,34 +57,23 @@ SCHEMA_DIR = Path(__file__).resolve().parent.parent / "qagen" / "schemas"
 
 
 _LISTS = ("visible_object_ids", "visible_types", "near_objects")
-_SCALARS = ("episode_id", "split", "state_idx", "high_idx", "action", "x", "y", "z", "rotation", "horizon")
 
 
 def states_columns(rep: EpisodeReplay) -> dict[str, list]:
     """One replay's states as flat column lists (cheap to pickle back from a worker): the list
     columns as all their items in a row plus each state's count, ``<name>_n``."""
-    st = rep.states
-    n = len(st)
-    cols: dict[str, list] = {
-        "episode_id": [rep.episode_id] * n,
-        "split": [rep.split] * n,
-        "state_idx": [s.state_idx for s in st],
-        "high_idx": [s.high_idx for s in st],
-        "action": [s.action for s in st],
-        "x": [s.x for s in st],
-        "y": [s.y for s in st],
-        "z": [s.z for s in st],
-        "rotation": [s.rotation for s in st],
-        "horizon": [s.horizon for s in st],
-        "target_u": [s.target_xy[0] if s.target_xy else None for s in st],
-        "target_v": [s.target_xy[1] if s.target_xy else None for s in st],
-        "target_bbox": [s.target_bbox for s in st],
-    }
-    for name, attr in zip(_LISTS, ("visible_object_ids", "visible_types", "near_object_ids"), strict=True):
-        lists = [getattr(s, attr) for s in st]
+    n = len(rep.states)
+    by_field = zip(*rep.states, strict=True) if n else ([] for _ in StateRow._fields)  # rows → columns
+    cols: dict[str, Any] = {f: list(c) for f, c in zip(StateRow._fields, by_field, strict=True)}
+    xy = cols.pop("target_xy")
+    cols["target_u"] = [t[0] if t else None for t in xy]
+    cols["target_v"] = [t[1] if t else None for t in xy]
+    cols["near_objects"] = cols.pop("near_object_ids")
+    for name in _LISTS:
+        lists = cols[name]
         cols[name] = [v for x in lists for v in x]
         cols[name + "_n"] = [len(x) for x in lists]
-    return cols
+    return {"episode_id": [rep.episode_id] * n, "split": [rep.split] * n, **cols}
 
 
 def states_table(parts: list[dict[str, list]]) -> pa.Table:
