@@ -123,8 +123,8 @@ def generate_rows(usable: dict[str, list[UsableEpisode]], pools: dict[str, dict[
              for s, eps in usable.items() for lo in range(0, len(eps), CHUNK)]
     try:
         done = map_items(generate_chunk, items, workers=workers, executor=executor, desc="generate",
-                         progress=progress, initargs=({"usable": usable, "pools": pools, "params": params},),
-                         initializer=_init)
+                         progress=progress, chunksize=1, count=lambda it: it[2] - it[1],
+                         initargs=({"usable": usable, "pools": pools, "params": params},), initializer=_init)
     finally:
         _init({})  # an in-process run leaves nothing behind
     out = {}
