@@ -9,7 +9,7 @@ of the bytes, and all that ``qagen build`` decodes.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -47,7 +47,7 @@ class IngestRow:
     reason: str
     source: str
     episode: bytes | None  # None when quarantined, or not read (read_episodes(qa_view=True))
-    qa_view: bytes | None = None
+    qa_view: bytes | None = None  # None when quarantined, or not read (read_episodes())
 
     def load(self) -> Episode:
         assert self.episode is not None, "quarantined rows carry no episode"
@@ -152,30 +152,18 @@ def ingest(
     return out
 
 
-def read_episodes(work_dir: str | Path, split: str, rows: Sequence[int] | None = None,
-                  qa_view: bool = False) -> list[IngestRow]:
-    """The split's rows (only the ones at positions ``rows``, in that order, when given: a build
-    worker decodes just its own slice into Python objects). ``qa_view``: read that column and
-    not the full ``episode`` (left None): what question generation needs."""
+def read_episodes(work_dir: str | Path, split: str, qa_view: bool = False) -> list[IngestRow]:
+    """The split's rows with one of the two episode records read, the other left None: the full
+    ``episode`` (what replay needs), or with ``qa_view`` that view (what question generation needs)."""
     path = episodes_path(work_dir, split)
-    skip = "episode" if qa_view else None
+    skip = "episode" if qa_view else "qa_view"
     names = [n for n in EPISODES_SCHEMA.names if n != skip]
     t = read_parquet(path, columns=names)
     missing = [n for n in names if n not in t.column_names]
     if missing:
         raise ValueError(f"{path}: columns {missing} missing (ingested by an older qagen: ingest again)")
-    blobs = [n for n in ("episode", "qa_view") if n in names]
-    if rows is not None:
-        # Not ``t.take``: that would copy half of a ~100 MB episode column only to convert it.
-        d = t.drop_columns(blobs).take(pa.array(rows, pa.int64())).to_pydict()
-        for n in blobs:
-            col = t.column(n)
-            d[n] = [col[i].as_py() for i in rows]
-        n_rows = len(rows)
-    else:
-        d, n_rows = t.to_pydict(), t.num_rows
-    d.setdefault("episode", [None] * n_rows)
-    return [IngestRow(*(d[n][i] for n in EPISODES_SCHEMA.names)) for i in range(n_rows)]
+    d = t.to_pydict() | {skip: [None] * t.num_rows}
+    return [IngestRow(*(d[n][i] for n in EPISODES_SCHEMA.names)) for i in range(t.num_rows)]
 
 
 def iter_ok_episodes(work_dir: str | Path, split: str) -> Iterator[Episode]:

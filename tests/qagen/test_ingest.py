@@ -127,7 +127,7 @@ def test_qa_view_is_the_episode_without_poses_or_navigation(tmp_path):
     ingest(tmp_path / "alfred", ["valid_seen"], tmp_path / "work", progress=False)
     [full] = read_episodes(tmp_path / "work", "valid_seen")
     [view] = read_episodes(tmp_path / "work", "valid_seen", qa_view=True)
-    assert view.episode is None and full.qa_view is not None
+    assert view.episode is None and full.qa_view is None  # each read only the record asked for
     ep, qa = full.load(), view.load_qa_view()
     assert ep.object_poses and not qa.object_poses
     assert any(a.action == "MoveAhead" for a in ep.low_actions)
