@@ -230,8 +230,9 @@ def project_boxes(centre: np.ndarray, box_axes: np.ndarray, eye: np.ndarray, cam
 
 
 def _rows_dot(v: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """(n, 3): row i of ``m[i]`` (n, 3, 3) dotted with ``v[i]`` (n, 3), each sum taken left to
-    right as numpy sums three items, without a reduction per element."""
+    """``out[i, a] = m[i, a] · v[i]`` for m (n, 3, 3) and v (n, 3): each sum of three products
+    taken left to right, as ``(v[:, None, :] * m).sum(axis=2)`` takes it (the same floats),
+    without a reduction call per element."""
     x, y, z = v[:, 0:1], v[:, 1:2], v[:, 2:3]
     return x * m[:, :, 0] + y * m[:, :, 1] + z * m[:, :, 2]
 
