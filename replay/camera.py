@@ -130,8 +130,8 @@ def pairs_in_view(
     spread = np.abs(ac @ planes).sum(axis=1)
     reach = (cc @ planes + spread[pair_combo]).reshape(len(idx), len(rules), 4)
     # (pairs, rules): inside all 4 planes (the least reach of four, without a reduction per pair)
-    r0, r1, r2, r3 = np.moveaxis(reach, 2, 0)
-    inside = np.minimum(np.minimum(r0, r1), np.minimum(r2, r3)) >= 0.0
+    least = np.minimum(np.minimum(reach[..., 0], reach[..., 1]), reach[..., 2])
+    inside = np.minimum(least, reach[..., 3]) >= 0.0
     for r, (out, (max_distance, half_fov_deg)) in enumerate(zip(outs, rules, strict=True)):
         cand = inside[:, r] & (dist2 <= max_distance * max_distance)
         # The plane tests alone let a big box beside the frustum through (it reaches into each
