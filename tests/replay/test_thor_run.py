@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import orjson
 import pyarrow.parquet as pq
@@ -44,6 +45,13 @@ def world(tmp_path, monkeypatch):
     (bin_dir / "xdpyinfo").write_text("#!/bin/sh\nexit 0\n")  # 2.1.0 checks the display with it
     (bin_dir / "xdpyinfo").chmod(0o755)
     monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
+    token = Path.home() / ".ray" / "auth_token"
+    if token.exists():
+        # Ray's driver keeps the token of its first start in this process (~/.ray/auth_token,
+        # which a bare ray.init makes); a local Ray started again under another HOME has its
+        # server look for the token there and die, and ray.init time out. (Without this, the
+        # Ray test below timed out in every run of the suite, after the build's Ray test.)
+        monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(token))
     monkeypatch.setenv("HOME", str(tmp_path / "home"))  # the start lock lives in ~/.ai2thor
     monkeypatch.delenv("DISPLAY", raising=False)
     pids = tmp_path / "pids"
@@ -112,12 +120,7 @@ def test_one_player_per_worker_reused_and_none_outlives_the_run(world, tmp_path)
 
 def test_no_player_outlives_a_run_on_a_local_ray(world, tmp_path):
     pytest.importorskip("ray")
-    try:
-        m = _run(world, tmp_path / "ray", world(), workers=2, executor="ray")
-    except RuntimeError as e:  # Ray's own start on a loaded machine, before any episode ran
-        if "Timed out waiting for file" not in str(e):
-            raise
-        pytest.skip(f"the local Ray did not start: {e}")
+    m = _run(world, tmp_path / "ray", world(), workers=2, executor="ray")
     assert m["splits"]["valid_seen"]["ok"] == 4
     assert 1 <= len(_players(world.pids)) <= 2
     assert _none_alive(world.pids)
