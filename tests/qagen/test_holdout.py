@@ -177,18 +177,25 @@ def test_too_few_types_is_a_clean_error(tmp_path):
     assert res.exit_code == 1 and "Traceback" not in res.output
 
 
-@pytest.mark.skipif(not (RELEASE_V1 / "holdout.json").exists(), reason="releases/v1 has no holdout.json yet")
+# the committed releases with a holdout, oldest first (releases/v1, v2, ...)
+HOLDOUT_RELEASES = sorted((p.parent for p in RELEASE_V1.parent.glob("v*/holdout.json")),
+                          key=lambda r: int(r.name[1:]) if r.name[1:].isdigit() else 0)
+
+
+@pytest.mark.skipif(not HOLDOUT_RELEASES, reason="no committed release has a holdout.json")
 def test_committed_holdout_is_current():
-    committed = read_json(RELEASE_V1 / "holdout.json")
-    if committed["version"] != holdout.HOLDOUT_VERSION:
-        # releases/v1 is frozen with a version-1 holdout (receptacles mixed in); the next release
-        # writes the current version, and then this test compares it.
-        pytest.skip(f"{RELEASE_V1}: holdout.json is version {committed['version']}")
-    assert committed == holdout.make_holdout(RELEASE_V1, committed["seed"])
-    for s in committed["sets"]:
-        assert len(s["types"]) == 5 and all(
-            s["episodes"][sp] for sp in ("train", "valid_seen", "valid_unseen")
-        )
+    # releases/v1 is frozen with a version-1 holdout (receptacles mixed in); the newest release
+    # has the current version, and every release of that version is what make_holdout writes
+    version = holdout.HOLDOUT_VERSION
+    current = [r for r in HOLDOUT_RELEASES if read_json(r / "holdout.json")["version"] == version]
+    assert HOLDOUT_RELEASES[-1] in current, f"{HOLDOUT_RELEASES[-1]}: holdout.json is not version {version}"
+    for rel in current:
+        committed = read_json(rel / "holdout.json")
+        assert committed == holdout.make_holdout(rel, committed["seed"]), rel
+        for s in committed["sets"]:
+            assert len(s["types"]) == 5 and all(
+                s["episodes"][sp] for sp in ("train", "valid_seen", "valid_unseen")
+            )
 
 
 @pytest.mark.skipif(not (RELEASE_V1 / "manifest.json").exists(), reason="releases/v1 not built")
