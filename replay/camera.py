@@ -112,8 +112,7 @@ def pairs_in_view(
     gap = np.maximum(np.abs(d) - hw, 0.0)
     # the capsule reaches down from the eye: only a box wholly above the eye has a vertical gap
     gap[:, 1] = np.maximum(d[:, 1] - hw[:, 1], 0.0)
-    gap *= gap
-    dist2 = gap[:, 0] + gap[:, 1] + gap[:, 2]  # numpy's order of summing three items
+    dist2 = _sum3(gap * gap)
     idx = np.flatnonzero(dist2 <= max(r for r, _ in rules) ** 2)
     if not len(idx):
         return outs
@@ -227,6 +226,12 @@ def project_boxes(centre: np.ndarray, box_axes: np.ndarray, eye: np.ndarray, cam
     out = np.clip(np.stack([u.min(1), v.min(1), u.max(1), v.max(1)], axis=1), 0, IMAGE_SIZE)
     out[np.any(z <= 1e-6, axis=1)] = np.nan
     return out
+
+
+def _sum3(a: np.ndarray) -> np.ndarray:
+    """``a.sum(axis=-1)`` of a last axis of three, the same floats (numpy sums three items left to
+    right), without a reduction call per row."""
+    return a[..., 0] + a[..., 1] + a[..., 2]
 
 
 def _rows_dot(v: np.ndarray, m: np.ndarray) -> np.ndarray:

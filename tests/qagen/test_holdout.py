@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from qagen import holdout
 from qagen.cli import app
 from qagen.fileio import read_json
+from qagen.releases import release_dirs
 from qagen.stats import ReleaseError
 
 from .release_synth import RELEASE_V1, row, write_release, write_rows
@@ -177,9 +178,8 @@ def test_too_few_types_is_a_clean_error(tmp_path):
     assert res.exit_code == 1 and "Traceback" not in res.output
 
 
-# the committed releases with a holdout, oldest first (releases/v1, v2, ...)
-HOLDOUT_RELEASES = sorted((p.parent for p in RELEASE_V1.parent.glob("v*/holdout.json")),
-                          key=lambda r: int(r.name[1:]) if r.name[1:].isdigit() else 0)
+# the committed releases with a holdout, oldest first
+HOLDOUT_RELEASES = [r for r in release_dirs(RELEASE_V1.parent) if (r / "holdout.json").exists()]
 
 
 @pytest.mark.skipif(not HOLDOUT_RELEASES, reason="no committed release has a holdout.json")

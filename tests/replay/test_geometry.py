@@ -400,11 +400,10 @@ def test_a_backend_that_lists_no_instances_vouches_for_no_type():
     assert rep.unplaced_types == ("Apple", "Mug") and rep.object_ids == ()
 
 
-def test_rows_dot_gives_the_floats_of_numpys_own_sum():
+def test_written_out_sums_give_the_floats_of_numpys_own_sum():
     # pairs_in_view's sums of three products, written out so that no reduction runs per pair,
     # must round as the reduction it replaced did: the states tables are compared byte for byte
     rng = np.random.default_rng(7)
     v, m = rng.normal(size=(5000, 3)) * 3, rng.normal(size=(5000, 3, 3))
     assert np.array_equal(camera._rows_dot(v, m), (v[:, None, :] * m).sum(axis=2))
-    g = np.abs(v)
-    assert np.array_equal(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2], (g * g).sum(axis=1))
+    assert np.array_equal(camera._sum3(v * v), (v * v).sum(axis=1))
