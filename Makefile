@@ -6,7 +6,9 @@ EXTRAS ?= dev,train,audit,stats,loaders,ray,thor
 BUILD ?= build
 # The newest release: `make release` writes it, and stats/audit/show/train-smoke read it. An older
 # one (releases/v1) stays as committed; it is remade by checking out its commit (README, "Releases").
-RELEASE ?= releases/v2
+RELEASE ?= releases/v3
+# The release before it: `make release` counts the rows of it that the new rules would no longer ask.
+PREVIOUS ?= releases/v2
 SPLITS ?= train,valid_seen,valid_unseen
 SEED ?= 0
 MAX_PER_TYPE ?= 10
@@ -41,7 +43,7 @@ build: replay
 validate:
 	$(VENV)/bin/qagen validate $(BUILD)/corpus --alfred "$(ALFRED_DATA)" --replay $(BUILD)/replay
 
-release: data  ## the only way a release is produced: data → replay → build → validate (+ fidelity, stats, holdout, audit, card, README tables)
+release: data  ## the only way a release is produced: data → replay → build → validate (+ fidelity, stats, holdout, previous, audit, card, README tables)
 	rm -rf $(BUILD)/release-replay $(RELEASE).tmp
 	$(VENV)/bin/replay --splits train,valid_seen,valid_unseen --out $(BUILD)/release-replay --alfred "$(ALFRED_DATA)" --backend auto
 	$(VENV)/bin/replay report $(BUILD)/release-replay --alfred "$(ALFRED_DATA)" > /dev/null
@@ -51,6 +53,7 @@ release: data  ## the only way a release is produced: data → replay → build 
 	cp $(BUILD)/release-replay/report.json $(RELEASE).tmp/fidelity.json
 	$(VENV)/bin/qagen stats $(RELEASE).tmp
 	$(VENV)/bin/qagen holdout $(RELEASE).tmp --seed 0
+	$(VENV)/bin/qagen previous $(RELEASE).tmp --previous $(PREVIOUS) --replay $(BUILD)/release-replay
 	$(VENV)/bin/qagen audit $(RELEASE).tmp --write-card
 	$(VENV)/bin/qagen validate $(RELEASE).tmp
 	rm -rf $(RELEASE) && mv $(RELEASE).tmp $(RELEASE)

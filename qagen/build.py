@@ -34,7 +34,7 @@ from .qtypes import TABLE
 from .replay_tables import ReplayTablesMissing, replay_model_version, require_tables, scenes_path, states_path
 from .schema import OOD_QTYPES, OOD_SPLIT, QA_SPLITS, SCHEMA_VERSION
 from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards
-from .visibility import replay_backends
+from .visibility import STATES, replay_backends
 
 T = TypeVar("T")
 PRIORS_FILE = "priors.json"
@@ -130,6 +130,8 @@ def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, 
     if skip_counts is None:
         skip_counts = GENERATOR_VERSION not in FROZEN_MANIFESTS
     shards, summaries = _write_splits(out, rows, loaded, include_ood, skip_counts)
+    for sp in splits:
+        summaries[sp]["object_states"] = object_states(loaded[sp].usable, pri)
     manifest = {
         "schema_version": SCHEMA_VERSION,
         "generator_version": GENERATOR_VERSION,
@@ -177,6 +179,17 @@ def _write_splits(out: Path, rows: dict[str, SplitRows], loaded: dict[str, Split
         shards += write_shards(out, OOD_SPLIT, table)
         summaries[OOD_SPLIT] = split_summary(table, OOD_QTYPES)
     return shards, summaries
+
+
+def object_states(usable, pri: Priors) -> dict[str, float]:
+    """How many object types an episode has in each state (``Visibility.state``), on average over
+    the usable episodes: the types of its scene and of its room type's universe, which are all
+    the types its object questions could name."""
+    totals = dict.fromkeys(STATES, 0)
+    for u in usable:
+        for k, n in u.visibility.state_counts(pri.room(u.visibility.room).object_universe).items():
+            totals[k] += n
+    return {k: round(v / max(len(usable), 1), 2) for k, v in totals.items()}
 
 
 def _holdout_episodes(path: Path | None, set_id: int | None) -> tuple[dict[str, set[str]], dict | None]:

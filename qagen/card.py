@@ -14,6 +14,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from .card_changes import changes_section
+from .card_v3 import v3_section
 from .card_sections import (
     ALFRED_BIBTEX,
     PAPER_BIBTEX,
@@ -207,6 +208,7 @@ def render_card(release: str | os.PathLike) -> str:
         f"- rows: {total:,} in {len(manifest.get('shards', []))} Parquet shards; `manifest.json` lists each "
         "shard with its row count and sha256",
         "",
+        *(["## What changed in generator 3", "", v3_section(release, manifest), ""] if major >= 3 else []),
         *(["## What changed since v1", "", changes_section(release, manifest, splits, audit), ""]
           if major >= 2 else []),
         "## Loading",

@@ -20,7 +20,7 @@ from .questions import QA, Context, EpisodeFacts, NoQuestion, SentencePool, epis
 from .rows import row_dict
 from .visibility import Visibility
 
-GENERATOR_VERSION = "2.3"
+GENERATOR_VERSION = "3.0"
 DEFAULT_QTYPES = tuple(TABLE)
 # Reasons the base itself gives, beside the generators' own.
 ALL_ASKED = "every question already asked by an earlier type"

@@ -14,7 +14,7 @@ import numpy as np
 
 from .priors import Priors, RoomPriors
 from .qtypes import TABLE
-from .questions import EpisodeFacts, object_negatives
+from .questions import EpisodeFacts, object_negatives, object_positives
 from .questions.objects import IN_SCENE_WEIGHT
 from .visibility import Visibility
 
@@ -106,8 +106,8 @@ class TrainEpisode(NamedTuple):
         """``universe``: :func:`train_universe` of the train episodes of its room type, as the
         generator will see it in :attr:`RoomPriors.object_universe`."""
         neg = tuple(object_negatives(vis, universe))
-        return cls(facts.episode_id, tuple((s.verb, s.text) for s in facts.steps), facts.done, vis.seen,
-                   neg, vis.room, frozenset(neg) & vis.scene)
+        return cls(facts.episode_id, tuple((s.verb, s.text) for s in facts.steps), facts.done,
+                   frozenset(object_positives(vis)), neg, vis.room, frozenset(neg) & vis.scene)
 
 
 def train_universe(visibilities: Iterable[Visibility]) -> tuple[str, ...]:

@@ -52,6 +52,31 @@ class Visibility:
             return self.seen | self.scene
         return self.seen | self.near | self.unplaced
 
+    def state(self, t: str) -> str:
+        """The episode's state of type ``t``: ``SURELY_SEEN``, ``SURELY_UNSEEN`` or ``UNCERTAIN``.
+
+        The replay decides both sure states (``replay.geometry``): a type is surely seen when an
+        instance passed the visibility rule at some state while not inferred inside a closed
+        container; surely unseen when it is absent from the scene, or every instance has a known
+        position and none came within the widened rule at any state, where only a closed container
+        of a trusted type (``replay.containment``) may hide what it holds. Anything else (near but
+        not surely seen, or without a known position) is uncertain: never asked, neither as a
+        "yes", nor as a "no", nor as an either/or option."""
+        if t in self.seen:
+            return SURELY_SEEN
+        return UNCERTAIN if t in self.maybe_seen else SURELY_UNSEEN
+
+    def state_counts(self, universe) -> dict[str, int]:
+        """How many types of ``universe`` ∪ the scene fall in each state."""
+        c = dict.fromkeys(STATES, 0)
+        for t in set(universe) | self.scene | self.seen:
+            c[self.state(t)] += 1
+        return c
+
+
+SURELY_SEEN, UNCERTAIN, SURELY_UNSEEN = "surely seen", "uncertain", "surely unseen"
+STATES = (SURELY_SEEN, UNCERTAIN, SURELY_UNSEEN)
+
 
 def _seen_by_episode(states: pa.Table, column: str = "visible_types") -> dict[str, set[str]]:
     """episode_id → the types visible in any of its states. ``episode_id`` and the
@@ -123,5 +148,5 @@ def replay_backends(replay: str | Path, split: str) -> list[str]:
     return sorted({b for b, s in zip(t["backend"], t["status"], strict=True) if s == "ok"})
 
 
-__all__ = ["ReplayTablesMissing", "Visibility", "load_visibility", "replay_backends", "scenes_path",
+__all__ = ["STATES", "SURELY_SEEN", "SURELY_UNSEEN", "UNCERTAIN", "ReplayTablesMissing", "Visibility", "load_visibility", "replay_backends", "scenes_path",
            "states_path"]

@@ -157,6 +157,35 @@ def calibrate(
     typer.echo(f"wrote {out}: {len(cal['types'])} types, {len(cal['slices'])} slice types")
 
 
+@app.command(short_help="Fit the containers' interiors to the expert's pickups.")
+def interiors(
+    alfred: Path = typer.Option(None, help="ALFRED data (else $ALFRED_DATA)"),
+    out: Path = typer.Option(..., help="interiors JSON to write (shipped: replay/data/interiors.json)"),
+    work: Path = typer.Option(Path("build/interiors"), help="folder for the ingest"),
+    workers: int = typer.Option(None, help="worker processes (default: all cores)"),
+) -> None:
+    """Fit each static container type's interior on train's first pickups from it opened, and
+    print the containment table it gives on train and both valid splits (held out).
+
+    \b
+    Example:
+      replay interiors --alfred ../shared/alfred --out replay/data/interiors.json
+    """
+    from qagen.alfred import AlfredSource
+
+    from .containment import (SPLITS, TRUSTED_CONTAINERS, TRUSTED_PRECISION, collect_evidence,
+                              containment_table, fit_and_write, trusted_types)
+    from .report import containment_markdown
+
+    src = AlfredSource(alfred)
+    fit = fit_and_write(src, work, out, workers=workers)
+    table = containment_table(collect_evidence(src, work, SPLITS, workers=workers))
+
+    typer.echo(containment_markdown({"table": table, "trusted": sorted(TRUSTED_CONTAINERS)}))
+    typer.echo(f"wrote {out}: {len(fit['types'])} interiors; types with precision ≥ {TRUSTED_PRECISION:g} "
+               f"on every split: {', '.join(trusted_types(table)) or 'none'}")
+
+
 def main() -> None:
     app()
 

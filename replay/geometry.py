@@ -5,8 +5,11 @@ heading, Rotate ±90°, Look ±15°). Objects are oriented boxes (``replay.objec
 sizes) that follow the episode (``replay.scene``: pickups, puts, open/close, slices).
 
 A state's visible objects are the boxes that reach into the camera's frustum with their nearest
-point within 1.5 m of the eye, minus what closed containers hide (``replay.camera``); its near
-objects pass the same rule widened by ``NEAR_RANGE_MARGIN`` and ``NEAR_ANGLE_MARGIN_DEG``.
+point within 1.5 m of the eye, minus every object inferred inside a closed container
+(``replay.camera``, ``replay.scene``): what counts as seen is surely seen. Its near objects pass
+the same rule widened by ``NEAR_RANGE_MARGIN`` and ``NEAR_ANGLE_MARGIN_DEG``, minus only what a
+closed *trusted* container holds (``replay.containment``): what never counts as near is surely
+unseen, whatever an untrusted container was guessed to hide.
 """
 
 from __future__ import annotations
@@ -90,7 +93,7 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     # Object positions only change at interactions: the states between two interactions (an
     # "epoch") see one snapshot of the scene. Every (state, object) pair of every epoch is then
     # tested in one pass, first against the widened rule, then the pairs near enough against the rule.
-    st, obj, d = [], [], []
+    st, obj, d, hid = [], [], [], []
     boxes: dict[int, int] = {}  # id(object) → its box: an object keeps its box while it moves
     objs: list[_Obj] = []
     start = 0
@@ -99,7 +102,7 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     for end in cuts:
         if end <= start:
             continue
-        live = scene.snapshot()
+        live = scene.snapshot(trusted_only=True)  # what may be near; the hidden ones are never seen
         for o in live:
             if id(o) not in boxes:
                 boxes[id(o)] = len(objs)
@@ -107,6 +110,7 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
         n = end - start
         st.append(np.repeat(np.arange(start, end), len(live)))
         obj.append(np.tile(np.array([boxes[id(o)] for o in live], dtype=np.int64), n))
+        hid.append(np.tile(np.array([scene.hidden(o) for o in live], dtype=bool), n))
         centres = np.array([o.centre for o in live]) if live else np.zeros((0, 3))
         d.append((centres[None, :, :] - eye[start:end, None, :]).reshape(-1, 3))
         carried[start:end] = [tuple(scene.carried())] * n
@@ -132,7 +136,8 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
         (camera.VISIBILITY_DISTANCE, camera.FOV_DEG / 2),
     ]
     in_view = camera.pairs_in_view(d_all, a_obj, cam, rules, same_cam[s_idx], o_idx)
-    near, vis = (np.flatnonzero(m) for m in in_view)
+    hidden = np.concatenate(hid)
+    near, vis = np.flatnonzero(in_view[0]), np.flatnonzero(in_view[1] & ~hidden)
     targets, boxes = _target_pixels(tk, tc, ta, eye, cam, L + 1)
     near_ids = _per_state(s_idx[near], o_idx[near], ids, L + 1)
     vis_ids = _per_state(s_idx[vis], o_idx[vis], ids, L + 1)

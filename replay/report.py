@@ -271,10 +271,39 @@ def fidelity_report(
         },
         "splits": {s: _split_report(out, s, src) for s in splits},
     }
+    if src is not None:  # the pickups' scenes need the layouts
+        rep["containment"] = containment_report(src, out, splits)
     if write:
         write_json(out / "report.json", rep)
         write_bytes(out / "report.md", render_markdown(rep).encode())
     return rep
+
+
+def containment_report(src: AlfredSource, out: Path, splits: list[str]) -> dict[str, Any]:
+    """"Starts inside" graded by the expert's first pickups (``replay.containment``), per split
+    and container type, with the types it trusts and those the table would trust."""
+    from .containment import (TRUSTED_CONTAINERS, TRUSTED_PRECISION, collect_evidence,
+                              containment_table, trusted_types)
+
+    table = containment_table(collect_evidence(src, out, splits, progress=False))
+    return {"table": table, "trusted": sorted(TRUSTED_CONTAINERS), "trusted_by_table": trusted_types(table),
+            "precision_floor": TRUSTED_PRECISION}
+
+
+def containment_markdown(c: dict[str, Any]) -> str:
+    """The containment table as Markdown (the README and the release card show it too)."""
+    lines = [
+        "| split | container | inferred inside | of them opened first | precision | taken out opened "
+        "| of them inferred | recall |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for split, by in c["table"].items():
+        for t, m in by.items():
+            mark = " (trusted)" if t in c["trusted"] else ""
+            lines.append(f"| {split} | {t}{mark} | {m['inferred']} | {m['correct']} | "
+                         f"{_fmt(m['precision'], False)} | {m['positives']} | {m['found']} | "
+                         f"{_fmt(m['recall'], False)} |")
+    return "\n".join(lines)
 
 
 def _fmt(v: Any, pct: bool = True) -> str:
@@ -359,5 +388,16 @@ def render_markdown(rep: dict[str, Any]) -> str:
                 cells = rows.setdefault(t + ("*" if r["movable"] else ""), ["–"] * len(splits))
                 cells[j] = f"{r['median_iou']:.2f} ({r['n']})"
     lines += [f"| {t} | " + " | ".join(c) + " |" for t, c in sorted(rows.items())]
+    if "containment" in rep:
+        c = rep["containment"]
+        lines += [
+            "",
+            "Containment against the expert's first pickups (the inference without the pickup "
+            "correction; a pickup made while a container it opened is open says the object was in it, "
+            f"one with none open that it was in none). Trusted (precision ≥ {c['precision_floor']:g} on "
+            f"train and both valid splits): {', '.join(c['trusted']) or 'none'}.",
+            "",
+            containment_markdown(c),
+        ]
     lines.append("")
     return "\n".join(lines)

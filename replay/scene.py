@@ -15,8 +15,17 @@ counts as visible while held; a put object lands on its receptacle (where the vi
 meets the receptacle's top, inside a container at its centre); open/close change what a
 container hides; slicing replaces an object by its slices, where the calibration puts them.
 Which objects start inside a closed container is not recorded by ALFRED: an object whose
-position lies within a container's box (``Fridge, Cabinet, Drawer, Microwave, Safe, Box``)
-starts inside the nearest such box. Every container starts closed, as AI2-THOR's scenes do.
+position lies within a container's interior (``Fridge, Cabinet, Drawer, Microwave, Safe, Box``)
+starts inside the nearest one. A static container's interior is the box fitted on ALFRED's
+expert pickups in the container's own frame (``replay.containment``: an object resting on a
+dresser's top is not in its drawers); a type without a fit keeps its volume. An object the plan
+picks up while its inferred container is closed was never inside (the expert picks up only what
+it sees). Every container starts closed, as AI2-THOR's scenes do.
+
+Two questions read the containment: ``hidden(o)`` (inside some closed container: it cannot
+count as seen) and ``hidden(o, trusted_only=True)`` (inside a closed container of a type whose
+inference is trusted, ``replay.containment.TRUSTED_CONTAINERS``: only those may keep an object
+from counting as near).
 """
 
 from __future__ import annotations
@@ -30,6 +39,7 @@ from qagen.episode import Episode
 
 from . import camera
 from .base import ReplayError, SceneLayout, object_type
+from .containment import TRUSTED_CONTAINERS, interiors
 from .objects import (
     HIDING_CONTAINERS,
     MOVABLE,
@@ -91,8 +101,10 @@ def _frame(obj_type: str, euler: tuple[float, float, float], movable: bool) -> t
 class SceneState:
     """Where every known object is, what is open, what the agent holds."""
 
-    def __init__(self, ep: Episode, layout: SceneLayout, poses: np.ndarray):
-        """``poses``: ``geometry.follow_poses(ep)`` (static objects face the agent that works them)."""
+    def __init__(self, ep: Episode, layout: SceneLayout, poses: np.ndarray, correct: bool = True):
+        """``poses``: ``geometry.follow_poses(ep)`` (static objects face the agent that works them).
+        ``correct=False`` keeps the inferred containment of the objects the plan picks up (what
+        ``replay.containment`` grades)."""
         self.objs: dict[str, _Obj] = {}
         self.open: set[str] = set()
         self.held: str | None = None
@@ -127,7 +139,8 @@ class SceneState:
             t = object_type(oid)
             self.objs[oid] = _Obj(oid, t, np.array(pos), (0.0, facing.get(oid, 0.0), 0.0), False)
         self._infer_containment()
-        self._release_contradicted(ep)
+        if correct:
+            self._release_contradicted(ep)
 
     @staticmethod
     def _is_piece(oid: str) -> bool:
@@ -136,20 +149,24 @@ class SceneState:
 
     def _infer_containment(self) -> None:
         boxes = [o for o in self.objs.values() if o.type in HIDING_CONTAINERS]
-        if not boxes:
-            return
         movable = [o for o in self.objs.values() if o.movable]
-        if not movable:
+        if not boxes or not movable:
             return
-        c = np.stack([b.pivot + b.vol_offset for b in boxes])
-        h = np.stack([b.vol_half for b in boxes]) + np.array([_CONTAIN_MARGIN, 0.02, _CONTAIN_MARGIN])
+        fitted = interiors()
         p = np.stack([o.pivot for o in movable])
-        d = p[:, None, :] - c[None, :, :]  # (movable, boxes, 3)
-        inside = np.all(np.abs(d) <= h[None, :, :], axis=2)
+        dist = np.full((len(movable), len(boxes)), np.inf)
+        for j, b in enumerate(boxes):
+            if not b.movable and b.type in fitted:  # in the container's frame, against its interior
+                lo, hi = fitted[b.type]
+                d = (p - b.pivot) @ b.rot - (lo + hi) / 2
+                inside = np.all(np.abs(d) <= (hi - lo) / 2, axis=1)
+            else:  # its volume, widened a little (poses sit on shelves a little proud of the box)
+                d = p - (b.pivot + b.vol_offset)
+                inside = np.all(np.abs(d) <= b.vol_half + np.array([_CONTAIN_MARGIN, 0.02, _CONTAIN_MARGIN]), axis=1)
+            dist[:, j] = np.where(inside, np.einsum("mk,mk->m", d, d), np.inf)
         ids = np.array([o.oid for o in movable])
-        inside &= ids[:, None] != np.array([b.oid for b in boxes])[None, :]  # a Box is not in itself
-        dist = np.where(inside, np.einsum("mbk,mbk->mb", d, d), np.inf)
-        for m in np.flatnonzero(inside.any(axis=1)):
+        dist[ids[:, None] == np.array([b.oid for b in boxes])[None, :]] = np.inf  # a Box is not in itself
+        for m in np.flatnonzero(np.isfinite(dist).any(axis=1)):
             o, box = movable[m], boxes[int(np.argmin(dist[m]))]
             o.container = o.parent = box.oid
             box.children.append(o.oid)
@@ -179,15 +196,17 @@ class SceneState:
                     self._detach(o)
 
     # -- queries -------------------------------------------------------------------------
-    def hidden(self, o: _Obj) -> bool:
+    def hidden(self, o: _Obj, trusted_only: bool = False) -> bool:
+        """Inside a closed container (with ``trusted_only``: a closed one of a trusted type)."""
         if o.container is None:  # most objects: no walk, no set
             return False
         seen: set[str] = set()
         while o.container is not None and o.container not in seen:
-            if o.container not in self.open:
+            c = self.objs[o.container]
+            if o.container not in self.open and (not trusted_only or c.type in TRUSTED_CONTAINERS):
                 return True
             seen.add(o.container)
-            o = self.objs[o.container]
+            o = c
         return False
 
     def carried(self) -> list[str]:
@@ -201,12 +220,14 @@ class SceneState:
             todo.extend(self.objs[oid].children)
         return out
 
-    def snapshot(self) -> list[_Obj]:
-        """Objects that can be seen now (not hidden, not carried), sorted by id."""
+    def snapshot(self, trusted_only: bool = False) -> list[_Obj]:
+        """Objects that can be seen now (not hidden, not carried), sorted by id; with
+        ``trusted_only`` only trusted containers hide (the objects that may be near)."""
         carried = set(self.carried())
         if self._sorted is None or len(self._sorted) != len(self.objs):  # slicing adds objects
             self._sorted = sorted(self.objs.values(), key=lambda o: o.oid)
-        return [o for o in self._sorted if o.exists and o.oid not in carried and not self.hidden(o)]
+        return [o for o in self._sorted
+                if o.exists and o.oid not in carried and not self.hidden(o, trusted_only)]
 
     def get(self, oid: str, k: int) -> _Obj:
         o = self.objs.get(oid)

@@ -13,7 +13,8 @@ Blocks: ``releases`` (every release: generator, replay model, rows), ``summary``
 excluded), ``counts`` (rows per split and qtype, the paper's totals, the balance), ``audit`` (best
 text-only baseline per type and split, from ``audit.json``), ``context`` (best context baseline,
 ditto), ``fidelity`` (the replay's fidelity report the release carries as ``fidelity.json``,
-written by ``make release``). A block whose release is not built yet
+written by ``make release``), ``containment`` (its containment table), ``states`` (object types
+per episode in each of the three states, from the manifest). A block whose release is not built yet
 holds a placeholder naming the command that fills it; ``tests/test_readme_numbers.py`` fails
 when a built release's block is not what this script renders.
 """
@@ -195,8 +196,28 @@ def fidelity(release: Path, name: str) -> str:
             + ", ".join(seen) + ".\n")
 
 
+def containment(release: Path, name: str) -> str:
+    rep = read_json(release / "fidelity.json") if (release / "fidelity.json").is_file() else {}
+    if "containment" not in rep:
+        return f"_`{name}`'s `fidelity.json` has no containment table (`replay report --alfred` adds it)._\n"
+    from replay.report import containment_markdown
+
+    c = rep["containment"]
+    return (containment_markdown(c) + f"\n\nTrusted to hide what they hold (precision ≥ {c['precision_floor']:g} "
+            f"on train and both valid splits): {', '.join(c['trusted']) or 'none'}.\n")
+
+
+def states(release: Path, name: str) -> str:
+    from qagen.card_v3 import states_table
+
+    m = read_json(release / "manifest.json")
+    if not any("object_states" in m["splits"].get(s, {}) for s in QA_SPLITS):
+        return f"_`{name}` predates the three object states (generator 3)._\n"
+    return states_table(m) + "\n"
+
+
 RENDER = {"releases": releases, "summary": summary, "counts": counts, "audit": audit, "context": context,
-          "fidelity": fidelity}
+          "fidelity": fidelity, "containment": containment, "states": states}
 
 
 def fill(text: str, root: Path = ROOT) -> str:

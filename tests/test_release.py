@@ -134,3 +134,16 @@ def test_release_answers_rederive_from_alfred(newest, full_replay, alfred):
 
     report = validate(newest, alfred=alfred, replay=full_replay)
     assert report.ok, report.text()
+
+
+@needs_release
+def test_the_trusted_containers_hold_their_floor_on_every_split_of_the_newest_release():
+    """The release's fidelity report grades containment on train and both valid splits: the
+    types the replay trusts to hide what they hold are exactly those at the floor on all three."""
+    from replay.containment import TRUSTED_CONTAINERS, trusted_types
+
+    c = read_json(NEWEST / "fidelity.json").get("containment")
+    if c is None:
+        pytest.skip(f"{NEWEST.name} predates the containment table")
+    assert set(c["trusted"]) == TRUSTED_CONTAINERS
+    assert set(trusted_types(c["table"])) == TRUSTED_CONTAINERS

@@ -60,3 +60,21 @@ def card(release: Path = typer.Argument(..., help="release folder")) -> None:
 
     path = write_card(release)
     typer.echo(f"wrote {path}")
+
+
+@app.command(short_help="Count the rows of an older release that this replay's states would no longer ask.")
+def previous(
+    release: Path = typer.Argument(..., help="the new release folder (previous.json is written there)"),
+    older: Path = typer.Option(..., "--previous", help="the older release"),
+    replay: Path = typer.Option(..., help="replay folder the new release was built from"),
+) -> None:
+    """Write <release>/previous.json: per split and object qtype, the rows of the older release
+    whose "yes" type is not surely seen or whose "no" type is not surely unseen in this replay.
+
+    \b
+    Example:
+      qagen previous releases/v3 --previous releases/v2 --replay build/release-replay
+    """
+    from qagen.card_v3 import write_previous
+
+    typer.echo(f"wrote {write_previous(release, older, replay)}")

@@ -18,7 +18,7 @@ from typing import Any
 
 from ..confusable import base_type, confusable, confusable_with
 from ..text import with_article, words_of_type
-from ..visibility import Visibility
+from ..visibility import SURELY_SEEN, Visibility
 from .base import QA, CheckContext, Context, NoQuestion, balanced_first, shuffled, weighted_order
 
 
@@ -87,9 +87,14 @@ def object_negatives(vis: Visibility, universe) -> list[str]:
     u = _universe(universe if isinstance(universe, tuple) else tuple(universe))
     out = 0
     rules_out = u.rules_out
-    for t in vis.maybe_seen:
+    for t in vis.maybe_seen:  # the types not surely unseen (Visibility.state)
         out |= rules_out(t)
     return [t for t, b in zip(u.types, u.bits, strict=True) if not out & b]
+
+
+def object_positives(vis: Visibility) -> list[str]:
+    """The episode's object positives, sorted: the types it surely saw (``Visibility.state``)."""
+    return sorted(t for t in vis.seen if vis.state(t) == SURELY_SEEN)
 
 
 def _draws(ctx: Context, qtype: str, cap: int, limit=None) -> tuple[list[str], list[str]]:
@@ -97,7 +102,7 @@ def _draws(ctx: Context, qtype: str, cap: int, limit=None) -> tuple[list[str], l
     pri = ctx.priors
     if "objects" not in ctx.extra:  # shared by both object types of the episode
         vis = ctx.visibility
-        ctx.extra["objects"] = sorted(vis.seen), object_negatives(vis, pri.object_universe)
+        ctx.extra["objects"] = object_positives(vis), object_negatives(vis, pri.object_universe)
     pos, neg = ctx.extra["objects"]
     if cap <= 0:
         raise NoQuestion("cap below one pair")
@@ -158,8 +163,8 @@ def check_object_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
     (t,) = r["objects"]
     if r["question"] != f"was there {with_article(type_phrase(t))}?":
         return "question does not name its object"
-    if r["answer"] == "yes" and t not in c.visibility.seen:
-        return f"{t} answered yes but never visible"
+    if r["answer"] == "yes" and c.visibility.state(t) != SURELY_SEEN:
+        return f"{t} answered yes but not surely seen ({c.visibility.state(t)})"
     if r["answer"] == "no" and not _is_negative(c, t):
         return f"{t} answered no but is no object negative of this episode (maybe seen, or named like one)"
     return None

@@ -117,8 +117,8 @@ def test_reasons_name_the_cause(replay, tmp_path):
     assert "cap below one pair" in reasons["simple_action_yes_no"]
 
 
-def test_v2_manifests_carry_the_counts_v1_manifests_did_not(replay, tmp_path):
-    assert GENERATOR_VERSION.startswith("2.")  # v1 (1.0) manifests stay as they were, without them
+def test_manifests_after_v1_carry_the_counts_v1_manifests_did_not(replay, tmp_path):
+    assert not GENERATOR_VERSION.startswith("1.")  # v1 (1.0) manifests stay as they were, without them
     m = build(replay, tmp_path / "v2", alfred=False, progress=False)
     assert "skipped" in orjson.loads((tmp_path / "v2" / "manifest.json").read_bytes())["splits"]["train"]
     assert "skipped" in m["splits"]["valid_seen"]

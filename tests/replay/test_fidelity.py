@@ -87,3 +87,19 @@ def test_scene_rows_carry_the_instances_and_the_model_version(report, work_dir):
 
     m = read_json(work_dir / "manifest.json")
     assert (m["replay_version"], m["replay_model_version"]) == (REPLAY_VERSION, REPLAY_MODEL_VERSION)
+
+
+def test_containment_is_graded_and_trusted_types_hold_their_floor(report):
+    """The containment table is in the report, and every type the replay trusts to hide what
+    it holds keeps its precision floor on both held-out splits (the v2 guess: drawers 0.11)."""
+    from replay.containment import TRUSTED_CONTAINERS, TRUSTED_PRECISION
+
+    c = report["containment"]
+    assert set(c["table"]) == set(SPLITS)
+    assert set(c["trusted"]) == TRUSTED_CONTAINERS
+    for split in SPLITS:
+        for t in TRUSTED_CONTAINERS:
+            m = c["table"][split][t]
+            assert m["inferred"] >= 1 and m["precision"] >= TRUSTED_PRECISION, (split, t, m)
+        for m in c["table"][split].values():
+            assert m["correct"] <= m["inferred"] and m["found"] <= m["positives"]
