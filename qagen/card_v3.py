@@ -124,6 +124,14 @@ def v3_section(release: Path, manifest: dict[str, Any]) -> str:
         "",
         states_table(manifest),
         "",
+        "- **Fewer candidate negatives, so tighter limits.** With the uncertain types gone, an episode "
+        "has fewer in-scene candidate negatives, and asking most of few candidates draws each whatever "
+        "its fitted weight. Object yes/no now asks at most 35 % of an episode's candidates (was 45 %) "
+        "and object either/or at most 40 % (was no limit), and both sides of every object draw include "
+        "each type with exactly the probability the priors fit assumes (systematic sampling "
+        "proportional to the fitted weights; a sequential weighted draw includes heavy types less "
+        "often than their weight says). Both keep the text-only and room-type baselines within their "
+        "targets (Leakage audit, below) and cost object rows (Counts, below).",
         f"- **Rows of `{name}` that these rules would no longer ask**, per split and object type (its "
         "other question types are unchanged by this):",
         "",

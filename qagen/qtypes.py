@@ -55,7 +55,7 @@ TABLE: dict[str, QType] = _table(
     QType("object_yes_no", "object", "yes_no", objects.object_yes_no, objects.check_object_yes_no,
           PriorFit("object", 2, objects.yes_no_negatives)),
     QType("object_either_or", "object", "either_or", objects.object_either_or, objects.check_object_either_or,
-          PriorFit("object", 2)),
+          PriorFit("object", 2, objects.either_or_negatives)),
     QType("simple_action_yes_no", "action", "yes_no", actions.simple_action_yes_no,
           actions.check_simple_action_yes_no, PriorFit("step", 2)),
     # complex yes/no draws its positives with simple_action_yes_no's step weights

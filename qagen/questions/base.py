@@ -218,6 +218,41 @@ def weighted_order(rng: np.random.Generator, items: list, weights: list[float] |
     return [items[i] for i in keys.argsort(kind="stable").tolist()]  # ints index a list fastest
 
 
+def capped_pps(w: np.ndarray, k: float) -> np.ndarray:
+    """Inclusion probabilities of k of n items, proportional to ``w`` and capped at 1:
+    pi_i = min(1, c * w_i) with sum(pi) = k (all ones when k >= n). What the priors fit assumes of
+    each draw (``qagen.prior_fit._inclusion``), computed here for one draw to its fixed point."""
+    n = len(w)
+    if k >= n:
+        return np.ones(n)
+    capped = np.zeros(n, dtype=bool)
+    while True:
+        free = w[~capped].sum()
+        c = (k - capped.sum()) / free if free > 0 else 0.0
+        pi = np.where(capped, 1.0, c * w)
+        over = ~capped & (pi >= 1.0)
+        if not over.any():
+            return pi
+        capped |= over
+
+
+def pps_sample(rng: np.random.Generator, items: list, weights, k: int) -> list:
+    """k of ``items``, each drawn with exactly its :func:`capped_pps` probability: systematic
+    sampling over a random order of the items (one uniform for all k), returned in that order.
+    A sequential weighted draw (:func:`weighted_order`) includes heavy items less often than
+    their weight says, so fitted weights would miss the counts they were fitted for."""
+    n = len(items)
+    if k <= 0 or not n:
+        return []
+    w = np.maximum(np.asarray(weights, dtype=float), 1e-300)
+    order = rng.permutation(n)
+    pi = capped_pps(w[order], min(k, n))
+    cum = np.cumsum(pi)
+    cum[-1] = min(k, n)  # the sum is k: no rounding may leave the last point beyond it
+    picks = np.searchsorted(cum, rng.random() + np.arange(min(k, n)), side="right")
+    return [items[order[i]] for i in np.minimum(picks, n - 1).tolist()]
+
+
 def shuffled(rng: np.random.Generator, items: list) -> list:
     """``items`` in the order of ``rng.permutation(len(items))`` (which draws nothing for 0 or
     1 item)."""

@@ -1,14 +1,18 @@
 """Object questions: "was there a/an X?" and "was there a/an A or a/an B?".
 
-Positives are types the robot saw; negatives (:func:`object_negatives`) are types plausible
-for the room that the robot surely did not see: types of the episode's own scene that never
-came near the view, first (``IN_SCENE_WEIGHT``), and types of other train scenes of the same
-room type. They are drawn in proportion to how often each type is seen in train episodes of
-that room type, times a per-type factor, and positives with per-type weights, both fitted per
-room type on train (``qagen.priors``) so that within a room type every type is a "yes" about
-as often as a "no": neither the text nor the room tells the answer. Yes/no asks at most 45 %
-of an episode's candidate negatives (:func:`yes_no_negatives`), so that the weights, not a
-shortage of candidates, decide which types are asked.
+Positives are the types the robot surely saw (:func:`object_positives`); negatives
+(:func:`object_negatives`) are types plausible for the room that it surely did not see: types
+of the episode's own scene that never came near the view, first (``IN_SCENE_WEIGHT``), and
+types of other train scenes of the same room type; a type in neither state
+(``Visibility.state``: uncertain) is never asked. Negatives are drawn in proportion to how
+often each type is seen in train episodes of that room type, times a per-type factor, and
+positives with per-type weights, both fitted per room type on train (``qagen.priors``) so
+that within a room type every type is a "yes" about as often as a "no": neither the text nor
+the room tells the answer. Each side is drawn with exactly the inclusion probabilities the
+fit assumes (:func:`~qagen.questions.base.pps_sample`). Yes/no asks at most 35 % of an
+episode's candidate negatives (:func:`yes_no_negatives`), either/or 40 %
+(:func:`either_or_negatives`), so that the weights, not a shortage of candidates, decide which
+types are asked.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from typing import Any
 from ..confusable import base_type, confusable, confusable_with
 from ..text import with_article, words_of_type
 from ..visibility import SURELY_SEEN, Visibility
-from .base import QA, CheckContext, Context, NoQuestion, balanced_first, shuffled, weighted_order
+from .base import QA, CheckContext, Context, NoQuestion, balanced_first, pps_sample, shuffled
 
 
 @lru_cache(maxsize=4096)
@@ -118,15 +122,24 @@ def _draws(ctx: Context, qtype: str, cap: int, limit=None) -> tuple[list[str], l
     scene = ctx.visibility.scene
     nw = pri.object_neg_weights.get(qtype, {})  # priors before generator 2.1 have none: 1
     neg_w = [pri.object_seen[t] * (IN_SCENE_WEIGHT if t in scene else 1.0) * nw.get(t, 1.0) for t in neg]
-    return weighted_order(ctx.rng, pos, pos_w)[:k], weighted_order(ctx.rng, neg, neg_w)[:k]
+    return pps_sample(ctx.rng, pos, pos_w, k), pps_sample(ctx.rng, neg, neg_w, k)
 
 
 def yes_no_negatives(n):
     """How many "no" an episode with ``n`` candidate negatives may ask (an int or an array):
-    at most 45 %. With fewer candidates than that every one is drawn whatever its weight, and
-    the fit cannot balance the types: a bathroom has 6–11 candidates, and asking five of them
-    left its types 70 % one answer on train (docs/v2-negatives.md has the measured curve)."""
-    return n * 9 // 20
+    at most 35 %. Asking most of few candidates draws each whatever its weight, and the fit
+    cannot balance the types: a bathroom has 6–11 candidates, and asking five of them left its
+    types 70 % one answer on train (docs/v2-negatives.md). Generator 3's negatives exclude every
+    type an untrusted container may have hidden in view, so fewer are candidates; measured on
+    valid_seen (README, "Leakage audit"), 45 % left the text-only baseline at 0.586 and 35 % at
+    0.549, for 12 % fewer object yes/no rows."""
+    return n * 7 // 20
+
+
+def either_or_negatives(n):
+    """The same limit for object either/or, at 40 % (without one the option prior per room type
+    reached 0.623 and the text-only baseline 0.610 on valid_seen; with it 0.579 and 0.566)."""
+    return n * 8 // 20
 
 
 def object_yes_no(ctx: Context) -> list[QA]:
@@ -142,7 +155,7 @@ def object_either_or(ctx: Context) -> list[QA]:
     # saw, and a type seen in every episode of its room is then the answer whenever offered
     # (the option prior per room type scored .69 on valid_unseen; .45 with five).
     m = ctx.max_per_type // 2
-    seen, absent = _draws(ctx, "object_either_or", m)
+    seen, absent = _draws(ctx, "object_either_or", m, either_or_negatives)
     out = []
     for s, a, first in zip(seen, absent, balanced_first(ctx.rng, len(seen)), strict=True):
         opts = (s, a) if first else (a, s)

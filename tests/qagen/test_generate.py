@@ -149,16 +149,18 @@ def test_each_type_draws_from_its_own_stream(synth):
     assert n > 50
 
 
-def test_object_yes_no_asks_at_most_45_percent_of_its_candidate_negatives(synth):
+def test_object_questions_ask_at_most_a_share_of_their_candidate_negatives(synth):
     from qagen.questions import object_negatives
-    from qagen.questions.objects import yes_no_negatives
+    from qagen.questions.objects import either_or_negatives, yes_no_negatives
 
     pri = synth[2]
     limited = 0
     for _, vis, _, rows in _all(synth):
         n = len(object_negatives(vis, pri.room(vis.room).object_universe))
         no = sum(r["qtype"] == "object_yes_no" and r["answer"] == "no" for r in rows)
-        assert no <= yes_no_negatives(n) == n * 9 // 20
+        assert no <= yes_no_negatives(n) == n * 7 // 20
+        pairs = sum(r["qtype"] == "object_either_or" for r in rows)
+        assert pairs <= either_or_negatives(n) == n * 8 // 20
         limited += yes_no_negatives(n) < min(5, n, len(vis.seen))
     assert limited > 0  # the fixture has episodes the limit binds
 
@@ -197,3 +199,25 @@ def test_generate_needs_priors(synth):
     ep, vis, facts = splits["train"].usable[0]
     with pytest.raises(ValueError, match="priors"):
         generate(ep, vis, np.random.default_rng(0), 10, priors=None)
+
+
+def test_pps_sample_draws_each_item_with_its_capped_inclusion_probability():
+    """The generator's draws must include each item as often as the priors fit expects."""
+    import numpy as np
+
+    from qagen.prior_fit import _inclusion
+    from qagen.questions.base import capped_pps, pps_sample
+
+    w = np.array([8.0, 4.0, 1.0, 1.0, 0.5, 0.5])
+    k = 3
+    pi = capped_pps(w, k)
+    assert pi.sum() == pytest.approx(k) and pi[0] == 1.0
+    assert pi == pytest.approx(_inclusion(np.ones((1, len(w)), bool), w, np.array([float(k)]))[0])
+    rng = np.random.default_rng(0)
+    counts = np.zeros(len(w))
+    n = 20000
+    for _ in range(n):
+        got = pps_sample(rng, list(range(len(w))), w, k)
+        assert len(got) == k == len(set(got))
+        counts[got] += 1
+    assert counts / n == pytest.approx(pi, abs=0.01)
