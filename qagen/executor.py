@@ -6,8 +6,9 @@ the items and returns results in input order, so outputs never depend on schedul
 Worker lifetime, for every worker process a qagen program starts (``map_items``' pool and any
 other ``multiprocessing`` child, such as the build's): the worker dies with its parent. The
 kernel sends it SIGTERM when the parent dies, however (``kill -9``, the OOM killer), and SIGTERM
-or SIGINT make it leave at once through ``SystemExit``, running what :func:`on_worker_exit`
-registered (a simulator's ``close``). Ctrl-C in the parent stops every worker of ``map_items``.
+or SIGINT make it leave at once, running what :func:`on_worker_exit` registered (a simulator's
+``close``): through ``SystemExit`` mid-item, directly between a pool worker's items. Ctrl-C in
+the parent stops every worker of ``map_items``.
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ _exit_hooks: list[Callable[[], Any]] = []
 _exit_hooks_pid: int | None = None  # the process the hooks belong to (a forked child inherits the list)
 _lifetime_pid: int | None = None
 _stopping = False
+_pool_worker = False  # this process is a worker of map_items' pool
+_in_item = False  # ... and is running an item (inside _run_item), not the pool's own code
 
 
 def on_worker_exit(fn: Callable[[], Any]) -> None:
@@ -69,13 +72,18 @@ def _on_signal(signum: int, frame: Any) -> None:
     if _stopping:  # the first signal is already unwinding the worker
         return
     _stopping = True
-    # SystemExit can be swallowed on its way out: concurrent.futures' worker catches every
-    # BaseException while it sends a result back, retries the send, and goes on to wait for the
-    # next item, so a worker signalled mid-send (its parent just died) waited forever
-    # (tests/test_lifetime.py caught one about one run in twenty). Whatever unwinding does not
-    # finish within the grace period, the alarm ends.
+    # Whatever unwinding does not finish within the grace period, the alarm ends.
     signal.signal(signal.SIGALRM, lambda *_: os._exit(128 + signum))
     signal.setitimer(signal.ITIMER_REAL, _STOP_GRACE_S)
+    if _pool_worker and not _in_item:
+        # Between items a pool worker runs concurrent.futures' own code, which swallows
+        # SystemExit (it catches every BaseException while it sends a result back, retries the
+        # send and goes on to wait for the next item): the worker would wait until the alarm
+        # ended it with os._exit, its exit hooks never run (a Unity player then died by its
+        # death signal instead of being stopped: tests/replay/test_thor_run.py, about one run in
+        # eight). Nothing of ours is on the stack here to unwind, so the hooks run now.
+        _run_exit_hooks()
+        os._exit(128 + signum)
     raise SystemExit(128 + signum)
 
 
@@ -106,14 +114,21 @@ mp_util.register_after_fork(_AFTER_FORK, lambda _owner: worker_lifetime())
 
 
 def _start_worker(initializer: Callable[..., Any] | None, initargs: tuple) -> None:
+    global _pool_worker
+    _pool_worker = True
     worker_lifetime()  # spawned (not forked) workers get it here
     if initializer is not None:
         initializer(*initargs)
 
 
 def _run_item(fn: Callable[[T], R], x: T) -> R:
-    try:
-        return fn(x)
+    global _in_item
+    try:  # the flag is set and cleared inside the outer try, so a SystemExit raised while it
+        _in_item = True  # is set is always caught here
+        try:
+            return fn(x)
+        finally:
+            _in_item = False
     except SystemExit as e:  # a stop signal mid-item: the pool would report it and go on
         _run_exit_hooks()
         os._exit(e.code if isinstance(e.code, int) else 1)

@@ -24,6 +24,7 @@ import fcntl
 import importlib.metadata
 import importlib.util
 import os
+import queue
 import signal
 import subprocess
 import threading
@@ -123,6 +124,25 @@ def _install_hooks() -> None:
         with contextlib.suppress(ValueError, OSError):
             if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
                 signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+def _stop(ctl: Any) -> None:
+    """2.1.0's ``stop``, also after a call was cut short (a stop signal mid-step).
+
+    ``stop`` puts ``{}`` in the one-slot response queue, then SIGTERMs the player. A call cut
+    short before the server took its action leaves that action there, or puts it a moment later
+    from its own thread; ``stop`` then failed on the full queue (``queue.Full``) before the
+    SIGTERM, and the player was killed instead of stopped (tests/replay/test_thor_run.py, about
+    one run in fifty). The player is closing, so that action is dropped."""
+    slot = getattr(ctl, "response_queue", None) or queue.Queue()  # a test's fake controller has none
+    with contextlib.suppress(queue.Empty):
+        slot.get_nowait()
+    try:
+        ctl.stop()
+    except queue.Full:  # the cut-short call put its action just now; it puts no other
+        with contextlib.suppress(queue.Empty):  # (unless the server took it meanwhile)
+            slot.get_nowait()
+        ctl.stop()
 
 
 def _shut(wsgi_server: Any) -> None:
@@ -263,7 +283,7 @@ class Player:
             _LIVE.discard(self)
             return
         try:
-            self._call("stop", ctl.stop, max(self.timeout, 5.0))
+            self._call("stop", lambda: _stop(ctl), max(self.timeout, 5.0))
         except BaseException:  # a dead or wedged player: kill is all that is left
             pass
         self.kill()

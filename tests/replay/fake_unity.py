@@ -42,12 +42,19 @@ def serve(world, host: str, port: int, token: str) -> None:
             with urllib.request.urlopen(f"http://{host}:{port}/train", body) as r:
                 action = json.loads(r.read())
         except OSError:  # the controller is gone; like a wedged Unity player, do not go away by itself
-            while True:
-                time.sleep(3600)
+            _wait_for_a_signal()
         seq = action.get("sequenceId", seq)
-        if not action.get("action"):  # controller.stop() sends {} (then SIGTERMs the player)
-            return
+        if not action.get("action"):
+            # controller.stop() sends {}, then SIGTERMs the player. Like Unity, do not go away by
+            # yourself: the player that returned here exited before the SIGTERM came whenever
+            # stop()'s thread lost the race to it, and was then gone without being marked stopped.
+            _wait_for_a_signal()
         meta = answer(world, action)
+
+
+def _wait_for_a_signal() -> None:
+    while True:
+        time.sleep(3600)
 
 
 def answer(world, action: dict) -> dict:
@@ -76,7 +83,10 @@ def main() -> None:
             os._exit(0)
 
         signal.signal(signal.SIGTERM, stopped)
-        (pids / str(os.getpid())).write_text(str(os.getppid()))
+        # written whole (a test reads it as soon as it appears) once the handler is set
+        tmp = pids / f".{os.getpid()}.tmp"
+        tmp.write_text(str(os.getppid()))
+        tmp.replace(pids / str(os.getpid()))
     world = FakeController(VISIBLE, faults=cfg.get("faults"), fired=Fired(cfg.get("fired_dir")))
     world.hang_s = 3600.0  # a hang blocks this process until it is killed
     env = os.environ
