@@ -140,8 +140,7 @@ def changes_section(release: Path, manifest: dict[str, Any], splits: list[str],
         "could not be made a \"no\" as often as a \"yes\" by its positive weight alone.",
         "- **Five object either/or pairs per episode** (v1: up to ten). With ten, an episode asks about "
         "nearly every type it saw, so a type seen in every episode of its room type (a bathroom's toilet) "
-        "would be the answer whenever offered; with five, the per-room weights can balance it. The nine "
-        "question types stay above 85 % of the paper's counts.",
+        "would be the answer whenever offered; with five, the per-room weights can balance it.",
         "- **What is still answerable from the place.** On valid_seen, whose scenes are all train scenes, "
         "the object questions still follow from the scene: within one scene most types are seen in nearly "
         "every episode or in nearly none. Priors fitted per scene were tried and made it worse "

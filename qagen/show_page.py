@@ -2,11 +2,15 @@
 
 Objects are coloured by what the corpus may do with them:
 
-- *seen*: visible in some state — its type may be asked as a positive;
+- *seen*: visible in some state (never inferred inside a closed container then) — its type may
+  be asked as a positive;
 - *surely unseen*: in the scene but in no state's ``near_objects`` (the replay's widened
-  visibility rule) — its type may be a negative in its own scene;
+  visibility rule, where only a closed trusted container hides) — its type may be a negative in
+  its own scene;
 - *uncertain*: came near but was never visible, or the replay has no ``near_objects`` column
   (replays before it): such an in-scene type is never asked about.
+
+A type's status is ``Visibility.state``, the rule the corpus asks by.
 
 The page says which of these rules its replay allowed. Positions are where the geometry backend
 places each object at the start of the episode (``replay.geometry.SceneState``).
@@ -26,6 +30,7 @@ from replay.base import object_type
 
 from .schema import QTYPES, SUMMARY_QTYPES
 from .show_draw import draw_fidelity, draw_map, fidelity_panels, map_frame
+from .visibility import SURELY_SEEN, SURELY_UNSEEN, UNCERTAIN, Visibility
 
 RULE_NEAR = (
     "near_objects: an object in no state's near_objects (the replay's widened visibility rule) is "
@@ -113,10 +118,15 @@ def scene_objects(inp) -> tuple[list[dict], dict[str, str], str]:
     by_type: dict[str, set[str]] = defaultdict(set)
     for o in objs:
         by_type[o["type"]].add(o["status"])
-    seen_types = {t for s in inp.states for t in s["visible_types"] or ()}
-    types = {}
-    for t in sorted(set(inp.inventory) | seen_types | set(by_type)):
-        types[t] = "seen" if t in seen_types else "unseen" if by_type.get(t) == {"unseen"} else "uncertain"
+    # each type's state is the one the corpus asks by (Visibility.state), from the same tables
+    seen_types = frozenset(t for s in inp.states for t in s["visible_types"] or ())
+    near_types = frozenset(object_type(i) for s in inp.states for i in s.get("near_objects") or ())
+    placed = {p.object_type for p in inp.episode.object_poses}
+    vis = Visibility(inp.episode.episode_id, seen_types, frozenset(inp.inventory),
+                     near=near_types | seen_types if has_near else None,
+                     unplaced=frozenset(set(inp.inventory) - placed), scene_name=inp.episode.scene)
+    label = {SURELY_SEEN: "seen", SURELY_UNSEEN: "unseen", UNCERTAIN: "uncertain"}
+    types = {t: label[vis.state(t)] for t in sorted(set(inp.inventory) | seen_types | set(by_type))}
     return objs, types, RULE_NEAR if has_near else RULE_NONE
 
 
