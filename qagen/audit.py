@@ -1,7 +1,7 @@
 """Leakage audit: how well can a model answer the corpus's questions without looking?
 
 Text-only baselines are fitted on the train split and scored per qtype on the evaluation
-splits (issue 5):
+splits:
 
 1. ``answer_prior`` — the most frequent answer of the qtype in train;
 2. ``question_majority`` — the majority train answer of the exact question string (the prior

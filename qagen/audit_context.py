@@ -4,7 +4,7 @@ Any frame shows the room type (``qagen.rooms``: ``scene_num // 100``), and every
 scene is also a train scene, so a corpus whose answers follow from the place teaches a model
 to recognise the room and ignore the episode. The text-only audit cannot see this. These
 baselines are fitted on the train rows of one qtype and know the question, the room type and
-the scene, never anything of the episode (issue 14):
+the scene, never anything of the episode:
 
 1. ``room_majority`` — the majority train answer of the exact question string in that room
    type; a question never asked in that room type falls back to what the question alone

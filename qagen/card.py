@@ -14,7 +14,6 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from .card_changes import changes_section
-from .card_v3 import v3_section
 from .card_sections import (
     ALFRED_BIBTEX,
     PAPER_BIBTEX,
@@ -25,6 +24,7 @@ from .card_sections import (
     schema_section,
     visibility_section,
 )
+from .card_v3 import v3_section
 from .fileio import read_json, write_bytes
 from .releases import generator_major
 from .schema import OOD_SPLIT, QA_ARROW_SCHEMA, QTYPES, SCHEMA_VERSION

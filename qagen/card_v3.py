@@ -84,13 +84,15 @@ def states_table(manifest: dict[str, Any]) -> str:
 def _previous_table(prev: dict[str, Any] | None) -> str:
     if not prev:
         return "_No `previous.json` beside this release (`qagen previous` writes it)._"
-    lines = ["| split | qtype | rows | \"yes\" not surely seen | \"no\" not surely unseen | no longer asked |",
+    lines = ["| split | qtype | rows | \"yes\" not surely seen | \"no\" not surely unseen "
+             "| no longer asked |",
              "| --- | --- | ---: | ---: | ---: | ---: |"]
     for split, by in prev["splits"].items():
         for q, c in by.items():
             n = c["rows"]
             share = f" ({c['no_longer_asked'] / n:.1%})" if n else ""
-            lines.append(f"| {split} | {q} | {n:,} | {c['yes_not_surely_seen']:,} | {c['no_not_surely_unseen']:,} "
+            lines.append(f"| {split} | {q} | {n:,} | {c['yes_not_surely_seen']:,} "
+                         f"| {c['no_not_surely_unseen']:,} "
                          f"| {c['no_longer_asked']:,}{share} |")
     return "\n".join(lines)
 

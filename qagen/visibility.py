@@ -148,5 +148,5 @@ def replay_backends(replay: str | Path, split: str) -> list[str]:
     return sorted({b for b, s in zip(t["backend"], t["status"], strict=True) if s == "ok"})
 
 
-__all__ = ["STATES", "SURELY_SEEN", "SURELY_UNSEEN", "UNCERTAIN", "ReplayTablesMissing", "Visibility", "load_visibility", "replay_backends", "scenes_path",
-           "states_path"]
+__all__ = ["STATES", "SURELY_SEEN", "SURELY_UNSEEN", "UNCERTAIN", "ReplayTablesMissing",
+           "Visibility", "load_visibility", "replay_backends", "scenes_path", "states_path"]

@@ -222,4 +222,5 @@ def fit_and_write(src, work: str | Path, out: str | Path, workers: int | None = 
 
 
 __all__ = ["INTERIORS_FILE", "TRUSTED_CONTAINERS", "TRUSTED_PRECISION", "containment_table",
-           "fit_interiors", "interiors", "pickup_evidence", "collect_evidence", "fit_and_write", "trusted_types"]
+           "fit_interiors", "interiors", "pickup_evidence", "collect_evidence", "fit_and_write",
+           "trusted_types"]

@@ -282,8 +282,13 @@ def fidelity_report(
 def containment_report(src: AlfredSource, out: Path, splits: list[str]) -> dict[str, Any]:
     """"Starts inside" graded by the expert's first pickups (``replay.containment``), per split
     and container type, with the types it trusts and those the table would trust."""
-    from .containment import (TRUSTED_CONTAINERS, TRUSTED_PRECISION, collect_evidence,
-                              containment_table, trusted_types)
+    from .containment import (
+        TRUSTED_CONTAINERS,
+        TRUSTED_PRECISION,
+        collect_evidence,
+        containment_table,
+        trusted_types,
+    )
 
     table = containment_table(collect_evidence(src, out, splits, progress=False))
     return {"table": table, "trusted": sorted(TRUSTED_CONTAINERS), "trusted_by_table": trusted_types(table),

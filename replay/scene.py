@@ -162,7 +162,8 @@ class SceneState:
                 inside = np.all(np.abs(d) <= (hi - lo) / 2, axis=1)
             else:  # its volume, widened a little (poses sit on shelves a little proud of the box)
                 d = p - (b.pivot + b.vol_offset)
-                inside = np.all(np.abs(d) <= b.vol_half + np.array([_CONTAIN_MARGIN, 0.02, _CONTAIN_MARGIN]), axis=1)
+                reach = b.vol_half + np.array([_CONTAIN_MARGIN, 0.02, _CONTAIN_MARGIN])
+                inside = np.all(np.abs(d) <= reach, axis=1)
             dist[:, j] = np.where(inside, np.einsum("mk,mk->m", d, d), np.inf)
         ids = np.array([o.oid for o in movable])
         dist[ids[:, None] == np.array([b.oid for b in boxes])[None, :]] = np.inf  # a Box is not in itself

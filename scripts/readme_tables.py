@@ -203,7 +203,8 @@ def containment(release: Path, name: str) -> str:
     from replay.report import containment_markdown
 
     c = rep["containment"]
-    return (containment_markdown(c) + f"\n\nTrusted to hide what they hold (precision ≥ {c['precision_floor']:g} "
+    return (containment_markdown(c) + "\n\nTrusted to hide what they hold "
+            f"(precision ≥ {c['precision_floor']:g} "
             f"on train and both valid splits): {', '.join(c['trusted']) or 'none'}.\n")
 
 

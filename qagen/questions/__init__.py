@@ -6,4 +6,5 @@ from .base import QA, CheckContext, Context, EpisodeFacts, NoQuestion, Step, epi
 from .objects import object_negatives, object_positives, type_phrase
 
 __all__ = ["QA", "CheckContext", "Context", "EpisodeFacts", "NoQuestion", "SentencePool", "Step",
-           "episode_facts", "object_negatives", "object_positives", "sentence_negative", "step_negative", "type_phrase"]
+           "episode_facts", "object_negatives", "object_positives", "sentence_negative", "step_negative",
+           "type_phrase"]

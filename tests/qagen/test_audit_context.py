@@ -185,7 +185,7 @@ def test_command_writes_the_context_tables_into_audit_json_and_the_card(room_lea
 @pytest.mark.slow
 @pytest.mark.skipif(not (RELEASE_V1 / "manifest.json").exists(), reason="releases/v1 not built yet")
 def test_releases_v1_answers_follow_from_the_room():
-    """Issue 14's measurement on releases/v1: the place alone answers most questions."""
+    """The first measurement on releases/v1: the place alone answers most questions."""
     r = audit_mod.audit(RELEASE_V1)
     best = {(q, s): e["splits"][s]["context"] for q, e in r["qtypes"].items() for s in e["splits"]}
     assert best[("object_yes_no", "valid_seen")]["accuracy"]["scene_majority"] >= 0.98

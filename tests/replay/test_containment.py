@@ -8,8 +8,14 @@ import pytest
 
 from qagen.visibility import SURELY_SEEN, SURELY_UNSEEN, UNCERTAIN, Visibility
 from replay.base import SceneLayout
-from replay.containment import (TRUSTED_CONTAINERS, containment_table, fit_interiors, interiors,
-                                pickup_evidence, trusted_types)
+from replay.containment import (
+    TRUSTED_CONTAINERS,
+    containment_table,
+    fit_interiors,
+    interiors,
+    pickup_evidence,
+    trusted_types,
+)
 from replay.geometry import replay_episode
 
 from .handmade import FRIDGE, episode, low
@@ -30,7 +36,8 @@ def _pose(name, x, y, z):
 def _visibility(rep) -> Visibility:
     seen = {t for s in rep.states for t in s.visible_types}
     near = {i.split("|", 1)[0] for s in rep.states for i in s.near_object_ids}
-    return Visibility(rep.episode_id, frozenset(seen), frozenset(rep.object_types), near=frozenset(near | seen),
+    return Visibility(rep.episode_id, frozenset(seen), frozenset(rep.object_types),
+                      near=frozenset(near | seen),
                       unplaced=frozenset(rep.unplaced_types), scene_name="FloorPlan7")
 
 
@@ -118,7 +125,8 @@ def test_the_interior_fit_reads_train_only_and_needs_enough_pickups():
 
 def test_evidence_keeps_the_guess_the_pickup_correction_would_undo():
     # picked up with the fridge closed: the replay releases it; the evidence still shows the guess
-    ep = episode([low("PickupObject", 0, "Tomato|+00.00|+01.20|+01.00")], poses=[_pose("Tomato_1", 0.0, 1.2, 1.0)])
+    tomato = "Tomato|+00.00|+01.20|+01.00"
+    ep = episode([low("PickupObject", 0, tomato)], poses=[_pose("Tomato_1", 0.0, 1.2, 1.0)])
     (r,) = pickup_evidence(ep, FRIDGE_ROOM)
     assert r["inferred"] == FRIDGE and r["open"] == []
     assert FRIDGE in r["local"]
