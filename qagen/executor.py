@@ -221,10 +221,10 @@ def map_items(
 
 
 def _map_ray(fn, items, workers, bar, initializer, initargs, count):
-    try:
-        import ray
-    except ImportError as e:  # pragma: no cover - depends on the extra
-        raise RuntimeError("--executor ray needs the 'ray' extra: pip install 'qagen[ray]'") from e
+    from .extras import require
+
+    require("ray")  # the CLIs check before any work; a library caller is told here
+    import ray
     started = False
     if not ray.is_initialized():
         # An existing cluster is joined through RAY_ADDRESS; otherwise a local one is started

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from qagen.cli.app import OneLineErrors
+from qagen.cli.app import OneLineErrors, need_extra
 from qagen.errors import ALFRED_SPLITS, DataError, UsageError, check_parquet, parse_splits
 from qagen.executor import EXECUTORS
 
@@ -79,6 +79,8 @@ def replay(
         _fail(f"unknown --backend {backend!r}; expected one of {', '.join(NAMES)}")
     if executor not in EXECUTORS:
         _fail(f"unknown --executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
+    if executor == "ray":
+        need_extra("ray")
     if workers is not None and workers < 0:
         _fail(f"--workers must be 0 (all cores) or more, got {workers}")
     if out.exists() and not out.is_dir():

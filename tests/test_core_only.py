@@ -57,3 +57,16 @@ def test_generator_imports_with_the_core_alone(tmp_path):
     code = "import qagen; from qagen import generate, build, validate; print(generate.__name__)"
     r = _run(tmp_path, "-c", code)
     assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize("command,extra,module",
+                         [("audit", "audit", "sklearn"), ("stats", "stats", "matplotlib"),
+                          ("show", "stats", "matplotlib")])
+def test_a_command_of_an_extra_names_it_with_the_core_alone(tmp_path, command, extra, module):
+    args = {"show": ["trial_T0", "--release", "releases/v2", "--replay", str(tmp_path / "replay")]}
+    r = _run(tmp_path, "-m", "qagen.cli", command, *args.get(command, ["releases/v2"]))
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert r.stderr.splitlines() == [
+        f"qagen {command}: error: needs the '{extra}' extra ({module} is not installed): "
+        f"pip install 'qagen[{extra}]' (or make install)"
+    ]

@@ -20,10 +20,13 @@ from typer.core import TyperGroup
 
 try:  # typer >= 0.20 carries its own copy of click
     from typer._click import exceptions as cx
+    from typer._click.globals import get_current_context
 except ImportError:  # pragma: no cover - older typer runs on click itself
     from click import exceptions as cx
+    from click import get_current_context
 
 from qagen.errors import TRACEBACK_ENV, one_line
+from qagen.extras import require
 
 TRACEBACK_FLAG = "--traceback"
 
@@ -58,7 +61,8 @@ class OneLineErrors(TyperGroup):
             if show_tb:
                 traceback.print_exc()
             code, msg = one_line(e)
-            typer.echo(f"{prog}: error: {msg}", err=True)
+            sub = getattr(e, "command", None)  # MissingExtra names its command ("audit")
+            typer.echo(f"{prog} {sub}: error: {msg}" if sub else f"{prog}: error: {msg}", err=True)
         except SystemExit as e:
             if e.code != _TERMINATED:
                 raise
@@ -73,6 +77,16 @@ class OneLineErrors(TyperGroup):
 
 
 _TERMINATED = 128 + signal.SIGTERM
+
+
+def need_extra(extra: str) -> None:
+    """Before a command does any work: one line naming the optional ``extra`` it needs
+    (``qagen audit: error: needs the 'audit' extra ...``, exit 1) when that is not installed."""
+    ctx, names = get_current_context(silent=True), []
+    while ctx is not None and ctx.parent is not None:  # the command's path below the program
+        names.append(ctx.info_name)
+        ctx = ctx.parent
+    require(extra, command=" ".join(reversed(names)) or None)
 
 
 def _terminate(signum: int, frame: Any) -> None:

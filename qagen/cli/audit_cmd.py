@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from .app import app
+from .app import app, need_extra
 
 
 @app.command(short_help="Text-only baselines: how much of a release can be guessed blind.")
@@ -30,6 +30,7 @@ def audit(
     Example:
       qagen audit releases/v1 --eval-splits valid_seen,valid_unseen --write-card
     """
+    need_extra("audit")
     from qagen import progress
     from qagen.audit import audit as run_audit
     from qagen.audit import audit_markdown

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from .app import app
+from .app import app, need_extra
 
 
 @app.command(short_help="Generate the question corpus (Parquet shards + manifest).")
@@ -38,6 +38,8 @@ def build(
     Example:
       qagen build --replay build/replay --out build/corpus --max-per-type 10
     """
+    if executor == "ray":
+        need_extra("ray")
     from qagen import progress as prog
     from qagen.buildcheck import check_build_inputs
 

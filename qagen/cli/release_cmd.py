@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from .app import app
+from .app import app, need_extra
 
 
 @app.command(short_help="Rows per split x qtype, and the figure counts.png.")
@@ -20,6 +20,8 @@ def stats(
     Example:
       qagen stats releases/v1
     """
+    if figure:
+        need_extra("stats")  # matplotlib draws the figure
     from qagen.stats import write_stats
 
     _, md = write_stats(release, figure=figure)

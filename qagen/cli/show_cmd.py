@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from .app import app
+from .app import app, need_extra
 
 
 @app.command(short_help="A page of one episode: map, path, what it saw, its questions.")
@@ -46,6 +46,8 @@ def show(
       qagen show --sample 50 --release releases/v1 --replay build/replay
     """
     from qagen.errors import UsageError
+
+    need_extra("stats")  # matplotlib draws the map
     from qagen.show import screenshot as take_screenshot
     from qagen.show import show_episode, show_sample
 

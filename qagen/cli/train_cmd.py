@@ -10,18 +10,9 @@ from pathlib import Path
 
 import typer
 
-from .app import app
+from .app import app, need_extra
 
 _DOMAIN_ERRORS = (OSError, ValueError, LookupError, RuntimeError)
-
-
-def _need_train_extra():
-    try:
-        import qagen.train.evaluate  # noqa: F401
-        import qagen.train.trainer  # noqa: F401
-    except ImportError as e:
-        typer.echo(f"error: {e}; install the trainer with: pip install -e '.[train]'", err=True)
-        raise typer.Exit(2) from e
 
 
 @app.command(short_help="Train the bridge network + T5 on a release (train extra).")
@@ -55,6 +46,8 @@ def train(
     holdout_file: Path = typer.Option(None, help="holdout sets file (default: <release>/holdout.json)"),
     threads: int = typer.Option(None, help="torch threads"),
     resume: bool = typer.Option(False, help="continue from <out>/checkpoints/last.json"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output (off a terminal: a line "
+                               "per epoch)"),
 ) -> None:
     """Train the bridge network + T5 on a release's train split; one checkpoint per epoch.
 
@@ -63,9 +56,12 @@ def train(
       qagen train --release releases/v1 --replay build/replay \\
           --features symbolic --out runs/sym
     """
-    _need_train_extra()
+    need_extra("train")
+    from qagen import progress
     from qagen.train.config import TrainConfig
     from qagen.train.trainer import train as run_train
+
+    progress.set_quiet(quiet)
 
     try:
         cfg = TrainConfig(
@@ -116,6 +112,8 @@ def eval_(
     holdout_file: Path = typer.Option(None, help="holdout sets file (default: the one trained with)"),
     with_held_out: bool = typer.Option(False, help="score every held-out episode besides the sample"),
     threads: int = typer.Option(None, help="torch threads"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output (off a terminal: a line "
+                               "per split)"),
 ) -> None:
     """Predict answers for valid_seen / valid_unseen / ood and score them like the paper's Table 1.
 
@@ -123,8 +121,11 @@ def eval_(
     Example:
       qagen eval runs/sym --out runs/sym/eval --splits valid_seen,valid_unseen,ood
     """
-    _need_train_extra()
+    need_extra("train")
+    from qagen import progress
     from qagen.train.evaluate import evaluate
+
+    progress.set_quiet(quiet)
 
     try:
         report = evaluate(
