@@ -68,15 +68,59 @@ def check_build_inputs(replay: str | Path, out: str | Path, *, alfred: Any, spli
 
 
 def _check_priors(p: Path) -> None:
-    from .priors import Priors
+    from .fileio import read_json
+    from .priors import PRIORS_VERSION, Priors
 
     if not p.is_file():
-        raise DataError(f"--priors {p}: no such file (a release's priors.json, e.g. releases/v1/priors.json)")
+        from .releases import newest_release
+
+        newest = newest_release("releases")
+        example = newest / "priors.json" if newest is not None else "releases/v<N>/priors.json"
+        raise DataError(f"--priors {p}: no such file (a release's priors.json, e.g. {example})")
     try:
-        Priors.load(p)
+        d = read_json(p)
+        if isinstance(d, dict) and "priors_version" in d and d["priors_version"] != PRIORS_VERSION:
+            raise DataError(_other_priors_version(p, d))
+        Priors.from_json(d)
     except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise DataError(f"--priors {p}: not a priors.json written by `qagen build` "
                         f"({type(e).__name__}: {e})") from e
+
+
+def _priors_version(path: Path) -> Any:
+    from .fileio import read_json
+
+    try:
+        d = read_json(path)
+    except (ValueError, OSError):
+        return None
+    return d.get("priors_version") if isinstance(d, dict) else None
+
+
+def _other_priors_version(p: Path, d: dict) -> str:
+    """A priors.json that ``qagen build`` wrote, at another generator: which one, and what to use."""
+    from .fileio import read_json
+    from .priors import PRIORS_VERSION
+    from .releases import newest_release, release_number
+
+    gen = d.get("generator_version")
+    manifest = p.parent / "manifest.json"  # the release the file came with says what wrote it
+    if gen is None and manifest.is_file():
+        try:
+            m = read_json(manifest)
+            gen = m.get("generator_version") if isinstance(m, dict) else None
+        except (ValueError, OSError):
+            pass
+    who = f"generator {gen}" if gen else "another generator"
+    msg = (f"--priors {p}: written by {who} (priors version {d['priors_version']}; this build reads "
+           f"version {PRIORS_VERSION})")
+    # the releases beside the file's own, else those of the folder the build runs in
+    root = p.parent.parent if release_number(p.parent) else Path("releases")
+    newest = newest_release(root)
+    if newest is not None and _priors_version(newest / "priors.json") == PRIORS_VERSION:
+        return f"{msg}; take the priors of the newest release, {newest / 'priors.json'}"
+    return (f"{msg}; no release under {root} has priors of version {PRIORS_VERSION} yet: add train "
+            "to --splits to fit them")
 
 
 __all__ = ["check_build_inputs"]

@@ -86,6 +86,14 @@ def _trunc(rel: str) -> Callable[[Path], None]:
     return lambda ws: truncate(ws / rel)
 
 
+def _two_releases(ws: Path) -> None:
+    """{ws}/releases: v1 as releases/v1 is (priors version 1, generator 1.0), v2 the synthetic one."""
+    (ws / "releases" / "v1").mkdir(parents=True)
+    (ws / "releases" / "v1" / "priors.json").write_text('{"priors_version": "1", "max_per_type": 10}')
+    (ws / "releases" / "v1" / "manifest.json").write_text('{"generator_version": "1.0", "splits": {}}')
+    shutil.copytree(ws / "release", ws / "releases" / "v2")
+
+
 BUILD = ["build", "--no-ingest", "--workers", "1"]
 ROWS = [
     # the issue's table
@@ -215,6 +223,16 @@ ROWS = [
         ],
         1,
         ("--priors {ws}/a_file: not a priors.json",),
+    ),
+    Row(
+        "build-priors-of-an-older-generator",
+        "qagen",
+        [*BUILD, "--replay", "{ws}/synth", "--out", "{ws}/x", "--splits", "valid_seen",
+         "--priors", "{ws}/releases/v1/priors.json"],
+        1,
+        ("--priors {ws}/releases/v1/priors.json: written by generator 1.0 (priors version 1;",
+         "take the priors of the newest release, {ws}/releases/v2/priors.json"),
+        _two_releases,
     ),
     # the rest of the suite's bad inputs, and a few more
     Row(
