@@ -46,9 +46,14 @@ class _Lines:
     def __init__(self, total: int | None, desc: str, unit: str, stream: TextIO):
         self.total, self.desc, self.unit, self.stream = total, desc, unit, stream
         self.n, self._t0, self._closed = 0, time.perf_counter(), False
+        self.postfix: dict[str, Any] = {}
 
     def update(self, n: int = 1) -> None:
         self.n += n
+
+    def set_postfix(self, **values: Any) -> None:
+        """What the line ends with (a running loss), as tqdm's ``set_postfix``."""
+        self.postfix = values
 
     def close(self) -> None:
         if self._closed:
@@ -57,7 +62,8 @@ class _Lines:
         done = f"{self.n:,}"
         if self.total is not None and self.n != self.total:
             done += f" of {self.total:,}"
-        print(f"{self.desc}: {done} {self.unit} in {time.perf_counter() - self._t0:.1f} s",
+        after = "".join(f", {k} {v}" for k, v in self.postfix.items())
+        print(f"{self.desc}: {done} {self.unit} in {time.perf_counter() - self._t0:.1f} s{after}",
               file=self.stream, flush=True)
 
     def __enter__(self) -> _Lines:
@@ -75,6 +81,9 @@ class _Off:
     def update(self, n: int = 1) -> None:
         self.n += n
 
+    def set_postfix(self, **values: Any) -> None:
+        pass
+
     def close(self) -> None:
         pass
 
@@ -86,7 +95,8 @@ class _Off:
 
 
 def bar(total: int | None, desc: str, unit: str, enabled: bool = True, stream: TextIO | None = None):
-    """A progress counter with ``update(n=1)`` and ``close()`` (also a context manager).
+    """A progress counter with ``update(n=1)``, ``set_postfix(**values)`` and ``close()`` (also a
+    context manager).
 
     ``unit`` says what is counted, plural ("episodes", "questions"); ``enabled=False`` (a
     library caller's ``progress=False``) or :func:`set_quiet` make it silent."""

@@ -23,8 +23,8 @@ from typing import Any
 
 import pyarrow as pa
 import torch
-from tqdm.auto import tqdm
 
+from qagen import progress as prog  # `progress` is the flag below
 from qagen.fileio import write_bytes, write_json, write_parquet
 from qagen.holdout import type_words
 from qagen.schema import CATEGORY, OOD_SPLIT, SUMMARY_QTYPES
@@ -115,7 +115,7 @@ def predict(
             cur.append(i)
         chunks.append(cur)
     model.eval()
-    for idx in tqdm(chunks, desc=desc, unit="batch", disable=not progress):
+    for idx in prog.iterate(chunks, desc, "batches", enabled=progress):
         exs = [examples[i] for i in idx]
         batch = collate(
             exs, frames_of, tokenizer, cfg.max_question_len, cfg.max_answer_len, with_labels=False

@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tqdm.auto import tqdm
 
+from qagen import progress
 from qagen.fileio import write_json
 from qagen.schema import SUMMARY_QTYPES
 
@@ -158,24 +158,22 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         pool = by_episode
         if online is not None:
             pool = _online_pool(by_episode, online, cfg.seed, epoch, held, held_qtypes)
-        bar = tqdm(
-            batches(epoch_examples(pool, cfg.seed, epoch, cfg.questions_per_type), cfg.batch_size),
-            desc=f"epoch {epoch}/{cfg.epochs}",
-            unit="batch",
-            disable=not cfg.progress,
-        )
-        for chunk in bar:
-            batch = collate(chunk, frames_of, tokenizer, cfg.max_question_len, cfg.max_answer_len).to(
-                cfg.device
-            )
-            loss = model(batch)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), GRAD_CLIP)
-            optimizer.step()
-            total += loss.item() * len(chunk)
-            count += len(chunk)
-            bar.set_postfix(loss=f"{total / count:.4f}")
+        chunks = batches(epoch_examples(pool, cfg.seed, epoch, cfg.questions_per_type), cfg.batch_size)
+        # a bar on a terminal; into a log, one line when the epoch ends (not one per batch)
+        with progress.bar(len(chunks), f"epoch {epoch}/{cfg.epochs}", "batches", enabled=cfg.progress) as bar:
+            for chunk in chunks:
+                batch = collate(chunk, frames_of, tokenizer, cfg.max_question_len, cfg.max_answer_len).to(
+                    cfg.device
+                )
+                loss = model(batch)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), GRAD_CLIP)
+                optimizer.step()
+                total += loss.item() * len(chunk)
+                count += len(chunk)
+                bar.update()
+                bar.set_postfix(loss=f"{total / count:.4f}")
         history.append({"epoch": epoch, "examples": count, "loss": total / max(count, 1)})
         path = save_checkpoint(out, model, optimizer, cfg, tokenizer, src.describe(), epoch, history)
     write_json(out / "history.json", history)
