@@ -82,6 +82,18 @@ def _context_table(audit: dict[str, Any] | None) -> str:
     return "\n".join(lines)
 
 
+def _paper_share(manifest: dict[str, Any]) -> str:
+    """Whether the nine question types keep 85 % of the paper's counts on every split."""
+    from .stats import PAPER_TOTALS, question_total
+
+    share = {s: question_total(manifest["splits"][s]["counts"]) / n for s, n in PAPER_TOTALS.items()
+             if s in manifest["splits"]}
+    if all(v >= 0.85 for v in share.values()):
+        return " The nine question types stay above 85 % of the paper's counts."
+    return (" The nine question types are at " + ", ".join(f"{100 * v:.1f} % ({s})" for s, v in share.items())
+            + " of the paper's counts.")
+
+
 def _confusable_pairs() -> list[list[str]]:
     from .fileio import read_json
 
@@ -140,7 +152,8 @@ def changes_section(release: Path, manifest: dict[str, Any], splits: list[str],
         "could not be made a \"no\" as often as a \"yes\" by its positive weight alone.",
         "- **Five object either/or pairs per episode** (v1: up to ten). With ten, an episode asks about "
         "nearly every type it saw, so a type seen in every episode of its room type (a bathroom's toilet) "
-        "would be the answer whenever offered; with five, the per-room weights can balance it.",
+        "would be the answer whenever offered; with five, the per-room weights can balance it."
+        + _paper_share(manifest),
         "- **What is still answerable from the place.** On valid_seen, whose scenes are all train scenes, "
         "the object questions still follow from the scene: within one scene most types are seen in nearly "
         "every episode or in nearly none. Priors fitted per scene were tried and made it worse "

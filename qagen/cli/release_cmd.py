@@ -75,7 +75,7 @@ def previous(
 
     \b
     Example:
-      qagen previous releases/v3 --previous releases/v2 --replay build/release-replay
+      qagen previous releases/v3 --previous releases/v2 --replay build/replay
     """
     from qagen.card_v3 import write_previous
 
