@@ -78,8 +78,19 @@ def alive(pids: list[int]) -> list[int]:
 def start(args: list[str], cwd: Path, **kw) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
     env.pop("DISPLAY", None)
-    return subprocess.Popen([sys.executable, *args], cwd=cwd, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True, **kw)
+    # Started as from a terminal. A suite run as a background job of a script (`pytest ... &`,
+    # `nohup`) has SIGINT ignored, which a child inherits through exec: Python then never turns
+    # Ctrl-C into KeyboardInterrupt, and the Ctrl-C tests below failed in every such run (the
+    # parent hung, or a build reported its broken pool instead of "interrupted").
+    ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    if ignored:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+    try:
+        return subprocess.Popen([sys.executable, *args], cwd=cwd, env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, start_new_session=True, **kw)
+    finally:
+        if ignored:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 _STARTED: list[int] = []
@@ -170,7 +181,10 @@ def test_ctrl_c_stops_map_items_within_2_s(tmp_path, where):
     kids = workers_of(p)
     t0 = time.monotonic()
     (os.killpg(p.pid, signal.SIGINT) if where == "group" else os.kill(p.pid, signal.SIGINT))
-    p.wait(10)
+    try:
+        p.wait(10)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"the parent did not end: {describe([p.pid, *alive(kids)])}")
     assert wait_for(lambda: not alive(kids), 2 - (time.monotonic() - t0)), alive(kids)
     assert time.monotonic() - t0 < 2.5
 
@@ -206,7 +220,7 @@ def test_ctrl_c_stops_a_build_within_2_s_and_leaves_nothing(big_replay, tmp_path
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=10)
     assert wait_for(lambda: not alive(kids), 2 - (time.monotonic() - t0)), alive(kids)
-    assert p.returncode == 130 and time.monotonic() - t0 < 2.5
+    assert p.returncode == 130 and time.monotonic() - t0 < 2.5, (p.returncode, err)
     assert "qagen: interrupted" in err.splitlines()[-1] and "Traceback" not in err, err
     assert list(tmp_path.iterdir()) == []
 
