@@ -12,7 +12,7 @@ from typing import Any
 
 from qagen.schema import CATEGORY
 
-FEATURE_KINDS = ("symbolic", "blind", "precomputed", "scene")
+FEATURE_KINDS = ("symbolic", "blind", "precomputed", "scene", "symbolic_tokens")
 QUESTION_SOURCES = ("static", "online")
 # What a held-out train episode keeps besides losing its summaries: every question, none, only
 # the four temporal types, or only the five yes/no and either/or types (the paper's Table 3 arms).
@@ -38,12 +38,17 @@ class TrainConfig:
     seed: int = 0
     max_episodes: int | None = None  # first N train episodes by sorted id (None: all)
     max_frames: int = 32
+    max_frame_tokens: int = 256  # symbolic_tokens: words of the episode text
     frame_pool: str | None = None  # None: "max" for symbolic, "pick" otherwise
     bridge_channels: tuple[int, ...] = (1024, 128, 32)
     max_question_len: int = 48
     max_answer_len: int = 160
     min_word_count: int = 1  # word tokenizer: keep words seen at least this often in train
     questions_per_type: int = 1  # per episode per epoch (the paper: one of each type)
+    # Shuffle each epoch's examples across episodes before batching. Off, a batch holds the
+    # consecutive examples of two or three episodes (k questions of each type each), so its
+    # gradient sees few episodes' frames.
+    shuffle_examples: bool = False
     train_qtypes: tuple[str, ...] | None = None  # train only these qtypes (None: all, summaries included)
     holdout_set: int | None = None
     holdout_qa: str = "keep"
@@ -71,7 +76,9 @@ class TrainConfig:
         for name, value, allowed in checks:
             if value not in allowed:
                 raise ValueError(f"config {name}: {value!r} is not one of {', '.join(allowed)}")
-        for name in ("epochs", "batch_size", "max_frames", "max_question_len", "max_answer_len"):
+        for name in (
+            "epochs", "batch_size", "max_frames", "max_frame_tokens", "max_question_len", "max_answer_len"
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"config {name}: must be >= 1, got {getattr(self, name)}")
         if not self.bridge_channels:
@@ -109,6 +116,7 @@ SHAPE_FIELDS = (
     "model",
     "bridge_channels",
     "max_frames",
+    "max_frame_tokens",
     "frame_pool",
     "min_word_count",
     "max_episodes",

@@ -194,6 +194,7 @@ def batches(examples: list, batch_size: int) -> list[list]:
 @dataclass
 class Batch:
     frames: torch.Tensor  # [E, T, C, H, W], one per distinct episode, left-padded in time
+    # (symbolic_tokens: [E, L] word ids of the episode text, left-padded)
     frame_mask: torch.Tensor  # [E, T] long, 1 = real frame
     episode_index: torch.Tensor  # [B] which of the E episodes each example belongs to
     input_ids: torch.Tensor  # [B, L]
@@ -231,26 +232,18 @@ def collate(
     position buckets then see the same frame–text distances whatever the padding.
     """
     keys: dict[tuple[str, str], int] = {}
-    feats: list[np.ndarray] = []
+    feats: list = []
     index = []
     for ex in examples:
         key = (ex.split, ex.episode_id)
         if key not in keys:
             keys[key] = len(feats)
-            feats.append(np.asarray(frames_of(ex), dtype=np.float32))
+            feats.append(frames_of(ex))
         index.append(keys[key])
-    t_max = max(f.shape[0] for f in feats)
-    shape = feats[0].shape[1:]
-    frames = torch.zeros((len(feats), t_max, *shape), dtype=torch.float32)
-    mask = torch.zeros((len(feats), t_max), dtype=torch.long)
-    for i, f in enumerate(feats):
-        if f.shape[1:] != shape:
-            raise ValueError(
-                f"episode {examples[index.index(i)].episode_id}: frame shape {list(f.shape[1:])}, "
-                f"batch has {list(shape)}"
-            )
-        frames[i, t_max - f.shape[0] :] = torch.from_numpy(f)
-        mask[i, t_max - f.shape[0] :] = 1
+    if isinstance(feats[0], str):
+        frames, mask = _token_frames(feats, tokenizer)
+    else:
+        frames, mask = _array_frames([np.asarray(f, dtype=np.float32) for f in feats], examples, index)
     enc = tokenizer(
         [ex.question for ex in examples],
         padding=True,
@@ -271,6 +264,36 @@ def collate(
     return Batch(
         frames, mask, torch.tensor(index, dtype=torch.long), enc["input_ids"], enc["attention_mask"], labels
     )
+
+
+def _array_frames(feats: list[np.ndarray], examples: list[Example], index: list[int]):
+    """``[E, T, C, H, W]`` float frames, left-padded in time, and their ``[E, T]`` mask."""
+    t_max = max(f.shape[0] for f in feats)
+    shape = feats[0].shape[1:]
+    frames = torch.zeros((len(feats), t_max, *shape), dtype=torch.float32)
+    mask = torch.zeros((len(feats), t_max), dtype=torch.long)
+    for i, f in enumerate(feats):
+        if f.shape[1:] != shape:
+            raise ValueError(
+                f"episode {examples[index.index(i)].episode_id}: frame shape {list(f.shape[1:])}, "
+                f"batch has {list(shape)}"
+            )
+        frames[i, t_max - f.shape[0] :] = torch.from_numpy(f)
+        mask[i, t_max - f.shape[0] :] = 1
+    return frames, mask
+
+
+def _token_frames(texts: list[str], tokenizer):
+    """An episode text per episode (``symbolic_tokens``) → ``[E, L]`` word ids, left-padded like
+    image frames (the text's end sits next to the question), without the eos token."""
+    ids = [tokenizer(t, add_special_tokens=False)["input_ids"] or [tokenizer.unk_token_id] for t in texts]
+    t_max = max(len(i) for i in ids)
+    frames = torch.full((len(ids), t_max), tokenizer.pad_token_id, dtype=torch.long)
+    mask = torch.zeros((len(ids), t_max), dtype=torch.long)
+    for k, i in enumerate(ids):
+        frames[k, t_max - len(i) :] = torch.tensor(i, dtype=torch.long)
+        mask[k, t_max - len(i) :] = 1
+    return frames, mask
 
 
 def category(qtype: str) -> str:

@@ -19,6 +19,15 @@ max_frames``; the bridge network adapts to any ``C, H, W``.
   room type (``scene_num // 100``) and the one-hot of its scene (train vocabularies, so a
   valid_unseen scene has only its room type), read from the release's ``scene`` column.
   Nothing of the episode: what this arm answers, the place alone answers.
+- ``symbolic_tokens``: the symbolic frames' content written as words instead of multi-hots,
+  embedded with the T5's own word embeddings (the question's): in state order, each type the
+  first time it is visible and each action target when the targets change ("go to
+  countertop", "pick up cloth", "put into sink basin"), comma-separated, at most
+  ``max_frame_tokens`` words. A representation chosen for symbolic frames (a 1×1 multi-hot of
+  ~600 channels through the paper's bridge, made for 7×7 image maps, is learnt far slower):
+  "was there a drawer?" becomes a match between two identical embeddings. The same
+  information as ``symbolic``, still perfect perception. Its "frames" are a text, which the
+  collator tokenizes; the model embeds them in place of the bridge.
 
 Frame selection: one frame per state (or per stored feature) when there are at most
 ``max_frames``; otherwise the sequence is cut into ``max_frames`` contiguous windows of
@@ -39,6 +48,7 @@ import torch
 
 from qagen.replay_tables import states_path
 from qagen.rooms import room_type
+from qagen.text import camel_words, object_words, words_of_type
 
 from .data import shard_paths
 from .targets import episodes_path, read_targets
@@ -66,6 +76,7 @@ def select_frames(feats: np.ndarray, max_frames: int, pool: str) -> np.ndarray:
 class FeatureSource:
     kind: str
     shape: tuple[int, int, int]
+    tokens = False  # True: ``frames`` gives the episode as words, embedded like the question's
 
     def frames(self, split: str, episode_id: str, task_path: str = "") -> np.ndarray:
         raise NotImplementedError
@@ -184,6 +195,99 @@ class SymbolicFeatures(FeatureSource):
 
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "vocab": self.vocab}
+
+
+# ---------------------------------------------------------------- symbolic tokens
+
+# Words for the low actions' verbs, as the questions say them ("did you pick up the cloth?").
+ACTION_WORDS = {
+    "GotoLocation": "go to",
+    "PickupObject": "pick up",
+    "PutObject": "put",
+    "OpenObject": "open",
+    "CloseObject": "close",
+    "ToggleObjectOn": "turn on",
+    "ToggleObjectOff": "turn off",
+    "SliceObject": "slice",
+}
+
+
+def target_words(target: str) -> str:
+    """A target token as words: "PickupObject:Vase" → "pick up vase",
+    "PutObject>SinkBasin" → "put into sink basin", "GotoLocation:countertop" → "go to countertop"."""
+    for sep, join in ((">", " into "), (":", " ")):
+        if sep in target:
+            action, obj = target.split(sep, 1)
+            verb = ACTION_WORDS.get(action) or " ".join(camel_words(action))
+            return verb + join + object_words(obj)
+    return " ".join(camel_words(target)) or target.lower()
+
+
+def episode_words(
+    visible: list[list[str]], targets: list[list[str]] | None, max_words: int
+) -> str:
+    """The episode as comma-separated phrases in state order (see the module doc), capped at
+    ``max_words`` words; the cap keeps whole phrases."""
+    seen: set[str] = set()
+    prev: list[str] = []
+    phrases: list[str] = []
+    for k, vis in enumerate(visible):
+        ts = targets[k] if targets is not None else []
+        if ts and ts != prev:
+            phrases += [target_words(t) for t in ts]
+        prev = ts
+        for t in vis:
+            if t not in seen:
+                seen.add(t)
+                phrases.append(words_of_type(t))
+    out: list[str] = []
+    n = 0
+    for p in phrases:
+        w = len(p.split()) + 1  # its comma
+        if n + w > max_words:
+            break
+        out.append(p)
+        n += w
+    return ", ".join(out)
+
+
+class SymbolicTokenFeatures(FeatureSource):
+    kind = "symbolic_tokens"
+    tokens = True
+
+    def __init__(self, replay: str | Path, max_words: int):
+        self.replay = Path(replay)
+        self.max_words = int(max_words)
+        self.shape = (0, 0, 0)  # no bridge: the model embeds the words
+        self._states: dict[str, dict[str, tuple[list[str], list[list[str]]]]] = {}
+        self._targets: dict[str, dict[str, list[list[str]]] | None] = {}
+
+    def _split(self, split: str):
+        if split not in self._states:
+            self._states[split] = read_states(self.replay, split)
+            self._targets[split] = (
+                read_targets(self.replay, split) if episodes_path(self.replay, split).exists() else None
+            )
+        return self._states[split], self._targets[split]
+
+    def frames(self, split: str, episode_id: str, task_path: str = "") -> str:  # type: ignore[override]
+        states, targets = self._split(split)
+        if episode_id not in states:
+            raise FeatureMissing(f"{states_path(self.replay, split)}: no states for episode {episode_id}")
+        acts, vis = states[episode_id]
+        per_state = None
+        if targets is not None:
+            per_state = targets.get(episode_id)
+            if per_state is None or len(per_state) != len(acts):
+                raise FeatureMissing(
+                    f"{episodes_path(self.replay, split)}: episode {episode_id} has "
+                    f"{'no low actions' if per_state is None else f'{len(per_state)} targets'} "
+                    f"for {len(acts)} states"
+                )
+        return episode_words(vis, per_state, self.max_words)
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "max_words": self.max_words}
 
 
 # ---------------------------------------------------------------- precomputed
@@ -346,6 +450,10 @@ def _make_base(kind: str, cfg, train_episodes) -> FeatureSource:
         if not cfg.replay:
             raise ValueError("symbolic features need the replay tables: pass --replay DIR")
         return SymbolicFeatures.from_train(cfg.replay, cfg.max_frames, cfg.pool)
+    if kind == "symbolic_tokens":
+        if not cfg.replay:
+            raise ValueError("symbolic_tokens features need the replay tables: pass --replay DIR")
+        return SymbolicTokenFeatures(cfg.replay, cfg.max_frame_tokens)
     if not cfg.features_dir:
         raise ValueError("precomputed features need --features-dir DIR")
     src = PrecomputedFeatures(cfg.features_dir, cfg.max_frames, cfg.pool)
@@ -364,6 +472,10 @@ def features_from_description(desc: dict[str, Any], cfg) -> FeatureSource:
         if not cfg.replay:
             raise ValueError("symbolic features need the replay tables: pass --replay DIR")
         return SymbolicFeatures(cfg.replay, desc["vocab"], cfg.max_frames, cfg.pool)
+    if kind == "symbolic_tokens":
+        if not cfg.replay:
+            raise ValueError("symbolic_tokens features need the replay tables: pass --replay DIR")
+        return SymbolicTokenFeatures(cfg.replay, desc["max_words"])
     if not cfg.features_dir:
         raise ValueError("precomputed features need --features-dir DIR")
     return PrecomputedFeatures(cfg.features_dir, cfg.max_frames, cfg.pool, shape=desc["shape"])

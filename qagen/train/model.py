@@ -30,6 +30,10 @@ CONFIG_SHAPES: dict[str, dict[str, Any]] = {
 }
 
 
+# How frames enter the encoder: through the bridge (feature maps) or as word ids (symbolic_tokens).
+FRAME_INPUTS = ("bridge", "tokens")
+
+
 class Bridge(nn.Module):
     def __init__(self, frame_shape: Sequence[int], channels: Sequence[int], d_model: int):
         super().__init__()
@@ -55,17 +59,34 @@ class Bridge(nn.Module):
 
 class FrameT5(nn.Module):
     def __init__(
-        self, t5: T5ForConditionalGeneration, frame_shape: Sequence[int], bridge_channels: Sequence[int]
+        self,
+        t5: T5ForConditionalGeneration,
+        frame_shape: Sequence[int],
+        bridge_channels: Sequence[int],
+        frame_input: str = "bridge",
     ):
         super().__init__()
+        if frame_input not in FRAME_INPUTS:
+            raise ValueError(f"frame_input {frame_input!r} is not one of {', '.join(FRAME_INPUTS)}")
         self.t5 = t5
-        self.bridge = Bridge(frame_shape, bridge_channels, t5.config.d_model)
+        self.frame_input = frame_input
+        # "tokens" (symbolic_tokens): the frames are word ids, embedded by the T5's own table.
+        self.bridge = Bridge(frame_shape, bridge_channels, t5.config.d_model) if frame_input == "bridge" else None
+        if frame_input == "tokens":
+            # A learnt segment vector added to every episode word: the same words occur in the
+            # question ("was there a cabinet or a drawer?"), and T5's cross-attention has no
+            # position bias, so without it the decoder cannot tell a candidate from the episode.
+            self.frame_segment = nn.Parameter(torch.randn(t5.config.d_model))
+        self.frame_shape = tuple(int(s) for s in frame_shape)
         self.bridge_channels = tuple(int(c) for c in bridge_channels)
 
     def encoder_inputs(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
         e, t = batch.frames.shape[:2]
-        # The bridge runs once per distinct episode; examples then index their episode's frames.
-        f = self.bridge(batch.frames.flatten(0, 1)).view(e, t, -1)[batch.episode_index]
+        if self.bridge is None:
+            f = (self.t5.get_input_embeddings()(batch.frames) + self.frame_segment)[batch.episode_index]
+        else:
+            # The bridge runs once per distinct episode; examples then index their episode's frames.
+            f = self.bridge(batch.frames.flatten(0, 1)).view(e, t, -1)[batch.episode_index]
         fmask = batch.frame_mask[batch.episode_index]
         tok = self.t5.get_input_embeddings()(batch.input_ids)
         return torch.cat([f, tok], dim=1), torch.cat([fmask, batch.attention_mask], dim=1)
@@ -101,8 +122,9 @@ class FrameT5(nn.Module):
         """Everything needed to rebuild this module's shapes (saved in checkpoints)."""
         return {
             "t5_config": json.loads(self.t5.config.to_json_string(use_diff=False)),
-            "frame_shape": list(self.bridge.frame_shape),
+            "frame_shape": list(self.bridge.frame_shape if self.bridge else self.frame_shape),
             "bridge_channels": list(self.bridge_channels),
+            "frame_input": self.frame_input,
         }
 
 
@@ -143,4 +165,4 @@ def build_t5(name: str, vocab_size: int | None) -> T5ForConditionalGeneration:
 
 def from_model_args(args: dict[str, Any]) -> FrameT5:
     t5 = T5ForConditionalGeneration(T5Config.from_dict(dict(args["t5_config"])))
-    return FrameT5(t5, args["frame_shape"], args["bridge_channels"])
+    return FrameT5(t5, args["frame_shape"], args["bridge_channels"], args.get("frame_input", "bridge"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from .data import (
     held_qa_qtypes,
     read_holdout,
     read_split,
+    rng_for,
     sample_episodes,
     stable_int,
     to_examples,
@@ -96,7 +98,11 @@ def _online_pool(
     return out
 
 
-def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
+def train(
+    cfg: TrainConfig, resume: bool = False, on_epoch: Callable[[int, Path], None] | None = None
+) -> dict[str, Any]:
+    """Train ``cfg``; ``on_epoch(epoch, checkpoint)`` runs after each epoch's checkpoint is saved
+    (before older ones are pruned by the next save): learning curves evaluate it there."""
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     out = Path(cfg.out)
@@ -113,11 +119,15 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             f"no train episode has features ({len(skipped)} skipped; first: "
             f"{skipped[0]['reason'] if skipped else '-'})"
         )
+    ok = {(ex.episode_id, ex.task_path) for ex in examples}
     if ck:
         tokenizer, model = ck.tokenizer, ck.model
     else:
+        texts = _tokenizer_texts(examples)
+        if src.tokens:  # the episode texts' words (types never asked about still get an id)
+            texts = (*texts, *(src.frames("train", ep, tp) for ep, tp in episodes if (ep, tp) in ok))
         tokenizer = (
-            build_word_tokenizer(_tokenizer_texts(examples), cfg.min_word_count)
+            build_word_tokenizer(texts, cfg.min_word_count)
             if is_config_model(cfg.model)
             else load_tokenizer(cfg.model)
         )
@@ -127,7 +137,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             raise ValueError(
                 f"{cfg.model}: tokenizer has {len(tokenizer)} tokens, model {t5.config.vocab_size}"
             )
-        model = FrameT5(t5, src.shape, cfg.bridge_channels)
+        model = FrameT5(t5, src.shape, cfg.bridge_channels, "tokens" if src.tokens else "bridge")
     model.to(cfg.device)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     if ck and ck.optimizer_state:
@@ -158,7 +168,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         pool = by_episode
         if online is not None:
             pool = _online_pool(by_episode, online, cfg.seed, epoch, held, held_qtypes)
-        chunks = batches(epoch_examples(pool, cfg.seed, epoch, cfg.questions_per_type), cfg.batch_size)
+        exs = epoch_examples(pool, cfg.seed, epoch, cfg.questions_per_type)
+        if cfg.shuffle_examples:
+            exs = [exs[i] for i in rng_for(cfg.seed, "shuffle", epoch).permutation(len(exs))]
+        chunks = batches(exs, cfg.batch_size)
         # a bar on a terminal; into a log, one line when the epoch ends (not one per batch)
         with progress.bar(len(chunks), f"epoch {epoch}/{cfg.epochs}", "batches", enabled=cfg.progress) as bar:
             for chunk in chunks:
@@ -176,6 +189,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                 bar.set_postfix(loss=f"{total / count:.4f}")
         history.append({"epoch": epoch, "examples": count, "loss": total / max(count, 1)})
         path = save_checkpoint(out, model, optimizer, cfg, tokenizer, src.describe(), epoch, history)
+        if on_epoch is not None:
+            on_epoch(epoch, path)
     write_json(out / "history.json", history)
     return {
         **info,

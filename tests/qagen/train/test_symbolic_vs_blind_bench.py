@@ -1,0 +1,51 @@
+"""benchmarks/train_symbolic_vs_blind.py end to end on the synthetic corpus: arms, seeds, curves."""
+
+from __future__ import annotations
+
+import pytest
+
+from qagen.fileio import read_json
+
+from ...scripts import load_script
+
+pytestmark = pytest.mark.train
+
+
+def test_arms_seeds_curves_and_png(corpus, tmp_path):
+    release, replay = corpus
+    bench = load_script("benchmarks/train_symbolic_vs_blind.py", "symbolic_vs_blind_bench")
+    out = tmp_path / "bench"
+    argv = [
+        "--release", str(release), "--replay", str(replay), "--out", str(out), "--seeds", "0,1",
+        "--episodes", "8", "--epochs", "2", "--eval-episodes", "3", "--questions-per-type", "1",
+    ]  # fmt: skip
+    rc = bench.main(argv)
+    assert rc in (0, 1)  # two epochs on 8 episodes learn nothing; the exit code is the margin's
+    rep = read_json(out / "report.json")
+    assert set(rep["runs"]) == {"0", "1"}
+    for seed in ("0", "1"):
+        runs = rep["runs"][seed]
+        assert set(runs) == {"blind", "scene", "symbolic"}
+        assert runs["symbolic"]["features"] == "symbolic_tokens"
+        for arm, curve in rep["curves"][seed].items():
+            assert [p["epoch"] for p in curve] == [1, 2]
+            assert curve[1]["step"] == 2 * curve[0]["step"] == runs[arm]["steps"]
+            assert set(curve[0]["scores"]) == {"valid_seen", "valid_unseen"}
+        assert set(rep["lead_points"]["symbolic_over_scene"][seed]) == {"valid_seen", "valid_unseen"}
+    assert rep["passed"] == (rc == 0)
+    png = (out / "learning-curves.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_multihot_symbolic_arm(corpus, tmp_path):
+    release, replay = corpus
+    bench = load_script("benchmarks/train_symbolic_vs_blind.py", "symbolic_vs_blind_bench")
+    out = tmp_path / "bench"
+    argv = [
+        "--release", str(release), "--replay", str(replay), "--out", str(out), "--seeds", "0",
+        "--arms", "symbolic", "--symbolic-frames", "multihot",
+        "--episodes", "8", "--epochs", "1", "--eval-episodes", "3", "--questions-per-type", "1",
+    ]  # fmt: skip
+    bench.main(argv)
+    rep = read_json(out / "report.json")
+    assert rep["runs"]["0"]["symbolic"]["features"] == "symbolic"
