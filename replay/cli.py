@@ -175,8 +175,15 @@ def interiors(
     """
     from qagen.alfred import AlfredSource
 
-    from .containment import (SPLITS, TRUSTED_CONTAINERS, TRUSTED_PRECISION, collect_evidence,
-                              containment_table, fit_and_write, trusted_types)
+    from .containment import (
+        SPLITS,
+        TRUSTED_CONTAINERS,
+        TRUSTED_PRECISION,
+        collect_evidence,
+        containment_table,
+        fit_and_write,
+        trusted_types,
+    )
     from .report import containment_markdown
 
     src = AlfredSource(alfred)

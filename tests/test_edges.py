@@ -1,5 +1,6 @@
-"""Every bad input of issue 11's table (and of the rest of the suite) through the CLIs in-process:
-the exit code, one error line naming the file or flag, no traceback, nothing changed on disk."""
+"""Every bad input a user can give (a damaged file, a wrong flag, a full disk...) through the
+CLIs in-process: the exit code, one error line naming the file or flag, no traceback, nothing
+changed on disk."""
 
 from __future__ import annotations
 
