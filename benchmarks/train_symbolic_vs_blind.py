@@ -7,10 +7,10 @@ the same number of optimizer steps; only the frames differ:
 - ``scene``: one frame with the episode's room type and scene id, nothing of the episode —
   what the place alone answers;
 - ``symbolic``: what the robot saw and did (perfect perception): per state the visible types,
-  the action and its targets. By default written as words and embedded like the question's
-  (``--symbolic-frames tokens``, the ``symbolic_tokens`` features); ``multihot`` puts the same
-  content through the paper's bridge as a 1×1 multi-hot (``symbolic``), which at this scale
-  learns far slower (``docs/train-results.md``).
+  the action and its targets. By default a 1×1 multi-hot through the paper's bridge
+  (``--symbolic-frames multihot``, the ``symbolic`` features); ``tokens`` writes the same
+  content as words embedded like the question's (``symbolic_tokens``), 2–3× slower per step
+  and, up to ~1,400 steps, no faster to learn (``docs/train-results.md``).
 
 Every epoch's checkpoint of every arm is scored on the same seeded sample of episodes of each
 evaluation split, which gives the learning curves (``<out>/learning-curves.png``: accuracy per
@@ -21,7 +21,7 @@ the scene arm is what the episode adds beyond the place (the targets: +15 points
 +10 on action questions, on every split and seed).
 
     python benchmarks/train_symbolic_vs_blind.py --release releases/v3 --replay build/release-replay \\
-        --out build/bench-train
+        --out build/bench-train            # --symbolic-frames tokens: the words representation
 
 Writes ``<out>/seed-<s>/<arm>/`` (runs + per-epoch evals), ``<out>/report.md`` /
 ``report.json`` (the tables, the curves, the commands, wall seconds) and the PNG; exits 1
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--symbolic-frames",
         choices=sorted(SYMBOLIC_FRAMES),
-        default="tokens",
+        default="multihot",
         help="the symbolic arm's representation: words embedded like the question's, or the bridge's multi-hot",
     )
     ap.add_argument("--splits", default="valid_seen,valid_unseen", help="evaluation splits")

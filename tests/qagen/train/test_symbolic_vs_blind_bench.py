@@ -18,6 +18,7 @@ def test_arms_seeds_curves_and_png(corpus, tmp_path):
     argv = [
         "--release", str(release), "--replay", str(replay), "--out", str(out), "--seeds", "0,1",
         "--episodes", "8", "--epochs", "2", "--eval-episodes", "3", "--questions-per-type", "1",
+        "--symbolic-frames", "tokens",
     ]  # fmt: skip
     rc = bench.main(argv)
     assert rc in (0, 1)  # two epochs on 8 episodes learn nothing; the exit code is the margin's
@@ -37,13 +38,13 @@ def test_arms_seeds_curves_and_png(corpus, tmp_path):
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_multihot_symbolic_arm(corpus, tmp_path):
+def test_multihot_symbolic_arm_is_the_default(corpus, tmp_path):
     release, replay = corpus
     bench = load_script("benchmarks/train_symbolic_vs_blind.py", "symbolic_vs_blind_bench")
     out = tmp_path / "bench"
     argv = [
         "--release", str(release), "--replay", str(replay), "--out", str(out), "--seeds", "0",
-        "--arms", "symbolic", "--symbolic-frames", "multihot",
+        "--arms", "symbolic",
         "--episodes", "8", "--epochs", "1", "--eval-episodes", "3", "--questions-per-type", "1",
     ]  # fmt: skip
     bench.main(argv)
