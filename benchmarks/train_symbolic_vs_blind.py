@@ -79,7 +79,8 @@ def plot_curves(curves: dict, splits, path: Path) -> None:
                 ys_all = []
                 for run in runs:
                     xs = [p["step"] for p in run]
-                    ys = [100 * p["scores"][s].get(f"category:{c}", {}).get("accuracy", float("nan")) for p in run]
+                    ys = [100 * p["scores"][s].get(f"category:{c}", {}).get("accuracy", float("nan"))
+                          for p in run]
                     ys_all.append(ys)
                     if len(runs) > 1:
                         ax.plot(xs, ys, color=colors.get(arm), alpha=0.25, linewidth=1)
@@ -110,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         "--symbolic-frames",
         choices=sorted(SYMBOLIC_FRAMES),
         default="multihot",
-        help="the symbolic arm's representation: words embedded like the question's, or the bridge's multi-hot",
+        help="the symbolic arm's representation: words embedded like the question's, "
+        "or the bridge's multi-hot",
     )
     ap.add_argument("--splits", default="valid_seen,valid_unseen", help="evaluation splits")
     ap.add_argument("--episodes", type=int, default=300, help="train episodes (seeded sample)")
@@ -138,7 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--require-scene-margins",
         action="store_true",
-        help="also fail unless symbolic leads scene by 15 (object) / 10 (action) points on every split and seed",
+        help="also fail unless symbolic leads scene by 15 (object) / 10 (action) points "
+        "on every split and seed",
     )
     a = ap.parse_args(argv)
 
@@ -229,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
             }
             r = report["runs"][str(seed)][arm]
             print(
-                f"seed {seed} {arm}: {r['steps']} steps, train {r['train_seconds']} s, eval {r['eval_seconds']} s; "
+                f"seed {seed} {arm}: {r['steps']} steps, train {r['train_seconds']} s, "
+                f"eval {r['eval_seconds']} s; "
                 + "; ".join(
                     f"{s} "
                     + ", ".join(
@@ -308,7 +312,8 @@ def main(argv: list[str] | None = None) -> int:
             md.append(
                 f"Lead, {name.replace('_', ' ')}, seed {seed} (points): "
                 + "; ".join(
-                    f"{s}: " + ", ".join(f"{c} {v:+.1f}" for c, v in ld.items()) for s, ld in per_split.items()
+                    f"{s}: " + ", ".join(f"{c} {v:+.1f}" for c, v in ld.items())
+                    for s, ld in per_split.items()
                 )
                 + f" ({need})"
             )

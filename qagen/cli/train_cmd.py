@@ -20,7 +20,9 @@ def train(
     release: Path = typer.Option(..., help="release folder (shards + manifest.json)"),
     out: Path = typer.Option(..., help="run folder: checkpoints/, config.json, history.json"),
     features: str = typer.Option(
-        "symbolic", help="symbolic | blind | precomputed | scene (room type + scene id only)"
+        "symbolic",
+        help="symbolic | symbolic_tokens (the same, as words) | blind | precomputed | "
+        "scene (room type + scene id only)",
     ),
     model: str = typer.Option(
         "tiny", help="tiny | t5-small-config | t5-base-config (random init) or a local path"

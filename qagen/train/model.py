@@ -71,7 +71,8 @@ class FrameT5(nn.Module):
         self.t5 = t5
         self.frame_input = frame_input
         # "tokens" (symbolic_tokens): the frames are word ids, embedded by the T5's own table.
-        self.bridge = Bridge(frame_shape, bridge_channels, t5.config.d_model) if frame_input == "bridge" else None
+        bridged = frame_input == "bridge"
+        self.bridge = Bridge(frame_shape, bridge_channels, t5.config.d_model) if bridged else None
         if frame_input == "tokens":
             # A learnt segment vector added to every episode word: the same words occur in the
             # question ("was there a cabinet or a drawer?"), and T5's cross-attention has no

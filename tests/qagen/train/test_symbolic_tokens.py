@@ -71,7 +71,8 @@ def test_tiny_model_learns_presence_from_words():
         names = [f"thing{c}" for c in range(6)]
         eps = {f"ep{e:02d}": sorted(set(rng.choice(names, size=int(rng.integers(1, 5))))) for e in range(48)}
         exs = [
-            Example(f"{ep}/{n}", "train", ep, "", "object_yes_no", f"was there a {n}?", "yes" if n in v else "no")
+            Example(f"{ep}/{n}", "train", ep, "", "object_yes_no", f"was there a {n}?",
+                    "yes" if n in v else "no")
             for ep, v in eps.items()
             for n in names
         ]
@@ -120,7 +121,9 @@ def test_shuffle_examples_mixes_episodes_within_batches(cfg_factory, monkeypatch
     monkeypatch.setattr(trainer, "collate", spy)
     train(cfg_factory(questions_per_type=3, batch_size=8))
     plain, seen[:] = list(seen), []
-    train(cfg_factory(questions_per_type=3, batch_size=8, shuffle_examples=True, out=str(cfg_factory().out) + "-s"))
+    out = str(cfg_factory().out) + "-s"
+    cfg = cfg_factory(questions_per_type=3, batch_size=8, shuffle_examples=True, out=out)
+    train(cfg)
     mixed = list(seen)
     assert sorted(sum(plain, [])) == sorted(sum(mixed, []))  # the same examples, another order
     assert max(len(set(b)) for b in mixed) > max(len(set(b)) for b in plain)
