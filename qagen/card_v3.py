@@ -61,15 +61,9 @@ def _containment_table(fidelity: dict[str, Any] | None) -> str:
     c = (fidelity or {}).get("containment")
     if not c:
         return "_This release's `fidelity.json` has no containment table (`replay report --alfred` adds it)._"
-    lines = ["| split | container | inferred inside | precision | taken out opened | recall |",
-             "| --- | --- | ---: | ---: | ---: | ---: |"]
-    for split, by in c["table"].items():
-        for t, m in by.items():
-            p = "–" if m["precision"] is None else f"{m['precision']:.2f}"
-            r = "–" if m["recall"] is None else f"{m['recall']:.2f}"
-            mark = " (trusted)" if t in c["trusted"] else ""
-            lines.append(f"| {split} | {t}{mark} | {m['inferred']} | {p} | {m['positives']} | {r} |")
-    return "\n".join(lines)
+    from replay.report import containment_markdown  # the table `replay report` prints
+
+    return containment_markdown(c)
 
 
 def states_table(manifest: dict[str, Any]) -> str:

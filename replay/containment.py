@@ -30,6 +30,7 @@ import orjson
 from qagen.episode import Episode
 
 from .base import ReplayError, SceneLayout
+from .objects import HIDING_CONTAINERS
 
 INTERIORS_FILE = "data/interiors.json"
 TRUSTED_PRECISION = 0.95
@@ -60,43 +61,22 @@ def interiors() -> dict[str, tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def _first_pickups(ep: Episode, scene) -> list[tuple[str, list[str]]]:
-    """(object id, hiding containers open at that moment) for each object's first pickup."""
-    from .objects import HIDING_CONTAINERS
-
-    opened: list[str] = []
-    done: set[str] = set()
-    out = []
-    for la in ep.low_actions:
-        if la.action == "OpenObject":
-            opened.append(la.object_id)
-        elif la.action == "CloseObject" and la.object_id in opened:
-            opened.remove(la.object_id)
-        elif la.action == "PickupObject":
-            base = la.object_id.rsplit("|", 1)[0] if scene._is_piece(la.object_id) else la.object_id
-            if base not in done:
-                done.add(base)
-                out.append((base, [c for c in opened if scene.objs.get(c) is not None
-                                   and scene.objs[c].type in HIDING_CONTAINERS]))
-    return out
-
-
 def pickup_evidence(ep: Episode, layout: SceneLayout) -> list[dict[str, Any]]:
     """One row per first pickup of an object the scene places: the container the inference puts
     it in (uncorrected; None: none), the containers open when it was picked up (the last one
     opened is where the expert took it from), and the object's position in the frame of every
     hiding container of the scene near it (what the interior fit reads)."""
     from .geometry import follow_poses
-    from .objects import HIDING_CONTAINERS
     from .scene import SceneState
 
     scene = SceneState(ep, layout, follow_poses(ep), correct=False)
     boxes = [o for o in scene.objs.values() if o.type in HIDING_CONTAINERS and not o.movable]
     rows = []
-    for oid, open_now in _first_pickups(ep, scene):
+    for oid, opened in scene.first_pickups(ep):
         o = scene.objs.get(oid)
         if o is None:
             continue
+        open_now = [c for c in opened if c in scene.objs and scene.objs[c].type in HIDING_CONTAINERS]
         local = {}
         for b in boxes:
             p = b.rot.T @ (o.pivot - b.pivot)

@@ -172,29 +172,36 @@ class SceneState:
             o.container = o.parent = box.oid
             box.children.append(o.oid)
 
-    def _release_contradicted(self, ep: Episode) -> None:
-        """Take out of its container every object the plan picks up (first time) while the inferred
-        container is closed: ALFRED's planner only picks up what it sees, so it never was inside."""
-        opened: set[str] = set()
+    def first_pickups(self, ep: Episode) -> list[tuple[str, list[str]]]:
+        """(object id, the objects opened and not closed again, in opening order) at the plan's
+        first pickup of each object (a slice counts as its parent)."""
+        opened: list[str] = []
         done: set[str] = set()
+        out = []
         for la in ep.low_actions:
             if la.action == "OpenObject":
-                opened.add(la.object_id)
-            elif la.action == "CloseObject":
-                opened.discard(la.object_id)
+                opened.append(la.object_id)
+            elif la.action == "CloseObject" and la.object_id in opened:
+                opened.remove(la.object_id)
             elif la.action == "PickupObject":
                 oid = la.object_id
                 base = oid.rsplit("|", 1)[0] if self._is_piece(oid) else oid
-                if base in done:
-                    continue
-                done.add(base)
-                o = self.objs.get(base)
-                chain, c = [], o.container if o is not None else None
-                while c is not None and c not in chain:
-                    chain.append(c)
-                    c = self.objs[c].container
-                if chain and not all(c in opened for c in chain):
-                    self._detach(o)
+                if base not in done:
+                    done.add(base)
+                    out.append((base, list(opened)))
+        return out
+
+    def _release_contradicted(self, ep: Episode) -> None:
+        """Take out of its container every object the plan picks up (first time) while the inferred
+        container is closed: ALFRED's planner only picks up what it sees, so it never was inside."""
+        for base, opened in self.first_pickups(ep):
+            o = self.objs.get(base)
+            chain, c = [], o.container if o is not None else None
+            while c is not None and c not in chain:
+                chain.append(c)
+                c = self.objs[c].container
+            if chain and not all(c in opened for c in chain):
+                self._detach(o)
 
     # -- queries -------------------------------------------------------------------------
     def hidden(self, o: _Obj, trusted_only: bool = False) -> bool:

@@ -97,8 +97,9 @@ def object_negatives(vis: Visibility, universe) -> list[str]:
 
 
 def object_positives(vis: Visibility) -> list[str]:
-    """The episode's object positives, sorted: the types it surely saw (``Visibility.state``)."""
-    return sorted(t for t in vis.seen if vis.state(t) == SURELY_SEEN)
+    """The episode's object positives, sorted: the types it surely saw (``Visibility.seen``, the
+    types whose ``Visibility.state`` is surely seen)."""
+    return sorted(vis.seen)
 
 
 def _draws(ctx: Context, qtype: str, cap: int, limit=None) -> tuple[list[str], list[str]]:
