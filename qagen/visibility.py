@@ -68,10 +68,10 @@ class Visibility:
 
     def state_counts(self, universe) -> dict[str, int]:
         """How many types of ``universe`` ∪ the scene fall in each state."""
-        c = dict.fromkeys(STATES, 0)
-        for t in set(universe) | self.scene | self.seen:
-            c[self.state(t)] += 1
-        return c
+        every = self.scene | self.seen | frozenset(universe)
+        uncertain = len((self.maybe_seen - self.seen) & every)  # state() by sets: a build counts ~350,000
+        return {SURELY_SEEN: len(self.seen), UNCERTAIN: uncertain,
+                SURELY_UNSEEN: len(every) - len(self.seen) - uncertain}
 
 
 SURELY_SEEN, UNCERTAIN, SURELY_UNSEEN = "surely seen", "uncertain", "surely unseen"

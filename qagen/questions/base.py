@@ -225,15 +225,15 @@ def capped_pps(w: np.ndarray, k: float) -> np.ndarray:
     n = len(w)
     if k >= n:
         return np.ones(n)
+    pi = w * (k / w.sum())
     capped = np.zeros(n, dtype=bool)
-    while True:
-        free = w[~capped].sum()
-        c = (k - capped.sum()) / free if free > 0 else 0.0
-        pi = np.where(capped, 1.0, c * w)
+    while True:  # cap the items at 1 and spread what they lose over the others
         over = ~capped & (pi >= 1.0)
         if not over.any():
             return pi
         capped |= over
+        free = w[~capped].sum()
+        pi = np.where(capped, 1.0, w * ((k - capped.sum()) / free if free > 0 else 0.0))
 
 
 def pps_sample(rng: np.random.Generator, items: list, weights, k: int) -> list:
