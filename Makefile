@@ -30,7 +30,7 @@ $(VENV)/.installed: pyproject.toml
 install: $(VENV)/.installed
 
 data: install  ## locate ALFRED json_2.1.0 (or fetch it when online)
-	$(PY) -m qagen.data_fetch "$(ALFRED_DATA)"
+	$(PY) -m qagen.sources.data_fetch "$(ALFRED_DATA)"
 
 replay: data
 	$(VENV)/bin/replay --splits $(SPLITS) --out $(BUILD)/replay --alfred "$(ALFRED_DATA)"

@@ -2,7 +2,7 @@
 
 Per split and room type, the largest set of object yes/no questions such that every episode
 asks as many "yes" as "no" (at most ``--pairs`` of each, from its own positives, the types it
-saw, and its candidate negatives, ``qagen.questions.object_negatives``) and every object type
+saw, and its candidate negatives, ``qagen.corpus.questions.object_negatives``) and every object type
 is a "yes" exactly as often as a "no" in that room type. This is a circulation in a network
 (type → episode for a "yes", episode → type for a "no"), solved as a linear programme whose
 vertex solutions are integral. The answer says what exact balance would cost in rows, i.e.
@@ -24,9 +24,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-from qagen.load import load_split
-from qagen.priors import Priors
-from qagen.questions import object_negatives
+from qagen.corpus.load import load_split
+from qagen.corpus.priors import Priors
+from qagen.corpus.questions import object_negatives
 
 
 def balanced_rows(edges_yes: list[tuple[int, int]], edges_no: list[tuple[int, int]], episodes: int,

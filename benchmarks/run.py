@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 INGEST = """
 import sys
-from qagen.ingest import ingest
+from qagen.sources.ingest import ingest
 ingest(sys.argv[1], sys.argv[2].split(","), sys.argv[3], progress=False, force=True, workers=int(sys.argv[4]))
 """
 

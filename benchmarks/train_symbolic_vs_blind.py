@@ -39,8 +39,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from qagen.fileio import write_bytes, write_json  # noqa: E402
-from qagen.schema import CATEGORY  # noqa: E402
+from qagen.plumbing.fileio import write_bytes, write_json  # noqa: E402
+from qagen.plumbing.schema import CATEGORY  # noqa: E402
 
 DEFAULT_QTYPES = [q for q, c in CATEGORY.items() if c in ("object", "action")]
 ARMS = ("blind", "scene", "symbolic")

@@ -12,7 +12,7 @@ questions those episodes keep:
   reference    nothing held out (the held-out summaries are trained: the ceiling)
 
 Seed ``s`` trains with seed ``s`` on holdout set ``s`` of ``<out>/holdout.json``, which this
-script draws from the release with ``qagen.holdout.make_holdout(release, --holdout-seed)``
+script draws from the release with ``qagen.release.holdout.make_holdout(release, --holdout-seed)``
 (movable object types; ``releases/v1``'s own holdout.json predates that rule). Each run is
 scored on valid_seen and valid_unseen: every episode of the set (long summaries: exact match,
 held-out object recall, ROUGE-L, BLEU; questions: accuracy) and a seeded sample of
@@ -38,8 +38,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from qagen.fileio import read_json, write_bytes, write_json  # noqa: E402
-from qagen.schema import TEMPORAL_QTYPES  # noqa: E402
+from qagen.plumbing.fileio import read_json, write_bytes, write_json  # noqa: E402
+from qagen.plumbing.schema import TEMPORAL_QTYPES  # noqa: E402
 
 ARMS = ("keep", "drop", "temporal", "nontemporal", "reference")
 # The protocol's long summaries, and the temporal questions that show whether an arm learnt the
@@ -228,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         ap.error(f"--arms: unknown {', '.join(bad)} (choose from {', '.join(ARMS)})")
 
-    from qagen.holdout import make_holdout
+    from qagen.release.holdout import make_holdout
 
     out = Path(a.out)
     holdout = read_json(a.holdout_file) if a.holdout_file else make_holdout(a.release, a.holdout_seed)

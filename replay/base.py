@@ -1,6 +1,6 @@
 """What every replay backend produces, and the contract it implements.
 
-A backend turns one :class:`~qagen.episode.Episode` (plus its scene layout) into an
+A backend turns one :class:`~qagen.sources.episode.Episode` (plus its scene layout) into an
 :class:`EpisodeReplay`: one :class:`StateRow` per state — state k is the state low action k
 is executed from, state L (L = number of low actions) the final state — and the scene's
 object inventory. ``replay.tables`` writes these as the ``states`` and ``scenes`` Parquet
@@ -12,8 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
-if TYPE_CHECKING:  # not at run time: qagen's package, while it loads, imports object_type from here
-    from qagen.episode import Episode
+# object_type is re-exported: replay's modules take it from here, beside the types below
+from qagen.plumbing.text import object_type as object_type
+
+if TYPE_CHECKING:
+    from qagen.sources.episode import Episode
 
 
 class ReplayError(RuntimeError):
@@ -84,9 +87,3 @@ class Backend(Protocol):
         ...
 
 
-def object_type(object_id: str) -> str:
-    """AI2-THOR objectType of an objectId: "Apple|+00.10|...|AppleSliced_1" → "AppleSliced"."""
-    parts = object_id.split("|")
-    if len(parts) > 4:
-        return parts[4].split("_", 1)[0]
-    return parts[0]

@@ -22,8 +22,8 @@ from typing import Any
 import orjson
 import zstandard
 
-from qagen.episode import Episode
-from qagen.fileio import write_bytes
+from qagen.plumbing.fileio import write_bytes
+from qagen.sources.episode import Episode
 
 from .base import BackendUnavailable, EpisodeReplay, ReplayError, SceneLayout, StateRow, object_type
 

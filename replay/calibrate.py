@@ -26,10 +26,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from qagen.alfred import AlfredSource
-from qagen.episode import Episode
-from qagen.executor import map_items
-from qagen.fileio import write_json, write_parquet
+from qagen.plumbing.executor import map_items
+from qagen.plumbing.fileio import write_json, write_parquet
+from qagen.sources.alfred import AlfredSource
+from qagen.sources.episode import Episode
 
 from . import camera
 from .base import SceneLayout
@@ -127,7 +127,7 @@ def collect_evidence(
     src: AlfredSource, work: Path, split: str, workers: int | None = None, progress: bool = True
 ) -> pa.Table:
     """Evidence rows of one split (ingested into ``work``), mapped over the shared executor."""
-    from qagen.ingest import ingest, read_episodes
+    from qagen.sources.ingest import ingest, read_episodes
 
     from .run import layout_of
 
@@ -365,7 +365,7 @@ def evidence(
     checksums and model version it was collected under."""
     import pyarrow.parquet as pq
 
-    from qagen.fileio import read_json
+    from qagen.plumbing.fileio import read_json
 
     stamp_v = {"inputs": src.checksums([split]), "replay_model_version": REPLAY_MODEL_VERSION}
     cached, stamp = work / f"evidence_{split}.parquet", work / f"evidence_{split}.json"

@@ -6,14 +6,14 @@ from pathlib import Path
 
 import typer
 
-from qagen.cli.app import OneLineErrors, need_extra
-from qagen.errors import ALFRED_SPLITS, DataError, UsageError, check_parquet, parse_splits
-from qagen.executor import EXECUTORS
+from qagen.plumbing.cli import OneLineErrors, need_extra
+from qagen.plumbing.errors import ALFRED_SPLITS, DataError, UsageError, check_parquet, parse_splits
+from qagen.plumbing.executor import EXECUTORS
 
 from .backends import NAMES
 
 # Errors reach the user as one line, `replay: error: ...` (exit 2 usage, 1 data); see
-# qagen.cli.app.OneLineErrors.
+# qagen.plumbing.cli.OneLineErrors.
 app = typer.Typer(
     name="replay",
     cls=OneLineErrors,
@@ -89,7 +89,7 @@ def replay(
                     ("--local-executable-path", local_executable_path)):
         if p is not None and not p.exists():
             raise DataError(f"{flag} {p}: no such file or folder")
-    from qagen import progress
+    from qagen.plumbing import progress
 
     progress.set_quiet(quiet)
     from .run import run_replay
@@ -173,7 +173,7 @@ def interiors(
     Example:
       replay interiors --alfred ../shared/alfred --out replay/data/interiors.json
     """
-    from qagen.alfred import AlfredSource
+    from qagen.sources.alfred import AlfredSource
 
     from .containment import (
         SPLITS,

@@ -13,52 +13,36 @@ those pickups with the inference run *without* the pickup correction (which woul
 grade itself), ``containment_table`` turns them into precision and recall per container type
 and split, and a container type is *trusted* to hide what it holds only where that precision
 is at least ``TRUSTED_PRECISION`` on train and on both validation splits
-(``TRUSTED_CONTAINERS``, held by the fidelity tests against the real data).
+(``TRUSTED_CONTAINERS``, held by the fidelity tests against the real data). The model
+itself (the fitted interiors and the trusted types) lives in ``replay.objects``, which the
+scene reads; this module measures it.
 """
 
 from __future__ import annotations
 
 from collections import Counter, defaultdict
-from functools import cache
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import orjson
 
-from qagen.episode import Episode
+from qagen.sources.episode import Episode
 
 from .base import ReplayError, SceneLayout
-from .objects import HIDING_CONTAINERS
+from .objects import (  # the model, re-exported
+    HIDING_CONTAINERS,
+    INTERIORS_FILE,
+    TRUSTED_CONTAINERS,
+    interiors,
+)
 
-INTERIORS_FILE = "data/interiors.json"
 TRUSTED_PRECISION = 0.95
-# The container types whose inferred contents are hidden while they are closed, for the
-# negatives: measured precision 1.00 on train, valid_seen and valid_unseen (README, "Fidelity").
-TRUSTED_CONTAINERS = frozenset({"Fridge", "Microwave"})
 # The interior fit: per axis, the central INTERIOR_QUANTILE..(100 - it) percentiles of the
 # train objects taken out of an opened container, widened by INTERIOR_MARGIN metres on each side.
 INTERIOR_QUANTILE = 1.0
 INTERIOR_MARGIN = 0.03
 INTERIOR_MIN_N = 10  # fewer pickups than this: the type keeps its hand volume
 SPLITS = ("train", "valid_seen", "valid_unseen")
-
-
-@cache
-def interiors() -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """type → (low, high) corners of its interior in the container's frame, relative to its
-    pivot (read-only arrays); empty when the package ships no fit."""
-    f = resources.files("replay").joinpath(INTERIORS_FILE)
-    if not f.is_file():
-        return {}
-    out = {}
-    for t, b in orjson.loads(f.read_bytes())["types"].items():
-        lo, hi = np.array(b["low"]), np.array(b["high"])
-        lo.setflags(write=False)
-        hi.setflags(write=False)
-        out[t] = (lo, hi)
-    return out
 
 
 def pickup_evidence(ep: Episode, layout: SceneLayout) -> list[dict[str, Any]]:
@@ -170,8 +154,8 @@ def _evidence_item(item: tuple[bytes, str]) -> list[dict[str, Any]]:
 def collect_evidence(src, episodes_dir: str | Path, splits, workers: int | None = None,
                      progress: bool = True) -> list[dict[str, Any]]:
     """The first-pickup rows of the splits ingested in ``episodes_dir`` (a replay's ``--out``)."""
-    from qagen.executor import map_items
-    from qagen.ingest import read_episodes
+    from qagen.plumbing.executor import map_items
+    from qagen.sources.ingest import read_episodes
 
     from .run import layout_of
 
@@ -191,8 +175,8 @@ def fit_and_write(src, work: str | Path, out: str | Path, workers: int | None = 
     """Ingest train and the valid splits into ``work``, fit the interiors on train, write them to
     ``out`` (shipped: ``replay/data/interiors.json``) and return them with the containment
     table they give, every split (the valid splits held out)."""
-    from qagen.fileio import write_json
-    from qagen.ingest import ingest
+    from qagen.plumbing.fileio import write_json
+    from qagen.sources.ingest import ingest
 
     ingest(src, list(SPLITS), work, progress=progress)
     fit = fit_interiors(collect_evidence(src, work, ["train"], workers, progress))

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from qagen.episode import Episode
+from qagen.sources.episode import Episode
 
 from . import camera
 from .base import EpisodeReplay, ReplayError, SceneLayout, StateRow, object_type

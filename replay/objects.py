@@ -176,6 +176,29 @@ SLICES: dict[str, tuple[str, int]] = {
 }
 
 
+INTERIORS_FILE = "data/interiors.json"  # written by ``replay interiors`` (replay.containment)
+# The container types whose inferred contents are hidden while they are closed, for the
+# negatives: measured precision 1.00 on train, valid_seen and valid_unseen (README, "Fidelity";
+# ``replay.containment.trusted_types`` derives the set from the table, the fidelity tests hold it).
+TRUSTED_CONTAINERS = frozenset({"Fridge", "Microwave"})
+
+
+@functools.cache
+def interiors() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """type → (low, high) corners of its interior in the container's frame, relative to its
+    pivot (read-only arrays); empty when the package ships no fit."""
+    f = resources.files("replay").joinpath(INTERIORS_FILE)
+    if not f.is_file():
+        return {}
+    out = {}
+    for t, b in orjson.loads(f.read_bytes())["types"].items():
+        lo, hi = np.array(b["low"]), np.array(b["high"])
+        lo.setflags(write=False)
+        hi.setflags(write=False)
+        out[t] = (lo, hi)
+    return out
+
+
 @functools.cache
 def size_of(obj_type: str) -> tuple[float, float, float, str]:
     """The hand size and pivot of a type (``box_of`` gives the calibrated box)."""

@@ -25,11 +25,11 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
-from qagen.alfred import AlfredNotFound, AlfredSource
-from qagen.episode import INTERACT_ACTIONS
-from qagen.fileio import read_json, write_bytes, write_json
-from qagen.ingest import read_episodes
-from qagen.replay_tables import episodes_path, scenes_path, states_path
+from qagen.plumbing.fileio import read_json, write_bytes, write_json
+from qagen.sources.alfred import AlfredNotFound, AlfredSource
+from qagen.sources.episode import INTERACT_ACTIONS
+from qagen.sources.ingest import read_episodes
+from qagen.sources.replay_tables import episodes_path, scenes_path, states_path
 
 from .base import object_type
 from .objects import MOVABLE

@@ -4,7 +4,7 @@ The layout of ``<out>`` (episodes/, states/, scenes/, manifest.json, thor's part
 replay/README.md.
 
 Episodes are independent, so they are mapped over local processes or Ray by
-``qagen.executor.map_items``; the stage function is the same under both. A rerun reuses the rows
+``qagen.plumbing.executor.map_items``; the stage function is the same under both. A rerun reuses the rows
 of every episode whose input hash (episode + layout), backend and replay version are unchanged.
 A thor run (hours) also resumes: killed at any point, the same call continues from the episodes
 whose parts are written, and ends with the tables an uninterrupted run writes.
@@ -24,12 +24,12 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from qagen.alfred import AlfredSource
-from qagen.episode import Episode
-from qagen.executor import default_workers, map_items
-from qagen.fileio import read_json, write_bytes, write_json, write_parquet
-from qagen.ingest import ingest, read_episodes
-from qagen.replay_tables import scenes_path, states_path
+from qagen.plumbing.executor import default_workers, map_items
+from qagen.plumbing.fileio import read_json, write_bytes, write_json, write_parquet
+from qagen.sources.alfred import AlfredSource
+from qagen.sources.episode import Episode
+from qagen.sources.ingest import ingest, read_episodes
+from qagen.sources.replay_tables import scenes_path, states_path
 
 from . import backends
 from .base import BackendUnavailable, ReplayError, SceneLayout

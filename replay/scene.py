@@ -24,7 +24,7 @@ it sees). Every container starts closed, as AI2-THOR's scenes do.
 
 Two questions read the containment: ``hidden(o)`` (inside some closed container: it cannot
 count as seen) and ``hidden(o, trusted_only=True)`` (inside a closed container of a type whose
-inference is trusted, ``replay.containment.TRUSTED_CONTAINERS``: only those may keep an object
+inference is trusted, ``replay.objects.TRUSTED_CONTAINERS``: only those may keep an object
 from counting as near).
 """
 
@@ -35,18 +35,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from qagen.episode import Episode
+from qagen.sources.episode import Episode
 
 from . import camera
 from .base import ReplayError, SceneLayout, object_type
-from .containment import TRUSTED_CONTAINERS, interiors
 from .objects import (
     HIDING_CONTAINERS,
     MOVABLE,
     SLICES,
+    TRUSTED_CONTAINERS,
     box_of,
     hand_box,
     id_position,
+    interiors,
     rotation,
     slice_offset,
     thor_object_id,

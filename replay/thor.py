@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from qagen.episode import INTERACT_ACTIONS, Episode, LowAction
+from qagen.sources.episode import INTERACT_ACTIONS, Episode, LowAction
 
 from .base import BackendUnavailable, EpisodeReplay, ReplayError, SceneLayout
 from .cache import compact_state, make_dump, replay_from_dump, write_dump

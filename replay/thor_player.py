@@ -9,7 +9,7 @@ then starts a fresh player and retries the episode once.
 Lifetime: the player is a child of the process that started it and dies with it
 (``PR_SET_PDEATHSIG``, Linux), whatever way that process ends. Every live player of a process is
 also closed on a clean way out: ``atexit`` (the main process),
-:func:`qagen.executor.on_worker_exit` (pool workers leave through ``os._exit``, which skips
+:func:`qagen.plumbing.executor.on_worker_exit` (pool workers leave through ``os._exit``, which skips
 atexit but runs these, also when a signal stops them mid-episode) and SIGTERM (made a clean
 exit when nobody else handles it). Starts are serialised across processes by a file lock,
 so the first start downloads and unpacks the build once.
@@ -115,7 +115,7 @@ def _install_hooks() -> None:
     _HOOKED.add(os.getpid())
     import atexit
 
-    from qagen.executor import on_worker_exit
+    from qagen.plumbing.executor import on_worker_exit
 
     atexit.register(close_all)
     # a pool worker stopped by a signal mid-episode leaves through the executor's exit hooks
@@ -295,6 +295,6 @@ def default_workers() -> int:
     A 300x300 player keeps about one core busy (Unity) while its worker's Python and Flask server
     take another; one X display on one GPU serves a handful of such players before frames queue.
     """
-    from qagen.executor import default_workers as cores
+    from qagen.plumbing.executor import default_workers as cores
 
     return max(1, min(4, cores() // 2))

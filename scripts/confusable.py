@@ -1,4 +1,4 @@
-"""Regenerate ``qagen/data/confusable.json`` from ALFRED's train annotations (``qagen.confusable``).
+"""Regenerate ``qagen/data/confusable.json`` from ALFRED's train annotations (``qagen.corpus.confusable``).
 
     python scripts/confusable.py --alfred ../shared/alfred            # write the data file
     python scripts/confusable.py --alfred ../shared/alfred --count-drops --out build/confusable
@@ -19,10 +19,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from qagen.alfred import AlfredSource  # noqa: E402
-from qagen.confusable import measure, names_type, partners  # noqa: E402
-from qagen.episode import parse_episode  # noqa: E402
-from qagen.fileio import write_bytes, write_json  # noqa: E402
+from qagen.corpus.confusable import measure, names_type, partners  # noqa: E402
+from qagen.plumbing.fileio import write_bytes, write_json  # noqa: E402
+from qagen.sources.alfred import AlfredSource  # noqa: E402
+from qagen.sources.episode import parse_episode  # noqa: E402
 
 DATA = ROOT / "qagen" / "data" / "confusable.json"
 
@@ -34,7 +34,7 @@ def episodes(src: AlfredSource, split: str):
 
 
 def count_drops(src: AlfredSource, splits: list[str]) -> dict:
-    from qagen.questions.base import episode_facts
+    from qagen.corpus.questions.base import episode_facts
 
     out: dict = {}
     for split in splits:
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {x} ~ {y}")
     if a.count_drops:
         # The file just written is what names_type reads; make sure this process sees it.
-        import qagen.confusable as c
+        import qagen.corpus.confusable as c
 
         c._shipped.cache_clear()
         assert partners(result["pairs"]) == c._shipped() or a.data != str(DATA)

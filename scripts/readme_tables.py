@@ -29,12 +29,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from qagen.audit import KNOWN_LIMITS  # noqa: E402
-from qagen.audit_context import context_summary_markdown  # noqa: E402
-from qagen.fileio import read_json  # noqa: E402
-from qagen.releases import release_dirs, replay_model_versions  # noqa: E402
-from qagen.schema import QA_SPLITS, QTYPES, QUESTION_QTYPES  # noqa: E402
-from qagen.stats import PAPER_TOTALS  # noqa: E402
+from qagen.plumbing.fileio import read_json  # noqa: E402
+from qagen.plumbing.releases import release_dirs, replay_model_versions  # noqa: E402
+from qagen.plumbing.schema import QA_SPLITS, QTYPES, QUESTION_QTYPES  # noqa: E402
+from qagen.release.audit import KNOWN_LIMITS  # noqa: E402
+from qagen.release.audit_context import context_summary_markdown  # noqa: E402
+from qagen.release.stats import PAPER_TOTALS  # noqa: E402
 
 # The commit that made each release whose files no later commit reproduces (README, "Releases").
 MADE_BY = {"v1": "commit `799c92a`"}
@@ -209,7 +209,7 @@ def containment(release: Path, name: str) -> str:
 
 
 def states(release: Path, name: str) -> str:
-    from qagen.card_v3 import states_table
+    from qagen.release.card_v3 import states_table
 
     m = read_json(release / "manifest.json")
     if not any("object_states" in m["splits"].get(s, {}) for s in QA_SPLITS):

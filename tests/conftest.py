@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from qagen.alfred import AlfredNotFound, AlfredSource, default_alfred_path
+from qagen.sources.alfred import AlfredNotFound, AlfredSource, default_alfred_path
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -32,7 +32,7 @@ def alfred() -> AlfredSource:
 @pytest.fixture(scope="session")
 def work_dir(tmp_path_factory, alfred) -> Path:
     """A work folder with valid_seen and valid_unseen ingested once per session."""
-    from qagen.ingest import ingest
+    from qagen.sources.ingest import ingest
 
     d = tmp_path_factory.mktemp("work")
     ingest(alfred, ["valid_seen", "valid_unseen"], d, progress=False)

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from qagen.build import build
 from qagen.cli import app as qagen_app
+from qagen.corpus.build import build
 from replay import run_replay
 from replay.cli import app as replay_app
 
@@ -427,12 +427,12 @@ def test_validate_names_a_truncated_shard(ws):
 
 
 def test_an_internal_error_is_one_line_and_the_switch_shows_the_traceback(ws, monkeypatch):
-    import qagen.stats
+    import qagen.release.stats
 
     def broken(*a, **k):
         raise KeyError("train")
 
-    monkeypatch.setattr(qagen.stats, "write_stats", broken)
+    monkeypatch.setattr(qagen.release.stats, "write_stats", broken)
     r = CliRunner().invoke(qagen_app, ["stats", str(ws / "release")])
     assert r.exit_code == 1 and r.output.strip().count("\n") == 0
     assert "internal error: KeyError: 'train'" in r.output and "QAGEN_TRACEBACK=1" in r.output

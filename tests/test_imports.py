@@ -64,7 +64,7 @@ def _modules() -> list[str]:
 
 def test_every_module_imports_first():
     mods = _modules()
-    assert "replay.tables" in mods and "qagen.questions.base" in mods
+    assert "replay.tables" in mods and "qagen.corpus.questions.base" in mods
     r = subprocess.run([sys.executable, "-c", CHILD, *mods], cwd=ROOT, capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr

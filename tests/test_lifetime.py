@@ -1,6 +1,6 @@
 """No worker outlives its parent: real processes are killed (SIGKILL, Ctrl-C) and /proc is read.
 
-The parent is a real ``python`` process (a small script over ``qagen.executor.map_items``, the
+The parent is a real ``python`` process (a small script over ``qagen.plumbing.executor.map_items``, the
 ``replay`` CLI, the ``qagen build`` CLI); its workers are found as its children in /proc.
 """
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from qagen.build import build
+from qagen.corpus.build import build
 
 from .qagen.qa_synth import write_replay
 
@@ -119,7 +119,7 @@ def workers_of(p: subprocess.Popen, n: int = 2, timeout: float = 60) -> list[int
 
 SLOW_MAP = textwrap.dedent("""
     import sys, time
-    from qagen.executor import map_items
+    from qagen.plumbing.executor import map_items
 
     def slow(x):
         time.sleep(60)
@@ -147,7 +147,7 @@ def test_map_items_workers_die_with_a_killed_parent(tmp_path, how):
 
 SWALLOWING_MAP = textwrap.dedent("""
     import os, time
-    from qagen.executor import map_items
+    from qagen.plumbing.executor import map_items
 
     def swallows(x):
         # As concurrent.futures' worker does while it sends a result back: every BaseException
@@ -277,7 +277,7 @@ def test_sigterm_of_the_replay_parent_stops_it_cleanly_within_2_s(tmp_path):
 HOOKED_MAP = textwrap.dedent("""
     import os, sys, time
     from pathlib import Path
-    from qagen.executor import map_items, on_worker_exit
+    from qagen.plumbing.executor import map_items, on_worker_exit
 
     def init(folder):  # as a backend would: close the simulator however the worker ends
         on_worker_exit(lambda: (Path(folder) / f"closed-{os.getpid()}").write_text("ok"))

@@ -16,9 +16,9 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from qagen import fileio
 from qagen.cli import app as qagen_app
-from qagen.outdir import lock_path, stage_path
+from qagen.plumbing import fileio
+from qagen.plumbing.outdir import lock_path, stage_path
 from replay.cli import app as replay_app
 
 from .qagen.qa_synth import write_replay
@@ -53,7 +53,7 @@ def test_a_second_build_of_the_same_out_refuses(synth, tmp_path):
     holder = subprocess.Popen(
         [sys.executable, "-c", textwrap.dedent(f"""
             import sys, time
-            from qagen.outdir import staged_output
+            from qagen.plumbing.outdir import staged_output
             with staged_output({str(out)!r}) as stage:
                 (stage / "half.parquet").write_bytes(b"PAR1")
                 print("writing", flush=True)

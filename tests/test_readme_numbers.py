@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from qagen.fileio import read_json, write_json
-from qagen.releases import newest_release, release_dirs, release_number
-from qagen.schema import QA_SPLITS, QTYPES, QUESTION_QTYPES
+from qagen.plumbing.fileio import read_json, write_json
+from qagen.plumbing.releases import newest_release, release_dirs, release_number
+from qagen.plumbing.schema import QA_SPLITS, QTYPES, QUESTION_QTYPES
 
 from .scripts import load_script
 
@@ -116,7 +116,7 @@ def _fidelity() -> dict:
 @pytest.fixture(scope="module")
 def synthetic(tmp_path_factory):
     """A small release with context baselines and a fidelity report, as `make release` leaves one."""
-    from qagen.audit import audit
+    from qagen.release.audit import audit
 
     from .qagen.release_synth import write_release
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from qagen.fileio import read_json
-from qagen.releases import release_dirs, replay_model_versions
+from qagen.plumbing.fileio import read_json
+from qagen.plumbing.releases import release_dirs, replay_model_versions
 
 ROOT = Path(__file__).resolve().parent.parent / "releases"
 RELEASES = release_dirs(ROOT)
@@ -26,7 +26,7 @@ def _sha(p: Path) -> str:
 @needs_release
 @pytest.mark.parametrize("release", RELEASES, ids=lambda p: p.name)
 def test_release_validates_with_the_core_alone(release):
-    from qagen.validate import validate
+    from qagen.release.validate import validate
 
     report = validate(release)
     assert report.ok, report.text()
@@ -48,7 +48,7 @@ def test_release_is_small_and_complete(release):
 def newest() -> Path:
     """The newest release, once it is known to come from this code (else a failure that says so,
     before minutes of replay)."""
-    from qagen.generate import GENERATOR_VERSION
+    from qagen.corpus.generate import GENERATOR_VERSION
     from replay.objects import REPLAY_MODEL_VERSION
 
     manifest = read_json(NEWEST / "manifest.json")
@@ -85,7 +85,7 @@ def full_replay(newest, alfred, tmp_path_factory) -> Path:
 @pytest.mark.alfred
 @pytest.mark.slow
 def test_rebuild_from_alfred_reproduces_every_shard(newest, full_replay, alfred, tmp_path):
-    from qagen.build import build
+    from qagen.corpus.build import build
 
     out = tmp_path / "rebuilt"
     build(full_replay, out, alfred=alfred, max_per_type=10, seed=0, progress=False)
@@ -105,7 +105,7 @@ def test_rebuild_from_alfred_reproduces_every_shard(newest, full_replay, alfred,
 @needs_release
 @pytest.mark.alfred
 def test_valid_splits_rebuild_with_the_release_priors(newest, full_replay, alfred, tmp_path):
-    from qagen.build import build
+    from qagen.corpus.build import build
 
     out = tmp_path / "valid"
     build(
@@ -130,7 +130,7 @@ def test_valid_splits_rebuild_with_the_release_priors(newest, full_replay, alfre
 @pytest.mark.alfred
 @pytest.mark.slow
 def test_release_answers_rederive_from_alfred(newest, full_replay, alfred):
-    from qagen.validate import validate
+    from qagen.release.validate import validate
 
     report = validate(newest, alfred=alfred, replay=full_replay)
     assert report.ok, report.text()

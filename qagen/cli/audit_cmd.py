@@ -31,15 +31,15 @@ def audit(
       qagen audit releases/v1 --eval-splits valid_seen,valid_unseen --write-card
     """
     need_extra("audit")
-    from qagen import progress
-    from qagen.audit import audit as run_audit
-    from qagen.audit import audit_markdown
+    from qagen.plumbing import progress
+    from qagen.release.audit import audit as run_audit
+    from qagen.release.audit import audit_markdown
 
     progress.set_quiet(quiet)
     result = run_audit(release, train_split, [s for s in eval_splits.split(",") if s], progress=not quiet)
     if write_card:
-        from qagen.card import write_card as write_card_file
-        from qagen.fileio import write_json
+        from qagen.plumbing.fileio import write_json
+        from qagen.release.card import write_card as write_card_file
 
         write_json(release / "audit.json", result)
         write_card_file(release)

@@ -40,15 +40,15 @@ def build(
     """
     if executor == "ray":
         need_extra("ray")
-    from qagen import progress as prog
-    from qagen.buildcheck import check_build_inputs
+    from qagen.corpus.buildcheck import check_build_inputs
+    from qagen.plumbing import progress as prog
 
     # a wrong input is told before the build's own modules load (they take a second)
     check_build_inputs(replay, out, alfred=alfred if ingest else False, splits=splits,
                        max_per_type=max_per_type, priors=priors, holdout=holdout, holdout_set=holdout_set,
                        workers=workers or None, force=force)
-    from qagen.build import build as run_build
-    from qagen.schema import OOD_SPLIT
+    from qagen.corpus.build import build as run_build
+    from qagen.plumbing.schema import OOD_SPLIT
 
     prog.set_quiet(quiet)
     t0 = time.perf_counter()

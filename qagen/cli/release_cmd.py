@@ -22,7 +22,7 @@ def stats(
     """
     if figure:
         need_extra("stats")  # matplotlib draws the figure
-    from qagen.stats import write_stats
+    from qagen.release.stats import write_stats
 
     _, md = write_stats(release, figure=figure)
     typer.echo(md)
@@ -41,7 +41,7 @@ def holdout(
     Example:
       qagen holdout releases/v1 --seed 0
     """
-    from qagen.holdout import write_holdout
+    from qagen.release.holdout import write_holdout
 
     h = write_holdout(release, seed)
     for s in h["sets"]:
@@ -58,7 +58,7 @@ def card(release: Path = typer.Argument(..., help="release folder")) -> None:
     Example:
       qagen card releases/v1
     """
-    from qagen.card import write_card
+    from qagen.release.card import write_card
 
     path = write_card(release)
     typer.echo(f"wrote {path}")
@@ -77,6 +77,6 @@ def previous(
     Example:
       qagen previous releases/v3 --previous releases/v2 --replay build/replay
     """
-    from qagen.card_v3 import write_previous
+    from qagen.release.card_v3 import write_previous
 
     typer.echo(f"wrote {write_previous(release, older, replay)}")

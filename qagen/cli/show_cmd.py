@@ -45,11 +45,11 @@ def show(
           --replay build/replay
       qagen show --sample 50 --release releases/v1 --replay build/replay
     """
-    from qagen.errors import UsageError
+    from qagen.plumbing.errors import UsageError
 
     need_extra("stats")  # matplotlib draws the map
-    from qagen.show import screenshot as take_screenshot
-    from qagen.show import show_episode, show_sample
+    from qagen.show.viewer import screenshot as take_screenshot
+    from qagen.show.viewer import show_episode, show_sample
 
     if (episode is None) == (sample <= 0):
         raise UsageError("give either an EPISODE or --sample N")

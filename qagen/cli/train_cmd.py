@@ -59,7 +59,7 @@ def train(
           --features symbolic --out runs/sym
     """
     need_extra("train")
-    from qagen import progress
+    from qagen.plumbing import progress
     from qagen.train.config import TrainConfig
     from qagen.train.trainer import train as run_train
 
@@ -124,7 +124,7 @@ def eval_(
       qagen eval runs/sym --out runs/sym/eval --splits valid_seen,valid_unseen,ood
     """
     need_extra("train")
-    from qagen import progress
+    from qagen.plumbing import progress
     from qagen.train.evaluate import evaluate
 
     progress.set_quiet(quiet)

@@ -25,8 +25,8 @@ def validate(
     Example:
       qagen validate releases/v1 --alfred ../shared/alfred --replay build/replay
     """
-    from qagen.errors import DataError, check_parquet
-    from qagen.validate import validate as run_validate
+    from qagen.plumbing.errors import DataError, check_parquet
+    from qagen.release.validate import validate as run_validate
 
     if not path.is_dir():
         raise DataError(f"{path}: no such release folder")

@@ -22,7 +22,7 @@ from typing import Any
 
 import torch
 
-from qagen.fileio import atomic_path, read_json, write_json
+from qagen.plumbing.fileio import atomic_path, read_json, write_json
 
 from .config import SHAPE_FIELDS, TrainConfig
 from .model import FrameT5, from_model_args

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from qagen.schema import CATEGORY
+from qagen.plumbing.schema import CATEGORY
 
 FEATURE_KINDS = ("symbolic", "blind", "precomputed", "scene", "symbolic_tokens")
 QUESTION_SOURCES = ("static", "online")

@@ -17,8 +17,8 @@ import pandas as pd
 import pyarrow.parquet as pq
 import torch
 
-from qagen.fileio import read_json
-from qagen.schema import (
+from qagen.plumbing.fileio import read_json
+from qagen.plumbing.schema import (
     CATEGORY,
     EITHER_OR_QTYPES,
     QA_SPLITS,

@@ -24,10 +24,10 @@ from typing import Any
 import pyarrow as pa
 import torch
 
-from qagen import progress as prog  # `progress` is the flag below
-from qagen.fileio import write_bytes, write_json, write_parquet
-from qagen.holdout import type_words
-from qagen.schema import CATEGORY, OOD_SPLIT, SUMMARY_QTYPES
+from qagen.plumbing import progress as prog
+from qagen.plumbing.fileio import write_bytes, write_json, write_parquet
+from qagen.plumbing.schema import CATEGORY, OOD_SPLIT, SUMMARY_QTYPES
+from qagen.plumbing.text import type_words
 
 from .checkpoint import load_checkpoint
 from .data import (

@@ -46,9 +46,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import torch
 
-from qagen.replay_tables import states_path
-from qagen.rooms import room_type
-from qagen.text import camel_words, object_words, words_of_type
+from qagen.plumbing.rooms import room_type
+from qagen.plumbing.text import camel_words, object_words, words_of_type
+from qagen.sources.replay_tables import states_path
 
 from .data import shard_paths
 from .targets import episodes_path, read_targets

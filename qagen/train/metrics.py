@@ -7,7 +7,7 @@
   the reference, counts clipped as in BLEU;
 - ROUGE-1/2/L F-measure (``rouge-score``) and corpus BLEU (``sacrebleu``, lower-cased) for summaries;
 - object recall, for the zero-shot protocol: of the (summary, object type) pairs where the reference
-  names the type, the share where the prediction names it too (``qagen.holdout``'s whole-word rule).
+  names the type, the share where the prediction names it too (``qagen.release.holdout``'s whole-word rule).
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from typing import Any
 import sacrebleu
 from rouge_score import rouge_scorer
 
-from qagen.holdout import summary_mentions
-from qagen.schema import CATEGORY, QTYPES, SUMMARY_QTYPES
+from qagen.plumbing.schema import CATEGORY, QTYPES, SUMMARY_QTYPES
+from qagen.release.holdout import summary_mentions
 
 _PUNCT = re.compile(r"[^\w\s]")
 
@@ -64,7 +64,7 @@ def object_recall(
 ) -> dict[str, Any]:
     """Pooled recall of object types: n = (reference, type) pairs that name the type, hits = those
     whose prediction names it too; per type as well. A type counts as named by
-    :func:`qagen.holdout.summary_mentions` (whole words, plural allowed, the type's aliases)."""
+    :func:`qagen.release.holdout.summary_mentions` (whole words, plural allowed, the type's aliases)."""
     per: dict[str, list[int]] = {t: [0, 0] for t in sorted(type_words)}
     for p, r in zip(preds, refs, strict=True):
         for t, words in type_words.items():

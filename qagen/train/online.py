@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from qagen.schema import QUESTION_QTYPES
+from qagen.plumbing.schema import QUESTION_QTYPES
 
 from .data import Example, rng_for
 
@@ -19,10 +19,10 @@ from .data import Example, rng_for
 class OnlineQuestions:
     def __init__(self, release: str | Path, replay: str | Path | None, episode_ids: set[str]):
         try:
-            from qagen.build import load_split
-            from qagen.generate import generate
-            from qagen.priors import Priors
-            from qagen.questions.actions import room_pools
+            from qagen.corpus.generate import generate
+            from qagen.corpus.load import load_split
+            from qagen.corpus.priors import Priors
+            from qagen.corpus.questions.actions import room_pools
         except ImportError as e:  # the generator is another issue's module
             raise RuntimeError(
                 f"--questions online needs qagen.generate, which cannot be imported: {e}"

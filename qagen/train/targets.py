@@ -16,8 +16,8 @@ from pathlib import Path
 import orjson
 import pyarrow.parquet as pq
 
-from qagen.replay_tables import episodes_path
-from replay.base import object_type
+from qagen.plumbing.text import object_type
+from qagen.sources.replay_tables import episodes_path
 
 
 def state_targets(episode: dict) -> list[list[str]]:

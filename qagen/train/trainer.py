@@ -8,9 +8,9 @@ from typing import Any
 
 import torch
 
-from qagen import progress
-from qagen.fileio import write_json
-from qagen.schema import SUMMARY_QTYPES
+from qagen.plumbing import progress
+from qagen.plumbing.fileio import write_json
+from qagen.plumbing.schema import SUMMARY_QTYPES
 
 from .checkpoint import check_resumable, load_checkpoint, resolve, save_checkpoint
 from .config import TrainConfig

@@ -2,7 +2,7 @@
 
 ``write_replay(dir)`` writes ``episodes/``, ``states/`` and ``scenes/`` tables for three
 splits of small kitchen, bathroom and bedroom episodes (scenes numbered by room as AI2-THOR's
-are), in the layouts ``qagen.ingest`` and the replay stage write, so ``qagen.build`` runs on
+are), in the layouts ``qagen.sources.ingest`` and the replay stage write, so ``qagen.build`` runs on
 them as on the real thing. As in a calibrated replay, each episode has types that came near
 the view without being visible (``near_objects``) and types without a known position
 (``unplaced_types``); the rest of its scene was surely never seen.
@@ -16,9 +16,9 @@ import numpy as np
 import orjson
 import pyarrow as pa
 
-from qagen.episode import parse_episode
-from qagen.fileio import write_json, write_parquet
-from qagen.ingest import INGEST_VERSION, IngestRow, episodes_path, episodes_table
+from qagen.plumbing.fileio import write_json, write_parquet
+from qagen.sources.episode import parse_episode
+from qagen.sources.ingest import INGEST_VERSION, IngestRow, episodes_path, episodes_table
 
 ROOMS = {
     "kitchen": ("Apple Bowl Bread ButterKnife Cabinet CounterTop Cup DiningTable Drawer Egg Fork Fridge "
@@ -149,9 +149,9 @@ def write_replay(root: Path, sizes: dict[str, int] | None = None, seed: int = 0)
 def fitted(root: Path):
     """A synthetic replay loaded as the build would: its splits, the priors fitted on its train
     split, and each split's sentence pools per room type."""
-    from qagen.load import load_split
-    from qagen.prior_fit import compute_priors
-    from qagen.questions.actions import room_pools
+    from qagen.corpus.load import load_split
+    from qagen.corpus.prior_fit import compute_priors
+    from qagen.corpus.questions.actions import room_pools
 
     splits = {s: load_split(root, s) for s in ("train", "valid_seen", "valid_unseen")}
     tr = splits["train"].usable

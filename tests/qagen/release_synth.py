@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from qagen.fileio import write_json, write_parquet
-from qagen.schema import CATEGORY, QA_ARROW_SCHEMA, SCHEMA_VERSION
+from qagen.plumbing.fileio import write_json, write_parquet
+from qagen.plumbing.schema import CATEGORY, QA_ARROW_SCHEMA, SCHEMA_VERSION
 
 # The committed release the release tests check (QAGEN_RELEASE points them at another build).
 RELEASE_V1 = Path(os.environ.get("QAGEN_RELEASE", Path(__file__).resolve().parents[2] / "releases" / "v1"))

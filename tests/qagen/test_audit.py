@@ -1,4 +1,5 @@
-"""qagen.audit: the text-only baselines, that they detect planted leaks, and the targets on releases/v1."""
+"""qagen.release.audit: the text-only baselines, that they detect planted leaks, and the targets on
+releases/v1."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from qagen import audit as audit_mod
 from qagen.cli import app
-from qagen.schema import EITHER_OR_QTYPES, YES_NO_QTYPES
+from qagen.plumbing.schema import EITHER_OR_QTYPES, YES_NO_QTYPES
+from qagen.release import audit as audit_mod
 
 from .release_synth import RELEASE_V1, row, write_release, write_rows
 

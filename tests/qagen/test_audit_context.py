@@ -1,4 +1,4 @@
-"""qagen.audit_context: the baselines that know only where an episode happened."""
+"""qagen.release.audit_context: the baselines that know only where an episode happened."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from qagen import audit as audit_mod
-from qagen.audit_context import CONTEXT_BASELINES, CONTEXT_WORDS, context_summary_markdown
-from qagen.rooms import room_type, scene_num
+from qagen.plumbing.rooms import room_type, scene_num
+from qagen.release import audit as audit_mod
+from qagen.release.audit_context import CONTEXT_BASELINES, CONTEXT_WORDS, context_summary_markdown
 
 from .release_synth import RELEASE_V1, row, write_release, write_rows
 

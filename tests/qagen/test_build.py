@@ -12,12 +12,12 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from qagen import buildgen
-from qagen.build import build
 from qagen.cli import app
-from qagen.errors import UsageError
-from qagen.fileio import write_json, write_parquet
-from qagen.validate import validate
+from qagen.corpus import buildgen
+from qagen.corpus.build import build
+from qagen.plumbing.errors import UsageError
+from qagen.plumbing.fileio import write_json, write_parquet
+from qagen.release.validate import validate
 
 from .qa_synth import write_replay
 
@@ -106,7 +106,7 @@ def test_interrupted_build_leaves_nothing_that_validates(replay, release, tmp_pa
         real(*a, **k)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sys.modules["qagen.build"], "generate_rows", dying)
+    monkeypatch.setattr(sys.modules["qagen.corpus.build"], "generate_rows", dying)
     before = _files(out)
     with pytest.raises(KeyboardInterrupt):
         build(replay, out, alfred=False, seed=5, progress=False, force=True)
@@ -224,7 +224,7 @@ def test_a_cap_over_100_still_builds_in_question_id_order(replay, tmp_path):
 
 
 def test_manifest_records_the_replay_model_version(replay, tmp_path):
-    from qagen.replay_tables import scenes_path, states_path
+    from qagen.sources.replay_tables import scenes_path, states_path
 
     rp = tmp_path / "replay"
     shutil.copytree(replay, rp)

@@ -9,19 +9,25 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from qagen import buildgen
-from qagen.build import DICT_COLUMNS, build, load_split, split_summary
-from qagen.fileio import write_parquet
-from qagen.generate import episode_rng, generate
-from qagen.priors import Priors
-from qagen.questions.actions import room_pools
-from qagen.rows import sort_by_question_id
-from qagen.schema import EITHER_OR_QTYPES, QA_ARROW_SCHEMA, QUESTION_QTYPES, SUMMARY_QTYPES, YES_NO_QTYPES
-from qagen.shards import chunked_by
+from qagen.corpus import buildgen
+from qagen.corpus.build import DICT_COLUMNS, build, load_split, split_summary
+from qagen.corpus.generate import episode_rng, generate
+from qagen.corpus.priors import Priors
+from qagen.corpus.questions.actions import room_pools
+from qagen.corpus.rows import sort_by_question_id
+from qagen.corpus.shards import chunked_by
+from qagen.plumbing.fileio import write_parquet
+from qagen.plumbing.schema import (
+    EITHER_OR_QTYPES,
+    QA_ARROW_SCHEMA,
+    QUESTION_QTYPES,
+    SUMMARY_QTYPES,
+    YES_NO_QTYPES,
+)
 
 from .qa_synth import write_replay
 
-build_module = sys.modules["qagen.build"]
+build_module = sys.modules["qagen.corpus.build"]
 
 
 @pytest.fixture(scope="module")
@@ -92,8 +98,8 @@ def test_shard_rows_are_plain_generate_rows_sorted(replay, single):
 
 
 def test_fit_and_pools_on_workers_are_the_plain_fit_and_pools(replay):
-    from qagen.prior_fit import compute_priors
-    from qagen.questions.actions import names_step
+    from qagen.corpus.prior_fit import compute_priors
+    from qagen.corpus.questions.actions import names_step
 
     usable = {s: load_split(replay, s).usable for s in ("train", "valid_seen", "valid_unseen")}
     pri, pools = buildgen.fit_and_pools(usable, 10, None, workers=2)

@@ -7,11 +7,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from qagen.build import build, load_split
-from qagen.fileio import write_json, write_parquet
-from qagen.ingest import ingest, read_episodes
-from qagen.prior_fit import compute_priors
-from qagen.validate import validate
+from qagen.corpus.build import build, load_split
+from qagen.corpus.prior_fit import compute_priors
+from qagen.plumbing.fileio import write_json, write_parquet
+from qagen.release.validate import validate
+from qagen.sources.ingest import ingest, read_episodes
 
 pytestmark = pytest.mark.alfred
 

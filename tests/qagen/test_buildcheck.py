@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from qagen.buildcheck import _check_priors
-from qagen.errors import DataError
-from qagen.priors import PRIORS_VERSION
+from qagen.corpus.buildcheck import _check_priors
+from qagen.corpus.priors import PRIORS_VERSION
+from qagen.plumbing.errors import DataError
 
 ROOT = Path(__file__).resolve().parents[2]
 

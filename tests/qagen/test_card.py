@@ -1,4 +1,4 @@
-"""qagen.card: the dataset card's front matter, sections, data-derived tables and stability."""
+"""qagen.release.card: the dataset card's front matter, sections, data-derived tables and stability."""
 
 from __future__ import annotations
 
@@ -10,12 +10,12 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from qagen import card, card_changes, card_sections, holdout, stats
-from qagen.audit import audit
 from qagen.cli import app
-from qagen.fileio import read_json, write_json
-from qagen.releases import release_dirs
-from qagen.schema import QA_COLUMNS
+from qagen.plumbing.fileio import read_json, write_json
+from qagen.plumbing.releases import release_dirs
+from qagen.plumbing.schema import QA_COLUMNS
+from qagen.release import card, card_changes, card_sections, holdout, stats
+from qagen.release.audit import audit
 
 from .release_synth import RELEASE_V1, row, write_release, write_rows
 

@@ -9,10 +9,10 @@ import orjson
 import pytest
 from typer.testing import CliRunner
 
-from qagen import card_v3
-from qagen.build import build
 from qagen.cli import app
-from qagen.visibility import load_visibility
+from qagen.corpus.build import build
+from qagen.corpus.visibility import load_visibility
+from qagen.release import card_v3
 
 from .qa_synth import write_replay
 

@@ -1,4 +1,4 @@
-"""qagen.confusable: which types annotators name with each other's words, and the generator's API."""
+"""qagen.corpus.confusable: which types annotators name with each other's words, and the generator's API."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from importlib import resources
 
 import pytest
 
-from qagen import confusable as conf
-from qagen.episode import Annotation, HighStep, parse_episode
+from qagen.corpus import confusable as conf
+from qagen.sources.episode import Annotation, HighStep, parse_episode
 
 from ..scripts import load_script
 from .test_episode import small_traj

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from qagen.episode import Episode, EpisodeError, parse_episode
+from qagen.sources.episode import Episode, EpisodeError, parse_episode
 
 
 def small_traj() -> dict:

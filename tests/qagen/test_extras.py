@@ -11,7 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from qagen.cli import app as qagen_app
-from qagen.extras import EXTRAS, MissingExtra, require
+from qagen.plumbing.extras import EXTRAS, MissingExtra, require
 from replay.cli import app as replay_app
 
 CASES = [  # (app, command line, the extra it needs); paths need not exist: the check comes first

@@ -7,10 +7,10 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from qagen.generate import episode_rng, generate
-from qagen.priors import Priors
-from qagen.questions import type_phrase
-from qagen.schema import EITHER_OR_QTYPES, TEMPORAL_QTYPES, YES_NO_QTYPES
+from qagen.corpus.generate import episode_rng, generate
+from qagen.corpus.priors import Priors
+from qagen.corpus.questions import type_phrase
+from qagen.plumbing.schema import EITHER_OR_QTYPES, TEMPORAL_QTYPES, YES_NO_QTYPES
 
 from .qa_synth import fitted, write_replay
 
@@ -150,8 +150,8 @@ def test_each_type_draws_from_its_own_stream(synth):
 
 
 def test_object_questions_ask_at_most_a_share_of_their_candidate_negatives(synth):
-    from qagen.questions import object_negatives
-    from qagen.questions.objects import either_or_negatives, yes_no_negatives
+    from qagen.corpus.questions import object_negatives
+    from qagen.corpus.questions.objects import either_or_negatives, yes_no_negatives
 
     pri = synth[2]
     limited = 0
@@ -205,8 +205,8 @@ def test_pps_sample_draws_each_item_with_its_capped_inclusion_probability():
     """The generator's draws must include each item as often as the priors fit expects."""
     import numpy as np
 
-    from qagen.prior_fit import _inclusion
-    from qagen.questions.base import capped_pps, pps_sample
+    from qagen.corpus.prior_fit import _inclusion
+    from qagen.corpus.questions.base import capped_pps, pps_sample
 
     w = np.array([8.0, 4.0, 1.0, 1.0, 0.5, 0.5])
     k = 3

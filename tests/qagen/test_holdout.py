@@ -1,4 +1,4 @@
-"""qagen.holdout: words of a type, whole-word mentions, and the seeded held-out sets."""
+"""qagen.release.holdout: words of a type, whole-word mentions, and the seeded held-out sets."""
 
 from __future__ import annotations
 
@@ -10,11 +10,12 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from qagen import holdout
 from qagen.cli import app
-from qagen.fileio import read_json
-from qagen.releases import release_dirs
-from qagen.stats import ReleaseError
+from qagen.plumbing.fileio import read_json
+from qagen.plumbing.releases import release_dirs
+from qagen.plumbing.text import type_words
+from qagen.release import holdout
+from qagen.release.stats import ReleaseError
 
 from .release_synth import RELEASE_V1, row, write_release, write_rows
 
@@ -25,11 +26,11 @@ def release(tmp_path_factory):
 
 
 def test_type_words():
-    assert "butter knife" in holdout.type_words("ButterKnife")
-    assert "tv stand" in holdout.type_words("TVStand")
-    assert {"keys", "keychain"} <= set(holdout.type_words("KeyChain"))
-    assert "sliced apple" in holdout.type_words("AppleSliced")
-    assert "cd" in holdout.type_words("CD")
+    assert "butter knife" in type_words("ButterKnife")
+    assert "tv stand" in type_words("TVStand")
+    assert {"keys", "keychain"} <= set(type_words("KeyChain"))
+    assert "sliced apple" in type_words("AppleSliced")
+    assert "cd" in type_words("CD")
 
 
 @pytest.mark.parametrize(
@@ -93,7 +94,7 @@ def test_sets_follow_the_protocol(release):
         }
     )
     assert set(types) - movable, "the fixture must have types no task moves"
-    mentions = _independent_mentions(release, {t: holdout.type_words(t) for t in types})
+    mentions = _independent_mentions(release, {t: type_words(t) for t in types})
     n = Counter({t: sum(len(mentions[s][t]) for s in mentions) for t in types if t in movable})
     ranked = sorted((t for t in n if n[t]), key=lambda t: (-n[t], t))
     assert h["top_excluded"] == ranked[:2]
@@ -104,7 +105,7 @@ def test_sets_follow_the_protocol(release):
         assert s["id"] == i and len(s["types"]) == 5 and set(s["types"]) <= set(h["candidates"])
         assert seen.isdisjoint(s["types"])
         seen |= set(s["types"])
-        assert set(s["words"]) == {w for t in s["types"] for w in holdout.type_words(t)}
+        assert set(s["words"]) == {w for t in s["types"] for w in type_words(t)}
         for split, eps in s["episodes"].items():
             assert eps == sorted(set().union(*(mentions[split][t] for t in s["types"])))
         assert sum(len(v) for v in s["episodes"].values()) > 0

@@ -9,9 +9,9 @@ import pyarrow.parquet as pq
 import pytest
 import zstandard
 
-from qagen.alfred import AlfredSource
-from qagen.episode import NAV_ACTIONS
-from qagen.ingest import EPISODES_SCHEMA, episodes_path, ingest, read_episodes
+from qagen.sources.alfred import AlfredSource
+from qagen.sources.episode import NAV_ACTIONS
+from qagen.sources.ingest import EPISODES_SCHEMA, episodes_path, ingest, read_episodes
 
 from .test_episode import small_traj
 

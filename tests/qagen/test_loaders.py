@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from qagen.card import render_card
-from qagen.card_sections import READER_TYPES
-from qagen.fileio import read_json
-from qagen.schema import QA_ARROW_SCHEMA, QA_COLUMNS
+from qagen.plumbing.fileio import read_json
+from qagen.plumbing.schema import QA_ARROW_SCHEMA, QA_COLUMNS
+from qagen.release.card import render_card
+from qagen.release.card_sections import READER_TYPES
 
 from .release_synth import RELEASE_V1, write_release
 

@@ -7,9 +7,9 @@ from collections import Counter
 
 import numpy as np
 
-from qagen.prior_fit import TrainEpisode, _inclusion, _object_problem, fit_priors
-from qagen.priors import Priors
-from qagen.questions.base import weighted_order
+from qagen.corpus.prior_fit import TrainEpisode, _inclusion, _object_problem, fit_priors
+from qagen.corpus.priors import Priors
+from qagen.corpus.questions.base import weighted_order
 
 
 def _episodes(n: int = 400, seed: int = 0) -> list[TrainEpisode]:
@@ -82,8 +82,8 @@ def _step_episodes(n: int = 300) -> list[TrainEpisode]:
 
 
 def test_step_fit_balances_a_step_its_count_overdraws_as_a_negative():
-    from qagen.prior_fit import _step_expected, _step_problem
-    from qagen.qtypes import TABLE
+    from qagen.corpus.prior_fit import _step_expected, _step_problem
+    from qagen.corpus.qtypes import TABLE
 
     eps = _step_episodes()
     pri = fit_priors(eps, 10).room(0)

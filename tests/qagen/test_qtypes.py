@@ -11,15 +11,15 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 
-from qagen import qtypes
-from qagen.build import build
-from qagen.generate import GENERATOR_VERSION
-from qagen.priors import Priors
-from qagen.qtypes import TABLE, PriorFit, QType
-from qagen.questions import QA, NoQuestion, step_negative
-from qagen.rederive import rederive
-from qagen.schema import CATEGORY, EITHER_OR_QTYPES, QUESTION_QTYPES, SUMMARY_QTYPES, YES_NO_QTYPES
-from qagen.validate import Report, load_schema, validate
+from qagen.corpus import qtypes
+from qagen.corpus.build import build
+from qagen.corpus.generate import GENERATOR_VERSION
+from qagen.corpus.priors import Priors
+from qagen.corpus.qtypes import TABLE, PriorFit, QType
+from qagen.corpus.questions import QA, NoQuestion, step_negative
+from qagen.plumbing.schema import CATEGORY, EITHER_OR_QTYPES, QUESTION_QTYPES, SUMMARY_QTYPES, YES_NO_QTYPES
+from qagen.release.rederive import rederive
+from qagen.release.validate import Report, load_schema, validate
 
 from .qa_synth import write_replay
 

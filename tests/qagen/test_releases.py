@@ -1,9 +1,9 @@
-"""qagen.releases: which folders under releases/ are releases, and which one is the newest."""
+"""qagen.plumbing.releases: which folders under releases/ are releases, and which one is the newest."""
 
 from __future__ import annotations
 
-from qagen.fileio import write_json
-from qagen.releases import (
+from qagen.plumbing.fileio import write_json
+from qagen.plumbing.releases import (
     generator_major,
     newest_release,
     release_dirs,

@@ -16,9 +16,9 @@ import pytest
 from PIL import Image, ImageStat
 from typer.testing import CliRunner
 
-from qagen import show
 from qagen.cli import app
-from qagen.show_page import RULE_NEAR, RULE_NONE, render, scene_objects
+from qagen.show import viewer as show
+from qagen.show.page import RULE_NEAR, RULE_NONE, render, scene_objects
 
 ROOT = Path(__file__).resolve().parents[2]
 # the newest committed release (v2 once it is built)
@@ -266,7 +266,7 @@ def test_v2_state_columns_are_read_from_the_replay(replay_dir, alfred, tmp_path)
 
     import pyarrow as pa
 
-    from qagen.visibility import states_path
+    from qagen.corpus.visibility import states_path
 
     v2 = tmp_path / "replay"
     shutil.copytree(replay_dir, v2)

@@ -1,4 +1,4 @@
-"""qagen.stats: counts per split x qtype, the Markdown table, the PNG figure and the command."""
+"""qagen.release.stats: counts per split x qtype, the Markdown table, the PNG figure and the command."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pytest
 from PIL import Image
 from typer.testing import CliRunner
 
-from qagen import stats
 from qagen.cli import app
-from qagen.fileio import read_json
+from qagen.plumbing.fileio import read_json
+from qagen.release import stats
 
 from .release_synth import row, write_release, write_rows
 
@@ -36,7 +36,7 @@ def test_counts_read_the_shards_not_the_manifest(tmp_path):
     rel = write_rows(tmp_path / "r", {"train": rows})
     manifest = read_json(rel / "manifest.json")
     manifest["splits"]["train"]["counts"] = {"object_yes_no": 99}
-    from qagen.fileio import write_json
+    from qagen.plumbing.fileio import write_json
 
     write_json(rel / "manifest.json", manifest)
     assert stats.counts(rel) == {"train": {"object_yes_no": 3}}

@@ -6,7 +6,14 @@ import re
 
 import pytest
 
-from qagen.text import clean_sentence, object_words, resolve_type, step_text, with_article, words_of_type
+from qagen.plumbing.text import (
+    clean_sentence,
+    object_words,
+    resolve_type,
+    step_text,
+    with_article,
+    words_of_type,
+)
 
 WORDS = re.compile(r"^[a-z]+( [a-z]+)*$")
 
@@ -49,7 +56,7 @@ def test_human_sentences_cleaned():
 def test_every_real_type_gets_a_sensible_name(alfred, work_dir):
     """Every type of every FloorPlanN-objects.json and every plan argument: plain lower-case words,
     and a plan argument names its type the way the CamelCase type does."""
-    from qagen.ingest import iter_ok_episodes
+    from qagen.sources.ingest import iter_ok_episodes
 
     types = set()
     for n in list(range(1, 31)) + list(range(201, 231)) + list(range(301, 331)) + list(range(401, 431)):

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from qagen.confusable import confusable, confusable_with
-from qagen.generate import episode_rng, generate
-from qagen.priors import PRIORS_VERSION, Priors
-from qagen.questions import CheckContext, object_negatives
-from qagen.questions.actions import names_step
-from qagen.rederive import check_row, split_sentences
-from qagen.visibility import Visibility
+from qagen.corpus.confusable import confusable, confusable_with
+from qagen.corpus.generate import episode_rng, generate
+from qagen.corpus.priors import PRIORS_VERSION, Priors
+from qagen.corpus.questions import CheckContext, object_negatives
+from qagen.corpus.questions.actions import names_step
+from qagen.corpus.visibility import Visibility
+from qagen.release.rederive import check_row, split_sentences
 
 from .qa_synth import fitted, write_replay
 
@@ -150,14 +150,14 @@ def test_rederive_catches_tampered_v2_answers(synth):
 
 
 def _article(t: str) -> str:
-    from qagen.questions import type_phrase
-    from qagen.text import with_article
+    from qagen.corpus.questions import type_phrase
+    from qagen.plumbing.text import with_article
 
     return with_article(type_phrase(t))
 
 
 def _either_or(r, seen_t, other):
-    from qagen.questions import type_phrase
+    from qagen.corpus.questions import type_phrase
 
     opts = [seen_t, other]
     words = [type_phrase(t) for t in opts]

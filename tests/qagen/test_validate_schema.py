@@ -8,9 +8,9 @@ import pyarrow.parquet as pq
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from qagen.build import write_shards
-from qagen.schema import QA_ARROW_SCHEMA, QTYPES
-from qagen.validate import Report, arrow_schema_of, check_rows, load_schema
+from qagen.corpus.build import write_shards
+from qagen.plumbing.schema import QA_ARROW_SCHEMA, QTYPES
+from qagen.release.validate import Report, arrow_schema_of, check_rows, load_schema
 
 ROW = load_schema("qa_row.schema.json")
 CHECK = jsonschema.Draft202012Validator(ROW)

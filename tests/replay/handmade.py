@@ -119,7 +119,7 @@ def trajectory(
 
 
 def episode(lows: list[dict], **kw: Any):
-    from qagen.episode import parse_episode
+    from qagen.sources.episode import parse_episode
 
     return parse_episode(orjson.dumps(trajectory(lows, **kw)), "valid_seen", "task/trial", "<handmade>")
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from qagen.visibility import SURELY_SEEN, SURELY_UNSEEN, UNCERTAIN, Visibility
+from qagen.corpus.visibility import SURELY_SEEN, SURELY_UNSEEN, UNCERTAIN, Visibility
 from replay.base import SceneLayout
 from replay.containment import (
     TRUSTED_CONTAINERS,

@@ -83,7 +83,7 @@ def test_scene_rows_carry_the_instances_and_the_model_version(report, work_dir):
             placed = {i.split("|")[0] for i in r["object_ids"]}
             # every type not listed as unplaced has its instances among the object ids
             assert set(r["object_types"]) - set(r["unplaced_types"]) <= placed
-    from qagen.fileio import read_json
+    from qagen.plumbing.fileio import read_json
 
     m = read_json(work_dir / "manifest.json")
     assert (m["replay_version"], m["replay_model_version"]) == (REPLAY_VERSION, REPLAY_MODEL_VERSION)

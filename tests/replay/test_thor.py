@@ -371,7 +371,7 @@ def _faucet_episode():
                                 _low("ToggleObjectOff", 0, objectId=FAUCET, forceAction=True)]
     d["plan"]["high_pddl"] = [{"high_idx": 0, "discrete_action": {"action": "CleanObject", "args": ["mug"]},
                                "planner_action": {"action": "CleanObject", "objectId": MUG}}]
-    from qagen.episode import parse_episode
+    from qagen.sources.episode import parse_episode
 
     return parse_episode(d, "valid_seen", f"pick_clean_then_place_in_recep-Mug/{d['task_id']}", "test.json")
 

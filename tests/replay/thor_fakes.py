@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from qagen.episode import Episode, parse_episode
+from qagen.sources.episode import Episode, parse_episode
 
 APPLE = "Apple|-01.50|+00.90|+01.00"
 APPLE_SLICE = "Apple|-01.50|+00.90|+01.00|AppleSliced_1"

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from qagen.fileio import write_json, write_parquet
-from qagen.schema import CATEGORY, QA_ARROW_SCHEMA
+from qagen.plumbing.fileio import write_json, write_parquet
+from qagen.plumbing.schema import CATEGORY, QA_ARROW_SCHEMA
 
 TYPES = ("Apple", "Mug", "Knife", "Bowl", "Fridge", "Table", "Lettuce", "Pan")
 ACTIONS = ("MoveAhead", "RotateLeft", "PickupObject", "PutObject", "OpenObject")

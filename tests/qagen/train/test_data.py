@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from qagen.fileio import write_json
-from qagen.schema import EITHER_OR_QTYPES, QUESTION_QTYPES, SUMMARY_QTYPES, TEMPORAL_QTYPES, YES_NO_QTYPES
+from qagen.plumbing.fileio import write_json
+from qagen.plumbing.schema import (
+    EITHER_OR_QTYPES,
+    QUESTION_QTYPES,
+    SUMMARY_QTYPES,
+    TEMPORAL_QTYPES,
+    YES_NO_QTYPES,
+)
 from qagen.train.data import (
     Example,
     apply_holdout,

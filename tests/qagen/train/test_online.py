@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from qagen.schema import QUESTION_QTYPES
+from qagen.plumbing.schema import QUESTION_QTYPES
 from qagen.train.data import Example, epoch_examples, group_by_episode, held_qa_qtypes
 from qagen.train.trainer import _online_pool, train
 

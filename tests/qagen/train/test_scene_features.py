@@ -9,7 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from qagen.fileio import write_parquet
+from qagen.plumbing.fileio import write_parquet
 from qagen.train.features import FeatureMissing, SceneFeatures, features_from_description, make_features
 
 from .synth import write_corpus

@@ -42,7 +42,7 @@ def test_source_reads_the_replay_states(corpus):
     text = src.frames("valid_seen", ep)
     assert isinstance(text, str) and text
     seen = {t for r in d if r["episode_id"] == ep for t in r["visible_types"]}
-    from qagen.text import words_of_type
+    from qagen.plumbing.text import words_of_type
 
     assert set(text.split(", ")) >= {words_of_type(t) for t in seen}
 

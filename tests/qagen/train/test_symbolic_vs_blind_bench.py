@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from qagen.fileio import read_json
+from qagen.plumbing.fileio import read_json
 
 from ...scripts import load_script
 

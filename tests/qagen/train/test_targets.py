@@ -10,7 +10,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from qagen.fileio import write_parquet
+from qagen.plumbing.fileio import write_parquet
 from qagen.train.features import FeatureMissing, SymbolicFeatures
 from qagen.train.targets import read_targets, state_targets
 

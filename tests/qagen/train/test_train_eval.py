@@ -9,7 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from qagen.schema import TEMPORAL_QTYPES
+from qagen.plumbing.schema import TEMPORAL_QTYPES
 from qagen.train.evaluate import evaluate
 from qagen.train.trainer import train
 
@@ -17,7 +17,8 @@ pytestmark = pytest.mark.train
 
 
 def test_core_package_imports_without_torch():
-    code = "import sys, qagen, qagen.cli, qagen.schema; assert 'torch' not in sys.modules, 'torch imported'"
+    code = ("import sys, qagen, qagen.cli, qagen.plumbing.schema; "
+            "assert 'torch' not in sys.modules, 'torch imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -131,7 +132,7 @@ def test_train_qtypes_restricts_the_examples(cfg_factory):
 def test_zero_shot_arm_with_a_holdout_file_elsewhere(cfg_factory, corpus, tmp_path):
     """A temporal-only arm trained with its own holdout file; eval scores every held-out episode
     beside the sample and reports recall of the held-out types in the long summaries."""
-    from qagen.fileio import read_json, write_json
+    from qagen.plumbing.fileio import read_json, write_json
 
     release, _ = corpus
     h = read_json(release / "holdout.json")

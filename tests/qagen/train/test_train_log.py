@@ -1,5 +1,6 @@
 """``qagen train`` / ``qagen eval`` into a file or a pipe follow the project's progress rule
-(qagen/progress.py): one line per epoch (per split for eval), no per-batch bar; ``--quiet`` silences."""
+(qagen/plumbing/progress.py): one line per epoch (per split for eval), no per-batch bar; ``--quiet``
+silences."""
 
 from __future__ import annotations
 

@@ -1,0 +1,239 @@
+"""``qagen build``: episodes + replay tables → ``<out>/<split>/part-NNNNN.parquet`` + ``manifest.json``.
+
+The build is a sequence of library stages, each with one record type at its boundary:
+load (:class:`~qagen.corpus.load.SplitEpisodes`) → priors (:class:`~qagen.corpus.priors.Priors`) and
+sentence pools (one map on the executor) → generate (:class:`~qagen.corpus.buildgen.SplitRows`, on
+the executor) → shards → manifest. Order of writing makes a half-finished build unmistakable:
+the old manifest is removed first, shards and ``priors.json`` are written (each atomically),
+and the manifest, which is the only thing ``validate`` trusts, comes last. Every output is a pure function of
+the inputs and the seed, so a rebuild is byte-identical.
+"""
+
+from __future__ import annotations
+
+import functools
+import gc
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any, TypeVar
+
+from qagen.plumbing.errors import UsageError
+from qagen.plumbing.executor import EXECUTORS
+from qagen.plumbing.fileio import read_json, write_json
+from qagen.plumbing.outdir import staged_output
+from qagen.plumbing.schema import OOD_QTYPES, OOD_SPLIT, QA_SPLITS, SCHEMA_VERSION
+from qagen.sources.alfred import AlfredNotFound, AlfredSource, default_alfred_path
+from qagen.sources.ingest import ingest, ingest_stamp
+from qagen.sources.replay_tables import (
+    ReplayTablesMissing,
+    replay_model_version,
+    require_tables,
+    scenes_path,
+    states_path,
+)
+
+from .buildcheck import check_build_inputs
+from .buildgen import GenParams, SplitRows, fit_and_pools, generate_rows
+from .counts import split_summary
+from .generate import GENERATOR_VERSION
+from .load import SplitEpisodes, load_split
+from .ood import ood_table
+from .priors import Priors
+from .qtypes import TABLE
+from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards
+from .visibility import STATES, replay_backends
+
+T = TypeVar("T")
+PRIORS_FILE = "priors.json"
+# releases/v1 (generator 1.0) is frozen byte for byte, manifest included: the per-reason counts
+# of types that asked nothing go into manifests of later generator versions (or on request).
+FROZEN_MANIFESTS = ("1.0",)
+
+
+def _without_cyclic_gc(fn: Callable[..., T]) -> Callable[..., T]:
+    """Run ``fn`` with the cyclic garbage collector off, and on again once its frame (and the
+    episodes it loaded, freed by reference counting) is gone. A build holds millions of small
+    long-lived objects and makes few reference cycles: measured, with the collector on the same
+    build took 1.9x as long (it rescans them over and over, and in a forked worker its scans
+    copy every inherited page), and switched on while they are alive its first pass alone takes
+    seconds."""
+
+    @functools.wraps(fn)
+    def run(*args: Any, **kwargs: Any) -> T:
+        was = gc.isenabled()
+        gc.disable()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            if was:
+                gc.enable()
+
+    return run
+
+
+class BuildError(RuntimeError):
+    """A build that cannot start or finish (bad arguments, missing inputs, no priors); the
+    message says what happened."""
+
+
+@_without_cyclic_gc
+def build(
+    replay: str | Path,
+    out: str | Path,
+    *,
+    alfred: str | Path | AlfredSource | bool | None = None,
+    splits: Iterable[str] = QA_SPLITS,
+    max_per_type: int = 10,
+    seed: int = 0,
+    priors: str | Path | None = None,
+    holdout: str | Path | None = None,
+    holdout_set: int | None = None,
+    include_ood: bool = True,
+    progress: bool = True,
+    workers: int | None = None,
+    executor: str = "local",
+    skip_counts: bool | None = None,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Build a release folder; return its manifest. Raises UsageError/DataError (qagen.plumbing.errors)
+    for unusable inputs, before any work, and BuildError for a build that cannot finish.
+    ``out`` must be absent or empty unless ``force``: the build is written beside it and
+    swapped in when finished (qagen.plumbing.outdir); a second build of the same ``out`` refuses.
+
+    ``alfred``: where ALFRED is (None: the default location when there is one); the replay
+    folder's episodes are re-ingested from it when its checksums changed. ``False``: use the
+    replay folder's episodes as they are (their ingest stamps name the inputs). ``executor``:
+    where generation runs (``local`` processes or ``ray``), ``workers`` how many (None: one per
+    core); neither changes a byte. ``skip_counts``: write per split, qtype and reason how many
+    episodes asked nothing (None: unless the generator version's manifests are frozen)."""
+    if executor not in EXECUTORS:
+        raise UsageError(f"--executor: unknown executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
+    splits = check_build_inputs(replay, out, alfred=alfred, splits=splits, max_per_type=max_per_type,
+                                priors=priors, holdout=holdout, holdout_set=holdout_set, workers=workers,
+                                force=force)
+    with staged_output(out, force=force) as stage:
+        return _build(Path(replay), stage, alfred, splits, max_per_type, seed, priors, holdout,
+                      holdout_set, include_ood, progress, workers, executor, skip_counts)
+
+
+def _build(replay: Path, out: Path, alfred, splits, max_per_type, seed, priors, holdout, holdout_set,
+           include_ood, progress, workers, executor, skip_counts) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "manifest.json").unlink(missing_ok=True)  # from here until the end, the folder is not a release
+    inputs = _alfred_inputs(replay, splits, alfred, progress)
+    for s in splits:  # before any work: a missing table is the user's error
+        require_tables(replay, s)
+    hold, hold_info = _holdout_episodes(Path(holdout) if holdout else None, holdout_set)
+    loaded = {s: load_split(replay, s, progress) for s in splits}
+    if priors is None and not loaded["train"].usable:
+        raise BuildError("no usable train episodes to compute priors from")
+    pri, pools = fit_and_pools({s: loaded[s].usable for s in splits}, max_per_type,
+                               Priors.load(priors) if priors is not None else None, executor=executor,
+                               workers=workers, progress=progress)
+    pri.save(out / PRIORS_FILE)
+    params = GenParams(pri, seed, max_per_type, hold)
+    rows = generate_rows({s: loaded[s].usable for s in splits}, pools, params, executor=executor,
+                         workers=workers, progress=progress)
+    if skip_counts is None:
+        skip_counts = GENERATOR_VERSION not in FROZEN_MANIFESTS
+    shards, summaries = _write_splits(out, rows, loaded, include_ood, skip_counts)
+    for sp in splits:
+        summaries[sp]["object_states"] = object_states(loaded[sp].usable, pri)
+    manifest = {
+        "schema_version": SCHEMA_VERSION,
+        "generator_version": GENERATOR_VERSION,
+        "seed": seed,
+        "max_per_type": max_per_type,
+        "inputs": _inputs(replay, out, splits, inputs, computed=priors is None),
+        "holdout": hold_info,
+        "splits": summaries,
+        "shards": shards,
+        "excluded": [x for s in splits for x in loaded[s].excluded],
+    }
+    write_json(out / "manifest.json", manifest)
+    return manifest
+
+
+def _inputs(replay: Path, out: Path, splits: list[str], alfred: dict[str, str], computed: bool) -> dict:
+    """The manifest's ``inputs``: what the release was built from, by checksum."""
+    return {
+        "alfred": alfred,
+        "replay": {s: _replay_input(replay, s) for s in splits},
+        "priors": {"path": PRIORS_FILE, "sha256": sha256_file(out / PRIORS_FILE), "computed": computed},
+    }
+
+
+def _replay_input(replay: Path, split: str) -> dict[str, str]:
+    """The manifest's record of one split's replay tables: backend, checksums, model version."""
+    entry = {"backend": ",".join(replay_backends(replay, split)),
+             "states_sha256": sha256_file(states_path(replay, split)),
+             "scenes_sha256": sha256_file(scenes_path(replay, split))}
+    version = replay_model_version(replay, split)
+    return entry | ({"replay_model_version": version} if version else {})
+
+
+def _write_splits(out: Path, rows: dict[str, SplitRows], loaded: dict[str, SplitEpisodes], include_ood: bool,
+                  with_skips: bool) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Every split's shards and its manifest summary (the ood split last)."""
+    shards, summaries = [], {}
+    for s, r in rows.items():
+        shards += write_shards(out, s, r.table)
+        summaries[s] = split_summary(r.table, TABLE) | {"excluded": len(loaded[s].excluded)}
+        if with_skips:
+            summaries[s]["skipped"] = r.skipped
+    if include_ood:
+        table = ood_table()
+        shards += write_shards(out, OOD_SPLIT, table)
+        summaries[OOD_SPLIT] = split_summary(table, OOD_QTYPES)
+    return shards, summaries
+
+
+def object_states(usable, pri: Priors) -> dict[str, float]:
+    """How many object types an episode has in each state (``Visibility.state``), on average over
+    the usable episodes: the types of its scene and of its room type's universe, which are all
+    the types its object questions could name."""
+    totals = dict.fromkeys(STATES, 0)
+    for u in usable:
+        for k, n in u.visibility.state_counts(pri.room(u.visibility.room).object_universe).items():
+            totals[k] += n
+    return {k: round(v / max(len(usable), 1), 2) for k, v in totals.items()}
+
+
+def _holdout_episodes(path: Path | None, set_id: int | None) -> tuple[dict[str, set[str]], dict | None]:
+    if path is None:
+        return {}, None
+    data = read_json(path)
+    sets = [s for s in data.get("sets", []) if s.get("id") == set_id]
+    if set_id is None or not sets:
+        raise BuildError(f"{path}: sets: no set with id {set_id!r} (pass --holdout-set with one of "
+                         f"{[s.get('id') for s in data.get('sets', [])]})")
+    eps = {split: set(ids) for split, ids in sets[0].get("episodes", {}).items()}
+    return eps, {"file_sha256": sha256_file(path), "set": set_id}
+
+
+def _alfred_inputs(replay: Path, splits: list[str], alfred: Any, progress: bool) -> dict[str, str]:
+    """Ingest from ALFRED when we have it (skipped when unchanged), else trust the ingest stamps."""
+    src: AlfredSource | None = None
+    if alfred is False:
+        src = None
+    elif alfred is not None:
+        src = alfred if isinstance(alfred, AlfredSource) else AlfredSource(alfred)
+    else:
+        try:
+            src = AlfredSource(default_alfred_path())
+        except AlfredNotFound:
+            src = None
+    if src is not None:
+        ingest(src, splits, replay, progress=progress)  # its stamps now hold the checksums: no second hash
+    inputs: dict[str, str] = {}
+    for s in splits:
+        try:
+            inputs.update(ingest_stamp(replay, s)["inputs"])
+        except FileNotFoundError:
+            raise BuildError(f"no ALFRED data and no ingested episodes for {s} in {replay}: "
+                             "pass --alfred PATH") from None
+    return dict(sorted(inputs.items()))
+
+
+__all__ = ["DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "BuildError",
+           "ReplayTablesMissing", "build", "load_split", "split_summary", "write_shards"]

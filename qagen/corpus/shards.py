@@ -1,0 +1,79 @@
+"""How a split's rows become ``<split>/part-NNNNN.parquet`` shards.
+
+A shard holds rows ``[j·ROWS_PER_SHARD, (j+1)·ROWS_PER_SHARD)`` of the split in question_id
+order, in row groups of ROW_GROUP_SIZE rows, each written from a single Arrow chunk (the
+Parquet writer starts a data page where a chunk starts), so a shard's bytes depend on its
+rows only, never on how many chunks of episodes they were generated in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+
+from qagen.plumbing.executor import default_workers
+from qagen.plumbing.fileio import write_parquet
+
+ROWS_PER_SHARD = 250_000
+ROW_GROUP_SIZE = 50_000
+# Columns with few distinct values: Parquet dictionary pages keep them tiny.
+DICT_COLUMNS = ["split", "episode_id", "task_path", "scene", "task_type", "qtype", "category", "answer"]
+# zstd 3 writes the corpus ~4x faster than 9 for ~15% more bytes (the release stays a few MB).
+ZSTD_LEVEL = 3
+
+
+def sha256_file(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def shard_path(split: str, j: int) -> str:
+    return f"{split}/part-{j:05d}.parquet"
+
+
+def shard_count(rows: int) -> int:
+    """Shards of a split with ``rows`` rows (an empty split still has one, empty, shard)."""
+    return max(1, -(-rows // ROWS_PER_SHARD))
+
+
+def chunked_by(t: pa.Table, size: int) -> pa.Table:
+    """``t`` with one chunk per ``size`` rows: a row group must be one chunk for the file's
+    bytes not to depend on how the rows were gathered. Only a group that straddles a chunk
+    border is copied."""
+    groups = []
+    for start in range(0, t.num_rows, size):
+        g = t.slice(start, size)
+        groups.append(g.combine_chunks() if any(c.num_chunks > 1 for c in g.columns) else g)
+    return pa.concat_tables(groups) if groups else t.combine_chunks()
+
+
+def write_shard(out: Path, split: str, j: int, rows: pa.Table) -> dict[str, Any]:
+    """Write shard j of a split (atomically); return its manifest entry."""
+    rel = shard_path(split, j)
+    write_parquet(out / rel, chunked_by(rows, ROW_GROUP_SIZE), use_dictionary=DICT_COLUMNS,
+                  row_group_size=ROW_GROUP_SIZE, compression_level=ZSTD_LEVEL)
+    return {"path": rel, "split": split, "rows": rows.num_rows, "sha256": sha256_file(out / rel)}
+
+
+def write_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]:
+    """Write a whole split's table (in question_id order) as its shards, in threads (Arrow
+    compresses without the GIL)."""
+    remove_shards(out, split)
+    parts = [(j, table.slice(j * ROWS_PER_SHARD, ROWS_PER_SHARD)) for j in range(shard_count(table.num_rows))]
+    with ThreadPoolExecutor(max_workers=min(len(parts), default_workers())) as pool:
+        return list(pool.map(lambda jp: write_shard(out, split, *jp), parts))
+
+
+def remove_shards(out: Path, split: str) -> None:
+    """Remove a split's old shards: a smaller rebuild must not leave stale ones behind."""
+    d = out / split
+    if d.exists():
+        for old in d.glob("part-*.parquet"):
+            old.unlink()
+
+
+__all__ = ["DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "chunked_by", "remove_shards",
+           "sha256_file", "shard_count", "shard_path", "write_shard", "write_shards"]

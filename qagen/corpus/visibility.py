@@ -1,0 +1,151 @@
+"""What the robot saw: per-episode object visibility from the replay tables.
+
+Reads ``<replay>/states/<split>.parquet`` (one row a state, ``visible_types`` per state) and
+``<replay>/scenes/<split>.parquet`` (the scene inventory and replay status per episode).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from qagen.plumbing.fileio import read_parquet
+from qagen.plumbing.rooms import room_type
+from qagen.plumbing.text import object_type
+from qagen.sources.replay_tables import ReplayTablesMissing, scenes_path, states_path
+
+
+@dataclass(frozen=True)
+class Visibility:
+    episode_id: str
+    seen: frozenset[str]  # AI2-THOR types visible in at least one state
+    scene: frozenset[str]  # every type in the scene's inventory
+    backend: str = ""
+    status: str = "ok"  # "ok" | "quarantined"
+    reason: str = ""
+    # Types with an instance near the frustum (the visibility rule widened by +0.3 m and +10°)
+    # at some state; None where the replay did not record it (then no in-scene type is ever
+    # sure to be unseen). A superset of ``seen``.
+    near: frozenset[str] | None = None
+    unplaced: frozenset[str] = frozenset()  # scene types without a known position
+    scene_name: str = ""  # "FloorPlan202"
+
+    @property
+    def known_types(self) -> tuple[str, ...]:
+        return tuple(sorted(self.seen | self.scene))
+
+    @property
+    def room(self) -> int:
+        """The room type (``qagen.plumbing.rooms.room_type``) of the episode's scene."""
+        return room_type(self.scene_name)
+
+    @property
+    def maybe_seen(self) -> frozenset[str]:
+        """Types the robot may have seen: seen, near, or without a known position. Every other
+        type of the scene is surely unseen."""
+        if self.near is None:
+            return self.seen | self.scene
+        return self.seen | self.near | self.unplaced
+
+    def state(self, t: str) -> str:
+        """The episode's state of type ``t``: ``SURELY_SEEN``, ``SURELY_UNSEEN`` or ``UNCERTAIN``.
+
+        The replay decides both sure states (``replay.geometry``): a type is surely seen when an
+        instance passed the visibility rule at some state while not inferred inside a closed
+        container; surely unseen when it is absent from the scene, or every instance has a known
+        position and none came within the widened rule at any state, where only a closed container
+        of a trusted type (``replay.containment``) may hide what it holds. Anything else (near but
+        not surely seen, or without a known position) is uncertain: never asked, neither as a
+        "yes", nor as a "no", nor as an either/or option."""
+        if t in self.seen:
+            return SURELY_SEEN
+        return UNCERTAIN if t in self.maybe_seen else SURELY_UNSEEN
+
+    def state_counts(self, universe) -> dict[str, int]:
+        """How many types of ``universe`` ∪ the scene fall in each state."""
+        every = self.scene | self.seen | frozenset(universe)
+        uncertain = len((self.maybe_seen - self.seen) & every)  # state() by sets: a build counts ~350,000
+        return {SURELY_SEEN: len(self.seen), UNCERTAIN: uncertain,
+                SURELY_UNSEEN: len(every) - len(self.seen) - uncertain}
+
+
+SURELY_SEEN, UNCERTAIN, SURELY_UNSEEN = "surely seen", "uncertain", "surely unseen"
+STATES = (SURELY_SEEN, UNCERTAIN, SURELY_UNSEEN)
+
+
+def _seen_by_episode(states: pa.Table, column: str = "visible_types") -> dict[str, set[str]]:
+    """episode_id → the types visible in any of its states. ``episode_id`` and the
+    ``visible_types`` elements are dictionary-encoded, so the (episode, type) pairs are
+    de-duplicated as integer codes, never as strings (a full train split has ~10^6 states)."""
+    states = states.unify_dictionaries().combine_chunks()
+    if not states.num_rows:
+        return {}
+    eid, lists = states.column("episode_id").chunk(0), states.column(column).chunk(0)
+    types = lists.flatten()  # the list elements (offsets respected), a dictionary array
+    ep_code = eid.indices.take(pc.list_parent_indices(lists)).to_numpy()
+    hit = np.zeros((len(eid.dictionary), len(types.dictionary)), bool)
+    hit[ep_code, types.indices.to_numpy()] = True  # each (episode, type) pair once, in O(states)
+    ep_names, t_names = eid.dictionary.to_pylist(), types.dictionary.to_pylist()
+    out: dict[str, set[str]] = {}
+    for e, t in zip(*(a.tolist() for a in np.nonzero(hit)), strict=True):
+        out.setdefault(ep_names[e], set()).add(t_names[t])
+    return out
+
+
+def load_visibility(replay: str | Path, split: str) -> dict[str, Visibility]:
+    """episode_id → Visibility for every episode the scenes table lists."""
+    for p in (states_path(replay, split), scenes_path(replay, split)):
+        if not p.exists():
+            raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {split} --out {replay}` first")
+    states = read_parquet(states_path(replay, split), columns=["episode_id", "visible_types", "near_objects"],
+                          read_dictionary=["episode_id", "visible_types.list.element",
+                                           "near_objects.list.element"])
+    seen = _seen_by_episode(states)
+    # A replay from before near_objects: no in-scene type is sure to be unseen.
+    near = _near_by_episode(states) if "near_objects" in states.column_names else None
+    scenes = read_parquet(scenes_path(replay, split), columns=[
+        "episode_id", "scene", "object_types", "backend", "status", "reason", "unplaced_types"]).to_pydict()
+    unplaced = scenes.get("unplaced_types") or [()] * len(scenes["episode_id"])
+    return {
+        eid: Visibility(eid, frozenset(seen.get(eid, ())), frozenset(types or ()), backend or "",
+                        status or "ok", reason or "",
+                        None if near is None else frozenset(near.get(eid, ())) | seen.get(eid, set()),
+                        frozenset(unp or ()), scene or "")
+        for eid, scene, types, backend, status, reason, unp in zip(
+            scenes["episode_id"], scenes["scene"], scenes["object_types"], scenes["backend"],
+            scenes["status"], scenes["reason"], unplaced, strict=True)
+    }
+
+
+def _near_by_episode(states: pa.Table) -> dict[str, set[str]]:
+    """episode_id → the types of the objects in ``near_objects`` at any state (ids mapped to
+    their type once per distinct id, pairs de-duplicated as integer codes)."""
+    states = states.unify_dictionaries().combine_chunks()
+    if not states.num_rows:
+        return {}
+    eid, lists = states.column("episode_id").chunk(0), states.column("near_objects").chunk(0)
+    ids = lists.flatten()
+    t_names = sorted({object_type(i) for i in ids.dictionary.to_pylist()})
+    code = {t: k for k, t in enumerate(t_names)}
+    id_type = np.array([code[object_type(i)] for i in ids.dictionary.to_pylist()] or [0], np.int64)
+    ep_code = eid.indices.take(pc.list_parent_indices(lists)).to_numpy()
+    hit = np.zeros((len(eid.dictionary), max(1, len(t_names))), bool)
+    hit[ep_code, id_type[ids.indices.to_numpy()]] = True
+    ep_names = eid.dictionary.to_pylist()
+    out: dict[str, set[str]] = {}
+    for e, t in zip(*(a.tolist() for a in np.nonzero(hit)), strict=True):
+        out.setdefault(ep_names[e], set()).add(t_names[t])
+    return out
+
+
+def replay_backends(replay: str | Path, split: str) -> list[str]:
+    t = read_parquet(scenes_path(replay, split), columns=["backend", "status"]).to_pydict()
+    return sorted({b for b, s in zip(t["backend"], t["status"], strict=True) if s == "ok"})
+
+
+__all__ = ["STATES", "SURELY_SEEN", "SURELY_UNSEEN", "UNCERTAIN", "ReplayTablesMissing",
+           "Visibility", "load_visibility", "replay_backends", "scenes_path", "states_path"]

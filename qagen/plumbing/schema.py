@@ -1,0 +1,77 @@
+"""The corpus contract shared by build, validate, audit, stats, loaders and the trainer.
+
+A release folder holds ``<split>/part-NNNNN.parquet`` shards (one row a question, columns
+below) and ``manifest.json``. ``schemas/qa_row.schema.json`` and
+``schemas/manifest.schema.json`` are the JSON-Schema form of the same contract.
+"""
+
+from __future__ import annotations
+
+import pyarrow as pa
+
+# the split names are defined once, with the checks that use them
+from .errors import QA_SPLITS as QA_SPLITS
+
+SCHEMA_VERSION = "1.0"
+OOD_SPLIT = "ood"
+
+# The nine question types of the paper, then the two summary prompts.
+QUESTION_QTYPES = (
+    "object_yes_no",
+    "object_either_or",
+    "simple_action_yes_no",
+    "complex_action_yes_no",
+    "simple_action_either_or",
+    "simple_just_before",
+    "complex_just_before",
+    "simple_just_after",
+    "complex_just_after",
+)
+SUMMARY_QTYPES = ("short_summary", "long_summary")
+# Out-of-distribution yes/no questions (all answered "no"), split ``ood``.
+OOD_QTYPES = ("ood_ordinary", "ood_extraordinary")
+QTYPES = QUESTION_QTYPES + SUMMARY_QTYPES + OOD_QTYPES
+
+YES_NO_QTYPES = ("object_yes_no", "simple_action_yes_no", "complex_action_yes_no")
+EITHER_OR_QTYPES = ("object_either_or", "simple_action_either_or")
+TEMPORAL_QTYPES = ("simple_just_before", "complex_just_before", "simple_just_after", "complex_just_after")
+
+CATEGORY = {
+    "object_yes_no": "object",
+    "object_either_or": "object",
+    "simple_action_yes_no": "action",
+    "complex_action_yes_no": "action",
+    "simple_action_either_or": "action",
+    "simple_just_before": "temporal",
+    "complex_just_before": "temporal",
+    "simple_just_after": "temporal",
+    "complex_just_after": "temporal",
+    "short_summary": "summary",
+    "long_summary": "summary",
+    "ood_ordinary": "ood",
+    "ood_extraordinary": "ood",
+}
+CATEGORIES = ("object", "action", "temporal", "summary", "ood")
+
+# Column order and Arrow types of every shard. Low-cardinality strings are dictionary
+# encoded by the writer (Parquet dictionary pages), not by the Arrow type, so every reader
+# sees plain strings.
+QA_ARROW_SCHEMA = pa.schema(
+    [
+        ("question_id", pa.string()),  # "{episode_id}/{qtype}/{k:02d}"
+        ("split", pa.string()),
+        ("episode_id", pa.string()),  # ALFRED task_id ("" for ood)
+        ("task_path", pa.string()),  # as in oct21.json ("" for ood)
+        ("scene", pa.string()),  # "FloorPlan202" ("" for ood)
+        ("task_type", pa.string()),
+        ("qtype", pa.string()),
+        ("category", pa.string()),
+        ("question", pa.string()),
+        ("answer", pa.string()),
+        ("choices", pa.list_(pa.string())),  # either/or: the two options in presented order
+        ("objects", pa.list_(pa.string())),  # AI2-THOR types named by an object question
+        ("high_idx", pa.int32()),  # plan step named, -1 if none
+        ("annotation_idx", pa.int32()),  # annotation used, -1 if none
+    ]
+)
+QA_COLUMNS = tuple(QA_ARROW_SCHEMA.names)

@@ -1,0 +1,307 @@
+"""Leakage audit: how well can a model answer the corpus's questions without looking?
+
+Text-only baselines are fitted on the train split and scored per qtype on the evaluation
+splits:
+
+1. ``answer_prior`` — the most frequent answer of the qtype in train;
+2. ``question_majority`` — the majority train answer of the exact question string (the prior
+   for a question never seen in train);
+3. ``bow_logreg`` — TF-IDF of word 1-2-grams + logistic regression from the question text to the
+   answer (yes/no types) or to the answer's position among the two options (either/or types,
+   so an option order that tracks the answer shows up);
+4. ``option_frequency`` — either/or only: the option that is more often an answer in train
+   (ties: the first option).
+
+A corpus whose answers follow from the question alone teaches a model to ignore the episode.
+Targets: best baseline ≤ 0.55 on every yes/no type and ≤ 0.60 on every either/or type, on
+every evaluation split. A type the generator cannot bring under its target must say why in
+``KNOWN_LIMITS``; the table and the dataset card print that reason.
+
+Beside them, the context baselines of ``qagen.release.audit_context`` (fitted on the same train rows,
+knowing the room type and scene besides the question) go into each split's ``context`` block,
+with their own targets; a room baseline over its target fails the audit.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from qagen.plumbing.schema import EITHER_OR_QTYPES, QUESTION_QTYPES, TEMPORAL_QTYPES, YES_NO_QTYPES
+
+from .audit_context import (
+    CONTEXT_BASELINES,
+    CONTEXT_TARGETS,
+    SCENE_TARGET,
+    context_entry,
+    context_markdown,
+    context_summary_markdown,
+    fit_context,
+    score_context,
+    with_rooms,
+)
+from .stats import ReleaseError, read_manifest, read_split
+
+BASELINES = ("answer_prior", "question_majority", "bow_logreg", "option_frequency")
+BASELINE_TITLES = {
+    "answer_prior": "answer prior",
+    "question_majority": "question majority",
+    "bow_logreg": "BoW LR",
+    "option_frequency": "option freq.",
+}
+TARGETS = {"yes_no": 0.55, "either_or": 0.60}
+# qtype -> why the generator cannot reach the target for it (empty: every target is met).
+KNOWN_LIMITS: dict[str, str] = {}
+_COLUMNS = ("qtype", "question", "answer", "choices", "scene")
+
+
+class AuditError(ReleaseError):
+    """The release cannot be audited (missing split, no train rows for a type, ...)."""
+
+
+def kind(qtype: str) -> str:
+    if qtype in YES_NO_QTYPES:
+        return "yes_no"
+    if qtype in EITHER_OR_QTYPES:
+        return "either_or"
+    if qtype in TEMPORAL_QTYPES:
+        return "temporal"
+    return "other"
+
+
+def _load(release: Path, split: str, manifest: dict) -> pd.DataFrame:
+    t = read_split(release, split, _COLUMNS, manifest)
+    df = t.to_pandas()
+    try:
+        return with_rooms(df[df["qtype"].isin(QUESTION_QTYPES)].reset_index(drop=True))
+    except ValueError as e:  # the context baselines need every question row's room type
+        raise AuditError(f"{release / split}: column scene: {e}") from e
+
+
+def _mode(values: pd.Series) -> str:
+    """Most frequent value; ties go to the smallest string so the result is deterministic."""
+    vc = values.value_counts()
+    return str(min(vc.index[vc == vc.max()]))
+
+
+def _question_majority(train: pd.DataFrame) -> dict[str, str]:
+    pairs = train.groupby(["question", "answer"], sort=False).size().reset_index(name="n")
+    pairs = pairs.sort_values(["question", "n", "answer"], ascending=[True, False, True], kind="stable")
+    best = pairs.drop_duplicates("question", keep="first")
+    return dict(zip(best["question"], best["answer"], strict=True))
+
+
+def _first(choices: pd.Series) -> np.ndarray:
+    return np.array([c[0] if len(c) else "" for c in choices], dtype=object)
+
+
+def _second(choices: pd.Series) -> np.ndarray:
+    return np.array([c[1] if len(c) > 1 else "" for c in choices], dtype=object)
+
+
+class _BowModel:
+    """Word 1-2-gram TF-IDF + logistic regression, deterministic (liblinear, fixed random_state)."""
+
+    def __init__(self, texts: Sequence[str], labels: np.ndarray):
+        from sklearn.feature_extraction.text import TfidfVectorizer
+        from sklearn.linear_model import LogisticRegression
+
+        self.constant = labels[0] if len(set(labels)) == 1 else None
+        if self.constant is None:
+            # token_pattern keeps one-letter words ("a"): an article can be the leak.
+            self.vec = TfidfVectorizer(ngram_range=(1, 2), token_pattern=r"(?u)\b\w+\b", sublinear_tf=True)
+            x = self.vec.fit_transform(texts)
+            self.clf = LogisticRegression(C=1.0, solver="liblinear", max_iter=1000, random_state=0)
+            self.clf.fit(x, labels)
+
+    def predict(self, texts: Sequence[str]) -> np.ndarray:
+        if self.constant is not None:
+            return np.array([self.constant] * len(texts), dtype=object)
+        return self.clf.predict(self.vec.transform(texts))
+
+
+def _fit(qtype: str, train: pd.DataFrame) -> dict[str, Any]:
+    """Everything the baselines learn from the train rows of one qtype."""
+    k = kind(qtype)
+    fitted: dict[str, Any] = {"prior": _mode(train["answer"]), "majority": _question_majority(train)}
+    if k == "yes_no":
+        fitted["bow"] = _BowModel(train["question"].tolist(), train["answer"].to_numpy(dtype=object))
+    elif k == "either_or":
+        is_first = np.where(
+            train["answer"].to_numpy(dtype=object) == _first(train["choices"]), "first", "second"
+        )
+        fitted["bow"] = _BowModel(train["question"].tolist(), is_first.astype(object))
+        fitted["answer_counts"] = train["answer"].value_counts().to_dict()
+    fitted["context"] = fit_context(k, train, fitted["prior"], fitted["majority"], _BowModel, _first, _second)
+    return fitted
+
+
+def _score(qtype: str, fitted: dict[str, Any], rows: pd.DataFrame) -> dict[str, float | None]:
+    answers = rows["answer"].to_numpy(dtype=object)
+    k = kind(qtype)
+    acc: dict[str, float | None] = dict.fromkeys(BASELINES)
+    acc["answer_prior"] = float(np.mean(answers == fitted["prior"]))
+    maj = rows["question"].map(fitted["majority"]).fillna(fitted["prior"]).to_numpy(dtype=object)
+    acc["question_majority"] = float(np.mean(answers == maj))
+    if k == "yes_no":
+        acc["bow_logreg"] = float(np.mean(fitted["bow"].predict(rows["question"].tolist()) == answers))
+    elif k == "either_or":
+        first, second = _first(rows["choices"]), _second(rows["choices"])
+        pos = fitted["bow"].predict(rows["question"].tolist())
+        acc["bow_logreg"] = float(np.mean(np.where(pos == "first", first, second) == answers))
+        counts = fitted["answer_counts"]
+        c1 = np.array([counts.get(a, 0) for a in first])
+        c2 = np.array([counts.get(a, 0) for a in second])
+        acc["option_frequency"] = float(np.mean(np.where(c2 > c1, second, first) == answers))
+    return {b: (None if v is None else round(v, 4)) for b, v in acc.items()}
+
+
+def _chance(qtype: str, train: pd.DataFrame) -> float:
+    if kind(qtype) in ("yes_no", "either_or"):
+        return 0.5
+    return round(1.0 / max(train["answer"].nunique(), 1), 4)
+
+
+def audit(
+    release: str | os.PathLike,
+    train_split: str = "train",
+    eval_splits: Sequence[str] = ("valid_seen", "valid_unseen"),
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Fit the text-only baselines on ``train_split``; accuracy per qtype and evaluation split."""
+    release = Path(release)
+    manifest = read_manifest(release)
+    for split in (train_split, *eval_splits):
+        if split not in manifest["splits"]:
+            raise AuditError(f"{release / 'manifest.json'}: splits: no split {split!r} to audit")
+    train = _load(release, train_split, manifest)
+    evals = {s: _load(release, s, manifest) for s in eval_splits}
+    qtypes = [q for q in QUESTION_QTYPES if (train["qtype"] == q).any()]
+    result: dict[str, Any] = {
+        "generator_version": manifest.get("generator_version"),
+        "train_split": train_split,
+        "eval_splits": list(eval_splits),
+        "baselines": list(BASELINES),
+        "targets": dict(TARGETS),
+        "context_baselines": list(CONTEXT_BASELINES),
+        "context_targets": {**CONTEXT_TARGETS, "scene": dict(SCENE_TARGET)},
+        "qtypes": {},
+    }
+    from qagen.plumbing.progress import iterate
+
+    missed, context_missed = [], []
+    for q in iterate(qtypes, "audit", "question types", enabled=progress):
+        tr = train[train["qtype"] == q]
+        fitted = _fit(q, tr)
+        target = TARGETS.get(kind(q))
+        entry: dict[str, Any] = {
+            "kind": kind(q),
+            "chance": _chance(q, tr),
+            "target": target,
+            "train_rows": len(tr),
+            "note": KNOWN_LIMITS.get(q),
+            "splits": {},
+        }
+        for split, df in evals.items():
+            rows = df[df["qtype"] == q]
+            if rows.empty:
+                continue
+            acc = _score(q, fitted, rows)
+            best_name = max((b for b in BASELINES if acc[b] is not None), key=lambda b: acc[b])
+            ok = None if target is None else acc[best_name] <= target
+            if ok is False:
+                missed.append({"qtype": q, "split": split, "best": acc[best_name], "target": target})
+            c = context_entry(kind(q), split, score_context(fitted["context"], rows, _first, _second))
+            if c["meets_target"] is False:
+                context_missed.append(
+                    {"qtype": q, "split": split, "best": c["room_best"], "target": c["target"]}
+                )
+            entry["splits"][split] = {
+                "rows": len(rows),
+                "accuracy": acc,
+                "best": acc[best_name],
+                "best_baseline": best_name,
+                "meets_target": ok,
+                "context": c,
+            }
+        result["qtypes"][q] = entry
+    result["missed"] = missed
+    result["context_missed"] = context_missed
+    # Passed: every text target met or its miss explained (the card then says why), and every
+    # room baseline under its target.
+    result["passed"] = all(m["qtype"] in KNOWN_LIMITS for m in missed) and not context_missed
+    return result
+
+
+def _pct(v: float | None) -> str:
+    return "–" if v is None else f"{v:.3f}"
+
+
+def audit_markdown(result: dict[str, Any], verdict_header: str = "verdict") -> str:
+    """The audit as a Markdown table (one row per qtype and evaluation split) plus notes.
+    ``verdict_header``: the last column's title ("" in releases/v1's committed card)."""
+    heads = ["qtype", "split", "rows", "chance"] + [BASELINE_TITLES[b] for b in result["baselines"]]
+    heads += ["best", "target", verdict_header]
+    lines = ["| " + " | ".join(heads) + " |", "|---|---|" + "---:|" * (len(heads) - 3) + "---|"]
+    notes = []
+    # JSON written with sorted keys loses the order; put the contract's order back.
+    qtypes = sorted(result["qtypes"], key=lambda q: (QUESTION_QTYPES + (q,)).index(q))
+    for q in qtypes:
+        e = result["qtypes"][q]
+        for split in [s for s in result["eval_splits"] if s in e["splits"]]:
+            s = e["splits"][split]
+            status = "" if s["meets_target"] is None else ("ok" if s["meets_target"] else "**over**")
+            if s["meets_target"] is False and e["note"]:
+                status += " (note)"
+            cells = [q, split, f"{s['rows']:,}", _pct(e["chance"])]
+            cells += [_pct(s["accuracy"][b]) for b in result["baselines"]]
+            cells += [
+                f"**{_pct(s['best'])}**",
+                "–" if e["target"] is None else f"≤ {e['target']:.2f}",
+                status,
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+        if e["note"]:
+            notes.append(f"- `{q}`: {e['note']}")
+    out = "\n".join(lines)
+    out += (
+        f"\n\nBaselines fitted on `{result['train_split']}`, scored on "
+        + ", ".join(f"`{s}`" for s in result["eval_splits"])
+        + ". Temporal types are open-answer: their chance is 1 / distinct train answers, and they have no "
+        "target: their answers follow the plans' structure (a *go to* step comes before most interactions), "
+        "which a model can learn from text; the table shows how far that gets."
+    )
+    if notes:
+        out += "\n\nWhy some types miss their target:\n" + "\n".join(notes)
+    missed = [m for m in result["missed"] if m["qtype"] not in KNOWN_LIMITS]
+    if missed:
+        out += "\n\nUnexplained misses: " + ", ".join(f"`{m['qtype']}` on `{m['split']}`" for m in missed)
+    if "context_baselines" in result:  # audits made before the context baselines have none
+        out += "\n\n" + context_section(result, qtypes, verdict_header)
+    return out
+
+
+def context_section(result: dict[str, Any], qtypes: list[str], verdict_header: str = "verdict") -> str:
+    t = result["context_targets"]
+    text = (
+        "Context baselines, fitted on `train`, know the question and *where* the episode happened (room "
+        "type = scene number // 100, and the scene), never what happened in it: the majority answer per "
+        "(room type, question) and per (scene, question), a BoW logistic regression per room type, and, "
+        f"for either/or, the option prior per room type. Targets: best room baseline ≤ {t['yes_no']:.2f} "
+        f"(yes/no) and ≤ {t['either_or']:.2f} (either/or); the scene baseline on `{t['scene']['split']}` "
+        f"(every such scene is also a train scene) is reported against {t['scene']['target']:.2f}.\n\n"
+        + context_markdown(result, qtypes, verdict_header)
+        + "\n\nBest context baseline per type:\n\n"
+        + context_summary_markdown(result, qtypes)
+    )
+    cm = result.get("context_missed", [])
+    if cm:
+        text += "\n\nRoom baselines over their target: " + ", ".join(
+            f"`{m['qtype']}` on `{m['split']}` ({m['best']:.3f})" for m in cm
+        )
+    return text

@@ -1,0 +1,313 @@
+"""The dataset card ``<release>/README.md``: Hugging Face front matter, then what a researcher
+asks before using or citing the corpus. Built from the release's own files only (manifest,
+shards, ``holdout.json``, ``audit.json``, ``counts.png``), so the same release always gives the
+same bytes.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from qagen.plumbing.fileio import read_json, write_bytes
+from qagen.plumbing.releases import generator_major
+from qagen.plumbing.schema import OOD_SPLIT, QA_ARROW_SCHEMA, QTYPES, SCHEMA_VERSION
+
+from .card_changes import changes_section
+from .card_sections import (
+    ALFRED_BIBTEX,
+    PAPER_BIBTEX,
+    balance_section,
+    examples_section,
+    find_backends,
+    holdout_section,
+    schema_section,
+    visibility_section,
+)
+from .card_v3 import v3_section
+from .stats import (
+    PAPER_TOTALS,
+    counts,
+    counts_table,
+    option_balance,
+    question_total,
+    read_manifest,
+    read_split,
+    release_splits,
+    yes_no_balance,
+)
+
+
+def _yaml_str(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _hf_dtype(t: pa.DataType) -> str:
+    if t == pa.list_(pa.string()):
+        return "    list: string"
+    return f"    dtype: {'string' if t == pa.string() else str(t)}"
+
+
+def front_matter(splits: list[str], total_rows: int) -> str:
+    size = "1M<n<10M" if total_rows >= 1_000_000 else "100K<n<1M" if total_rows >= 100_000 else "n<100K"
+    lines = [
+        "---",
+        "license: mit",
+        "language:",
+        "- en",
+        f"pretty_name: {_yaml_str('ALFRED robot-action questions and summaries (qagen)')}",
+        "task_categories:",
+        "- question-answering",
+        "- summarization",
+        "size_categories:",
+        f"- {size}",
+        "tags:",
+        "- robotics",
+        "- embodied-ai",
+        "- alfred",
+        "- video-question-answering",
+        "configs:",
+        "- config_name: default",
+        "  data_files:",
+    ]
+    for s in splits:
+        lines += [f"  - split: {s}", f"    path: {s}/*.parquet"]
+    lines += ["dataset_info:", "  features:"]
+    for f in QA_ARROW_SCHEMA:
+        lines += [f"  - name: {f.name}", _hf_dtype(f.type)]
+    lines.append("---")
+    return "\n".join(lines)
+
+
+def example_rows(release: Path, manifest: dict, splits: list[str]) -> list[dict[str, Any]]:
+    """One row per qtype: the smallest question_id of that type, from the first split that has it.
+
+    valid_seen is looked at first: small, and the same in every rebuild.
+    """
+    order = [s for s in ("valid_seen", "valid_unseen", "train", OOD_SPLIT) if s in splits]
+    cols = ["question_id", "qtype", "question", "answer", "choices", "objects"]
+    out: dict[str, dict] = {}
+    for split in order:
+        t = read_split(release, split, cols, manifest)
+        for q in QTYPES:
+            if q in out:
+                continue
+            sub = t.filter(pc.equal(t.column("qtype"), q))
+            if len(sub):
+                i = pc.index(sub.column("question_id"), pc.min(sub.column("question_id"))).as_py()
+                out[q] = {c: sub.column(c)[i].as_py() for c in cols}
+    return [out[q] for q in QTYPES if q in out]
+
+
+def _audit_section(audit: dict[str, Any] | None, major: int) -> str:
+    from .audit import audit_markdown
+
+    if audit is None:
+        return "_`audit.json` is not in this release yet (`qagen audit RELEASE --write-card` adds it)._"
+    verdict = (
+        "Every yes/no type stays at or under 0.55 and every either/or type at or under 0.60 on both "
+        "validation splits."
+        if not audit["missed"]
+        else "Some types miss their target; the notes under the table say why."
+    )
+    text_only = (
+        "Four text-only baselines are fitted on "
+        "`train` and scored on the validation splits: the answer prior of the type, the majority answer "
+        "of the exact question string, a TF-IDF word 1-2-gram logistic regression (yes/no: to the answer; "
+        "either/or: to the answer's position), and, for either/or, the option more often an answer in "
+        "train. "
+    )
+    paper = ("The paper's corpus let a model without vision reach about 0.63 on object yes/no and about "
+             "0.5 on action *just before*. ")
+    if major < 2:  # releases/v1's card, as committed (its table's last column has no header)
+        return ("How far can a model get from the question text alone? " + text_only + paper + verdict
+                + "\n\n" + audit_markdown(audit, verdict_header=""))
+    return (
+        "How far can a model get without the episode: from the question text alone, or from the question "
+        "and *where* the episode happened? " + text_only + "Four context baselines, fitted on the same train "
+        "rows, also know the room type and the scene (the second table). " + paper + verdict + " "
+        + _context_verdict(audit) + "\n\n" + audit_markdown(audit)
+    )
+
+
+def _context_verdict(audit: dict[str, Any]) -> str:
+    if "context_baselines" not in audit:
+        return "This audit has no context baselines (`qagen audit RELEASE --write-card` adds them)."
+    t = audit["context_targets"]
+    missed = audit.get("context_missed", [])
+    room = (
+        f"Every room-type baseline stays at or under {t['yes_no']:.2f} (yes/no) and {t['either_or']:.2f} "
+        "(either/or) on both validation splits"
+        if not missed
+        else "Room-type baselines over their target: "
+        + ", ".join(f"`{m['qtype']}` on `{m['split']}` ({m['best']:.3f})" for m in missed)
+    )
+    split, target = t["scene"]["split"], t["scene"]["target"]
+    over = [
+        f"`{q}` ({e['splits'][split]['context']['accuracy']['scene_majority']:.3f})"
+        for q, e in sorted(audit["qtypes"].items())
+        if e["splits"].get(split, {}).get("context", {}).get("scene_meets_target") is False
+    ]
+    scene = (
+        f"the scene baseline on `{split}` stays at or under {target:.2f} on every type"
+        if not over
+        else f"the scene baseline on `{split}` is over {target:.2f} on " + ", ".join(over)
+    )
+    return f"{room}; {scene}."
+
+
+def render_card(release: str | os.PathLike) -> str:
+    """The card's text (see the module docstring)."""
+    release = Path(release)
+    manifest = read_manifest(release)
+    splits = release_splits(release, manifest)
+    table = counts(release)
+    total = sum(sum(v.values()) for v in table.values())
+    holdout = read_json(release / "holdout.json") if (release / "holdout.json").is_file() else None
+    audit = read_json(release / "audit.json") if (release / "audit.json").is_file() else None
+    backends = find_backends(manifest)
+    major = generator_major(manifest)
+    backend_names = ", ".join(sorted({b for v in backends.values() for b in v})) or "unknown"
+    qa = [s for s in splits if s != OOD_SPLIT]
+    episodes = {s: manifest["splits"][s].get("episodes", 0) for s in qa}
+    excluded = manifest.get("excluded", [])
+    figure = (
+        "![Rows per question type and split](counts.png)\n\n" if (release / "counts.png").is_file() else ""
+    )
+    paper_cmp = ", ".join(
+        f"{s}: {question_total(table[s]):,} (paper {PAPER_TOTALS[s]:,}, "
+        f"{question_total(table[s]) / PAPER_TOTALS[s] - 1:+.1%})"
+        for s in qa
+        if s in PAPER_TOTALS
+    )
+    parts = [
+        front_matter(splits, total),
+        "",
+        "# ALFRED robot-action questions and summaries",
+        "",
+        "A question-answering and summarization corpus about a virtual robot's past actions, generated "
+        "from every train, valid_seen and valid_unseen episode of ALFRED (Shridhar et al., CVPR 2020) "
+        "with the method of DeChant, Akinola & Bauer, *Learning to Summarize and Answer Questions about a "
+        "Virtual Robot's Past Actions* (Autonomous Robots, 2023; arXiv:2306.09922). Each row is one "
+        "question (or summary prompt) about one episode, with its answer: questions about the objects the "
+        "robot saw, the actions it took and their order, and short and long summaries of the episode. "
+        "Pair a row with the episode's ego-centric frames (ALFRED, by `task_path`) to train a model that "
+        "answers from what it saw.",
+        "",
+        f"- generator: qagen {manifest.get('generator_version', '?')}, schema "
+        f"{manifest.get('schema_version', SCHEMA_VERSION)}, seed {manifest.get('seed')}, "
+        f"at most {manifest.get('max_per_type')} questions per type and episode",
+        "- episodes: "
+        + ", ".join(f"{s} {n:,}" for s, n in episodes.items())
+        + f"; excluded {len(excluded):,} "
+        "(listed with their reasons in `manifest.json`)",
+        f"- replay backend: `{backend_names}`",
+        f"- rows: {total:,} in {len(manifest.get('shards', []))} Parquet shards; `manifest.json` lists each "
+        "shard with its row count and sha256",
+        "",
+        *(["## What changed in generator 3", "", v3_section(release, manifest), ""] if major >= 3 else []),
+        *(["## What changed since v1", "", changes_section(release, manifest, splits, audit), ""]
+          if major >= 2 else []),
+        "## Loading",
+        "",
+        "Any Parquet reader works; nothing from this project is needed.",
+        "",
+        "```python",
+        "import pandas as pd",
+        'df = pd.read_parquet("valid_seen")                       # one split',
+        "import pyarrow.dataset as ds",
+        'table = ds.dataset("train", format="parquet").to_table()',
+        "import duckdb",
+        "duckdb.sql(\"SELECT qtype, count(*) FROM 'train/*.parquet' GROUP BY qtype\")",
+        "import polars as pl",
+        'lf = pl.scan_parquet("valid_unseen/*.parquet")',
+        "from datasets import load_dataset",
+        'dsd = load_dataset("path/to/this/folder")               # splits from the configs above',
+        "```",
+        "",
+        "## Schema",
+        "",
+        "One row per question; the same columns in every split. Types as each reader reports them "
+        "(pandas 3; pandas 2 shows the string columns as `object`):",
+        "",
+        schema_section(),
+        "",
+        "Question types (`qtype`): object yes/no and either/or; simple and complex action yes/no; simple "
+        "action either/or; simple/complex *just before* and *just after* (temporal order); short and long "
+        "summaries; and, in the `ood` split, out-of-distribution yes/no questions whose answer is always "
+        '"no". One example row per type, from the data:',
+        "",
+        examples_section(example_rows(release, manifest, splits)),
+        "",
+        "## Counts",
+        "",
+        f"{figure}Rows per split and question type, beside the paper's totals of the nine question "
+        f"types ({paper_cmp}). This "
+        f"release keeps at most {manifest.get('max_per_type')} questions per type and episode and leaves "
+        "out the excluded episodes; both bear on how its counts compare with the paper's.",
+        "",
+        counts_table(table),
+        "",
+        "### Yes/no balance",
+        "",
+        'Share of "yes" answers per yes/no type (0.5 = balanced):',
+        "",
+        balance_section(yes_no_balance(release)),
+        "",
+        "Either/or questions: share of answers that are the first option (0.5 = the order tells nothing):",
+        "",
+        balance_section(option_balance(release)),
+        "",
+        "## How visibility was obtained",
+        "",
+        visibility_section(backends),
+        "",
+        "## Held-out objects (zero-shot)",
+        "",
+        holdout_section(holdout),
+        "",
+        "## Leakage audit",
+        "",
+        _audit_section(audit, major),
+        "",
+        "## Citation",
+        "",
+        "Cite the paper whose method this corpus implements, and ALFRED, whose episodes it is built from:",
+        "",
+        "```bibtex",
+        PAPER_BIBTEX,
+        "",
+        ALFRED_BIBTEX,
+        "```",
+        "",
+        "## Licence",
+        "",
+        "MIT, as qagen. ALFRED's data, from which the episodes, plans and human annotations here are "
+        "derived, is itself released under the MIT licence (github.com/askforalfred/alfred).",
+        "",
+        "## Limits",
+        "",
+        "- Questions are generated from templates over ALFRED's plans and recorded states; their English is "
+        "regular and narrow.",
+        "- Short summaries are the annotators' task descriptions (ALFRED's crowd annotations, lower-cased, "
+        "typos kept); long summaries narrate the episode's plan in simple English, as in the paper.",
+        "- Object answers are only as good as the replay's visibility (above).",
+        f"- At most {manifest.get('max_per_type')} questions per type and episode are kept (a seeded "
+        "sample), so the counts differ from the paper's.",
+        "- ALFRED's test splits have no plans, so there are no test rows; `valid_unseen` is the "
+        "unseen-scene evaluation split.",
+        "- Episodes the generator could not use are excluded, each with its reason in `manifest.json`.",
+        "",
+    ]
+    return "\n".join(parts)
+
+
+def write_card(release: str | os.PathLike) -> Path:
+    """Write ``<release>/README.md``; return its path."""
+    path = Path(release) / "README.md"
+    write_bytes(path, render_card(release).encode())
+    return path

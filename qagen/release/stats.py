@@ -1,0 +1,205 @@
+"""Counts per split × qtype of a release: the table ``qagen stats`` prints and the card's figure.
+
+Also the one place the release tools (stats, audit, holdout, card) read a release folder, so
+they all agree on which shards make up a split.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from qagen.plumbing.fileio import read_json, write_bytes
+from qagen.plumbing.schema import (
+    EITHER_OR_QTYPES,
+    OOD_SPLIT,
+    QA_SPLITS,
+    QTYPES,
+    QUESTION_QTYPES,
+    YES_NO_QTYPES,
+)
+
+# The paper's static set: questions of the nine question types per split (summaries not
+# counted), shown beside our nine-type totals.
+PAPER_TOTALS = {"train": 486_704, "valid_seen": 18_891, "valid_unseen": 19_097}
+ALL_SPLITS = QA_SPLITS + (OOD_SPLIT,)
+
+
+class ReleaseError(ValueError):
+    """A release folder that cannot be read, naming the file at fault."""
+
+
+def read_manifest(release: str | os.PathLike) -> dict[str, Any]:
+    path = Path(release) / "manifest.json"
+    if not path.is_file():
+        raise ReleaseError(f"{path}: not found (is {release} a release folder?)")
+    try:
+        manifest = read_json(path)
+    except ValueError as e:
+        raise ReleaseError(f"{path}: not valid JSON: {e}") from e
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), dict):
+        raise ReleaseError(f"{path}: splits: missing or not an object")
+    return manifest
+
+
+def shard_paths(release: str | os.PathLike, split: str, manifest: dict | None = None) -> list[Path]:
+    """The split's shards: as listed in the manifest when it lists them, else ``<split>/part-*.parquet``."""
+    release = Path(release)
+    manifest = manifest if manifest is not None else read_manifest(release)
+    listed = [s["path"] for s in manifest.get("shards", []) if s.get("split") == split]
+    paths = [release / p for p in listed] if listed else sorted((release / split).glob("part-*.parquet"))
+    for p in paths:
+        if not p.is_file():
+            raise ReleaseError(f"{p}: shard listed in {release / 'manifest.json'} is missing")
+    return sorted(paths)
+
+
+def release_splits(release: str | os.PathLike, manifest: dict | None = None) -> list[str]:
+    """Splits present in the release, in the contract's order (train, valid_seen, valid_unseen, ood)."""
+    manifest = manifest if manifest is not None else read_manifest(release)
+    present = set(manifest["splits"]) | {s["split"] for s in manifest.get("shards", []) if "split" in s}
+    known = [s for s in ALL_SPLITS if s in present]
+    return known + sorted(present - set(known))
+
+
+def read_split(
+    release: str | os.PathLike,
+    split: str,
+    columns: Sequence[str] | None = None,
+    manifest: dict | None = None,
+) -> pa.Table:
+    """One split as an Arrow table (selected columns only: reading is column-wise and cheap)."""
+    paths = shard_paths(release, split, manifest)
+    if not paths:
+        raise ReleaseError(f"{Path(release) / split}: no shards for split {split!r}")
+    tables = []
+    for p in paths:
+        try:
+            tables.append(pq.read_table(p, columns=list(columns) if columns else None))
+        except (pa.ArrowInvalid, OSError, KeyError) as e:
+            raise ReleaseError(f"{p}: cannot read: {e}") from e
+    return pa.concat_tables(tables)
+
+
+def counts(release: str | os.PathLike) -> dict[str, dict[str, int]]:
+    """``{split: {qtype: rows}}`` counted from the shards themselves (not copied from the manifest)."""
+    manifest = read_manifest(release)
+    out: dict[str, dict[str, int]] = {}
+    for split in release_splits(release, manifest):
+        qt = read_split(release, split, ["qtype"], manifest).column("qtype")
+        vc = pc.value_counts(qt).to_pylist()
+        found = {d["values"]: d["counts"] for d in vc}
+        order = [q for q in QTYPES if q in found] + sorted(set(found) - set(QTYPES))
+        out[split] = {q: int(found[q]) for q in order}
+    return out
+
+
+def yes_no_balance(release: str | os.PathLike) -> dict[str, dict[str, float]]:
+    """Share of "yes" among the answers of each yes/no qtype, per QA split."""
+    manifest = read_manifest(release)
+    out: dict[str, dict[str, float]] = {}
+    for split in release_splits(release, manifest):
+        if split == OOD_SPLIT:
+            continue
+        t = read_split(release, split, ["qtype", "answer"], manifest)
+        rows: dict[str, float] = {}
+        for q in YES_NO_QTYPES:
+            ans = pc.filter(t.column("answer"), pc.equal(t.column("qtype"), q))
+            if len(ans):
+                rows[q] = round(pc.sum(pc.equal(ans, "yes")).as_py() / len(ans), 4)
+        out[split] = rows
+    return out
+
+
+def option_balance(release: str | os.PathLike) -> dict[str, dict[str, float]]:
+    """Share of either/or answers that are the first option, per either/or qtype and QA split."""
+    manifest = read_manifest(release)
+    out: dict[str, dict[str, float]] = {}
+    for split in release_splits(release, manifest):
+        if split == OOD_SPLIT:
+            continue
+        t = read_split(release, split, ["qtype", "answer", "choices"], manifest)
+        rows: dict[str, float] = {}
+        for q in EITHER_OR_QTYPES:
+            sub = t.filter(pc.equal(t.column("qtype"), q))
+            if len(sub):
+                first = pc.list_element(sub.column("choices"), 0)
+                rows[q] = round(pc.sum(pc.equal(sub.column("answer"), first)).as_py() / len(sub), 4)
+        out[split] = rows
+    return out
+
+
+def question_total(counts: dict[str, int]) -> int:
+    """Rows of the nine question types (what the paper's totals count)."""
+    return sum(counts.get(q, 0) for q in QUESTION_QTYPES)
+
+
+def counts_table(table: dict[str, dict[str, int]], paper: bool = True) -> str:
+    """Markdown table: one row per qtype, one column per split, then totals (and the paper's)."""
+    splits = list(table)
+    qtypes = [q for q in QTYPES if any(q in table[s] for s in splits)]
+    qtypes += sorted({q for s in splits for q in table[s]} - set(qtypes))
+    lines = ["| qtype | " + " | ".join(splits) + " |", "|---|" + "---:|" * len(splits)]
+    for q in qtypes:
+        lines.append(f"| {q} | " + " | ".join(f"{table[s].get(q, 0):,}" for s in splits) + " |")
+    lines.append("| **total** | " + " | ".join(f"**{sum(table[s].values()):,}**" for s in splits) + " |")
+    if paper:
+        nine = [f"{question_total(table[s]):,}" if s in PAPER_TOTALS else "–" for s in splits]
+        lines.append("| nine question types | " + " | ".join(nine) + " |")
+        cells = [f"{PAPER_TOTALS[s]:,}" if s in PAPER_TOTALS else "–" for s in splits]
+        lines.append("| paper, nine question types | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def counts_png(table: dict[str, dict[str, int]]) -> bytes:
+    """Grouped horizontal bars of rows per qtype and split, log scale; byte-stable for equal input."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # no display; also the only backend whose PNG bytes we rely on
+    import matplotlib.pyplot as plt
+
+    splits = list(table)
+    qtypes = [q for q in QTYPES if any(q in table[s] for s in splits)]
+    qtypes += sorted({q for s in splits for q in table[s]} - set(qtypes))
+    colors = {s: f"C{i}" for i, s in enumerate(splits)}
+    with plt.rc_context({"font.family": "DejaVu Sans", "font.size": 9}):
+        fig, ax = plt.subplots(figsize=(8, 0.45 * len(qtypes) + 1.2), dpi=100)
+        labelled: set[str] = set()
+        for k, q in enumerate(qtypes):
+            # Only the splits that have the qtype get a bar (ood types live in one split only).
+            have = [s for s in splits if table[s].get(q, 0) > 0]
+            height = 0.8 / max(len(have), 1)
+            for i, split in enumerate(have):
+                y = k + (i - (len(have) - 1) / 2) * height
+                label = None if split in labelled else split
+                labelled.add(split)
+                ax.barh(y, table[split][q], height=height, color=colors[split], label=label)
+        ax.set_yticks(range(len(qtypes)), qtypes)
+        ax.invert_yaxis()
+        ax.set_xscale("log")
+        ax.set_xlim(left=1)  # bars start at one row, so small splits (ood) read at their true size
+        ax.set_xlabel("rows (log scale)")
+        ax.set_title("Rows per question type and split")
+        ax.legend(loc="lower right", fontsize=8)
+        ax.grid(axis="x", alpha=0.3)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        # No Software/date chunks: the PNG depends only on the counts and the matplotlib version.
+        fig.savefig(buf, format="png", metadata={"Software": None})
+        plt.close(fig)
+    return buf.getvalue()
+
+
+def write_stats(release: str | os.PathLike, figure: bool = True) -> tuple[dict[str, dict[str, int]], str]:
+    """Count the release, write ``<release>/counts.png`` (when ``figure``); return counts and table."""
+    table = counts(release)
+    if figure:
+        write_bytes(Path(release) / "counts.png", counts_png(table))
+    return table, counts_table(table)

@@ -1,0 +1,315 @@
+"""``qagen validate``: is this folder a sound release, and (given the sources) are its answers true?
+
+Checks, in order: the manifest against ``schemas/manifest.schema.json`` (jsonschema); each
+shard's path (inside the release), checksum, row count and Arrow schema; every row against
+``schemas/qa_row.schema.json``, vectorised with pyarrow.compute from the schema file itself;
+ids unique and well formed; counts and balance against the manifest and the corpus rules.
+With ``alfred``/``replay`` it re-derives every answer from its episode (:mod:`qagen.release.rederive`:
+each qtype's check in :data:`qagen.corpus.qtypes.TABLE`), without any of the generator's sampling code.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import orjson
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from qagen.plumbing.errors import CorruptFile
+from qagen.plumbing.schema import EITHER_OR_QTYPES, OOD_QTYPES, OOD_SPLIT, YES_NO_QTYPES
+
+# The JSON Schemas ship inside the package (``schemas/`` at the repo root links here).
+SCHEMA_DIR = Path(__file__).resolve().parents[1] / "schemas"
+MAX_LISTED = 50
+# Position balance is a statistical rule: only meaningful for a few hundred questions.
+MIN_ROWS_FOR_POSITION = 500
+
+
+def load_schema(name: str) -> dict:
+    return orjson.loads(resources.files("qagen").joinpath(f"schemas/{name}").read_bytes())
+
+
+@dataclass
+class Report:
+    path: str
+    problems: list[str] = field(default_factory=list)
+    n_problems: int = 0
+    checked: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.n_problems == 0
+
+    def add(self, msg: str) -> None:
+        self.n_problems += 1
+        if len(self.problems) < MAX_LISTED:
+            self.problems.append(msg)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"path": self.path, "ok": self.ok, "n_problems": self.n_problems, "problems": self.problems,
+                "checked": self.checked}
+
+    def text(self) -> str:
+        head = f"{self.path}: " + ("OK" if self.ok else f"{self.n_problems} problem(s)")
+        lines = [head] + [f"  - {p}" for p in self.problems]
+        if self.n_problems > len(self.problems):
+            lines.append(f"  ... and {self.n_problems - len(self.problems)} more")
+        lines += [f"  {k}: {v}" for k, v in self.checked.items()]
+        return "\n".join(lines)
+
+
+# -- the row schema, vectorised ------------------------------------------------------------
+
+
+def arrow_schema_of(row_schema: dict) -> pa.Schema:
+    """The Parquet/Arrow schema a JSON row schema describes (columns in 'required' order)."""
+    fields = []
+    for name in row_schema["required"]:
+        p = row_schema["properties"][name]
+        t = p.get("type")
+        if t == "string":
+            fields.append((name, pa.string()))
+        elif t == "integer":
+            lo, hi = p.get("minimum", -(2**63)), p.get("maximum", 2**63 - 1)
+            fields.append((name, pa.int32() if lo >= -(2**31) and hi < 2**31 else pa.int64()))
+        elif t == "array" and p.get("items", {}).get("type") == "string":
+            fields.append((name, pa.list_(pa.string())))
+        else:
+            raise ValueError(f"qa_row schema: property {name}: no Arrow type for {p}")
+    return pa.schema(fields)
+
+
+def _violations(col: pa.ChunkedArray | pa.Array, rule: dict) -> pa.Array:
+    """Boolean array: True where a value breaks ``rule`` (a JSON-Schema property subset)."""
+    bad = pc.is_null(col)
+    for key, v in rule.items():
+        if key == "enum":
+            b = pc.invert(pc.is_in(col, value_set=pa.array(v, col.type)))
+        elif key == "const":
+            b = pc.not_equal(col, pa.scalar(v, col.type))
+        elif key == "not":
+            b = pc.invert(_violations(col, v))
+        elif key == "pattern":
+            b = pc.invert(pc.match_substring_regex(col, v))
+        elif key == "minLength":
+            b = pc.less(pc.utf8_length(col), v)
+        elif key == "maxLength":
+            b = pc.greater(pc.utf8_length(col), v)
+        elif key == "minimum":
+            b = pc.less(col, v)
+        elif key == "maximum":
+            b = pc.greater(col, v)
+        elif key == "minItems":
+            b = pc.less(pc.list_value_length(col), v)
+        elif key == "maxItems":
+            b = pc.greater(pc.list_value_length(col), v)
+        elif key == "items":
+            flat = pc.list_flatten(col)
+            parents = pc.list_parent_indices(col)
+            fb = _violations(flat, {k: x for k, x in v.items() if k != "type"})
+            hit = pc.unique(pc.filter(parents, fb))
+            b = pc.is_in(pa.array(range(len(col)), pa.int64()), value_set=hit.cast(pa.int64()))
+        elif key in ("type", "description"):
+            continue  # types are the Arrow schema's job
+        else:
+            raise ValueError(f"qa_row schema: keyword {key!r} is not supported by the vectorised check")
+        bad = pc.or_(bad, pc.fill_null(b, True))
+    return bad
+
+
+def check_rows(table: pa.Table, row_schema: dict, report: Report, where: str) -> None:
+    def flag(mask, what: str) -> None:
+        n = pc.sum(mask).as_py() or 0
+        if n:
+            first = pc.filter(table.column("question_id"), mask)[0].as_py()
+            report.add(f"{where}: {n} row(s) break {what} (first: {first})")
+
+    for name, rule in row_schema["properties"].items():
+        flag(_violations(table.column(name), rule), f"{name} {_brief(rule)}")
+    for cond in row_schema.get("allOf", []):
+        (ccol, crule), = cond["if"]["properties"].items()
+        applies = pc.invert(_violations(table.column(ccol), crule))
+        for name, rule in cond["then"]["properties"].items():
+            flag(pc.and_(applies, _violations(table.column(name), rule)),
+                 f"{name} {_brief(rule)} when {ccol} in {crule.get('enum')}")
+
+
+def _brief(rule: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in rule.items() if k not in ("type", "description"))[:120]
+
+
+# -- the release ------------------------------------------------------------------------------
+
+
+def _safe(root: Path, rel: str) -> Path | None:
+    if not rel or rel.startswith(("/", "\\")) or re.match(r"^[A-Za-z]:", rel) or ".." in Path(rel).parts:
+        return None
+    p = (root / rel).resolve()
+    try:
+        p.relative_to(root.resolve())
+    except ValueError:
+        return None
+    return p
+
+
+def _check_table(t: pa.Table, manifest: dict, report: Report) -> None:
+    """Cross-row rules: ids, counts and balance, either/or choices, per-episode limits."""
+    qid = t.column("question_id")
+    if pc.count_distinct(qid).as_py() != t.num_rows:
+        dup = t.group_by("question_id").aggregate([("question_id", "count")])
+        first = pc.filter(dup.column("question_id"), pc.greater(dup.column("question_id_count"), 1))[0]
+        report.add(f"question_id not unique (first duplicate: {first.as_py()})")
+    ep = pc.if_else(pc.equal(t.column("split"), OOD_SPLIT), OOD_SPLIT, t.column("episode_id"))
+    want = pc.binary_join_element_wise(ep, t.column("qtype"), "/")
+    got = pc.replace_substring_regex(qid, r"/[0-9]{2,}$", "")
+    bad = pc.invert(pc.equal(want, got))
+    if pc.any(bad).as_py():
+        report.add(f"question_id is not {{episode_id}}/{{qtype}}/NN: {pc.filter(qid, bad)[0].as_py()}")
+
+    eo = t.filter(pc.is_in(t.column("qtype"), value_set=pa.array(EITHER_OR_QTYPES)))
+    if eo.num_rows:
+        c0 = pc.list_element(eo.column("choices"), 0)
+        c1 = pc.list_element(eo.column("choices"), 1)
+        a = eo.column("answer")
+        bad = pc.or_(pc.equal(c0, c1), pc.invert(pc.or_(pc.equal(a, c0), pc.equal(a, c1))))
+        if pc.any(bad).as_py():
+            report.add(f"either/or answer not one of two distinct choices: "
+                       f"{pc.filter(eo.column('question_id'), bad)[0].as_py()}")
+
+    qa = t.filter(pc.not_equal(t.column("split"), OOD_SPLIT))
+    if qa.num_rows:
+        per = qa.group_by(["episode_id", "qtype"]).aggregate([("question_id", "count")])
+        over = pc.greater(per.column("question_id_count"), manifest.get("max_per_type", 10))
+        if pc.any(over).as_py():
+            report.add(f"over max_per_type={manifest.get('max_per_type')} questions of a type in episode "
+                       f"{pc.filter(per.column('episode_id'), over)[0].as_py()}")
+        pairs = qa.group_by(["episode_id", "question", "answer"]).aggregate([("question_id", "count")])
+        rep = pc.greater(pairs.column("question_id_count"), 1)
+        if pc.any(rep).as_py():
+            report.add(f"(question, answer) repeated within episode "
+                       f"{pc.filter(pairs.column('episode_id'), rep)[0].as_py()}")
+
+    counts = t.group_by(["split", "qtype", "answer"]).aggregate([("question_id", "count")]).to_pylist()
+    by: dict[tuple[str, str], dict[str, int]] = {}
+    for r in counts:
+        by.setdefault((r["split"], r["qtype"]), {})[r["answer"]] = r["question_id_count"]
+    first = {}
+    if eo.num_rows:
+        f = pc.equal(eo.column("answer"), pc.list_element(eo.column("choices"), 0))
+        ft = pa.table({"split": eo.column("split"), "qtype": eo.column("qtype"), "f": f})
+        for r in ft.group_by(["split", "qtype"]).aggregate([("f", "sum"), ("f", "count")]).to_pylist():
+            first[(r["split"], r["qtype"])] = (r["f_sum"], r["f_count"])
+    splits = manifest.get("splits", {})
+    for (split, qtype), answers in sorted(by.items()):
+        n = sum(answers.values())
+        m = splits.get(split, {})
+        if m.get("counts", {}).get(qtype) != n:
+            report.add(f"{split}/{qtype}: {n} rows, manifest says {m.get('counts', {}).get(qtype)}")
+        if qtype in YES_NO_QTYPES or qtype in OOD_QTYPES:
+            yes, no = answers.get("yes", 0), answers.get("no", 0)
+            if m.get("balance", {}).get(qtype) != {"yes": yes, "no": no}:
+                report.add(f"{split}/{qtype}: yes/no {yes}/{no} differ from the manifest's balance")
+            if qtype in YES_NO_QTYPES and abs(yes - no) > 0.01 * n:
+                report.add(f"{split}/{qtype}: yes {yes} vs no {no}, more than 1 point apart")
+        if qtype in EITHER_OR_QTYPES and (split, qtype) in first:
+            f1, cnt = first[(split, qtype)]
+            if m.get("balance", {}).get(qtype) != {"first": f1, "second": cnt - f1}:
+                report.add(f"{split}/{qtype}: option positions {f1}/{cnt - f1} differ from the manifest")
+            if cnt >= MIN_ROWS_FOR_POSITION and abs(f1 / cnt - 0.5) > 0.02:
+                report.add(f"{split}/{qtype}: first option correct {100 * f1 / cnt:.1f}% (rule: 50 ± 2%)")
+    for split, m in splits.items():
+        listed = {q for q, c in m.get("counts", {}).items() if c}
+        have = {q for (s, q) in by if s == split}
+        for q in sorted(listed - have):
+            report.add(f"{split}/{q}: manifest counts {m['counts'][q]} rows, the shards hold none")
+
+
+def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = None) -> Report:
+    root = Path(path)
+    report = Report(str(root))
+    mpath = root / "manifest.json"
+    if not mpath.is_file():
+        report.add(f"{mpath}: missing (an unfinished build, or not a release folder)")
+        return report
+    try:
+        manifest = orjson.loads(mpath.read_bytes())
+    except orjson.JSONDecodeError as e:
+        report.add(f"{mpath}: invalid JSON ({e})")
+        return report
+    checker = jsonschema.Draft202012Validator(load_schema("manifest.schema.json"))
+    for err in sorted(checker.iter_errors(manifest), key=lambda e: [str(p) for p in e.absolute_path]):
+        report.add(f"manifest.json: {'/'.join(map(str, err.absolute_path)) or '<root>'}: {err.message[:200]}")
+    if not report.ok:
+        return report
+
+    row_schema = load_schema("qa_row.schema.json")
+    expected = arrow_schema_of(row_schema)
+    tables, listed, unreadable = [], set(), 0
+    for sh in manifest["shards"]:
+        p = _safe(root, sh["path"])
+        if p is None:
+            report.add(f"shard path {sh['path']!r} escapes the release folder")
+            continue
+        listed.add(p)
+        if not p.is_file():
+            report.add(f"{sh['path']}: missing")
+            continue
+        data = p.read_bytes()
+        try:
+            t = pq.read_table(pa.BufferReader(data))
+        except (pa.ArrowException, OSError):
+            unreadable += 1
+            report.add(f"{CorruptFile(p, remake=f'qagen build --replay REPLAY_DIR --out {root} --force')}")
+            continue
+        if hashlib.sha256(data).hexdigest() != sh["sha256"]:
+            report.add(f"{sh['path']}: sha256 differs from the manifest")
+            continue
+        if t.num_rows != sh["rows"]:
+            report.add(f"{sh['path']}: {t.num_rows} rows, manifest says {sh['rows']}")
+        if not t.schema.remove_metadata().equals(expected):
+            report.add(f"{sh['path']}: columns {t.schema.names} / types differ from qa_row.schema.json")
+            continue
+        wrong = pc.not_equal(t.column("split"), sh["split"])
+        if pc.any(wrong).as_py():
+            report.add(f"{sh['path']}: rows of split {pc.filter(t.column('split'), wrong)[0]} in a "
+                       f"{sh['split']} shard")
+        qid = t.column("question_id")
+        if t.num_rows > 1 and pc.any(pc.greater(qid[:-1], qid[1:])).as_py():
+            report.add(f"{sh['path']}: rows not sorted by question_id")
+        check_rows(t, row_schema, report, sh["path"])
+        tables.append(t)
+    for stray in sorted(root.glob("*/part-*.parquet")):
+        if stray.resolve() not in listed:
+            report.add(f"{stray.relative_to(root)}: a shard the manifest does not list")
+    pri = manifest["inputs"]["priors"]
+    pp = _safe(root, pri["path"])
+    if pp is None or not pp.is_file():
+        report.add(f"priors {pri['path']!r}: missing or outside the release")
+    elif hashlib.sha256(pp.read_bytes()).hexdigest() != pri["sha256"]:
+        report.add(f"{pri['path']}: sha256 differs from the manifest")
+
+    table = pa.concat_tables(tables) if tables else pa.Table.from_pylist([], schema=expected)
+    if unreadable:  # the counts of a split with a lost shard would only repeat that it is lost
+        report.add(f"counts not checked: {unreadable} shard(s) unreadable")
+    else:
+        _check_table(table, manifest, report)
+    report.checked.update({"shards": len(manifest["shards"]), "rows": table.num_rows})
+    if report.ok and (alfred is not None or replay is not None):
+        from qagen.corpus.priors import Priors
+
+        from .rederive import rederive
+
+        rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp))
+    return report
+
+
+__all__ = ["Report", "arrow_schema_of", "check_rows", "load_schema", "validate"]
+

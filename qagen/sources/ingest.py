@@ -1,0 +1,189 @@
+"""Ingest: ALFRED trajectories → one compact Parquet table of episodes per split.
+
+Later stages read ``<dir>/episodes/<split>.parquet`` (a few MB) instead of re-parsing
+1.4 GB of JSON. Each row holds the trimmed, checked :class:`~qagen.sources.episode.Episode` as
+JSON, or, for a trajectory that failed its checks, status ``quarantined`` and the reason.
+Beside it, ``qa_view`` holds :meth:`Episode.qa_view` (no poses, no navigation): a quarter
+of the bytes, and all that ``qagen build`` decodes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import pyarrow as pa
+
+from qagen.plumbing.executor import default_workers, map_items
+from qagen.plumbing.fileio import read_json, read_parquet, write_json, write_parquet
+
+from .alfred import AlfredSource
+from .episode import Episode, EpisodeError, parse_episode
+from .replay_tables import episodes_path
+
+EPISODES_SCHEMA = pa.schema(
+    [
+        ("episode_id", pa.string()),  # task_id, or task_path when unreadable
+        ("split", pa.string()),
+        ("task_path", pa.string()),
+        ("scene", pa.string()),
+        ("status", pa.string()),  # "ok" | "quarantined"
+        ("reason", pa.string()),
+        ("source", pa.string()),
+        ("episode", pa.binary()),  # Episode.to_json(), null when quarantined
+        ("qa_view", pa.binary()),  # Episode.qa_view().to_json(), null when quarantined
+    ]
+)
+INGEST_VERSION = "2"
+
+
+@dataclass(frozen=True)
+class IngestRow:
+    episode_id: str
+    split: str
+    task_path: str
+    scene: str
+    status: str
+    reason: str
+    source: str
+    episode: bytes | None  # None when quarantined, or not read (read_episodes(qa_view=True))
+    qa_view: bytes | None = None  # None when quarantined, or not read (read_episodes())
+
+    def load(self) -> Episode:
+        assert self.episode is not None, "quarantined rows carry no episode"
+        return Episode.from_json(self.episode)
+
+    def load_qa_view(self) -> Episode:
+        data = self.qa_view
+        if data is None:  # a row made by hand: derive the view
+            return self.load().qa_view()
+        return Episode.from_json(data)
+
+
+def _row(raw) -> IngestRow:
+    try:
+        ep = parse_episode(raw.data, raw.split, raw.task_path, raw.source)
+    except EpisodeError as e:
+        tid = raw.task_path.rsplit("/", 1)[-1]
+        return IngestRow(tid, raw.split, raw.task_path, "", "quarantined", e.reason, raw.source, None)
+    return IngestRow(ep.episode_id, ep.split, ep.task_path, ep.scene, "ok", "", raw.source, ep.to_json(),
+                     ep.qa_view().to_json())
+
+
+def _ingest_part(job: tuple[str, str, int, int]) -> list[IngestRow]:
+    """The rows of one part of a split: every ``parts``-th trajectory of its archive. Each
+    worker reads the whole archive (zstd and the tar headers, ~0.3 ms an episode) and parses
+    only its own part (~0.7 ms an episode)."""
+    path, split, part, parts = job
+    return [_row(r) for r in AlfredSource(path).iter_split(split, part, parts)]
+
+
+def _ingest_splits(source: AlfredSource, splits: list[str], progress: bool,
+                   workers: int | None) -> dict[str, list[IngestRow]]:
+    """Each split's rows sorted by task path (duplicates quarantined), all splits' parts
+    parsed in one pool of ``workers`` (default: one per core)."""
+    n = workers or default_workers()
+    jobs = [(str(source.path), split, k, n) for split in splits for k in range(n)]
+    parts = map_items(_ingest_part, jobs, workers=n, desc=f"ingest {','.join(splits)} ({n} parts each)",
+                      progress=progress, chunksize=1, unit="parts")
+    out: dict[str, list[IngestRow]] = {s: [] for s in splits}
+    for (_, split, _, _), rows in zip(jobs, parts, strict=True):
+        out[split].extend(rows)
+    for rows in out.values():
+        rows.sort(key=lambda r: r.task_path)
+        _mark_duplicates(rows)
+    return out
+
+
+def _mark_duplicates(rows: list[IngestRow]) -> None:
+    seen: dict[str, int] = {}
+    for i, r in enumerate(rows):
+        if r.status != "ok":
+            continue
+        if r.episode_id in seen:
+            rows[i] = IngestRow(
+                r.episode_id,
+                r.split,
+                r.task_path,
+                r.scene,
+                "quarantined",
+                f"task_id: duplicate of {rows[seen[r.episode_id]].task_path}",
+                r.source,
+                None,
+                None,
+            )
+        else:
+            seen[r.episode_id] = i
+
+
+def episodes_table(rows: list[IngestRow]) -> pa.Table:
+    """The episodes table of some rows (``qa_view`` derived where a row lacks it)."""
+    rows = [replace(r, qa_view=r.load().qa_view().to_json()) if r.qa_view is None and r.episode else r
+            for r in rows]
+    cols = {name: [getattr(r, name) for r in rows] for name in EPISODES_SCHEMA.names}
+    return pa.table(cols, schema=EPISODES_SCHEMA)
+
+
+def ingest(
+    source: AlfredSource | str | Path | None,
+    splits: Iterable[str],
+    work_dir: str | Path,
+    progress: bool = True,
+    force: bool = False,
+    workers: int | None = None,
+) -> dict[str, Path]:
+    """Write ``<work_dir>/episodes/<split>.parquet`` for each split; skip splits already ingested
+    from the same input checksum."""
+    src = source if isinstance(source, AlfredSource) else AlfredSource(source)
+    out: dict[str, Path] = {}
+    todo: dict[str, dict] = {}
+    for split in splits:
+        path = out[split] = episodes_path(work_dir, split)
+        stamp_path = path.with_suffix(".json")
+        stamp = {"ingest_version": INGEST_VERSION, "inputs": src.checksums([split])}
+        if force or not (path.exists() and stamp_path.exists() and read_json(stamp_path) == stamp):
+            todo[split] = stamp
+    if todo:
+        for split, rows in _ingest_splits(src, list(todo), progress, workers).items():
+            # zstd level 3, not fileio's 9: for this work table (read back column by column by
+            # replay and build) it writes in a fifth of the time, 15 MB instead of 11 for train
+            write_parquet(out[split], episodes_table(rows), compression_level=3)
+            write_json(out[split].with_suffix(".json"), todo[split])
+    return out
+
+
+def read_episodes(work_dir: str | Path, split: str, qa_view: bool = False) -> list[IngestRow]:
+    """The split's rows with one of the two episode records read, the other left None: the full
+    ``episode`` (what replay needs), or with ``qa_view`` that view (what question generation needs)."""
+    path = episodes_path(work_dir, split)
+    skip = "episode" if qa_view else "qa_view"
+    names = [n for n in EPISODES_SCHEMA.names if n != skip]
+    t = read_parquet(path, columns=names)
+    missing = [n for n in names if n not in t.column_names]
+    if missing:
+        raise ValueError(f"{path}: columns {missing} missing (ingested by an older qagen: ingest again)")
+    d = t.to_pydict() | {skip: [None] * t.num_rows}
+    return [IngestRow(*(d[n][i] for n in EPISODES_SCHEMA.names)) for i in range(t.num_rows)]
+
+
+def iter_ok_episodes(work_dir: str | Path, split: str) -> Iterator[Episode]:
+    for r in read_episodes(work_dir, split):
+        if r.status == "ok":
+            yield r.load()
+
+
+def ingest_stamp(work_dir: str | Path, split: str) -> dict:
+    return read_json(episodes_path(work_dir, split).with_suffix(".json"))
+
+
+__all__ = [
+    "EPISODES_SCHEMA",
+    "IngestRow",
+    "episodes_table",
+    "episodes_path",
+    "ingest",
+    "ingest_stamp",
+    "iter_ok_episodes",
+    "read_episodes",
+]
