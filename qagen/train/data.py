@@ -27,6 +27,8 @@ from qagen.plumbing.schema import (
     TEMPORAL_QTYPES,
     YES_NO_QTYPES,
 )
+from qagen.release import stats
+from qagen.release.stats import read_manifest, shard_paths  # re-exported for the trainer's modules
 
 COLUMNS = ("question_id", "split", "episode_id", "task_path", "qtype", "question", "answer")
 
@@ -44,42 +46,19 @@ def rng_for(*parts: object) -> np.random.Generator:
 # ---------------------------------------------------------------- release
 
 
-def read_manifest(release: str | Path) -> dict:
-    path = Path(release) / "manifest.json"
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: release manifest not found")
-    m = read_json(path)
-    if not isinstance(m.get("shards"), list):
-        raise ValueError(f"{path}: field 'shards' missing or not a list")
-    return m
-
-
-def shard_paths(release: str | Path, split: str) -> list[Path]:
-    release = Path(release)
-    m = read_manifest(release)
-    paths = []
-    for i, s in enumerate(m["shards"]):
-        if not isinstance(s, dict) or "path" not in s or "split" not in s:
-            raise ValueError(f"{release / 'manifest.json'}: shards[{i}] needs 'path' and 'split'")
-        if s["split"] == split:
-            paths.append(release / s["path"])
-    return sorted(paths)
-
-
 def read_split(release: str | Path, split: str) -> pd.DataFrame:
-    """The rows of one split (the columns the trainer needs), in question_id order."""
-    frames = []
-    for path in shard_paths(release, split):
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: shard listed in the manifest is missing")
+    """The rows of one split (the columns the trainer needs), in question_id order, read with the
+    release's own readers (:mod:`qagen.release.stats`)."""
+    manifest = read_manifest(release)
+    paths = shard_paths(release, split, manifest)
+    if not paths:
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in COLUMNS})
+    for path in paths:
         names = pq.read_schema(path).names
         for c in COLUMNS:
             if c not in names:
                 raise ValueError(f"{path}: column {c!r} missing")
-        frames.append(pq.read_table(path, columns=list(COLUMNS)).to_pandas())
-    if not frames:
-        return pd.DataFrame({c: pd.Series(dtype=object) for c in COLUMNS})
-    df = pd.concat(frames, ignore_index=True)
+    df = stats.read_split(release, split, COLUMNS, manifest).to_pandas()
     return df.sort_values("question_id", kind="stable").reset_index(drop=True)
 
 

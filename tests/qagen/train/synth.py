@@ -131,7 +131,8 @@ def write_corpus(root: Path, episodes: dict[str, int] | None = None, seed: int =
     ood = [_row("ood", "", "ood_extraordinary", k, "Did you see a dragon?", "no") for k in range(3)]
     write_parquet(release / "ood/part-00000.parquet", pa.Table.from_pylist(ood, schema=QA_ARROW_SCHEMA))
     shards.append({"path": "ood/part-00000.parquet", "split": "ood", "rows": len(ood), "sha256": ""})
-    write_json(release / "manifest.json", {"schema_version": "1.0", "shards": shards})
+    splits = {s["split"]: {"rows": s["rows"]} for s in shards}  # what a release manifest lists per split
+    write_json(release / "manifest.json", {"schema_version": "1.0", "splits": splits, "shards": shards})
     write_json(
         release / "holdout.json",
         {"sets": [{"id": 0, "types": ["Apple"], "words": ["apple"], "episodes": held}]},

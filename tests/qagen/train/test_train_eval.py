@@ -112,7 +112,7 @@ def test_cli_clean_errors(corpus, tmp_path):
     r = CliRunner().invoke(app, ["train", "--release", str(release), "--out", str(tmp_path / "r")])
     assert r.exit_code == 1 and "symbolic features need the replay tables" in r.output
     r = CliRunner().invoke(app, ["train", "--release", str(tmp_path / "none"), "--out", str(tmp_path / "r")])
-    assert r.exit_code == 1 and "manifest.json: release manifest not found" in r.output
+    assert r.exit_code == 1 and "none/manifest.json: not found (is " in r.output
     r = CliRunner().invoke(app, ["eval", str(tmp_path / "none"), "--out", str(tmp_path / "e")])
     assert r.exit_code == 1 and "no checkpoint" in r.output
 
