@@ -120,17 +120,18 @@ def test_at_most_fifteen_top_level_modules():
     assert len(top) <= TOP_LEVEL_MAX, top
 
 
-def test_a_plumbing_import_loads_no_stage_and_no_arrow():
-    code = ("import sys, qagen.plumbing.errors, qagen.plumbing.text; "
-            "bad = sorted(m for m in sys.modules if m == 'pyarrow' or m.startswith(('qagen.corpus', "
-            "'qagen.release', 'qagen.sources', 'replay'))); print(bad); assert not bad")
+def _python(code: str) -> None:
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_a_plumbing_import_loads_no_stage_and_no_arrow():
+    _python("import sys, qagen.plumbing.errors, qagen.plumbing.text; "
+            "bad = sorted(m for m in sys.modules if m == 'pyarrow' or m.startswith(('qagen.corpus', "
+            "'qagen.release', 'qagen.sources', 'replay'))); print(bad); assert not bad")
 
 
 def test_the_entry_points_are_the_functions():
-    code = ("import qagen, inspect; "
+    _python("import qagen, inspect; "
             "assert all(inspect.isfunction(getattr(qagen, n)) for n in ('build', 'generate', 'validate', "
             "'load_split')); from qagen import build; assert build.__module__ == 'qagen.corpus.build'")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stdout + r.stderr
