@@ -6,7 +6,7 @@ Adding a type is one :class:`QType` entry here and one generator module in
 ``qagen/corpus/questions/`` (a function ``Context → list[QA]`` that raises
 :class:`~qagen.corpus.questions.NoQuestion` with a reason when it has nothing to ask, and a check
 ``(row, CheckContext) → problem | None``). A release also lists its qtypes in its contract
-(:mod:`qagen.plumbing.schema` and ``schemas/*.json``); ``tests/qagen/test_qtypes.py`` says when they
+(:mod:`qagen.plumbing.schema` and ``schemas/*.json``); ``tests/qagen/corpus/test_qtypes.py`` says when they
 disagree with this table.
 """
 

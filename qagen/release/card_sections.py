@@ -25,7 +25,7 @@ COLUMN_DOCS = {
     "high_idx": "plan step the question is about, -1 if none",
     "annotation_idx": "ALFRED annotation used (summaries, human sentences), -1 if none",
 }
-# How each reader sees the column types (what tests/qagen/test_loaders.py checks).
+# How each reader sees the column types (what tests/qagen/release/test_loaders.py checks).
 READER_TYPES = {
     pa.string(): ("string", "str", "VARCHAR", "String", "Value('string')"),
     pa.list_(pa.string()): (

@@ -13,7 +13,7 @@ from qagen.cli import app
 from qagen.plumbing.fileio import read_json
 from qagen.release import stats
 
-from .release_synth import row, write_release, write_rows
+from ..release_synth import row, write_release, write_rows
 
 
 @pytest.fixture(scope="module")

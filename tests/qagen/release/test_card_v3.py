@@ -14,7 +14,7 @@ from qagen.corpus.build import build
 from qagen.corpus.visibility import load_visibility
 from qagen.release import card_v3
 
-from .qa_synth import write_replay
+from ..qa_synth import write_replay
 
 
 @pytest.fixture(scope="module")

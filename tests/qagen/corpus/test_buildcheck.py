@@ -12,7 +12,7 @@ from qagen.corpus.buildcheck import _check_priors
 from qagen.corpus.priors import PRIORS_VERSION
 from qagen.plumbing.errors import DataError
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _release(folder: Path, priors: dict, generator: str | None) -> Path:

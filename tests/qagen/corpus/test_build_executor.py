@@ -25,7 +25,7 @@ from qagen.plumbing.schema import (
     YES_NO_QTYPES,
 )
 
-from .qa_synth import write_replay
+from ..qa_synth import write_replay
 
 build_module = sys.modules["qagen.corpus.build"]
 

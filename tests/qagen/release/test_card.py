@@ -17,7 +17,7 @@ from qagen.plumbing.schema import QA_COLUMNS
 from qagen.release import card, card_changes, card_sections, holdout, stats
 from qagen.release.audit import audit
 
-from .release_synth import RELEASE_V1, row, write_release, write_rows
+from ..release_synth import RELEASE_V1, row, write_release, write_rows
 
 
 @pytest.fixture(scope="module")
@@ -193,7 +193,7 @@ def test_card_of_generator_2_says_what_changed(release, release_v2):
 
 
 def test_v1_context_numbers_are_the_measured_ones():
-    doc = (Path(__file__).resolve().parents[2] / "docs" / "place-baselines.md").read_text()
+    doc = (Path(__file__).resolve().parents[3] / "docs" / "place-baselines.md").read_text()
     table = doc.split("### releases/v1, best context baseline per type", 1)[1].split("\n### ", 1)[0]
     for q, (seen, unseen) in card_changes.V1_CONTEXT_BEST.items():
         (line,) = [ln for ln in table.splitlines() if ln.startswith(f"| {q} |")]

@@ -12,7 +12,7 @@ from qagen.corpus.priors import Priors
 from qagen.corpus.questions import type_phrase
 from qagen.plumbing.schema import EITHER_OR_QTYPES, TEMPORAL_QTYPES, YES_NO_QTYPES
 
-from .qa_synth import fitted, write_replay
+from ..qa_synth import fitted, write_replay
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from qagen.plumbing.schema import QA_ARROW_SCHEMA, QA_COLUMNS
 from qagen.release.card import render_card
 from qagen.release.card_sections import READER_TYPES
 
-from .release_synth import RELEASE_V1, write_release
+from ..release_synth import RELEASE_V1, write_release
 
 pytestmark = pytest.mark.loaders
 # Column -> documented type per reader, in READER_TYPES order: arrow, pandas, duckdb, polars, datasets.

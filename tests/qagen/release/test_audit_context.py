@@ -11,7 +11,7 @@ from qagen.plumbing.rooms import room_type, scene_num
 from qagen.release import audit as audit_mod
 from qagen.release.audit_context import CONTEXT_BASELINES, CONTEXT_WORDS, context_summary_markdown
 
-from .release_synth import RELEASE_V1, row, write_release, write_rows
+from ..release_synth import RELEASE_V1, row, write_release, write_rows
 
 TYPES = ["apple", "mug", "towel", "pillow", "soap bar", "laptop", "knife", "plate"]
 # Each type is present in two of the four room types: across rooms every question is "yes" as

@@ -19,7 +19,7 @@ from qagen.plumbing.errors import UsageError
 from qagen.plumbing.fileio import write_json, write_parquet
 from qagen.release.validate import validate
 
-from .qa_synth import write_replay
+from ..qa_synth import write_replay
 
 
 @pytest.fixture(scope="module")

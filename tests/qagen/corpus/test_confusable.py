@@ -11,8 +11,8 @@ import pytest
 from qagen.corpus import confusable as conf
 from qagen.sources.episode import Annotation, HighStep, parse_episode
 
-from ..scripts import load_script
-from .test_episode import small_traj
+from ...scripts import load_script
+from ..sources.test_episode import small_traj
 
 BASE = parse_episode(small_traj(), "train", "t/trial_T0000_test", "fixture")
 

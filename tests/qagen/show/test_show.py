@@ -20,7 +20,7 @@ from qagen.cli import app
 from qagen.show import viewer as show
 from qagen.show.page import RULE_NEAR, RULE_NONE, render, scene_objects
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 # the newest committed release (v2 once it is built)
 RELEASE = max((ROOT / "releases").glob("v*/manifest.json"), key=lambda p: int(p.parent.name[1:])).parent
 KITCHEN = "trial_T20190906_211222_551053"  # FloorPlan11: knife, slice an apple, microwave, garbage can

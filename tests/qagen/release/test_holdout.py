@@ -17,7 +17,7 @@ from qagen.plumbing.text import type_words
 from qagen.release import holdout
 from qagen.release.stats import ReleaseError
 
-from .release_synth import RELEASE_V1, row, write_release, write_rows
+from ..release_synth import RELEASE_V1, row, write_release, write_rows
 
 
 @pytest.fixture(scope="module")

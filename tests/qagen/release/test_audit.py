@@ -12,7 +12,7 @@ from qagen.cli import app
 from qagen.plumbing.schema import EITHER_OR_QTYPES, YES_NO_QTYPES
 from qagen.release import audit as audit_mod
 
-from .release_synth import RELEASE_V1, row, write_release, write_rows
+from ..release_synth import RELEASE_V1, row, write_release, write_rows
 
 BIG = {"train": 1000, "valid_seen": 400, "valid_unseen": 400}
 

@@ -21,7 +21,7 @@ from qagen.plumbing.schema import CATEGORY, EITHER_OR_QTYPES, QUESTION_QTYPES, S
 from qagen.release.rederive import rederive
 from qagen.release.validate import Report, load_schema, validate
 
-from .qa_synth import write_replay
+from ..qa_synth import write_replay
 
 
 @pytest.fixture(scope="module")

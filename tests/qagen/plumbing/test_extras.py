@@ -61,5 +61,5 @@ def test_require_names_every_missing_module(monkeypatch):
 
 
 def test_every_extra_checked_is_one_of_pyproject():
-    extras = tomllib.loads((Path(__file__).parents[2] / "pyproject.toml").read_text())
+    extras = tomllib.loads((Path(__file__).parents[3] / "pyproject.toml").read_text())
     assert set(EXTRAS) <= set(extras["project"]["optional-dependencies"])

@@ -13,7 +13,7 @@ from qagen.corpus.questions.actions import names_step
 from qagen.corpus.visibility import Visibility
 from qagen.release.rederive import check_row, split_sentences
 
-from .qa_synth import fitted, write_replay
+from ..qa_synth import fitted, write_replay
 
 
 @pytest.fixture(scope="module")
