@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import shutil
-import sys
 
 import orjson
 import pyarrow as pa
@@ -106,7 +105,7 @@ def test_interrupted_build_leaves_nothing_that_validates(replay, release, tmp_pa
         real(*a, **k)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sys.modules["qagen.corpus.build"], "generate_rows", dying)
+    monkeypatch.setattr("qagen.corpus.build.generate_rows", dying)
     before = _files(out)
     with pytest.raises(KeyboardInterrupt):
         build(replay, out, alfred=False, seed=5, progress=False, force=True)

@@ -3,12 +3,11 @@ the same bytes, and the same rows as plain ``qagen.generate``."""
 
 from __future__ import annotations
 
-import sys
-
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from qagen.corpus import build as build_module  # the module (qagen.build is the function)
 from qagen.corpus import buildgen
 from qagen.corpus.build import DICT_COLUMNS, build, load_split, split_summary
 from qagen.corpus.generate import episode_rng, generate
@@ -26,8 +25,6 @@ from qagen.plumbing.schema import (
 )
 
 from ..qa_synth import write_replay
-
-build_module = sys.modules["qagen.corpus.build"]
 
 
 @pytest.fixture(scope="module")
