@@ -20,6 +20,7 @@ HOLDOUT_QA = ("keep", "drop", "temporal", "nontemporal")
 FRAME_POOLS = ("pick", "max")
 # Model names that are random-initialised from a T5 config (no download); anything else is a path.
 CONFIG_MODELS = ("tiny", "t5-small-config", "t5-base-config")
+MODEL_SHAPE_KEYS = ("d_model", "d_ff", "num_layers", "num_decoder_layers", "num_heads", "d_kv")
 
 
 @dataclass
@@ -35,20 +36,38 @@ class TrainConfig:
     epochs: int = 10
     batch_size: int = 32
     lr: float = 1e-3
+    # Linear warmup of the learning rate from lr/warmup_steps to lr over the first optimizer
+    # steps (0: none); counted over the whole run, so a resumed run continues the same ramp.
+    warmup_steps: int = 0
     seed: int = 0
     max_episodes: int | None = None  # first N train episodes by sorted id (None: all)
     max_frames: int = 32
     max_frame_tokens: int = 256  # symbolic_tokens: words of the episode text
     frame_pool: str | None = None  # None: "max" for symbolic, "pick" otherwise
     bridge_channels: tuple[int, ...] = (1024, 128, 32)
+    # Overrides of a config model's T5 shape (d_model, d_ff, num_layers, num_decoder_layers,
+    # num_heads, d_kv); None: the named shape as it is. Not allowed with pretrained weights.
+    model_shape: dict[str, int] | None = None
+    # > 0: each encoder self-attention layer's query projection starts as its key projection
+    # times this factor (T5's init draws them apart), so a token attends at once to the tokens
+    # with its own embedding: "was there a drawer?" to the word "drawer" of the episode text
+    # (symbolic_tokens). 0: T5's random init. Only the start differs; both are trained.
+    tied_qk_init: float = 0.0
     max_question_len: int = 48
     max_answer_len: int = 160
     min_word_count: int = 1  # word tokenizer: keep words seen at least this often in train
     questions_per_type: int = 1  # per episode per epoch (the paper: one of each type)
+    # Per-qtype counts that replace questions_per_type (and the one summary) for those qtypes.
+    questions_per_qtype: dict[str, int] | None = None
     # Shuffle each epoch's examples across episodes before batching. Off, a batch holds the
     # consecutive examples of two or three episodes (k questions of each type each), so its
     # gradient sees few episodes' frames.
     shuffle_examples: bool = False
+    # With shuffle_examples: the shuffled examples are cut into runs of this many batches, and
+    # each run is ordered by its episodes' frame lengths before it is batched, so a batch pads
+    # its episode texts (symbolic_tokens) to about their own length rather than to the longest
+    # of ~30 random episodes (1-2x the median). 0 or 1: batches as shuffled.
+    length_group_batches: int = 0
     train_qtypes: tuple[str, ...] | None = None  # train only these qtypes (None: all, summaries included)
     holdout_set: int | None = None
     holdout_qa: str = "keep"
@@ -83,6 +102,28 @@ class TrainConfig:
                 raise ValueError(f"config {name}: must be >= 1, got {getattr(self, name)}")
         if not self.bridge_channels:
             raise ValueError("config bridge_channels: needs at least one width")
+        if self.questions_per_qtype is not None:
+            self.questions_per_qtype = {str(k): int(v) for k, v in dict(self.questions_per_qtype).items()}
+            unknown = sorted(set(self.questions_per_qtype) - set(CATEGORY))
+            if unknown or any(v < 0 for v in self.questions_per_qtype.values()):
+                raise ValueError(
+                    f"config questions_per_qtype: unknown qtypes or negative counts: "
+                    f"{', '.join(unknown) or self.questions_per_qtype}"
+                )
+        if self.warmup_steps < 0:
+            raise ValueError(f"config warmup_steps: must be >= 0, got {self.warmup_steps}")
+        if self.model_shape is not None:
+            self.model_shape = {str(k): int(v) for k, v in dict(self.model_shape).items()}
+            unknown = sorted(set(self.model_shape) - set(MODEL_SHAPE_KEYS))
+            if unknown:
+                raise ValueError(
+                    f"config model_shape: unknown keys {', '.join(unknown)} "
+                    f"(allowed: {', '.join(MODEL_SHAPE_KEYS)})"
+                )
+            if self.model not in CONFIG_MODELS:
+                raise ValueError(
+                    f"config model_shape: only for {', '.join(CONFIG_MODELS)}, not {self.model!r}"
+                )
 
     @property
     def pool(self) -> str:
@@ -115,6 +156,7 @@ SHAPE_FIELDS = (
     "blind_base",
     "model",
     "bridge_channels",
+    "model_shape",
     "max_frames",
     "max_frame_tokens",
     "frame_pool",

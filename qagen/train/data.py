@@ -146,9 +146,14 @@ def group_by_episode(examples: list[Example]) -> dict[str, dict[str, list[Exampl
 
 
 def epoch_examples(
-    by_episode: dict[str, dict[str, list[Example]]], seed: int, epoch: int, questions_per_type: int = 1
+    by_episode: dict[str, dict[str, list[Example]]],
+    seed: int,
+    epoch: int,
+    questions_per_type: int = 1,
+    per_qtype: dict[str, int] | None = None,
 ) -> list[Example]:
-    """One epoch: episodes in a seeded order; from each, one of each summary and k of each question type."""
+    """One epoch: episodes in a seeded order; from each, one of each summary and k of each question
+    type (``per_qtype[qtype]`` where given, else ``questions_per_type``)."""
     episodes = sorted(by_episode)
     order = rng_for(seed, "epoch", epoch).permutation(len(episodes))
     out: list[Example] = []
@@ -158,6 +163,7 @@ def epoch_examples(
         for qtype in (*SUMMARY_QTYPES, *QUESTION_QTYPES):
             pool = by_episode[ep].get(qtype, [])
             k = 1 if qtype in SUMMARY_QTYPES else questions_per_type
+            k = (per_qtype or {}).get(qtype, k)
             for j in rng.choice(len(pool), size=min(k, len(pool)), replace=False) if pool else ():
                 out.append(pool[int(j)])
     return out

@@ -223,6 +223,25 @@ def target_words(target: str) -> str:
     return " ".join(camel_words(target)) or target.lower()
 
 
+def state_phrases(targets: list[str]) -> list[str]:
+    """One state's targets as phrases. An action's object and its receptacle make one phrase
+    ("PutObject:Watch", "PutObject>Dresser" → "put watch into dresser"), since the questions
+    name both in one step ("did you put the watch on the dresser?"): apart, "put watch" and
+    "put into dresser" would leave the pairing to be inferred from their order."""
+    recs = dict(t.split(">", 1) for t in targets if ">" in t)
+    objs = {t.split(":", 1)[0] for t in targets if ":" in t}
+    out = []
+    for t in targets:
+        if ">" in t:
+            if t.split(">", 1)[0] not in objs:  # a receptacle without its object: alone
+                out.append(target_words(t))
+        elif ":" in t and t.split(":", 1)[0] in recs:
+            out.append(f"{target_words(t)} into {object_words(recs[t.split(':', 1)[0]])}")
+        else:
+            out.append(target_words(t))
+    return out
+
+
 def episode_words(
     visible: list[list[str]], targets: list[list[str]] | None, max_words: int
 ) -> str:
@@ -234,7 +253,7 @@ def episode_words(
     for k, vis in enumerate(visible):
         ts = targets[k] if targets is not None else []
         if ts and ts != prev:
-            phrases += [target_words(t) for t in ts]
+            phrases += state_phrases(ts)
         prev = ts
         for t in vis:
             if t not in seen:

@@ -134,7 +134,8 @@ class FrameT5(nn.Module):
 CONFIG_DROPOUT = {"tiny": 0.0, "t5-small-config": 0.1, "t5-base-config": 0.1}
 
 
-def t5_config(name: str, vocab_size: int) -> T5Config:
+def t5_config(name: str, vocab_size: int, shape: dict[str, int] | None = None) -> T5Config:
+    """``shape`` overrides the named shape's entries (d_model, num_layers, ...)."""
     return T5Config(
         vocab_size=vocab_size,
         pad_token_id=0,
@@ -142,7 +143,7 @@ def t5_config(name: str, vocab_size: int) -> T5Config:
         decoder_start_token_id=0,
         feed_forward_proj="relu",
         dropout_rate=CONFIG_DROPOUT[name],
-        **CONFIG_SHAPES[name],
+        **{**CONFIG_SHAPES[name], **(shape or {})},
     )
 
 
@@ -150,18 +151,32 @@ def is_config_model(name: str) -> bool:
     return name in CONFIG_SHAPES
 
 
-def build_t5(name: str, vocab_size: int | None) -> T5ForConditionalGeneration:
-    """A config name → random init; anything else is a local path with pretrained weights."""
+def build_t5(
+    name: str, vocab_size: int | None, shape: dict[str, int] | None = None
+) -> T5ForConditionalGeneration:
+    """A config name → random init (``shape`` overrides its T5 shape); anything else is a local
+    path with pretrained weights."""
     if is_config_model(name):
         if vocab_size is None:
             raise ValueError(f"model {name}: needs the tokenizer's vocabulary size")
-        return T5ForConditionalGeneration(t5_config(name, vocab_size))
+        return T5ForConditionalGeneration(t5_config(name, vocab_size, shape))
     path = Path(name)
     if not path.is_dir():
         raise FileNotFoundError(
             f"{path}: model is neither one of {', '.join(CONFIG_SHAPES)} nor a local folder"
         )
     return T5ForConditionalGeneration.from_pretrained(str(path), local_files_only=True)
+
+
+@torch.no_grad()
+def tie_encoder_qk(t5: T5ForConditionalGeneration, factor: float) -> None:
+    """Start every encoder self-attention query projection as its key projection × ``factor``:
+    the score of two tokens is then (factor ×) the dot product of their keys, highest for equal
+    inputs, so a question word attends to the same word in the episode text from the first step
+    (with T5's init the two projections are independent and that match has to be learnt)."""
+    for block in t5.encoder.block:
+        att = block.layer[0].SelfAttention
+        att.q.weight.copy_(att.k.weight * factor)
 
 
 def from_model_args(args: dict[str, Any]) -> FrameT5:

@@ -30,11 +30,27 @@ from .data import (
     to_examples,
 )
 from .features import FeatureMissing, FeatureSource, features_from_description, make_features
-from .model import FrameT5, build_t5, is_config_model
+from .model import FrameT5, build_t5, is_config_model, tie_encoder_qk
 from .online import OnlineQuestions
 from .tokenizer import build_word_tokenizer, load_tokenizer
 
 GRAD_CLIP = 1.0  # long-summary targets make early gradients spiky; clipping keeps Adam stable
+
+
+def lr_at(cfg: TrainConfig, step: int) -> float:
+    """The learning rate of optimizer step ``step`` (0-based, counted over the whole run)."""
+    if cfg.warmup_steps and step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    return cfg.lr
+
+
+def length_grouped(examples: list[Example], run: int, length: Callable[[Example], int]) -> list[Example]:
+    """Each run of ``run`` consecutive examples ordered by ``length`` (stable): the batches cut
+    from it then hold episodes of similar lengths."""
+    out: list[Example] = []
+    for i in range(0, len(examples), run):
+        out += sorted(examples[i : i + run], key=length)
+    return out
 
 
 def held_train_episodes(cfg: TrainConfig) -> set[str]:
@@ -132,7 +148,9 @@ def train(
             else load_tokenizer(cfg.model)
         )
         torch.manual_seed(stable_int(cfg.seed, "init") % 2**63)
-        t5 = build_t5(cfg.model, len(tokenizer))
+        t5 = build_t5(cfg.model, len(tokenizer), cfg.model_shape)
+        if cfg.tied_qk_init:
+            tie_encoder_qk(t5, cfg.tied_qk_init)
         if len(tokenizer) > t5.config.vocab_size:
             raise ValueError(
                 f"{cfg.model}: tokenizer has {len(tokenizer)} tokens, model {t5.config.vocab_size}"
@@ -158,19 +176,31 @@ def train(
     write_json(out / "config.json", cfg.to_dict())
     write_json(out / "skipped.json", skipped)
     frames_of = lambda ex: src.frames(ex.split, ex.episode_id, ex.task_path)  # noqa: E731
+    lengths: dict[tuple[str, str], int] = {}
+
+    def frame_len(ex: Example) -> int:
+        key = (ex.split, ex.episode_id)
+        if key not in lengths:
+            f = frames_of(ex)
+            lengths[key] = len(f.split()) if isinstance(f, str) else len(f)
+        return lengths[key]
+
     start = ck.epoch if ck else 0
     path = ck.path if ck else None
+    step = sum(h.get("steps", -(-h["examples"] // cfg.batch_size)) for h in history)
     for epoch in range(start + 1, cfg.epochs + 1):
         # Seeded per epoch (dropout), so resuming at an epoch boundary repeats the same run.
         torch.manual_seed(stable_int(cfg.seed, "torch", epoch) % 2**63)
         model.train()
-        total, count = 0.0, 0
+        total, count, n_steps = 0.0, 0, 0
         pool = by_episode
         if online is not None:
             pool = _online_pool(by_episode, online, cfg.seed, epoch, held, held_qtypes)
-        exs = epoch_examples(pool, cfg.seed, epoch, cfg.questions_per_type)
+        exs = epoch_examples(pool, cfg.seed, epoch, cfg.questions_per_type, cfg.questions_per_qtype)
         if cfg.shuffle_examples:
             exs = [exs[i] for i in rng_for(cfg.seed, "shuffle", epoch).permutation(len(exs))]
+            if cfg.length_group_batches > 1:
+                exs = length_grouped(exs, cfg.batch_size * cfg.length_group_batches, frame_len)
         chunks = batches(exs, cfg.batch_size)
         # a bar on a terminal; into a log, one line when the epoch ends (not one per batch)
         with progress.bar(len(chunks), f"epoch {epoch}/{cfg.epochs}", "batches", enabled=cfg.progress) as bar:
@@ -182,12 +212,16 @@ def train(
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), GRAD_CLIP)
+                for g in optimizer.param_groups:
+                    g["lr"] = lr_at(cfg, step)
                 optimizer.step()
+                step += 1
+                n_steps += 1
                 total += loss.item() * len(chunk)
                 count += len(chunk)
                 bar.update()
                 bar.set_postfix(loss=f"{total / count:.4f}")
-        history.append({"epoch": epoch, "examples": count, "loss": total / max(count, 1)})
+        history.append({"epoch": epoch, "examples": count, "steps": n_steps, "loss": total / max(count, 1)})
         path = save_checkpoint(out, model, optimizer, cfg, tokenizer, src.describe(), epoch, history)
         if on_epoch is not None:
             on_epoch(epoch, path)

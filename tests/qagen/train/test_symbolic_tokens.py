@@ -9,7 +9,7 @@ import torch
 
 from qagen.train.checkpoint import load_checkpoint
 from qagen.train.data import Example, collate
-from qagen.train.features import SymbolicTokenFeatures, episode_words, target_words
+from qagen.train.features import SymbolicTokenFeatures, episode_words, state_phrases, target_words
 from qagen.train.model import FrameT5, build_t5
 from qagen.train.tokenizer import build_word_tokenizer
 from qagen.train.trainer import train
@@ -22,6 +22,16 @@ def test_target_words_say_the_action_as_the_questions_do():
     assert target_words("PutObject>SinkBasin") == "put into sink basin"
     assert target_words("GotoLocation:countertop") == "go to countertop"
     assert target_words("ToggleObjectOn:DeskLamp") == "turn on desk lamp"
+
+
+def test_an_actions_object_and_receptacle_make_one_phrase():
+    assert state_phrases(["PutObject:Watch", "PutObject>Dresser"]) == ["put watch into dresser"]
+    assert state_phrases(["PutObject>Dresser"]) == ["put into dresser"]
+    both = ["PickupObject:Vase", "GotoLocation:countertop"]
+    assert state_phrases(both) == ["pick up vase", "go to countertop"]
+    vis = [["Cloth"], ["SinkBasin"], []]
+    tgt = [["PickupObject:Cloth"], ["PutObject:Cloth", "PutObject>SinkBasin"], []]
+    assert episode_words(vis, tgt, 100) == "pick up cloth, cloth, put cloth into sink basin, sink basin"
 
 
 def test_episode_words_in_state_order_each_type_once():

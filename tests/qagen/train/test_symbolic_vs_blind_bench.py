@@ -18,7 +18,7 @@ def test_arms_seeds_curves_and_png(corpus, tmp_path):
     argv = [
         "--release", str(release), "--replay", str(replay), "--out", str(out), "--seeds", "0,1",
         "--episodes", "8", "--epochs", "2", "--eval-episodes", "3", "--questions-per-type", "1",
-        "--symbolic-frames", "tokens",
+        "--temporal-per-type", "1", "--eval-every", "1", "--jobs", "2",
     ]  # fmt: skip
     rc = bench.main(argv)
     assert rc in (0, 1)  # two epochs on 8 episodes learn nothing; the exit code is the margin's
@@ -33,12 +33,25 @@ def test_arms_seeds_curves_and_png(corpus, tmp_path):
             assert curve[1]["step"] == 2 * curve[0]["step"] == runs[arm]["steps"]
             assert set(curve[0]["scores"]) == {"valid_seen", "valid_unseen"}
         assert set(rep["lead_points"]["symbolic_over_scene"][seed]) == {"valid_seen", "valid_unseen"}
+        # the last epoch alone is scored on the temporal types too
+        assert "category:temporal" in curve[1]["scores"]["valid_seen"]
+        assert "category:temporal" not in curve[0]["scores"]["valid_seen"]
+        for arm in ("blind", "scene"):
+            for split in ("valid_seen", "valid_unseen"):
+                best = rep["place_yes_no_max"][seed][arm][split]
+                assert best["qtype"].endswith("_yes_no") and 0 <= best["accuracy"] <= 1
+        cfg = read_json(out / f"seed-{seed}" / "symbolic" / "config.json")
+        assert cfg["tied_qk_init"] == 1.0 and cfg["shuffle_examples"] is True
+        assert cfg["questions_per_qtype"]["complex_just_after"] == 1
+        assert (out / f"seed-{seed}" / "log.txt").exists()  # each seed ran in its own worker
     assert rep["passed"] == (rc == 0)
+    assert rep["place_yes_no_ok"] in (True, False)
+    assert "Temporal types at the last epoch" in (out / "report.md").read_text()
     png = (out / "learning-curves.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_multihot_symbolic_arm_is_the_default(corpus, tmp_path):
+def test_words_are_the_default_symbolic_arm_and_multihot_an_option(corpus, tmp_path):
     release, replay = corpus
     bench = load_script("benchmarks/train_symbolic_vs_blind.py", "symbolic_vs_blind_bench")
     out = tmp_path / "bench"
@@ -49,4 +62,7 @@ def test_multihot_symbolic_arm_is_the_default(corpus, tmp_path):
     ]  # fmt: skip
     bench.main(argv)
     rep = read_json(out / "report.json")
+    assert rep["runs"]["0"]["symbolic"]["features"] == "symbolic_tokens"
+    bench.main([*argv, "--symbolic-frames", "multihot", "--out", str(tmp_path / "mh")])
+    rep = read_json(tmp_path / "mh" / "report.json")
     assert rep["runs"]["0"]["symbolic"]["features"] == "symbolic"
