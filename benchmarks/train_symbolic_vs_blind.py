@@ -194,6 +194,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="also fail unless symbolic leads scene by 15 (object) / 10 (action) points "
         "on every split and seed",
     )
+    ap.add_argument(
+        "--report-only",
+        action="store_true",
+        help="train nothing: rebuild the report and the curves from <out>/seed-<s>/result.json",
+    )
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)  # one seed, for --jobs
     return ap.parse_args(argv)
 
@@ -306,10 +311,17 @@ def run_seed(a: argparse.Namespace, seed: int) -> dict:
 
 def run_seeds(a: argparse.Namespace, argv: list[str], seeds: list[int]) -> dict[int, dict]:
     """Every seed's result: in this process, or (``--jobs`` > 1) in worker processes of this
-    script, ``--jobs`` at a time, each writing ``<out>/seed-<s>/result.json``."""
+    script, ``--jobs`` at a time; each is written to ``<out>/seed-<s>/result.json`` (which
+    ``--report-only`` reads back)."""
     out = Path(a.out)
+    if a.report_only:
+        return {s: read_json(out / f"seed-{s}" / "result.json") for s in seeds}
     if a.jobs <= 1 or len(seeds) <= 1:
-        return {s: run_seed(a, s) for s in seeds}
+        results = {}
+        for s in seeds:
+            results[s] = run_seed(a, s)
+            write_json(out / f"seed-{s}" / "result.json", results[s])
+        return results
     env = {**os.environ, "OMP_NUM_THREADS": str(a.threads)}
     pending, running, results = list(seeds), [], {}
     while pending or running:
@@ -342,11 +354,11 @@ def audit_baselines(release: str, qtypes, splits) -> dict:
     path = Path(release) / "audit.json"
     if not path.exists():
         return {}
-    base = read_json(path).get("baselines", {})
+    per_qtype = read_json(path).get("qtypes", {})
     out: dict = {}
     for q in qtypes:
         for s in splits:
-            d = base.get(q, {}).get("splits", {}).get(s)
+            d = (per_qtype.get(q) or {}).get("splits", {}).get(s)
             if not d:
                 continue
             ctx = d.get("context") or {}
@@ -415,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
     report["passed"] = blind_ok and (scene_ok or not a.require_scene_margins)
     png = out / "learning-curves.png"
     plot_curves(report["curves"], splits, png)
-    report["wall_seconds"] = round(time.perf_counter() - t_start, 1)
+    report["wall_seconds"] = None if a.report_only else round(time.perf_counter() - t_start, 1)
     temporal = [
         q for q in TEMPORAL_QTYPES
         if any(q in r["scores"][s] for runs in report["runs"].values() for r in runs.values() for s in splits)
@@ -426,8 +438,13 @@ def main(argv: list[str] | None = None) -> int:
         f"# tiny T5: {' / '.join(arms)} frames (symbolic as {a.symbolic_frames}; "
         f"{a.eval_episodes} episodes per split; seeds {', '.join(map(str, seeds))})",
         "",
-        f"Learning curves: `{png}`. Wall time of the whole benchmark: {report['wall_seconds']:.0f} s "
-        f"({a.jobs if len(seeds) > 1 else 1} seed(s) at a time).",
+        f"Learning curves: `{png}`. "
+        + (
+            "Rebuilt from the saved seed results (--report-only)."
+            if a.report_only
+            else f"Wall time of the whole benchmark: {report['wall_seconds']:.0f} s "
+            f"({a.jobs if len(seeds) > 1 else 1} seed(s) at a time)."
+        ),
         "",
     ]
     for seed, runs in report["runs"].items():

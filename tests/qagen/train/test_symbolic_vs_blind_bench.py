@@ -66,3 +66,30 @@ def test_words_are_the_default_symbolic_arm_and_multihot_an_option(corpus, tmp_p
     bench.main([*argv, "--symbolic-frames", "multihot", "--out", str(tmp_path / "mh")])
     rep = read_json(tmp_path / "mh" / "report.json")
     assert rep["runs"]["0"]["symbolic"]["features"] == "symbolic"
+
+
+def test_temporal_baselines_come_from_the_audit_and_reports_rebuild(corpus, tmp_path):
+    from qagen.plumbing.fileio import write_json
+
+    bench = load_script("benchmarks/train_symbolic_vs_blind.py", "symbolic_vs_blind_bench")
+    context = {"best": 0.6, "best_baseline": "room"}
+    split = {"best": 0.5, "best_baseline": "question_majority", "context": context}
+    write_json(tmp_path / "audit.json", {"baselines": ["question_majority"], "qtypes": {
+        "simple_just_before": {"splits": {"valid_seen": split}}}})  # fmt: skip
+    got = bench.audit_baselines(tmp_path, ["simple_just_before", "complex_just_after"], ["valid_seen"])
+    assert got == {"simple_just_before": {"valid_seen": {
+        "text": (0.5, "question_majority"), "place": (0.6, "room")}}}  # fmt: skip
+    assert bench.audit_baselines(tmp_path / "none", ["simple_just_before"], ["valid_seen"]) == {}
+    release, replay = corpus
+    out = tmp_path / "bench"
+    argv = [
+        "--release", str(release), "--replay", str(replay), "--out", str(out), "--seeds", "0",
+        "--arms", "scene,symbolic", "--episodes", "8", "--epochs", "1", "--eval-episodes", "3",
+        "--questions-per-type", "1",
+    ]  # fmt: skip
+    bench.main(argv)
+    first = read_json(out / "report.json")
+    (out / "report.json").unlink()
+    bench.main([*argv, "--report-only"])
+    again = read_json(out / "report.json")
+    assert again["runs"] == first["runs"] and again["wall_seconds"] is None
