@@ -15,9 +15,10 @@ same examples and the same number of optimizer steps; only the frames differ:
 The default protocol (``docs/train-results.md`` has the runs that chose it): 300 train
 episodes, 6 questions of each object and action type and 2 of each temporal type per episode
 per epoch, batches shuffled across episodes (each run of 8 batches then ordered by episode
-length, so the episode texts pad to about their own length), lr 2e-3, 8 epochs (about 2,800 steps), and
-the encoder's query projections starting equal to its key projections (``tied_qk_init``), in
-every arm. The seeds run side by side (``--jobs``, one torch thread each).
+length, so the episode texts pad to about their own length), lr 2e-3, 8 epochs (about 2,600
+steps), and the encoder's query projections starting equal to its key projections
+(``tied_qk_init``), in every arm. The seeds run side by side (``--jobs``, one torch thread
+each): 20-26 minutes on the 2-core machine.
 
 Every ``--eval-every``-th epoch's checkpoint of every arm (and the last) is scored on the same
 seeded sample of episodes of each evaluation split, which gives the learning curves
