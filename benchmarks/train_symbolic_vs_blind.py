@@ -204,6 +204,26 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def train_command(cfg) -> str:
+    """The ``qagen train`` line that trains the run ``cfg`` describes."""
+    per_qtype = ",".join(f"{q}={n}" for q, n in sorted((cfg.questions_per_qtype or {}).items()))
+    parts = [
+        f"qagen train --release {cfg.release} --replay {cfg.replay} --features {cfg.features}",
+        f"--model {cfg.model} --out {cfg.out} --epochs {cfg.epochs} --batch-size {cfg.batch_size}",
+        f"--lr {cfg.lr:g} --seed {cfg.seed} --questions {cfg.questions}",
+        f"--questions-per-type {cfg.questions_per_type}",
+        f"--max-episodes {cfg.max_episodes}" if cfg.max_episodes else "",
+        f"--questions-per-qtype {per_qtype}" if per_qtype else "",
+        f"--train-qtypes {','.join(cfg.train_qtypes)}" if cfg.train_qtypes else "",
+        "--shuffle-examples" if cfg.shuffle_examples else "",
+        f"--length-group-batches {cfg.length_group_batches}" if cfg.length_group_batches else "",
+        f"--warmup-steps {cfg.warmup_steps}" if cfg.warmup_steps else "",
+        f"--tied-qk-init {cfg.tied_qk_init:g}" if cfg.tied_qk_init else "",
+        f"--threads {cfg.threads}" if cfg.threads else "",
+    ]
+    return " ".join(p for p in parts if p)
+
+
 def run_seed(a: argparse.Namespace, seed: int) -> dict:
     """Train and score every arm of one seed: {"runs": {arm: ...}, "curves": {arm: [...]}}."""
     from qagen.train.config import TrainConfig
@@ -286,6 +306,7 @@ def run_seed(a: argparse.Namespace, seed: int) -> dict:
             "final_loss": res["history"][-1]["loss"],
             "scores": curve[-1]["scores"],
             "config": str(run / "config.json"),
+            "train_cmd": train_command(cfg),
             "eval_cmd": (
                 f"qagen eval {run} --out {run / 'eval'} --splits {','.join(splits)} "
                 f"--max-episodes {a.eval_episodes} --threads {a.threads}"
@@ -465,6 +486,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"eval {r['eval_seconds']} s; settings: `{r['config']}`",
                 "",
                 "  ```",
+                *([f"  {r['train_cmd']}"] if "train_cmd" in r else []),
                 f"  {r['eval_cmd']}",
                 "  ```",
             ]

@@ -15,6 +15,19 @@ from .app import app, need_extra
 _DOMAIN_ERRORS = (OSError, ValueError, LookupError, RuntimeError)
 
 
+def _per_qtype(text: str | None) -> dict[str, int] | None:
+    """``"simple_just_before=2,complex_just_after=2"`` → {qtype: n} (None: no overrides)."""
+    if not text:
+        return None
+    out = {}
+    for part in (p for p in text.split(",") if p):
+        q, sep, n = part.partition("=")
+        if not sep or not n.strip().isdigit():
+            raise typer.BadParameter(f"{part!r}: expected qtype=N", param_hint="--questions-per-qtype")
+        out[q.strip()] = int(n)
+    return out
+
+
 @app.command(short_help="Train the bridge network + T5 on a release (train extra).")
 def train(
     release: Path = typer.Option(..., help="release folder (shards + manifest.json)"),
@@ -46,6 +59,18 @@ def train(
         "keep", help="QA rows of held-out train episodes: keep | drop | temporal | nontemporal (only those)"
     ),
     holdout_file: Path = typer.Option(None, help="holdout sets file (default: <release>/holdout.json)"),
+    questions_per_qtype: str = typer.Option(
+        None, help="per-qtype overrides of --questions-per-type, e.g. simple_just_before=2"
+    ),
+    shuffle_examples: bool = typer.Option(False, help="shuffle each epoch's examples across episodes"),
+    length_group_batches: int = typer.Option(
+        0, help="after shuffling, order by length within runs of this many batches (0: off)"
+    ),
+    warmup_steps: int = typer.Option(0, help="linear learning-rate warmup over this many optimizer steps"),
+    tied_qk_init: float = typer.Option(
+        0.0, help="start the encoder's query projections as this times its key projections (symbolic "
+                  "words: 1.0, the benchmark's protocol)"
+    ),
     threads: int = typer.Option(None, help="torch threads"),
     resume: bool = typer.Option(False, help="continue from <out>/checkpoints/last.json"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output (off a terminal: a line "
@@ -86,6 +111,11 @@ def train(
             holdout_set=holdout_set,
             holdout_qa=holdout_qa,
             holdout_file=str(holdout_file) if holdout_file else None,
+            questions_per_qtype=_per_qtype(questions_per_qtype),
+            shuffle_examples=shuffle_examples,
+            length_group_batches=length_group_batches,
+            warmup_steps=warmup_steps,
+            tied_qk_init=tied_qk_init,
             threads=threads,
         )
         result = run_train(cfg, resume=resume)

@@ -49,6 +49,24 @@ def test_arms_seeds_curves_and_png(corpus, tmp_path):
     assert "Temporal types at the last epoch" in (out / "report.md").read_text()
     png = (out / "learning-curves.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    # each arm's printed `qagen train` line trains the same configuration
+    import shlex
+
+    from typer.testing import CliRunner
+
+    from qagen.cli import app
+
+    line = rep["runs"]["1"]["symbolic"]["train_cmd"]
+    assert line.startswith("qagen train ") and "--tied-qk-init 1" in line
+    args = shlex.split(line)[1:]
+    again = tmp_path / "again"
+    args[args.index("--out") + 1] = str(again)
+    r = CliRunner().invoke(app, [*args, "--quiet"])
+    assert r.exit_code == 0, r.output
+    first = read_json(out / "seed-1" / "symbolic" / "config.json")
+    second = read_json(again / "config.json")
+    assert {k: v for k, v in first.items() if k not in ("out", "progress")} == {
+        k: v for k, v in second.items() if k not in ("out", "progress")}
 
 
 def test_words_are_the_default_symbolic_arm_and_multihot_an_option(corpus, tmp_path):

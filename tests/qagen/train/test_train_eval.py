@@ -192,3 +192,26 @@ def test_cli_zero_shot_options(corpus, tmp_path):
          "--holdout-set", "0", "--holdout-qa", "some"],
     )  # fmt: skip
     assert bad.exit_code == 1 and "holdout_qa" in bad.output and "nontemporal" in bad.output
+
+
+def test_cli_takes_the_benchmark_protocol(corpus, tmp_path):
+    """Every option of the benchmark's protocol reaches the run's config.json from the CLI."""
+    import json
+
+    from qagen.cli import app
+
+    release, replay = corpus
+    out = tmp_path / "r"
+    r = CliRunner().invoke(app, [
+        "train", "--release", str(release), "--replay", str(replay), "--out", str(out), "--quiet",
+        "--features", "symbolic_tokens", "--model", "tiny", "--epochs", "1", "--batch-size", "16",
+        "--questions-per-qtype", "simple_just_before=2,complex_just_after=0", "--shuffle-examples",
+        "--length-group-batches", "4", "--warmup-steps", "3", "--tied-qk-init", "1.0"])
+    assert r.exit_code == 0, r.output
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["questions_per_qtype"] == {"simple_just_before": 2, "complex_just_after": 0}
+    keys = ("shuffle_examples", "length_group_batches", "warmup_steps", "tied_qk_init")
+    assert [cfg[k] for k in keys] == [True, 4, 3, 1.0]
+    r = CliRunner().invoke(app, ["train", "--release", str(release), "--out", str(out),
+                                 "--questions-per-qtype", "simple_just_before"])
+    assert r.exit_code == 2 and "expected qtype=N" in r.output
