@@ -60,6 +60,9 @@ class _MovedFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     does, and gives the one module object of the new path (never a second copy), its own
     ``__spec__`` kept."""
 
+    def __init__(self) -> None:
+        self._specs: dict[str, Any] = {}  # alias → the new module's own spec, while it loads
+
     def find_spec(self, name: str, path: Any = None, target: Any = None) -> Any:
         head = name.removeprefix("qagen.").partition(".")[0]
         if not name.startswith("qagen.") or head not in _MOVED:
@@ -71,7 +74,6 @@ class _MovedFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         new = _MOVED[head] + (f".{rest}" if rest else "")
         warnings.warn(f"{spec.name} is now {new}", DeprecationWarning, stacklevel=2)
         module = importlib.import_module(new)
-        self._specs = getattr(self, "_specs", {})
         self._specs[spec.name] = module.__spec__
         return module
 

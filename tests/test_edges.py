@@ -97,7 +97,7 @@ def _two_releases(ws: Path) -> None:
 
 BUILD = ["build", "--no-ingest", "--workers", "1"]
 ROWS = [
-    # the table
+    # the bad inputs each command must name in one line
     Row(
         "build-replay-missing",
         "qagen",

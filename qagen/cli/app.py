@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import typer
 
-from qagen.plumbing.cli import TRACEBACK_FLAG, OneLineErrors, need_extra
+from qagen.plumbing.cli import OneLineErrors
 
 app = typer.Typer(
     name="qagen",
@@ -24,4 +24,4 @@ app = typer.Typer(
 )
 
 
-__all__ = ["TRACEBACK_FLAG", "OneLineErrors", "app", "need_extra"]
+__all__ = ["app"]

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import typer
 
-from .app import app, need_extra
+from qagen.plumbing.cli import need_extra
+
+from .app import app
 
 
 @app.command(short_help="Generate the question corpus (Parquet shards + manifest).")

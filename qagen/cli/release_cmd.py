@@ -6,7 +6,9 @@ from pathlib import Path
 
 import typer
 
-from .app import app, need_extra
+from qagen.plumbing.cli import need_extra
+
+from .app import app
 
 
 @app.command(short_help="Rows per split x qtype, and the figure counts.png.")

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import typer
 
-from .app import app, need_extra
+from qagen.plumbing.cli import need_extra
+
+from .app import app
 
 
 @app.command(short_help="A page of one episode: map, path, what it saw, its questions.")

@@ -10,7 +10,9 @@ from pathlib import Path
 
 import typer
 
-from .app import app, need_extra
+from qagen.plumbing.cli import need_extra
+
+from .app import app
 
 _DOMAIN_ERRORS = (OSError, ValueError, LookupError, RuntimeError)
 

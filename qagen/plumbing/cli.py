@@ -1,8 +1,6 @@
-"""The command group of both ``qagen`` and ``replay`` (CLI plumbing: no command lives here).
-
-:class:`OneLineErrors` is the command group of both ``qagen`` and ``replay``: whatever goes
-wrong reaches the user as one line, ``<prog>: error: <what and what to do>``, with exit 2 for
-usage and 1 for data (130 for Ctrl-C). ``--traceback`` anywhere on the command line, or
+"""CLI plumbing, no command: :class:`OneLineErrors` is the command group of both ``qagen`` and
+``replay``. Whatever goes wrong reaches the user as one line, ``<prog>: error: <what and what
+to do>``, with exit 2 for usage and 1 for data (130 for Ctrl-C). ``--traceback`` anywhere on the command line, or
 ``QAGEN_TRACEBACK=1``, shows the full traceback instead (for bug reports).
 """
 

@@ -43,10 +43,12 @@ _WORD_FIXES = {
     "key chain": "keychain",
     "cell phone": "cellphone",
 }
-# State-change suffixes AI2-THOR appends to a type; English puts them first ("sliced apple").
-_STATE_SUFFIXES = ("sliced", "cracked")
+# State-change suffixes AI2-THOR appends to a type ("AppleSliced", "EggCracked"); English puts them
+# first ("sliced apple").
+STATE_SUFFIXES = ("Sliced", "Cracked")
+_STATE_SUFFIXES = tuple(s.lower() for s in STATE_SUFFIXES)
 
-# Receptacles one puts things *in* (the list, plus the other hollow containers of
+# Receptacles one puts things *in* (ALFRED's fillable receptacles, plus the other hollow containers of
 # ALFRED plans: a box, safe, hamper, pot, pan, bowl, cup or mug holds what is put in it).
 IN_RECEPTACLES = frozenset(
     {
@@ -191,9 +193,6 @@ def object_type(object_id: str) -> str:
         return parts[4].split("_", 1)[0]
     return parts[0]
 
-
-# AI2-THOR's types for an object after a state change
-STATE_SUFFIXES = ("Sliced", "Cracked")  # AI2-THOR's types for an object after a state change
 
 # Names annotators use beside the split type name (from reading ALFRED's high_descs).
 ALIASES: dict[str, tuple[str, ...]] = {

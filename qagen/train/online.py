@@ -23,7 +23,7 @@ class OnlineQuestions:
             from qagen.corpus.load import load_split
             from qagen.corpus.priors import Priors
             from qagen.corpus.questions.actions import room_pools
-        except ImportError as e:  # the generator is another issue's module
+        except ImportError as e:  # the trainer runs without the corpus stage's dependencies
             raise RuntimeError(
                 f"--questions online needs qagen.generate, which cannot be imported: {e}"
             ) from e
