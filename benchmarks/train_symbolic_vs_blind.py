@@ -53,6 +53,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from qagen.corpus.extended import NAMES as EXTENDED_QTYPES  # noqa: E402 (reported with --extended)
 from qagen.plumbing.fileio import read_json, write_bytes, write_json  # noqa: E402
 from qagen.plumbing.schema import CATEGORY  # noqa: E402
 
@@ -60,6 +61,7 @@ DEFAULT_QTYPES = [q for q, c in CATEGORY.items() if c in ("object", "action")]
 TEMPORAL_QTYPES = [q for q, c in CATEGORY.items() if c == "temporal"]
 YES_NO = [q for q in CATEGORY if q.endswith("_yes_no")]
 ARMS = ("blind", "scene", "symbolic")
+
 PLACE_ARMS = ("blind", "scene")
 COLUMN = {"valid_seen": "seen", "valid_unseen": "unseen"}
 SCENE_MARGINS = {"object": 15.0, "action": 10.0}  # symbolic over scene, points
@@ -123,7 +125,7 @@ def plot_curves(curves: dict, splits, path: Path) -> None:
 TRAIN_FIELDS = (
     "max_episodes", "epochs", "batch_size", "lr", "warmup_steps", "tied_qk_init", "match_loss",
     "questions_per_type", "questions_per_qtype", "shuffle_examples", "length_group_batches", "questions",
-    "threads",
+    "threads", "extended", "extended_per_type", "max_frame_tokens",
 )  # fmt: skip
 BENCH_DEFAULTS = {"max_episodes": 300, "threads": 1}
 
@@ -173,6 +175,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         action="store_true",
         help="train nothing: rebuild the report and the curves from <out>/<run>/result.json",
     )
+    ap.add_argument(
+        "--extended-frames",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="with --extended: the symbolic arm's text names each object instance at its first sight, "
+        "numbered, and the heat / cool / clean plan steps (frame_instances, frame_plan_steps)",
+    )
     ap.add_argument("--worker", default="", help=argparse.SUPPRESS)  # one run (its key), for the workers
     # 1 thread, not 2: on a shared 2-core machine two intra-op threads oversubscribe the cores and ran
     # ~10x slower (about 1 batch/s against 5-12) while other jobs were running.
@@ -210,6 +219,8 @@ def arm_config(a: argparse.Namespace, arm: str, seed: int, run: Path):
     kw = {f: getattr(a, f) for f in TRAIN_FIELDS}
     if arm != "symbolic":
         kw["features"] = arm
+    elif a.extended and a.extended_frames:  # what counting and the heat / cool / clean steps need
+        kw["frame_instances"] = kw["frame_plan_steps"] = True
     return TrainConfig(
         release=a.release, out=str(run), replay=a.replay, seed=seed, progress=False,
         train_qtypes=_train_qtypes(a, qtypes, temporal if qtypes is not None else ()), **kw,
@@ -249,12 +260,14 @@ def run_one(a: argparse.Namespace, key: str) -> dict:
                 qtypes=(*qtypes, *temporal) if last and qtypes is not None else qtypes,
                 threads=a.threads,
                 progress=False,
+                extended=last,  # the extended types at the last epoch, as the temporal ones
             )
             h = read_json(checkpoint / "checkpoint.json")["history"]
             step = sum(e.get("steps", -(-e["examples"] // a.batch_size)) for e in h)
-            curve.append(
-                {"epoch": epoch, "step": step, "scores": {s: ev["scores"][COLUMN[s]] for s in splits}}
-            )
+            point = {"epoch": epoch, "step": step, "scores": {s: ev["scores"][COLUMN[s]] for s in splits}}
+            if "extended" in ev:
+                point["extended"] = {s: ev["extended"]["scores"].get(COLUMN[s], {}) for s in splits}
+            curve.append(point)
             eval_s[0] += time.perf_counter() - t
 
         t0 = time.perf_counter()
@@ -270,6 +283,7 @@ def run_one(a: argparse.Namespace, key: str) -> dict:
             "examples_per_epoch": res["examples_per_epoch"],
             "final_loss": res["history"][-1]["loss"],
             "scores": curve[-1]["scores"],
+            **({"extended_scores": curve[-1]["extended"]} if "extended" in curve[-1] else {}),
             "config": str(run / "config.json"),
             "train_cmd": (f"ATEN_CPU_CAPABILITY={cap} " if cap else "") + train_command(cfg),
             "eval_cmd": (
@@ -404,6 +418,49 @@ def spread_table(sp: dict) -> list[str]:
     return [*lines, ""]
 
 
+def extended_leads(runs_by_key: dict, arms, splits) -> dict:
+    """``{run: {split: {qtype: {"blind", "scene", "symbolic", "symbolic_over_scene",
+    "symbolic_over_blind"}}}}``: each extended type's exact match % per arm at the last epoch and
+    the symbolic arm's margins in points (only the arms that ran; {} without --extended)."""
+    out: dict = {}
+    for key, runs in runs_by_key.items():
+        if not any("extended_scores" in r for r in runs.values()):
+            continue
+        for s in splits:
+            sc = {f: runs[f].get("extended_scores", {}).get(s, {}) for f in arms}
+            qtypes = [q for q in EXTENDED_QTYPES if any(q in sc[f] for f in arms)]
+            for q in qtypes:
+                cell = {f: round(100 * sc[f][q]["accuracy"], 1) for f in arms if q in sc[f]}
+                for other in PLACE_ARMS:
+                    if "symbolic" in cell and other in cell:
+                        cell[f"symbolic_over_{other}"] = round(cell["symbolic"] - cell[other], 1)
+                cell["n"] = max(sc[f][q].get("n", 0) for f in arms if q in sc[f])
+                out.setdefault(key, {}).setdefault(s, {})[q] = cell
+    return out
+
+
+def extended_table(leads: dict, arms) -> list[str]:
+    """Markdown: per run, split and extended type, each arm's exact match % and the margins."""
+    if not leads:
+        return []
+    margins = [f"symbolic − {o} (points)" for o in PLACE_ARMS if o in arms and "symbolic" in arms]
+    lines = [
+        "Extended types at the last epoch, exact match % (count: the same number; take out: the "
+        "same object), and the symbolic arm's margins:",
+        "",
+        "| run | split | qtype | n | " + " | ".join(arms) + " | " + " | ".join(margins) + " |",
+        "|---|---|---|---:|" + "---:|" * (len(arms) + len(margins)),
+    ]
+    for key, per_split in leads.items():
+        for s, per_q in per_split.items():
+            for q, c in per_q.items():
+                cells = [f"{c[f]:.1f}" if f in c else "-" for f in arms]
+                cells += [f"{c[f'symbolic_over_{o}']:+.1f}" if f"symbolic_over_{o}" in c else "-"
+                          for o in PLACE_ARMS if o in arms and "symbolic" in arms]
+                lines.append(f"| {key} | {s} | {q} | {c['n']} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     a = parse_args(argv)
@@ -527,6 +584,8 @@ def main(argv: list[str] | None = None) -> int:
                 row = [q, s, *cells, fmt(b.get("text")), fmt(b.get("place"))]
                 md.append("| " + " | ".join(row) + " |")
         md.append("")
+    report["extended_leads"] = extended_leads(report["runs"], arms, splits)
+    md += extended_table(report["extended_leads"], arms)
     for name, per_seed in leads.items():
         need = (
             f"needed: {a.margin:+.1f}"

@@ -62,6 +62,16 @@ class TrainConfig:
     max_episodes: int | None = opt(None, "train on a seeded sample of this many episodes (default: all)")
     max_frames: int = opt(32, "cap on frames per episode (window pooling beyond it)")
     max_frame_tokens: int = opt(256, "symbolic_tokens: words of the episode text")
+    frame_instances: bool = opt(
+        False,
+        "symbolic_tokens: each object instance at its first sight, numbered within its type "
+        "(\"apple 1\", \"apple 2\"), not each type once: what \"how many apples did you see?\" needs",
+    )
+    frame_plan_steps: bool = opt(
+        False,
+        "symbolic_tokens: a heat, cool or clean plan step's own words (\"heat apple\") at its first "
+        "state: no low action says them",
+    )
     frame_pool: str | None = opt(None, "pick | max (default: max for symbolic, pick otherwise)")
     bridge_channels: tuple[int, ...] = opt((1024, 128, 32), "the bridge's 1x1 convolution widths")
     model_shape: dict[str, int] | None = opt(
@@ -92,7 +102,15 @@ class TrainConfig:
         8, "after shuffling, order each run of this many batches by episode length (0: off)"
     )
     train_qtypes: tuple[str, ...] | None = opt(
-        None, "comma-separated qtypes to train on (default: all, summaries included)"
+        None, "comma-separated qtypes of --release to train on (default: all, summaries included)"
+    )
+    extended: str | None = opt(
+        None,
+        "a release-shaped folder of the extended config (manifest \"config\": \"extended\"): also "
+        "train on its rows of the sampled episodes (qagen eval scores them too)",
+    )
+    extended_per_type: int = opt(
+        2, "--extended: questions of each extended type per episode per epoch (or --questions-per-qtype)"
     )
     holdout_set: int | None = opt(None, "zero-shot: holdout set id in <release>/holdout.json")
     holdout_qa: str = opt(
@@ -132,11 +150,22 @@ class TrainConfig:
         if self.questions_per_qtype is not None:
             self.questions_per_qtype = {str(k): int(v) for k, v in dict(self.questions_per_qtype).items()}
             unknown = sorted(set(self.questions_per_qtype) - set(CATEGORY))
+            if unknown:  # the extended types' names, from their records (loaded only when asked for)
+                from qagen.corpus.extended import NAMES
+
+                unknown = sorted(set(unknown) - set(NAMES))
             if unknown or any(v < 0 for v in self.questions_per_qtype.values()):
                 raise ValueError(
                     f"config questions_per_qtype: unknown qtypes or negative counts: "
                     f"{', '.join(unknown) or self.questions_per_qtype}"
                 )
+        if self.extended_per_type < 0:
+            raise ValueError(f"config extended_per_type: must be >= 0, got {self.extended_per_type}")
+        if (self.frame_instances or self.frame_plan_steps) and self.features != "symbolic_tokens":
+            raise ValueError(
+                f"config frame_instances / frame_plan_steps: only for symbolic_tokens features, "
+                f"not {self.features!r}"
+            )
         if self.warmup_steps < 0:
             raise ValueError(f"config warmup_steps: must be >= 0, got {self.warmup_steps}")
         if self.model_shape is not None:
@@ -179,7 +208,9 @@ class TrainConfig:
 
 # Fields added after runs were saved, with the value a saved run that lacks them was trained with
 # (not today's default).
-ADDED_LATER: dict[str, Any] = {"match_loss": 0.0}
+ADDED_LATER: dict[str, Any] = {
+    "match_loss": 0.0, "frame_instances": False, "frame_plan_steps": False, "extended": None,
+}
 
 # Fields a resumed run must share with its checkpoint.
 SHAPE_FIELDS = (
@@ -191,6 +222,8 @@ SHAPE_FIELDS = (
     "match_loss",
     "max_frames",
     "max_frame_tokens",
+    "frame_instances",
+    "frame_plan_steps",
     "frame_pool",
     "min_word_count",
     "max_episodes",
@@ -200,4 +233,5 @@ SHAPE_FIELDS = (
     "seed",
     "questions",
     "train_qtypes",
+    "extended",
 )

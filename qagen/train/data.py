@@ -62,6 +62,25 @@ def read_split(release: str | Path, split: str) -> pd.DataFrame:
     return df.sort_values("question_id", kind="stable").reset_index(drop=True)
 
 
+def read_extended(folder: str | Path, split: str) -> pd.DataFrame:
+    """The rows of one split of an extended-config folder (``qagen build --config extended``'s
+    ``<out>/extended``), as :func:`read_split`; a folder of another config, or a row of a type
+    that is not an extended one, is an error naming the folder."""
+    from qagen.corpus.extended import CONFIG, NAMES
+
+    manifest = read_manifest(folder)
+    if manifest.get("config") != CONFIG:
+        raise ValueError(
+            f"{Path(folder) / 'manifest.json'}: config {manifest.get('config')!r}, expected {CONFIG!r} "
+            f"(--extended takes the folder `qagen build --config extended` writes)"
+        )
+    df = read_split(folder, split)
+    unknown = sorted(set(df["qtype"]) - set(NAMES))
+    if unknown:
+        raise ValueError(f"{folder}/{split}: qtype {', '.join(unknown)} is not an extended type")
+    return df
+
+
 def sample_episodes(episode_ids, n: int | None, seed: int) -> list[str]:
     """``n`` episodes chosen by a seeded hash (not directory or id order), returned sorted."""
     ids = sorted(set(episode_ids))
@@ -151,18 +170,23 @@ def epoch_examples(
     epoch: int,
     questions_per_type: int = 1,
     per_qtype: dict[str, int] | None = None,
+    extra_qtypes: tuple[str, ...] = (),
+    extra_per_type: int = 0,
 ) -> list[Example]:
     """One epoch: episodes in a seeded order; from each, one of each summary and k of each question
-    type (``per_qtype[qtype]`` where given, else ``questions_per_type``)."""
+    type (``per_qtype[qtype]`` where given, else ``questions_per_type``), then ``extra_per_type``
+    of each of ``extra_qtypes`` (the extended types; drawn after the nine with the same generator,
+    so the nine's draws do not depend on them)."""
     episodes = sorted(by_episode)
     order = rng_for(seed, "epoch", epoch).permutation(len(episodes))
     out: list[Example] = []
     for i in order:
         ep = episodes[i]
         rng = rng_for(seed, "epoch", epoch, ep)
-        for qtype in (*SUMMARY_QTYPES, *QUESTION_QTYPES):
+        for qtype in (*SUMMARY_QTYPES, *QUESTION_QTYPES, *extra_qtypes):
             pool = by_episode[ep].get(qtype, [])
-            k = 1 if qtype in SUMMARY_QTYPES else questions_per_type
+            k = questions_per_type if qtype in QUESTION_QTYPES else extra_per_type
+            k = 1 if qtype in SUMMARY_QTYPES else k
             k = (per_qtype or {}).get(qtype, k)
             for j in rng.choice(len(pool), size=min(k, len(pool)), replace=False) if pool else ():
                 out.append(pool[int(j)])
@@ -297,6 +321,7 @@ __all__ = [
     "held_qa_qtypes",
     "holdout_path",
     "read_holdout",
+    "read_extended",
     "read_manifest",
     "read_split",
     "rng_for",

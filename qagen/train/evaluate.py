@@ -151,7 +151,12 @@ def evaluate(
     with_held_out: bool = False,
     threads: int | None = None,
     progress: bool = True,
+    extended: bool = True,
+    extended_qtypes=None,
 ) -> dict[str, Any]:
+    """Predict and score (see the module doc). A run trained with ``--extended`` is scored on that
+    folder's rows too, of the same episodes (``extended``: False skips them; ``extended_qtypes``:
+    only those types), in ``report["extended"]`` and ``<out>/extended/predictions/``."""
     if threads:
         torch.set_num_threads(threads)
     ck = load_checkpoint(checkpoint)
@@ -242,9 +247,65 @@ def evaluate(
         if cfg.holdout_set is None:
             trained = "reference"
         report["zero_shot"] = zero_shot(rows, holdout, trained)
+    if cfg.extended and extended:
+        ext_splits = [s for s in splits if s != OOD_SPLIT]
+        report["extended"] = evaluate_extended(
+            model, ck.tokenizer, src, cfg, {s: pools[s] for s in ext_splits}, out / "extended",
+            sampled=max_episodes is not None, qtypes=extended_qtypes, batch_size=batch_size,
+            progress=progress,
+        )  # fmt: skip
     write_json(out / "metrics.json", report)
     write_bytes(out / "metrics.md", render_markdown(report).encode())
     return report
+
+
+def evaluate_extended(
+    model, tokenizer, src: FeatureSource, cfg, pools: dict[str, list[Example]], out: Path,
+    sampled: bool, qtypes=None, batch_size: int = 64, progress: bool = False,
+) -> dict[str, Any]:
+    """The extended folder's rows of each split (of the episodes in ``pools[split]`` where the
+    evaluation ``sampled`` episodes, else every one), predicted and scored by ``qagen score`` on
+    that folder: per type exact match (a count is right only as the same number), per category."""
+    from qagen.plumbing.qtypes import spec
+    from qagen.release.configs import release_types
+
+    from .data import read_extended
+
+    rows: list[dict[str, Any]] = []
+    skipped: list[dict[str, str]] = []
+    with release_types(cfg.extended):
+        for split, pool in pools.items():
+            df = read_extended(cfg.extended, split)
+            if qtypes:
+                df = df[df["qtype"].isin(qtypes)]
+            if sampled:
+                df = df[df["episode_id"].isin({ex.episode_id for ex in pool})]
+            exs, bad = check_features(src, to_examples(df))
+            skipped += bad
+            preds = predict(model, tokenizer, src, exs, cfg, batch_size, progress, f"eval extended {split}")
+            for ex, p in zip(exs, preds, strict=True):
+                rows.append({
+                    "question_id": ex.question_id, "split": split, "column": COLUMN[split],
+                    "episode_id": ex.episode_id, "qtype": ex.qtype, "category": spec(ex.qtype).category,
+                    "question": ex.question, "answer": ex.answer, "prediction": p,
+                    "correct": exact_match(p, ex.answer),
+                })  # fmt: skip
+        rows.sort(key=lambda r: (r["split"], r["column"], r["question_id"]))
+        for split in sorted({r["split"] for r in rows}):
+            part = [r for r in rows if r["split"] == split]
+            write_parquet(
+                out / "predictions" / f"{split}.parquet", pa.Table.from_pylist(part, schema=PRED_SCHEMA)
+            )
+        scored = score_release(
+            cfg.extended,
+            [{k: r[k] for k in ("question_id", "prediction", "column")} for r in rows],
+            splits=[s for s in pools if any(r["split"] == s for r in rows)],
+        )
+    return {
+        "folder": str(cfg.extended),
+        "skipped": skipped,
+        **{k: scored[k] for k in ("coverage", "scores", "ood", "error_overlap", "baselines")},
+    }
 
 
 def zero_shot(rows: list[dict[str, Any]], holdout: dict[str, Any], holdout_qa: str | None) -> dict[str, Any]:
@@ -307,6 +368,9 @@ def render_markdown(report: dict[str, Any]) -> str:
                     f"{pct(hr, 'recall')} ({hr['n']}) | {pct(orc, 'recall')} ({orc['n']}) | "
                     f"{pct(m, 'rougeL')} | {pct(m, 'bleu')} |\n"
                 )
+    ext = report.get("extended")
+    if ext:
+        text += f"\n**Extended types** (`{ext['folder']}`)\n\n" + tables_markdown(ext, ext.get("baselines"))
     if report["skipped"]:
         text += f"\n{len(report['skipped'])} episodes skipped (no features); see metrics.json.\n"
     return text

@@ -47,11 +47,11 @@ import pyarrow.parquet as pq
 import torch
 
 from qagen.plumbing.rooms import room_type
-from qagen.plumbing.text import ACTION_WORDS, camel_words, object_words, words_of_type
+from qagen.plumbing.text import ACTION_WORDS, camel_words, object_type, object_words, words_of_type
 from qagen.sources.replay_tables import states_path
 
 from .data import shard_paths
-from .targets import episodes_path, read_targets
+from .targets import PLAN_STEP_VERBS, episodes_path, read_targets
 
 
 class FeatureMissing(LookupError):
@@ -95,21 +95,35 @@ class FeatureSource:
 
 def read_states(replay: str | Path, split: str) -> dict[str, tuple[list[str], list[list[str]]]]:
     """episode_id → (actions, visible_types), in state order."""
+    cols = _read_state_columns(replay, split, ["action", "visible_types"])
+    return {e: (v[0], v[1]) for e, v in cols.items()}
+
+
+def read_instances(replay: str | Path, split: str) -> dict[str, list[list[str]]]:
+    """episode_id → per state, the ids of the object instances in view (``visible_object_ids``),
+    the per-instance visibility the extended types' "surely seen" is read from
+    (:mod:`qagen.corpus.extended.detail`)."""
+    return {e: v[0] for e, v in _read_state_columns(replay, split, ["visible_object_ids"]).items()}
+
+
+def _read_state_columns(replay: str | Path, split: str, columns: list[str]) -> dict[str, list[list]]:
+    """episode_id → one list per column, in state order (list columns as lists, nulls as [])."""
     path = states_path(replay, split)
     if not path.exists():
         raise FileNotFoundError(f"{path}: replay states table not found (pass --replay)")
-    cols = ["episode_id", "state_idx", "action", "visible_types"]
+    cols = ["episode_id", "state_idx", *columns]
     schema_names = pq.read_schema(path).names
     for c in cols:
         if c not in schema_names:
             raise ValueError(f"{path}: column {c!r} missing")
     d = pq.read_table(path, columns=cols).to_pydict()
     order = sorted(range(len(d["episode_id"])), key=lambda i: (d["episode_id"][i], d["state_idx"][i]))
-    out: dict[str, tuple[list[str], list[list[str]]]] = {}
+    out: dict[str, list[list]] = {}
     for i in order:
-        acts, vis = out.setdefault(d["episode_id"][i], ([], []))
-        acts.append(d["action"][i])
-        vis.append(list(d["visible_types"][i] or []))
+        per = out.setdefault(d["episode_id"][i], [[] for _ in columns])
+        for lst, c in zip(per, columns, strict=True):
+            v = d[c][i]
+            lst.append(list(v or []) if c != "action" else v)
     return out
 
 
@@ -207,7 +221,7 @@ def target_words(target: str) -> str:
     for sep, join in ((">", " into "), (":", " ")):
         if sep in target:
             action, obj = target.split(sep, 1)
-            verb = ACTION_WORDS.get(action) or " ".join(camel_words(action))
+            verb = ACTION_WORDS.get(action) or PLAN_STEP_VERBS.get(action) or " ".join(camel_words(action))
             return verb + join + object_words(obj)
     return " ".join(camel_words(target)) or target.lower()
 
@@ -231,12 +245,46 @@ def state_phrases(targets: list[str]) -> list[str]:
     return out
 
 
+def seen_phrases(vis: list[str], ids: list[str] | None, seen: set[str], counts: dict[str, int]) -> list[str]:
+    """The phrases of one state's first sights. Without ``ids``: each type the first time it is
+    visible ("apple"). With ``ids`` (the state's visible instances): each instance the first time
+    it is visible, numbered within its type ("apple 1", later "apple 2"), so "how many apples did
+    you see?" is the highest number; a visible type the replay names no instance of is written
+    once without a number (an unnamed instance is never counted: the counting questions skip it)."""
+    out = []
+    if ids is None:
+        for t in vis:
+            if t not in seen:
+                seen.add(t)
+                out.append(words_of_type(t))
+        return out
+    by_type: dict[str, list[str]] = {}
+    for i in sorted(ids):
+        by_type.setdefault(object_type(i), []).append(i)
+    # the state's types in its visible_types order, then any instance whose type it does not list
+    for t in [*vis, *sorted(set(by_type) - set(vis))]:
+        for i in by_type.pop(t, ()):
+            if i not in seen:
+                seen.add(i)
+                counts[t] = counts.get(t, 0) + 1
+                out.append(f"{words_of_type(t)} {counts[t]}")
+        if t not in counts and t not in seen:
+            seen.add(t)
+            out.append(words_of_type(t))
+    return out
+
+
 def episode_words(
-    visible: list[list[str]], targets: list[list[str]] | None, max_words: int
+    visible: list[list[str]],
+    targets: list[list[str]] | None,
+    max_words: int,
+    instances: list[list[str]] | None = None,
 ) -> str:
     """The episode as comma-separated phrases in state order (see the module doc), capped at
-    ``max_words`` words; the cap keeps whole phrases."""
+    ``max_words`` words; the cap keeps whole phrases. ``instances`` (per state, the visible
+    instance ids): first sights per instance, numbered (:func:`seen_phrases`)."""
     seen: set[str] = set()
+    counts: dict[str, int] = {}
     prev: list[str] = []
     phrases: list[str] = []
     for k, vis in enumerate(visible):
@@ -244,10 +292,7 @@ def episode_words(
         if ts and ts != prev:
             phrases += state_phrases(ts)
         prev = ts
-        for t in vis:
-            if t not in seen:
-                seen.add(t)
-                phrases.append(words_of_type(t))
+        phrases += seen_phrases(vis, instances[k] if instances is not None else None, seen, counts)
     out: list[str] = []
     n = 0
     for p in phrases:
@@ -263,19 +308,25 @@ class SymbolicTokenFeatures(FeatureSource):
     kind = "symbolic_tokens"
     tokens = True
 
-    def __init__(self, replay: str | Path, max_words: int):
+    def __init__(self, replay: str | Path, max_words: int, instances: bool = False, plan_steps: bool = False):
         self.replay = Path(replay)
         self.max_words = int(max_words)
+        self.instances, self.plan_steps = bool(instances), bool(plan_steps)
         self.shape = (0, 0, 0)  # no bridge: the model embeds the words
         self._states: dict[str, dict[str, tuple[list[str], list[list[str]]]]] = {}
         self._targets: dict[str, dict[str, list[list[str]]] | None] = {}
+        self._instances: dict[str, dict[str, list[list[str]]]] = {}
 
     def _split(self, split: str):
         if split not in self._states:
             self._states[split] = read_states(self.replay, split)
             self._targets[split] = (
-                read_targets(self.replay, split) if episodes_path(self.replay, split).exists() else None
+                read_targets(self.replay, split, self.plan_steps)
+                if episodes_path(self.replay, split).exists()
+                else None
             )
+            if self.instances:
+                self._instances[split] = read_instances(self.replay, split)
         return self._states[split], self._targets[split]
 
     def frames(self, split: str, episode_id: str, task_path: str = "") -> str:  # type: ignore[override]
@@ -292,10 +343,13 @@ class SymbolicTokenFeatures(FeatureSource):
                     f"{'no low actions' if per_state is None else f'{len(per_state)} targets'} "
                     f"for {len(acts)} states"
                 )
-        return episode_words(vis, per_state, self.max_words)
+        ids = self._instances[split][episode_id] if self.instances else None
+        return episode_words(vis, per_state, self.max_words, ids)
 
     def describe(self) -> dict[str, Any]:
-        return {**super().describe(), "max_words": self.max_words}
+        # the two options only when on: a checkpoint of the nine types' protocol reads as before
+        extra = {k: True for k in ("instances", "plan_steps") if getattr(self, k)}
+        return {**super().describe(), "max_words": self.max_words, **extra}
 
 
 # ---------------------------------------------------------------- precomputed
@@ -461,7 +515,9 @@ def _make_base(kind: str, cfg, train_episodes) -> FeatureSource:
     if kind == "symbolic_tokens":
         if not cfg.replay:
             raise ValueError("symbolic_tokens features need the replay tables: pass --replay DIR")
-        return SymbolicTokenFeatures(cfg.replay, cfg.max_frame_tokens)
+        return SymbolicTokenFeatures(
+            cfg.replay, cfg.max_frame_tokens, cfg.frame_instances, cfg.frame_plan_steps
+        )
     if not cfg.features_dir:
         raise ValueError("precomputed features need --features-dir DIR")
     src = PrecomputedFeatures(cfg.features_dir, cfg.max_frames, cfg.pool)
@@ -483,7 +539,9 @@ def features_from_description(desc: dict[str, Any], cfg) -> FeatureSource:
     if kind == "symbolic_tokens":
         if not cfg.replay:
             raise ValueError("symbolic_tokens features need the replay tables: pass --replay DIR")
-        return SymbolicTokenFeatures(cfg.replay, desc["max_words"])
+        return SymbolicTokenFeatures(
+            cfg.replay, desc["max_words"], desc.get("instances", False), desc.get("plan_steps", False)
+        )
     if not cfg.features_dir:
         raise ValueError("precomputed features need --features-dir DIR")
     return PrecomputedFeatures(cfg.features_dir, cfg.max_frames, cfg.pool, shape=desc["shape"])

@@ -19,17 +19,31 @@ import pyarrow.parquet as pq
 from qagen.plumbing.text import object_type
 from qagen.sources.replay_tables import episodes_path
 
+# Plan steps whose verb no low action says: heating is "open microwave, put apple into microwave,
+# turn on microwave, ...", never "heat". With ``plan_steps`` the step's own token ("HeatObject:apple",
+# the plan's argument) opens its first state, as "did you heat the apple?" names it.
+PLAN_STEP_VERBS = {"HeatObject": "heat", "CoolObject": "cool", "CleanObject": "clean"}
 
-def state_targets(episode: dict) -> list[list[str]]:
-    """One list of target tokens per state (low actions + the final state, which has none)."""
+
+def state_targets(episode: dict, plan_steps: bool = False) -> list[list[str]]:
+    """One list of target tokens per state (low actions + the final state, which has none);
+    ``plan_steps``: a heat, cool or clean step's token first in the state its first low action
+    is taken from."""
     goto = {
         int(h["high_idx"]): str(h["args"][0])
         for h in episode.get("high_pddl", ())
         if h.get("action") == "GotoLocation" and h.get("args")
     }
+    steps = {
+        int(h["high_idx"]): f"{h['action']}:{h['args'][0]}"
+        for h in episode.get("high_pddl", ())
+        if plan_steps and h.get("action") in PLAN_STEP_VERBS and h.get("args")
+    }
     out: list[list[str]] = []
     for low in episode["low_actions"]:
         t = []
+        if int(low["high_idx"]) in steps:
+            t.append(steps.pop(int(low["high_idx"])))
         if low.get("object_id"):
             t.append(f"{low['action']}:{object_type(low['object_id'])}")
         if low.get("receptacle_object_id"):
@@ -41,8 +55,9 @@ def state_targets(episode: dict) -> list[list[str]]:
     return out
 
 
-def read_targets(replay: str | Path, split: str) -> dict[str, list[list[str]]]:
-    """episode_id → per-state target tokens, for the split's ok episodes."""
+def read_targets(replay: str | Path, split: str, plan_steps: bool = False) -> dict[str, list[list[str]]]:
+    """episode_id → per-state target tokens, for the split's ok episodes (``plan_steps``: see
+    :func:`state_targets`)."""
     path = episodes_path(replay, split)
     if not path.exists():
         raise FileNotFoundError(f"{path}: episodes table not found (the symbolic targets need it)")
@@ -56,7 +71,7 @@ def read_targets(replay: str | Path, split: str) -> dict[str, list[list[str]]]:
         if status != "ok":
             continue
         try:
-            out[ep] = state_targets(orjson.loads(text))
+            out[ep] = state_targets(orjson.loads(text), plan_steps)
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"{path}: episode {ep}: field 'low_actions' unreadable ({e})") from e
     return out

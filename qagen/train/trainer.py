@@ -10,7 +10,7 @@ import torch
 
 from qagen.plumbing import progress
 from qagen.plumbing.fileio import write_json
-from qagen.plumbing.schema import SUMMARY_QTYPES
+from qagen.plumbing.schema import QUESTION_QTYPES
 
 from .checkpoint import check_resumable, load_checkpoint, resolve, save_checkpoint
 from .config import TrainConfig
@@ -22,6 +22,7 @@ from .data import (
     epoch_examples,
     group_by_episode,
     held_qa_qtypes,
+    read_extended,
     read_holdout,
     read_split,
     rng_for,
@@ -74,7 +75,22 @@ def train_examples(cfg: TrainConfig) -> tuple[list[Example], dict[str, Any]]:
         held = held_train_episodes(cfg)
         df = apply_holdout(df, held, cfg.holdout_qa)
         info["holdout_train_episodes"] = len(held & keep)
-    return to_examples(df), info
+    examples = to_examples(df)
+    if cfg.extended:
+        ext = read_extended(cfg.extended, "train")
+        ext = ext[ext["episode_id"].isin(keep)]
+        info["extended_rows"] = len(ext)
+        examples += to_examples(ext)
+    return examples, info
+
+
+def extended_qtypes(cfg: TrainConfig) -> tuple[str, ...]:
+    """The extended types a run draws from, in their records' order (none without --extended)."""
+    if not cfg.extended:
+        return ()
+    from qagen.corpus.extended import NAMES
+
+    return NAMES
 
 
 def check_features(src: FeatureSource, examples: list[Example]) -> tuple[list[Example], list[dict[str, str]]]:
@@ -110,7 +126,8 @@ def _online_pool(
         fresh = online.questions(ep, seed, epoch)
         if ep in held:
             fresh = {q: v for q, v in fresh.items() if q in held_qtypes}
-        out[ep] = {**{q: v for q, v in d.items() if q in SUMMARY_QTYPES}, **fresh}
+        # the shards' summaries and extended rows stay; the nine types come fresh
+        out[ep] = {**{q: v for q, v in d.items() if q not in QUESTION_QTYPES}, **fresh}
     return out
 
 
@@ -178,7 +195,10 @@ def _epoch_order(cfg: TrainConfig, by_episode, online, epoch: int, frame_len) ->
     if online is not None:
         held, held_qtypes = held_train_episodes(cfg), held_qa_qtypes(cfg.holdout_qa)
         pool = _online_pool(by_episode, online, cfg.seed, epoch, held, held_qtypes)
-    exs = epoch_examples(pool, cfg.seed, epoch, cfg.questions_per_type, cfg.questions_per_qtype)
+    exs = epoch_examples(
+        pool, cfg.seed, epoch, cfg.questions_per_type, cfg.questions_per_qtype,
+        extended_qtypes(cfg), cfg.extended_per_type,
+    )  # fmt: skip
     if cfg.shuffle_examples:
         exs = [exs[i] for i in rng_for(cfg.seed, "shuffle", epoch).permutation(len(exs))]
         if cfg.length_group_batches > 1:
