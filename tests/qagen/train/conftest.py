@@ -37,3 +37,12 @@ def cfg_factory(corpus, tmp_path):
         return TrainConfig(**base)
 
     return make
+
+
+@pytest.fixture(scope="session")
+def extended_corpus(tmp_path_factory):
+    """(release, replay, extended folder): :func:`corpus`'s with several instances per type in the
+    states and a folder of the six extended types (``synth.write_extended_corpus``)."""
+    from .synth import write_extended_corpus
+
+    return write_extended_corpus(tmp_path_factory.mktemp("extended"))
