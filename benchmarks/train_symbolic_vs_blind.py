@@ -35,6 +35,13 @@ question would let them pass 0.60.
     python benchmarks/train_symbolic_vs_blind.py --release releases/v4 --replay build/release-replay \\
         --out build/bench-train --require-scene-margins
 
+``--extended FOLDER`` (a folder of the extended config, ``qagen build --config extended``'s
+``<out>/extended``) trains every arm on its rows too (``--extended-per-type`` of each of its six
+types per episode per epoch), gives the symbolic arm's text each object instance at its first
+sight and the heat / cool / clean plan steps (``--no-extended-frames``: the nine's text), and
+reports every extended type at the last epoch for the three arms, with the symbolic arm's margins
+over blind and scene per type (``docs/train-results.md``, "The extended types").
+
 Writes ``<out>/seed-<s>/<arm>/`` (runs, their ``config.json`` with every training setting, and
 per-epoch evals), ``<out>/report.md`` / ``report.json`` (the tables, the curves, wall seconds)
 and the PNG; exits 1 when symbolic does not lead blind by ``--margin`` (or, with

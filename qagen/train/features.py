@@ -27,7 +27,11 @@ max_frames``; the bridge network adapts to any ``C, H, W``.
   ~600 channels through the paper's bridge, made for 7×7 image maps, is learnt far slower):
   "was there a drawer?" becomes a match between two identical embeddings. The same
   information as ``symbolic``, still perfect perception. Its "frames" are a text, which the
-  collator tokenizes; the model embeds them in place of the bridge.
+  collator tokenizes; the model embeds them in place of the bridge. Two options, off by default,
+  add what the extended question types ask: ``instances`` writes each object instance at its
+  first sight, numbered within its type ("apple 1", "apple 2"), from the states'
+  ``visible_object_ids``; ``plan_steps`` writes a heat, cool or clean plan step's words ("heat
+  apple"), which no low action says.
 
 Frame selection: one frame per state (or per stored feature) when there are at most
 ``max_frames``; otherwise the sequence is cut into ``max_frames`` contiguous windows of
@@ -245,12 +249,20 @@ def state_phrases(targets: list[str]) -> list[str]:
     return out
 
 
+# The counting questions ask 0 to 3 of a type and never a sliced or cracked one (a state change
+# makes pieces): a 4th instance says "more than 3", later ones and pieces would only lengthen the text.
+MAX_INSTANCE = 4
+UNCOUNTED_SUFFIXES = ("Sliced", "Cracked")
+
+
 def seen_phrases(vis: list[str], ids: list[str] | None, seen: set[str], counts: dict[str, int]) -> list[str]:
     """The phrases of one state's first sights. Without ``ids``: each type the first time it is
-    visible ("apple"). With ``ids`` (the state's visible instances): each instance the first time
-    it is visible, numbered within its type ("apple 1", later "apple 2"), so "how many apples did
-    you see?" is the highest number; a visible type the replay names no instance of is written
-    once without a number (an unnamed instance is never counted: the counting questions skip it)."""
+    visible ("apple"). With ``ids`` (the state's visible instances): besides, each later instance
+    of a type the first time it is visible, numbered ("apple 2", "apple 3"), so "how many apples
+    did you see?" is the highest number, 1 for the type alone, 0 for none (up to
+    :data:`MAX_INSTANCE`; pieces of a sliced or cracked object are not numbered). The first instance is
+    the type's own first mention, so the nine types' text is the same words with the later
+    instances left out (and a type in view without a named instance is only that mention)."""
     out = []
     if ids is None:
         for t in vis:
@@ -263,14 +275,15 @@ def seen_phrases(vis: list[str], ids: list[str] | None, seen: set[str], counts: 
         by_type.setdefault(object_type(i), []).append(i)
     # the state's types in its visible_types order, then any instance whose type it does not list
     for t in [*vis, *sorted(set(by_type) - set(vis))]:
+        if t not in seen:  # the type's first mention: its first instance, or an unnamed one
+            seen.add(t)
+            out.append(words_of_type(t))
         for i in by_type.pop(t, ()):
             if i not in seen:
                 seen.add(i)
                 counts[t] = counts.get(t, 0) + 1
-                out.append(f"{words_of_type(t)} {counts[t]}")
-        if t not in counts and t not in seen:
-            seen.add(t)
-            out.append(words_of_type(t))
+                if 1 < counts[t] <= MAX_INSTANCE and not t.endswith(UNCOUNTED_SUFFIXES):
+                    out.append(f"{words_of_type(t)} {counts[t]}")
     return out
 
 

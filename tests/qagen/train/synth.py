@@ -171,7 +171,8 @@ def _extended_rows(split: str, ep: str, states: list[dict]) -> list[dict]:
 
     def add(qtype: str, k: int, q: str, a: str, objects=()):
         r = _row(split, ep, "object_yes_no", k, q, a, objects=objects)
-        rows.append({**r, "question_id": f"{ep}/{qtype}/{k:02d}", "qtype": qtype, "category": CATEGORY_EXT[qtype]})
+        qid = f"{ep}/{qtype}/{k:02d}"
+        rows.append({**r, "question_id": qid, "qtype": qtype, "category": CATEGORY_EXT[qtype]})
 
     for k, t in enumerate(TYPES[:4]):
         add("count", k, f"how many {t.lower()}s did you see?", str(len(ids.get(t, ()))), (t,))

@@ -24,13 +24,14 @@ EXTENDED = ("order_yes_no", "order_either_or", "count", "object_state_yes_no", "
 
 
 def test_instances_are_numbered_at_their_first_sight():
-    vis = [["Apple", "Mug"], ["Apple"], ["Apple", "Bowl"], ["Mug"]]
-    ids = [["Apple|a", "Mug|m"], ["Apple|a", "Apple|b"], ["Apple|c"], ["Mug|m"]]
-    tgt = [[], ["PickupObject:Apple"], [], []]
-    # Bowl is in view without a named instance: written once, unnumbered (never counted)
-    assert episode_words(vis, tgt, 100, ids) == "apple 1, mug 1, pick up apple, apple 2, apple 3, bowl"
-    # without instances, as before: each type once
-    assert episode_words(vis, tgt, 100) == "apple, mug, pick up apple, bowl"
+    vis = [["Apple", "Mug"], ["Apple"], ["Apple", "Bowl"], ["Mug"], ["Cup"]]
+    ids = [["Apple|a", "Mug|m"], ["Apple|a", "Apple|b"], ["Apple|c"], ["Mug|m"], ["Cup|x", "Cup|y"]]
+    tgt = [[], ["PickupObject:Apple"], [], [], []]
+    # the first instance is the type's mention; Bowl is in view without a named instance: once
+    text = "apple, mug, pick up apple, apple 2, apple 3, bowl, cup, cup 2"
+    assert episode_words(vis, tgt, 100, ids) == text
+    # without instances, as before: each type once, the same words with the later instances left out
+    assert episode_words(vis, tgt, 100) == "apple, mug, pick up apple, bowl, cup"
 
 
 def test_plan_steps_name_heat_cool_clean_once_at_their_first_state():
@@ -42,7 +43,8 @@ def test_plan_steps_name_heat_cool_clean_once_at_their_first_state():
         "low_actions": [low(0, 0, "PickupObject", "Apple|1"), low(1, 1, "OpenObject", "Microwave|1"),
                         low(2, 1, "ToggleObjectOn", "Microwave|1")],
     }  # fmt: skip
-    assert state_targets(ep) == [["PickupObject:Apple"], ["OpenObject:Microwave"], ["ToggleObjectOn:Microwave"], []]
+    off = [["PickupObject:Apple"], ["OpenObject:Microwave"], ["ToggleObjectOn:Microwave"], []]
+    assert state_targets(ep) == off
     on = state_targets(ep, plan_steps=True)
     assert on == [["PickupObject:Apple"], ["HeatObject:apple", "OpenObject:Microwave"],
                   ["ToggleObjectOn:Microwave"], []]  # fmt: skip
@@ -87,7 +89,7 @@ def test_read_extended_wants_a_folder_of_that_config(extended_corpus):
 
 def test_the_numbered_text_gives_every_count_answer(extended_corpus):
     """The count rows' answers, from the distinct instances in the states, are the highest number
-    the frames write after the type (0: the type not in the text)."""
+    the frames write after the type (1: the type alone; 0: the type not in the text)."""
     _, replay, folder = extended_corpus
     src = SymbolicTokenFeatures(replay, 256, instances=True)
     rows = read_extended(folder, "valid_seen")
@@ -96,8 +98,9 @@ def test_the_numbered_text_gives_every_count_answer(extended_corpus):
     for r in rows.itertuples():
         words = re.match(r"how many (.+)s did you see\?", r.question)[1]
         text = src.frames("valid_seen", r.episode_id)
-        nums = [int(n) for n in re.findall(rf"(?:^|, ){words} (\d+)", text)]
-        assert str(max(nums, default=0)) == r.answer, (r.question, text)
+        phrases = text.split(", ")
+        nums = [int(x.rsplit(" ", 1)[1]) for x in phrases if re.fullmatch(rf"{words} \d+", x)]
+        assert str(max(nums, default=int(words in phrases))) == r.answer, (r.question, text)
 
 
 def _cfg(release, replay, folder, out, **kw):
@@ -132,7 +135,8 @@ def test_train_and_eval_with_the_extended_rows(extended_corpus, tmp_path):
         scores = rep["extended"]["scores"][col]
         for q in EXTENDED:
             got = preds[preds["qtype"] == q]
-            assert scores[q]["n"] == len(got) and scores[q]["accuracy"] == pytest.approx(got["correct"].mean())
+            assert scores[q]["n"] == len(got)
+            assert scores[q]["accuracy"] == pytest.approx(got["correct"].mean())
         assert preds.loc[preds["qtype"] == "count", "category"].eq("object").all()
     assert "Extended types" in (tmp_path / "eval/metrics.md").read_text()
     # the nine types' scores do not see the extended rows
