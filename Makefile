@@ -6,10 +6,10 @@ EXTRAS ?= dev,train,score,audit,stats,loaders,ray,thor
 BUILD ?= build
 # The newest release: `make release` writes it, and stats/audit/show/train-smoke read it. An older
 # one (releases/v1) stays as committed; it is remade by checking out its commit (README, "Releases").
-RELEASE ?= releases/v5
+RELEASE ?= releases/v6
 # The release the new one's card compares with (previous.json: its summary, and the rows of it that
-# the new object states would no longer ask). Making releases/v5: RELEASE=releases/v5 PREVIOUS=releases/v4.
-PREVIOUS ?= releases/v4
+# the new object states would no longer ask). Making releases/v6: RELEASE=releases/v6 PREVIOUS=releases/v5.
+PREVIOUS ?= releases/v5
 SPLITS ?= train,valid_seen,valid_unseen
 SEED ?= 0
 MAX_PER_TYPE ?= 14
@@ -37,14 +37,16 @@ replay: data
 	$(VENV)/bin/replay --splits $(SPLITS) --out $(BUILD)/replay --alfred "$(ALFRED_DATA)"
 	$(VENV)/bin/replay report $(BUILD)/replay
 
-build: replay
+build: replay  ## the nine types, then the extended config into <corpus>/extended (named in its manifest)
 	$(VENV)/bin/qagen build --alfred "$(ALFRED_DATA)" --replay $(BUILD)/replay --out $(BUILD)/corpus --force \
 		--max-per-type $(MAX_PER_TYPE) --seed $(SEED)
+	$(VENV)/bin/qagen build --config extended --replay $(BUILD)/replay --out $(BUILD)/corpus --force \
+		--priors $(BUILD)/corpus/priors.json --seed $(SEED)
 
 validate:
 	$(VENV)/bin/qagen validate $(BUILD)/corpus --alfred "$(ALFRED_DATA)" --replay $(BUILD)/replay
 
-release: data  ## the only way a release is produced: data → replay → build → validate (+ fidelity, stats, holdout, previous, audit, card, checksums, README tables)
+release: data  ## the only way a release is produced: data → replay → build (nine types + extended) → validate (+ fidelity, stats, holdout, previous, audit, card, checksums, README tables)
 	@! grep -qs "  $(notdir $(RELEASE))/" $(dir $(RELEASE))SHA256SUMS || \
 		{ echo "$(RELEASE) is a made release (SHA256SUMS records it): name a new RELEASE"; exit 1; }
 	rm -rf $(BUILD)/release-replay $(RELEASE).tmp
@@ -52,6 +54,9 @@ release: data  ## the only way a release is produced: data → replay → build 
 	$(VENV)/bin/replay report $(BUILD)/release-replay --alfred "$(ALFRED_DATA)" > /dev/null
 	$(VENV)/bin/qagen build --alfred "$(ALFRED_DATA)" --replay $(BUILD)/release-replay --out $(RELEASE).tmp \
 		--max-per-type 14 --seed 0
+	# the extended config: $(RELEASE).tmp/extended, a release-shaped folder the release's manifest names
+	$(VENV)/bin/qagen build --config extended --replay $(BUILD)/release-replay --out $(RELEASE).tmp \
+		--priors $(RELEASE).tmp/priors.json --seed 0
 	$(VENV)/bin/qagen validate $(RELEASE).tmp --alfred "$(ALFRED_DATA)" --replay $(BUILD)/release-replay
 	cp $(BUILD)/release-replay/report.json $(RELEASE).tmp/fidelity.json
 	$(VENV)/bin/qagen stats $(RELEASE).tmp

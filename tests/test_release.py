@@ -1,8 +1,9 @@
 """releases/: every release validates on its own, keeps every file (card included) as it was
 made (releases/SHA256SUMS) and stays small; the newest (highest version) is exactly what the
 pipeline at hand rebuilds from ALFRED (the committed shards' sha256, the manifest byte for byte,
-re-derived answers). An older release is reproduced from the commit that made it (README,
-"Releases and versions"), not from this code."""
+the configs it carries beside the nine types, ``extended/``, likewise; re-derived answers). An
+older release is reproduced from the commit that made it (README, "Releases and versions"), not
+from this code."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import pytest
 from qagen.plumbing.fileio import read_json
 from qagen.plumbing.releases import (
     RULES_FILE,
+    named_configs,
     recorded_sums,
     release_dirs,
     release_rules,
@@ -117,6 +119,20 @@ def test_rebuild_from_alfred_reproduces_every_shard(newest, full_replay, alfred,
     out = tmp_path / "rebuilt"
     committed = read_json(newest / "manifest.json")
     build(full_replay, out, alfred=alfred, max_per_type=committed["max_per_type"], seed=0, progress=False)
+    configs = named_configs(committed)
+    if configs:  # the configs it carries, built as `make release` builds them (into <out>/<name>/)
+        from qagen.corpus.extended.build import build_extended
+
+        assert set(configs) == {"extended"}, configs
+        build_extended(full_replay, out, priors=out / "priors.json", seed=committed["seed"])
+        for name, entry in configs.items():
+            sub = read_json(newest / entry["path"])
+            assert _sha(out / entry["path"]) == entry["sha256"] == _sha(newest / entry["path"]), name
+            for s in sub["shards"] + sub["episode_shards"]:
+                path = Path(entry["path"]).parent / s["path"]
+                assert _sha(newest / path) == s["sha256"] == _sha(out / path), path
+            for f in ("priors.json", RULES_FILE):
+                assert _sha(out / name / f) == _sha(newest / name / f), f"{name}/{f}"
     rebuilt = read_json(out / "manifest.json")
     assert [(s["path"], s["sha256"]) for s in rebuilt["shards"]] == [
         (s["path"], s["sha256"]) for s in committed["shards"]

@@ -19,7 +19,8 @@ def audit(
     eval_splits: str = typer.Option("valid_seen,valid_unseen", help="comma-separated splits to score"),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON instead of Markdown"),
     write_card: bool = typer.Option(
-        False, "--write-card", help="write <release>/audit.json and regenerate <release>/README.md"
+        False, "--write-card", help="write <release>/audit.json (and each config's, e.g. "
+        "<release>/extended/audit.json) and regenerate <release>/README.md"
     ),
     check: bool = typer.Option(
         False, help="exit 1 when a type misses its target without a documented reason"
@@ -38,13 +39,15 @@ def audit(
     from qagen.release.audit import audit_markdown
 
     progress.set_quiet(quiet)
-    result = run_audit(release, train_split, [s for s in eval_splits.split(",") if s], progress=not quiet)
-    if write_card:
-        from qagen.plumbing.fileio import write_json
+    evals = [s for s in eval_splits.split(",") if s]
+    if write_card:  # the release's audit.json and its configs' (the card reads both)
+        from qagen.release.audit import write_audit
         from qagen.release.card import write_card as write_card_file
 
-        write_json(release / "audit.json", result)
+        result = write_audit(release, train_split, evals, progress=not quiet)
         write_card_file(release)
+    else:
+        result = run_audit(release, train_split, evals, progress=not quiet)
     typer.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else audit_markdown(result))
     if write_card:
         typer.echo(f"wrote {release / 'audit.json'} and {release / 'README.md'}", err=True)

@@ -23,7 +23,9 @@ from .questions.base import EvidenceContext
 from .rows import row_dict
 from .visibility import EpisodeStates, Visibility
 
-GENERATOR_VERSION = "5.0"
+# 6.0: the release carries the extended config (qagen/corpus/extended) beside the nine types, whose
+# rules and rows are 5.0's.
+GENERATOR_VERSION = "6.0"
 # Reasons the base itself gives, beside the generators' own.
 ALL_ASKED = "every question already asked by an earlier type"
 NO_PAIR = "no yes/no pair left once repeats are dropped"

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import DataError
-from .fileio import read_json, write_bytes
+from .fileio import read_json, write_bytes, write_json
 
 _NAME = re.compile(r"^v([1-9][0-9]*)$")
 # Manifests written before the build recorded the replay model's version (releases/v1) were
@@ -27,6 +27,10 @@ RULE_KEYS = {"own_caps": dict, "columns": list, "objects": dict}
 RULES_TABLE = Path(__file__).resolve().parents[1] / "data" / "release_rules.json"
 # Beside the releases: every file of every committed release, by sha256 (``sha256sum -c``).
 SUMS_FILE = "SHA256SUMS"
+# A release may carry more configs than its nine types, each a release-shaped folder of its own
+# (``<release>/extended/``: manifest with ``"config": "extended"``, shards, priors, episodes config);
+# the release's manifest names each under this key with the sha256 of the config's manifest.
+CONFIGS_KEY = "configs"
 
 
 def release_number(path: str | Path) -> int | None:
@@ -83,13 +87,24 @@ def _checked(rules: Any, path: Path, where: str = "") -> dict[str, Any]:
     return rules
 
 
-def sums_of(release: str | Path) -> dict[str, str]:
-    """sha256 of every file of ``release``, by its path relative to the release's parent
-    (``v4/README.md``), in path order: the lines :data:`SUMS_FILE` holds for it."""
+def sums_of(release: str | Path, base: str | Path | None = None) -> dict[str, str]:
+    """sha256 of every file of ``release``, by its path relative to ``base`` (default: the release's
+    parent, ``v4/README.md``), in path order: the lines :data:`SUMS_FILE` holds for it."""
     release = Path(release)
+    base = release.parent if base is None else Path(base)
     files = sorted(p for p in release.rglob("*") if p.is_file())
-    return {p.relative_to(release.parent).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+    return {p.relative_to(base).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in files}
+
+
+def _sums_base(release: Path) -> Path | None:
+    """The folder whose :data:`SUMS_FILE` would record ``release``: its parent (``releases/`` for
+    ``releases/v6``), or for a config folder inside a release (``releases/v6/extended``) its
+    grandparent."""
+    for base in (release.parent, release.parent.parent):
+        if (base / SUMS_FILE).is_file():
+            return base
+    return None
 
 
 def recorded_sums(root: str | Path) -> dict[str, str]:
@@ -109,14 +124,15 @@ def sum_problems(release: str | Path) -> tuple[int, list[str]] | None:
     files differ from that record: a file changed, missing or added (None when it records
     nothing of this release)."""
     release = Path(release)
-    if not (release.parent / SUMS_FILE).is_file():
+    base = _sums_base(release)
+    if base is None:
         return None
-    prefix = release.name + "/"
-    want = {k: v for k, v in recorded_sums(release.parent).items() if k.startswith(prefix)}
+    prefix = release.resolve().relative_to(base.resolve()).as_posix() + "/"
+    want = {k: v for k, v in recorded_sums(base).items() if k.startswith(prefix)}
     if not want:
         return None
-    have = sums_of(release)
-    where = release.parent / SUMS_FILE
+    have = sums_of(release, base)
+    where = base / SUMS_FILE
     return len(want), ([f"{k}: sha256 differs from {where}" for k in sorted(want)
                         if k in have and have[k] != want[k]]
                        + [f"{k}: missing (recorded in {where})" for k in sorted(set(want) - set(have))]
@@ -136,6 +152,28 @@ def record_sums(release: str | Path) -> Path:
     return path
 
 
+def named_configs(manifest: dict[str, Any]) -> dict[str, dict[str, str]]:
+    """The configs beyond the nine types that a release's manifest names: name → ``{"path":
+    "<name>/manifest.json", "sha256": ...}`` ({} for a release of the nine types alone)."""
+    return dict(manifest.get(CONFIGS_KEY) or {})
+
+
+def record_config(release: str | Path, name: str) -> dict[str, Any]:
+    """Name the config folder ``<release>/<name>/`` (its manifest written) in ``release``'s
+    manifest, with its manifest's sha256, so that validate and the release's readers find it;
+    return the updated manifest. A folder whose own manifest names a config is refused."""
+    release = Path(release)
+    path, sub = release / "manifest.json", release / name / "manifest.json"
+    manifest = read_json(path)
+    if manifest.get("config") is not None:
+        raise DataError(f"{path}: config: {manifest['config']!r}; only a release of the nine types "
+                        f"carries other configs")
+    entry = {"path": f"{name}/manifest.json", "sha256": hashlib.sha256(sub.read_bytes()).hexdigest()}
+    manifest[CONFIGS_KEY] = {**named_configs(manifest), name: entry}
+    write_json(path, manifest)
+    return manifest
+
+
 def replay_model_versions(manifest: dict[str, Any]) -> dict[str, str]:
     """The replay model version each split was built from (``inputs.replay.<split>``)."""
     replay = manifest.get("inputs", {}).get("replay", {})
@@ -143,6 +181,7 @@ def replay_model_versions(manifest: dict[str, Any]) -> dict[str, str]:
     return {s: str(e.get("replay_model_version", first)) for s, e in sorted(replay.items())}
 
 
-__all__ = ["FIRST_REPLAY_MODEL_VERSION", "RULES_FILE", "RULES_TABLE", "RULE_KEYS", "SUMS_FILE", "cap_of",
-           "newest_release", "record_sums", "recorded_sums", "release_dirs", "release_number",
-           "release_rules", "replay_model_versions", "sum_problems", "sums_of"]
+__all__ = ["CONFIGS_KEY", "FIRST_REPLAY_MODEL_VERSION", "RULES_FILE", "RULES_TABLE", "RULE_KEYS", "SUMS_FILE",
+           "cap_of", "named_configs", "newest_release", "record_config", "record_sums", "recorded_sums",
+           "release_dirs", "release_number", "release_rules", "replay_model_versions", "sum_problems",
+           "sums_of"]

@@ -315,3 +315,24 @@ def context_section(result: dict[str, Any], qtypes: list[str]) -> str:
             f"`{m['qtype']}` on `{m['split']}` ({m['best']:.3f})" for m in cm
         )
     return text
+
+
+def write_audit(
+    release: str | os.PathLike,
+    train_split: str = "train",
+    eval_splits: Sequence[str] = ("valid_seen", "valid_unseen"),
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Write ``<release>/audit.json`` and that of every config the release carries
+    (``<release>/extended/audit.json``: its baselines, which the card's section on it and ``qagen
+    score`` read); return the release's own result."""
+    from qagen.plumbing.fileio import write_json
+    from qagen.plumbing.releases import named_configs
+
+    release = Path(release)
+    result = audit(release, train_split, eval_splits, progress=progress)
+    write_json(release / "audit.json", result)
+    for entry in named_configs(read_manifest(release)).values():
+        folder = release / Path(entry["path"]).parent
+        write_json(folder / "audit.json", audit(folder, train_split, eval_splits, progress=progress))
+    return result

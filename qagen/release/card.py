@@ -31,6 +31,7 @@ from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.releases import release_rules
 from qagen.plumbing.schema import OOD_SPLIT, QA_ARROW_SCHEMA, SCHEMA_VERSION, qa_arrow_schema
 
+from .card_configs import config_folders, configs_front_matter, configs_section
 from .card_episodes import episodes_config, episodes_section, has_episodes
 from .card_previous import changes_section
 from .card_rules import caps_phrase, rules_section
@@ -316,7 +317,8 @@ def render_card(release: str | os.PathLike) -> str:
     total = sum(sum(v.values()) for v in table.values())
     parts = [
         front_matter(splits, total, qa_arrow_schema(rules["columns"]),
-                     episodes_config(manifest) if has_episodes(manifest) else []),
+                     (episodes_config(manifest) if has_episodes(manifest) else [])
+                     + configs_front_matter(release, manifest)),
         "",
         *_facts(release, manifest, rules, splits, total),
         "",
@@ -334,6 +336,8 @@ def render_card(release: str | os.PathLike) -> str:
         "",
         *(["## Episodes, evidence and evaluation", "", episodes_section(release, manifest), ""]
           if has_episodes(manifest) else []),
+        *(["## More configs: question types beyond the paper's", "", configs_section(release, manifest), ""]
+          if config_folders(release, manifest) else []),
         "## How visibility was obtained",
         "",
         visibility_section(find_backends(manifest)),

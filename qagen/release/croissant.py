@@ -1,7 +1,8 @@
 """``croissant.json``: the release described in MLCommons Croissant 1.0 (JSON-LD), as the dataset
 tracks ask for: its files (each shard with its sha256), and one record set per config: the
 questions (one row per question, every split) and the episodes (one row per replay state), with
-each column's type, plus the scene-balanced subset's file where the release has it.
+each column's type, plus the scene-balanced subset's file where the release has it, and one record
+set per other config the release carries (``extended``: its question rows, ``extended/<split>/``).
 
 Written from the release's own files (manifest, rules, subset); ``mlcroissant`` validates it
 (``tests/qagen/release/test_croissant.py``). Nothing here imports mlcroissant: the metadata is
@@ -18,7 +19,7 @@ from typing import Any
 import pyarrow as pa
 
 from qagen.plumbing.fileio import write_json
-from qagen.plumbing.releases import release_rules
+from qagen.plumbing.releases import named_configs, release_rules
 from qagen.plumbing.schema import EPISODE_ARROW_SCHEMA, EPISODES_DIR, qa_arrow_schema
 
 from .stats import read_manifest
@@ -114,6 +115,26 @@ def croissant(release: str | os.PathLike, *, name: str | None = None) -> dict[st
             "description": "one row per replay state of each episode: what a model with perfect "
                            "perception knows",
             "field": _fields("episodes", "episode-shards", EPISODE_ARROW_SCHEMA, EPISODE_DOCS),
+        })
+    for cname, entry in sorted(named_configs(manifest).items()):
+        folder = Path(entry["path"]).parent.as_posix()
+        sub = read_manifest(release / folder)
+        paths = [(f"{folder}/{sh['path']}", sh["sha256"]) for sh in sub["shards"]]
+        distribution += [{"@type": "cr:FileObject", "@id": path, "name": path, "contentUrl": path,
+                          "encodingFormat": PARQUET, "sha256": sha} for path, sha in paths]
+        distribution.append({"@type": "cr:FileSet", "@id": f"{cname}-shards", "name": f"{cname}-shards",
+                             "description": f"the question rows of the {cname} config, every split "
+                                            f"({folder}/<split>/part-NNNNN.parquet)",
+                             "encodingFormat": PARQUET,
+                             "includes": [f"{folder}/{s}/*.parquet" for s in sorted(sub["splits"])]})
+        types = sorted({q for m in sub["splits"].values() for q, n in m.get("counts", {}).items() if n})
+        record_sets.append({
+            "@type": "cr:RecordSet", "@id": cname, "name": cname,
+            "description": f"one row per question of the {cname} config ({', '.join(types)}); its "
+                           "evidence_states index the same episode's rows of the episodes record set",
+            "key": {"@id": f"{cname}/question_id"},
+            "field": _fields(cname, f"{cname}-shards",
+                             qa_arrow_schema(release_rules(release / folder, sub)["columns"]), QUESTION_DOCS),
         })
     if (release / SUBSET_FILE).is_file():
         distribution.append({"@type": "cr:FileObject", "@id": SUBSET_FILE, "name": SUBSET_FILE,

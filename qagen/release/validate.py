@@ -11,6 +11,8 @@ before builds wrote one, ``qagen/data/release_rules.json``:
 lists it (``releases/``), every file, card included, against its recorded sha256.
 With ``alfred``/``replay`` it re-derives every answer from its episode (:mod:`qagen.release.rederive`:
 each qtype's check in :data:`qagen.corpus.qtypes.TABLE`), without any of the generator's sampling code.
+Every config the manifest names (``configs``: ``<release>/extended/``) is a release-shaped folder
+validated the same way, its manifest's sha256 against the one named, its problems prefixed by its name.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import pyarrow.parquet as pq
 from qagen.plumbing.errors import CorruptFile, DataError
 from qagen.plumbing.jsonschemas import load_schema
 from qagen.plumbing.qtypes import names
-from qagen.plumbing.releases import cap_of, release_rules, sum_problems
+from qagen.plumbing.releases import cap_of, named_configs, release_rules, sum_problems
 from qagen.plumbing.schema import EVIDENCE_COLUMN, OOD_SPLIT
 from qagen.release.configs import with_release_types
 
@@ -263,7 +265,10 @@ def _check_table(t: pa.Table, manifest: dict, rules: dict[str, Any], report: Rep
 
 
 @with_release_types
-def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = None) -> Report:
+def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = None, *,
+             check_sums: bool = True) -> Report:
+    """Check the release folder ``path`` (see the module doc). ``check_sums`` False: leave its files
+    against ``SHA256SUMS`` to the caller (the release a config folder sits in checks them)."""
     root = Path(path)
     report = Report(str(root))
     mpath = root / "manifest.json"
@@ -351,7 +356,7 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
     elif episodes is not None and report.ok:
         report.checked["episode_rows"] = episodes.num_rows
         report.checked["evidence_rows"] = check_evidence(table, episodes, report)
-    sums = sum_problems(root)  # a committed release: every file as the SHA256SUMS beside it says
+    sums = sum_problems(root) if check_sums else None  # a committed release: as SHA256SUMS says
     if sums is not None:
         report.checked["files_as_recorded"] = sums[0]
         for problem in sums[1]:
@@ -362,7 +367,26 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
         from .rederive import rederive
 
         rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp))
+    for name, entry in sorted(named_configs(manifest).items()):
+        _validate_config(root, name, entry, replay, report)
     return report
+
+
+def _validate_config(root: Path, name: str, entry: dict[str, str], replay: str | Path | None,
+                     report: Report) -> None:
+    """A config the release carries: its manifest as named, then the folder as a release (re-derived
+    from ``replay`` where given: the release's own re-derivation has ingested the sources already)."""
+    p = _safe(root, entry["path"])
+    if p is None or not p.is_file():
+        report.add(f"manifest.json: configs/{name}: {entry['path']!r} missing or outside the release")
+        return
+    if hashlib.sha256(p.read_bytes()).hexdigest() != entry["sha256"]:
+        report.add(f"{entry['path']}: sha256 differs from the one manifest.json names (configs/{name})")
+    sub = validate(p.parent, replay=replay, check_sums=False)  # the release's own check covers its files
+    for problem in sub.problems:
+        report.add(f"{name}: {problem}")
+    report.n_problems += sub.n_problems - len(sub.problems)
+    report.checked[f"{name}"] = sub.checked
 
 
 __all__ = ["Report", "arrow_schema_of", "check_rows", "load_schema", "row_schema_of", "validate"]

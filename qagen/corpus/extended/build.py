@@ -1,7 +1,9 @@
 """``qagen build --config extended``: the extended types' rows of every split, written to
 ``<out>/extended/`` as a release-shaped folder (``<split>/part-*.parquet``, ``priors.json``,
 ``manifest.json`` with ``"config": "extended"``), which ``validate``, ``audit`` and ``stats`` read
-as they read the nine types' release.
+as they read the nine types' release. Where ``<out>`` is a release of the nine types (its
+``manifest.json`` written first, as ``make release`` does), its manifest then names the folder
+(``configs.extended``, with the sha256 of the folder's manifest): one release carries both configs.
 
 Per split: each usable episode offers every type's sure candidates (its units, drawn from the
 episode's own generator), then :func:`~qagen.corpus.extended.base.select` balances the split per
@@ -30,7 +32,7 @@ from qagen.corpus.rules import build_rules
 from qagen.corpus.shards import write_shards
 from qagen.plumbing.fileio import write_json
 from qagen.plumbing.outdir import staged_output
-from qagen.plumbing.releases import RULES_FILE
+from qagen.plumbing.releases import RULES_FILE, record_config
 from qagen.plumbing.schema import QA_ARROW_SCHEMA, SCHEMA_VERSION
 from qagen.sources.replay_tables import require_tables
 
@@ -117,6 +119,8 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
         }
         write_json(stage / RULES_FILE, build_rules())
         write_json(stage / "manifest.json", manifest)
+    if (Path(out) / "manifest.json").is_file():  # a release of the nine types: it carries this config
+        record_config(out, CONFIG)
     return manifest
 
 
