@@ -7,7 +7,7 @@ from __future__ import annotations
 import functools
 import os
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager, nullcontext
+from contextlib import ExitStack, contextmanager, nullcontext
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -38,6 +38,27 @@ def release_types(release: str | os.PathLike) -> Iterator[None]:
         yield
 
 
+def config_folders(release: str | os.PathLike) -> dict[str, Path]:
+    """name → folder of every config the release's manifest names (``configs``; {} for none)."""
+    from qagen.plumbing.releases import named_configs
+
+    try:
+        m = orjson.loads((Path(release) / "manifest.json").read_bytes())
+    except (OSError, orjson.JSONDecodeError):
+        return {}
+    return {n: Path(release) / Path(e["path"]).parent for n, e in sorted(named_configs(m).items())}
+
+
+@contextmanager
+def carried_types(release: str | os.PathLike) -> Iterator[None]:
+    """:func:`release_types` of ``release`` and of every config it carries: what a reader of all of
+    a release's rows (``qagen show``) knows while it runs."""
+    with ExitStack() as stack:
+        for folder in [Path(release), *config_folders(release).values()]:
+            stack.enter_context(release_types(folder))
+        yield
+
+
 def with_release_types(fn: Callable[..., T]) -> Callable[..., T]:
     @functools.wraps(fn)
     def run(release: Any, *args: Any, **kwargs: Any) -> T:
@@ -47,4 +68,4 @@ def with_release_types(fn: Callable[..., T]) -> Callable[..., T]:
     return run
 
 
-__all__ = ["config_of", "release_types", "with_release_types"]
+__all__ = ["carried_types", "config_folders", "config_of", "release_types", "with_release_types"]

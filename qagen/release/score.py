@@ -44,6 +44,7 @@ from qagen.plumbing.qtypes import SPECS, order
 from qagen.plumbing.schema import OOD_SPLIT
 from qagen.plumbing.text import type_words, words_of_type
 
+from .configs import with_release_types
 from .holdout import summary_mentions
 from .metrics import exact_match, normalize, score_predictions
 from .stats import read_manifest, read_split, release_splits
@@ -139,6 +140,7 @@ def question_splits(release: str | os.PathLike, manifest: dict | None = None) ->
     return out
 
 
+@with_release_types  # a config folder's types (extended/) are known while it is scored
 def score(
     release: str | os.PathLike,
     predictions: Sequence[Mapping[str, Any]],

@@ -27,7 +27,7 @@ import numpy as np
 import orjson
 
 from qagen.corpus.visibility import SURELY_SEEN, SURELY_UNSEEN, UNCERTAIN, Visibility
-from qagen.plumbing.schema import QTYPES, SUMMARY_QTYPES
+from qagen.plumbing.qtypes import names, order
 from qagen.plumbing.text import object_type
 from replay.camera import FOV_DEG, VISIBILITY_DISTANCE
 
@@ -340,11 +340,14 @@ def _question_groups(
     types: dict[str, str],
     high_states: dict[int, list[int]],
 ) -> str:
-    """A table per question type (in the corpus's order) with its questions; summaries are apart."""
+    """A table per question type (in the registry's order, :mod:`qagen.plumbing.qtypes`, so a type
+    registered at run time, as the extended config's are while its folder is read, is shown after
+    the nine; a type without a record after those, by name) with its questions; summaries apart."""
     groups = []
-    for qt in QTYPES:
+    summaries = set(names(category="summary"))
+    for qt in order({q["qtype"] for q in questions}):
         qs = [q for q in questions if q["qtype"] == qt]
-        if qs and qt not in SUMMARY_QTYPES:
+        if qt not in summaries:
             groups.append(
                 f'<section class="qtype" data-qtype="{qt}"><h3>{qt} <small>({len(qs)})</small></h3>'
                 "<table><tr><th>question</th><th>answer</th><th>choices</th><th>evidence</th></tr>"

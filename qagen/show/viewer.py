@@ -28,6 +28,7 @@ import pyarrow.parquet as pq
 from qagen.corpus.visibility import scenes_path, states_path
 from qagen.plumbing.fileio import read_parquet, write_bytes
 from qagen.plumbing.schema import QA_SPLITS
+from qagen.release.configs import carried_types, config_folders
 from qagen.release.stats import read_manifest, shard_paths
 from qagen.sources.alfred import AlfredSource, stream_tar_zst
 from qagen.sources.episode import Episode, parse_episode
@@ -79,6 +80,8 @@ class Sources:
     def __init__(self, release: str | Path, replay: str | Path, alfred: str | Path | None = None):
         self.release, self.replay = Path(release), Path(replay)
         self.manifest = read_manifest(self.release)
+        # the configs the release carries beside its own rows (extended/): their rows are shown too
+        self.configs = {folder: read_manifest(folder) for folder in config_folders(self.release).values()}
         self.alfred = AlfredSource(alfred)
         self._grids: dict[str, np.ndarray] | None = None
         self._index: dict[str, pa.Table] = {}
@@ -160,7 +163,10 @@ class Sources:
         for s in states.to_pylist():
             by_ep[s["episode_id"]].append(s)
         q_by_ep: dict[str, list] = defaultdict(list)
-        for q in _release_rows(shard_paths(self.release, split, self.manifest), keep):
+        shards = shard_paths(self.release, split, self.manifest)
+        for folder, m in self.configs.items():
+            shards += shard_paths(folder, split, m) if split in m["splits"] else []
+        for q in _release_rows(shards, keep):
             q_by_ep[q["episode_id"]].append(q)
         trajs = self.trajectories(split, {r["task_path"] for r in index})
         out = {}
@@ -232,7 +238,8 @@ def show_episode(
     """One episode's page (``key``: episode id, task path or trial folder); returns its path."""
     src = Sources(release, replay, alfred)
     split, eid = src.resolve(key, split)
-    write_page(src.load(split, [eid])[eid], out)
+    with carried_types(release):  # the order and kinds of the types of its configs' rows too
+        write_page(src.load(split, [eid])[eid], out)
     return Path(out) / eid / "index.html"
 
 
@@ -290,7 +297,8 @@ def show_sample(
     if not picked:
         raise ShowError(f"no episode of {release} is replayed in {replay}")
     entries = []
-    with tqdm(total=len(picked), desc="show", unit="page", disable=not progress) as bar:
+    bar = tqdm(total=len(picked), desc="show", unit="page", disable=not progress)
+    with carried_types(release), bar:
         for split in QA_SPLITS:
             ids = sorted(e for s, e in picked if s == split)
             if ids:

@@ -49,8 +49,14 @@ def kitchen(sources) -> show.EpisodeInputs:
 
 
 def _release_rows(eid: str) -> list[dict]:
-    t = pq.read_table(RELEASE / "valid_seen")
-    return t.filter(pc.equal(t.column("episode_id"), eid)).to_pylist()
+    """The episode's rows of the release and of every config it carries (extended/)."""
+    from qagen.release.configs import config_folders
+
+    rows = []
+    for folder in [RELEASE, *config_folders(RELEASE).values()]:
+        t = pq.read_table(folder / "valid_seen")
+        rows += t.filter(pc.equal(t.column("episode_id"), eid)).to_pylist()
+    return rows
 
 
 class _Rows(HTMLParser):
@@ -120,6 +126,9 @@ def test_page_holds_every_question_and_is_deterministic(kitchen, tmp_path):
         shown = q["answer"] if q["qtype"] in ("short_summary", "long_summary") else q["question"]
         assert shown in rows[q["question_id"]], q["question_id"]
     assert entry["questions"] == len(expected) and entry["rule"] == "near_objects"  # a calibrated replay
+    # every type with rows has its table, the extended config's after the nine (registry order)
+    shown = re.findall(r'data-qtype="(\w+)"', text)
+    assert set(shown) == {q["qtype"] for q in expected} - {"short_summary", "long_summary"}
     for name in ("map.png", "fidelity.png"):
         assert Image.open(io.BytesIO(files[name])).format == "PNG"
         assert b"tIME" not in files[name] and b"Software" not in files[name]
@@ -287,3 +296,22 @@ def test_v2_state_columns_are_read_from_the_replay(replay_dir, alfred, tmp_path)
     assert {o["status"] for o in objs} == {"seen", "unseen"}
     text, _, _ = render(inp)
     assert text.count("IoU ") == sum(la.object_id is not None for la in inp.episode.low_actions)
+
+
+def test_types_registered_at_run_time_get_their_tables_in_registry_order():
+    """A page groups rows by the qtype registry, not the shipped tuples: the extended config's
+    types (registered while its folder is read) follow the nine in their order; a type with no
+    record at all is still shown, after them."""
+    from qagen.corpus.extended import NAMES, known
+    from qagen.show.page import _question_groups
+
+    def row(qtype: str, k: int) -> dict:
+        return {"question_id": f"e/{qtype}/{k:02d}", "qtype": qtype, "question": f"q {qtype}?",
+                "answer": "yes", "choices": [], "objects": [], "high_idx": -1, "annotation_idx": -1}
+
+    rows = [row(q, 0) for q in ("zz_unregistered", *reversed(NAMES), "object_yes_no", "long_summary")]
+    with known():
+        html = _question_groups(rows, {}, {}, {})
+    shown = re.findall(r'data-qtype="(\w+)"', html)
+    assert shown == ["object_yes_no", *NAMES, "zz_unregistered"]  # summaries are shown apart
+    assert all(f"q {q}?" in html for q in NAMES)
