@@ -193,3 +193,25 @@ def test_the_trusted_containers_hold_their_floor_on_every_split_of_the_newest_re
         pytest.skip(f"{NEWEST.name} predates the containment table")
     assert set(c["trusted"]) == TRUSTED_CONTAINERS
     assert set(trusted_types(c["table"])) == TRUSTED_CONTAINERS
+
+
+@pytest.mark.skipif(not all((ROOT / v / "manifest.json").is_file() for v in ("v5", "v6")),
+                    reason="releases/v5 and releases/v6 are not both made")
+def test_v6_asks_v5s_nine_types_row_for_row():
+    """Generator 6.0 adds the extended config and leaves the nine types as 5.0 drew them: every
+    row of v5 is in v6 with the same question_id, question, answer and evidence (every column), and
+    v6 has no other rows of its own."""
+    import pyarrow.parquet as pq
+
+    v5, v6 = read_json(ROOT / "v5" / "manifest.json"), read_json(ROOT / "v6" / "manifest.json")
+    assert sorted(v5["splits"]) == sorted(v6["splits"])
+    for split in v5["splits"]:
+        old = pq.read_table(ROOT / "v5" / split)
+        new = pq.read_table(ROOT / "v6" / split)
+        assert old.num_rows == new.num_rows > 0, split
+        assert old.schema.remove_metadata() == new.schema.remove_metadata(), split
+        for col in ("question_id", "question", "answer", "evidence_states"):
+            assert old.column(col).equals(new.column(col)), (split, col)
+        assert old.equals(new), split
+    shards = [[(s["path"], s["sha256"]) for s in m["shards"]] for m in (v5, v6)]
+    assert shards[0] == shards[1]  # the very files: the nine types' shards are v5's, byte for byte

@@ -42,17 +42,22 @@ def _share(n: int, total: int) -> str:
     return f"{100 * n / total:.1f} %" if total else "–"
 
 
-def balance_cell(answers: list[str], choices: list[list[str]], kind: str) -> str:
-    """How a type's answers of one split are spread, in the terms of its kind of answers."""
-    n = len(answers)
+def balance_cell(kind: str, per_split: list[tuple[list[str], list[list[str]]]]) -> str:
+    """How a type's answers are spread in each split (``(answers, choices)`` per split), in the
+    terms of its kind of answers, the splits' figures joined by " / "."""
+    def shares(f) -> str:
+        return " / ".join(f(a, c) for a, c in per_split)
+
     if kind == "yes_no":
-        return "yes " + _share(sum(a == "yes" for a in answers), n)
+        return "yes " + shares(lambda a, c: _share(sum(x == "yes" for x in a), len(a)))
     if kind == "either_or":
-        return "first option " + _share(sum(a == c[0] for a, c in zip(answers, choices, strict=True)), n)
-    c = Counter(answers)
+        return "first option " + shares(
+            lambda a, c: _share(sum(x == o[0] for x, o in zip(a, c, strict=True)), len(a)))
     if kind == "count":
-        return " / ".join(_share(c[k], n) for k in sorted(c))
-    return f"open, {len(c)} distinct"
+        keys = sorted({x for a, _ in per_split for x in a})
+        return f"{', '.join(keys)}: " + shares(
+            lambda a, c: ", ".join(_share(Counter(a)[k], len(a)).removesuffix(" %") for k in keys)) + " %"
+    return "open answers, " + shares(lambda a, c: str(len(set(a)))) + " distinct"
 
 
 def _pair(cells: list[Any]) -> str:
@@ -72,27 +77,25 @@ def config_table(folder: Path) -> list[str]:
         kinds = {q: spec(q).answers for q in qtypes}
     lines = [
         "| type | " + " | ".join(f"rows {s}" for s in splits) + " | balance (" + " / ".join(evals)
-        + ") | best text-only | text target | best room | room target | scene, valid_seen |",
+        + ") | best text-only | text target | best room | room target "
+        "| scene, valid_seen |",
         "| --- | " + " | ".join("---:" for _ in splits) + " | --- | --- | --- | --- | --- | ---: |",
     ]
     for q in qtypes:
-        bal = []
+        per_split = []
         for s in evals:
             t = rows[s].filter(pc.equal(rows[s].column("qtype"), q))
-            answers, choices = t.column("answer").to_pylist(), t.column("choices").to_pylist()
-            bal.append(balance_cell(answers, choices, kinds[q]))
+            per_split.append((t.column("answer").to_pylist(), t.column("choices").to_pylist()))
         entry = audit["qtypes"].get(q, {})
         cells = {s: entry.get("splits", {}).get(s, {}) for s in evals}
         text = _pair([cells[s].get("best") for s in evals])
         room = _pair([cells[s].get("context", {}).get("room_best") for s in evals])
         targets = {cells[s].get("context", {}).get("target") for s in evals} - {None}
         scene = cells.get("valid_seen", {}).get("context", {}).get("accuracy", {}).get("scene_majority")
-        lines.append(
-            f"| `{q}` | " + " | ".join(f"{table[s].get(q, 0):,}" for s in splits) + f" | {' / '.join(bal)} | "
-            f"{text} | " + (f"≤ {entry['target']:.3f}" if entry.get("target") is not None else "–")
-            + f" | {room} | " + (f"≤ {min(targets):.2f}" if targets else "–") + " | "
-            + ("–" if scene is None else f"{scene:.3f}") + " |"
-        )
+        cols = [f"`{q}`", *(f"{table[s].get(q, 0):,}" for s in splits), balance_cell(kinds[q], per_split),
+                text, "–" if entry.get("target") is None else f"≤ {entry['target']:.3f}",
+                room, f"≤ {min(targets):.2f}" if targets else "–", "–" if scene is None else f"{scene:.3f}"]
+        lines.append("| " + " | ".join(cols) + " |")
     return lines
 
 
@@ -110,11 +113,11 @@ def configs_section(release: Path, manifest: dict[str, Any]) -> str:
             f"`{rel}/manifest.json` (`\"config\": \"{name}\"`), its shards `{rel}/<split>/part-*.parquet` "
             f"with the columns above, `{rel}/priors.json`, `{rel}/rules.json`, the episodes its rows "
             f"index (`{rel}/episodes/`) and its leakage audit (`{rel}/audit.json`). Every qagen reader "
-            f"opens `{rel}` as a release (`qagen validate {rel} --replay …` re-derives each answer and its "
-            f"evidence); `load_dataset(\"path/to/this/folder\", \"{name}\")` reads its splits. Balanced per "
-            "split, per room type and question (per room type and object type for `count`), so the "
-            "text-only and room baselines score chance by construction; the baselines are fitted on its "
-            "`train` rows:",
+            f"opens `{rel}` as a release (`qagen validate path/to/this/folder/{rel} --replay …` "
+            f"re-derives each answer and its evidence); `load_dataset(\"path/to/this/folder\", "
+            f"\"{name}\")` reads its splits. Balanced per split, per room type and question (per room "
+            "type and object type for `count`), so the text-only and room baselines score chance by "
+            "construction; the baselines are fitted on its `train` rows (pairs: valid_seen / valid_unseen):",
             "",
             *config_table(folder),
             "",
