@@ -15,6 +15,11 @@ Which predictions count:
 - an *unknown* prediction names no question of the release (or an episode question with a column
   that is not its split's) and is ignored.
 
+The questions of a config the release carries (``<release>/extended/``, named in its manifest) are
+the release's too, scored with their own types, and expected only when some prediction names one
+of them: a submission for the nine types alone is scored as before; the config folder itself
+(``--release <release>/extended``) is a release of its own and scores alike.
+
 Each kind of problem is one line in ``problems`` (:func:`problem_lines`); the CLI exits 3 when
 there is any (``qagen score --help``). The metrics are :mod:`qagen.release.metrics`'s, the one
 definition ``qagen eval`` uses too (``qagen eval`` scores its predictions through :func:`score`).
@@ -44,7 +49,7 @@ from qagen.plumbing.qtypes import SPECS, order
 from qagen.plumbing.schema import OOD_SPLIT
 from qagen.plumbing.text import type_words, words_of_type
 
-from .configs import with_release_types
+from .configs import carried_types, config_folders
 from .holdout import summary_mentions
 from .metrics import exact_match, normalize, score_predictions
 from .stats import read_manifest, read_split, release_splits
@@ -140,7 +145,6 @@ def question_splits(release: str | os.PathLike, manifest: dict | None = None) ->
     return out
 
 
-@with_release_types  # a config folder's types (extended/) are known while it is scored
 def score(
     release: str | os.PathLike,
     predictions: Sequence[Mapping[str, Any]],
@@ -149,7 +153,24 @@ def score(
 ) -> dict[str, Any]:
     """Score ``predictions`` (mappings with question_id, prediction and optionally column) against
     ``release`` (see the module doc). ``subset``: score only the questions of that named subset."""
+    with carried_types(release):  # the types of a config folder, or of the configs a release carries
+        return _score(release, predictions, splits, subset)
+
+
+def _carried(release, predictions) -> list[tuple[Path, dict]]:
+    """The config folders the release carries that some prediction names a question of."""
+    ids = {p["question_id"] for p in predictions}
+    used = []
+    for folder in config_folders(release).values():
+        m = read_manifest(folder)
+        if ids & question_splits(folder, m).keys():
+            used.append((folder, m))
+    return used
+
+
+def _score(release, predictions, splits, subset) -> dict[str, Any]:
     manifest = read_manifest(release)
+    carried = _carried(release, predictions)
     present = release_splits(release, manifest)
     if splits is not None:
         bad = [s for s in splits if s not in present]
@@ -157,6 +178,8 @@ def score(
             raise UsageError(f"--splits: {', '.join(bad)} not in {release} (it has {', '.join(present)})")
     only = read_subset(release, subset) if subset else None
     split_of = question_splits(release, manifest)
+    for folder, m in carried:
+        split_of.update(question_splits(folder, m))
     given: dict[tuple[str, str], str] = {}  # (question_id, column) → prediction, first one kept
     duplicate: list[str] = []
     unknown: list[str] = []
@@ -179,6 +202,8 @@ def score(
             raise DataError(f"subset {subset!r} of {release} names questions the release lacks, e.g. "
                             f"{foreign[0]}")
     refs = read_references(release, scored, manifest)
+    for folder, m in carried:
+        refs.update(read_references(folder, [s for s in scored if s in m["splits"]], m))
     expected = _expected(refs, given, only)
     rows = [{**refs[q], "column": c, "prediction": given[(q, c)]}
             for q, c in sorted(expected & given.keys(), key=lambda k: (refs[k[0]]["split"], k[1], k[0]))]
@@ -198,6 +223,9 @@ def score(
     }
     report.update(tables(rows))
     report["baselines"] = baselines(release, scored)
+    for folder, _ in carried:  # a config's own audit.json: its types, none of the release's
+        for col, cells in baselines(folder, scored).items():
+            report["baselines"].setdefault(col, {}).update(cells)
     if subset is None:
         report["subsets"] = {}
         for name in subset_names(release):

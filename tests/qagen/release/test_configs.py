@@ -206,3 +206,28 @@ def test_score_grades_every_extended_type_of_the_newest_release(tmp_path):
                          "seen_by"}
     assert {q: got[q]["accuracy"] for q in want} == pytest.approx(want)
     assert set(report["baselines"]["seen"]) == set(want)  # the config's own audit.json
+
+
+def test_score_on_the_release_takes_the_rows_of_the_configs_it_carries(v6, tmp_path):
+    """--release <release>: extended predictions are scored beside the nine types' when given, and
+    not expected when none is."""
+    from qagen.release.score import score
+
+    _, release = v6
+    nine = pq.read_table(release / "valid_seen").to_pylist()
+    extended = pq.read_table(release / "extended" / "valid_seen").to_pylist()
+    preds, right = _predictions(nine, 10**9)  # every nine-type answer right but each type's first
+    alone = score(release, preds, splits=["valid_seen"])
+    assert alone["problems"]["missing"] == 0 and alone["coverage"]["valid_seen"]["expected"] == len(nine)
+    assert not {r["qtype"] for r in extended} & set(alone["scores"]["seen"])
+    more, want = _predictions(extended, 3)
+    both = score(release, preds + more, splits=["valid_seen"])
+    assert both["problems"]["missing"] == both["problems"]["unknown"] == 0
+    assert both["coverage"]["valid_seen"]["expected"] == len(nine) + len(extended)
+    got = both["scores"]["seen"]
+    assert {q: got[q]["accuracy"] for q in want} == pytest.approx(want)
+    nine_alone = alone["scores"]["seen"]["object_yes_no"]["accuracy"]
+    assert got["object_yes_no"]["accuracy"] == pytest.approx(right["object_yes_no"]) == nine_alone
+    # half the extended predictions: the rest of the config's rows are missing, not unknown
+    part = score(release, preds + more[::2], splits=["valid_seen"])
+    assert part["problems"]["missing"] == len(more) - len(more[::2]) and part["problems"]["unknown"] == 0
