@@ -156,6 +156,9 @@ def test_the_readers_open_the_config_folder_as_a_release(v6):
     assert {s: sum(c.values()) for s, c in got.items()} == {s: v["rows"] for s, v in m["splits"].items()}
 
 
+WRONG = {"yes": "no", "no": "yes", "0": "1", "1": "2", "2": "3", "3": "0"}
+
+
 def _predictions(rows, wrong_every: int):
     """One prediction per row: the answer, but every ``wrong_every``-th row of each type wrong."""
     seen, preds, right = {}, [], {}
@@ -164,7 +167,8 @@ def _predictions(rows, wrong_every: int):
         ok = k % wrong_every != 0
         pred = r["answer"] if ok else (r["choices"][1] if r["choices"] and r["answer"] == r["choices"][0]
                                        else r["choices"][0] if r["choices"]
-                                       else {"yes": "no", "no": "yes", "0": "1"}.get(r["answer"], "2"))
+                                       else WRONG.get(r["answer"], "a spoon" if r["answer"] != "a spoon"
+                                                      else "a fork"))
         right.setdefault(r["qtype"], []).append(ok)
         preds.append({"question_id": r["question_id"], "prediction": pred})
     return preds, {q: sum(v) / len(v) for q, v in right.items()}
