@@ -37,6 +37,7 @@ wall seconds). No threshold: the report states the numbers, whatever they are.
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -198,6 +199,89 @@ def deltas(runs: dict[str, dict]) -> dict[str, dict[str, float | None]]:
     return out
 
 
+# The columns of the mean ± sd table: (label, metric path under zero_shot[split]["held_out"]).
+SUMMARY_COLUMNS = (
+    ("recall", ("held_out_recall", "recall")),
+    ("ROUGE-L", ("rougeL",)),
+    ("BLEU", ("bleu",)),
+    ("temporal", ("qa", "temporal", "accuracy")),
+)
+
+
+def _metric(run: dict, split: str, path: tuple[str, ...]) -> float | None:
+    m = run["zero_shot"][split]["held_out"]
+    for key in path:
+        if not isinstance(m, dict) or key not in m:
+            return None
+        m = m[key]
+    return float(m) if path == ("bleu",) else 100 * float(m)
+
+
+def _mean_sd(values) -> dict | None:
+    xs = [x for x in values if x is not None]
+    if not xs:
+        return None
+    return {
+        "mean": round(statistics.fmean(xs), 1),
+        "sd": round(statistics.stdev(xs), 1) if len(xs) > 1 else None,
+        "n": len(xs),
+        "min": round(min(xs), 1),
+        "max": round(max(xs), 1),
+    }
+
+
+def summarize(by_seed: dict[int, dict[str, dict]]) -> dict:
+    """Per arm and split, each column's mean, sd (sample), min and max over the seeds that ran
+    the arm, and the same for the recall differences of :func:`deltas` (like the paper's Table 3,
+    whose cells are means ± sd over runs)."""
+    arms = [a for a in ARMS if any(a in runs for runs in by_seed.values())]
+    out: dict = {"arms": {}, "deltas": {}, "seeds": sorted(by_seed)}
+    for arm in arms:
+        runs = [runs[arm] for _, runs in sorted(by_seed.items()) if arm in runs]
+        out["arms"][arm] = {
+            split: {
+                label: _mean_sd(_metric(r, split, path) for r in runs) for label, path in SUMMARY_COLUMNS
+            }
+            for split in ("seen", "unseen")
+        }
+    per_seed = [deltas(runs) for _, runs in sorted(by_seed.items())]
+    for name in per_seed[0] if per_seed else ():
+        out["deltas"][name] = {
+            split: _mean_sd(d[name][split] for d in per_seed) for split in ("seen", "unseen")
+        }
+    return out
+
+
+def _cell(s: dict | None) -> str:
+    if s is None:
+        return "–"
+    sd = f" ± {s['sd']:.1f}" if s["sd"] is not None else ""
+    return f"{s['mean']:.1f}{sd} ({s['min']:.1f}–{s['max']:.1f})"
+
+
+def summary_table(summary: dict) -> list[str]:
+    seeds = ", ".join(map(str, summary["seeds"]))
+    cols = [f"{split} {label}" for split in ("seen", "unseen") for label, _ in SUMMARY_COLUMNS]
+    lines = [
+        f"**Mean ± sd (min–max) over seeds {seeds}** (seed s on holdout set s): long summaries of the "
+        "held-out valid episodes, held-out object recall %, ROUGE-L F %, BLEU, temporal accuracy %",
+        "",
+        "| arm | runs | " + " | ".join(cols) + " |",
+        "|---|---:|" + "---:|" * len(cols),
+    ]
+    for arm, per in summary["arms"].items():
+        n = max((s["n"] for split in per.values() for s in split.values() if s), default=0)
+        cells = [_cell(per[split][label]) for split in ("seen", "unseen") for label, _ in SUMMARY_COLUMNS]
+        lines.append(f"| {arm} | {n} | " + " | ".join(cells) + " |")
+    lines += ["", "Held-out recall differences (points), mean ± sd (min–max) over seeds, seen | unseen:", ""]
+    lines += [
+        f"- {name}: {_cell(d['seen'])} | {_cell(d['unseen'])}"
+        for name, d in summary["deltas"].items()
+        if d["seen"] or d["unseen"]
+    ]
+    return lines + [""]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     from qagen.train.options import add_arguments
@@ -212,6 +296,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-other", type=int, default=20, help="other episodes scored per split (seeded)")
     ap.add_argument("--eval-qtypes", default=",".join(EVAL_QTYPES), help="qtypes scored (with long_summary)")
     ap.add_argument("--progress", action="store_true", help="tqdm bars per epoch")
+    ap.add_argument("--report-only", action="store_true",
+                    help="train nothing: the report from the runs already finished under --out")
     # 1 thread, not 2: two intra-op threads on the shared 2-core machine ran ~10x slower
     add_arguments(ap, TRAIN_FIELDS, {"max_episodes": 300, "threads": 1})
     a = ap.parse_args(argv)
@@ -257,13 +343,22 @@ def main(argv: list[str] | None = None) -> int:
         + ").",
         "",
     ]
+    by_seed: dict[int, dict[str, dict]] = {}
     for seed in seeds:
         runs = {}
         for arm in arms:
             t = time.perf_counter()
+            if a.report_only:
+                done = out / f"seed{seed}" / arm / "bench.json"
+                if done.exists():
+                    runs[arm] = read_json(done)
+                continue
             runs[arm] = run_arm(a, arm, seed, out / f"seed{seed}" / arm, hpath)
             print(f"seed {seed} {arm}: {time.perf_counter() - t:.0f} s "
                   f"(train {runs[arm]['train_seconds']} s, eval {runs[arm]['eval_seconds']} s)", flush=True)
+        if not runs:
+            continue
+        by_seed[seed] = runs
         d = deltas(runs)
         report["seeds"][str(seed)] = {"runs": runs, "recall_deltas": d}
         md += seed_table(seed, runs, holdout["sets"][seed]["types"])
@@ -282,6 +377,8 @@ def main(argv: list[str] | None = None) -> int:
         md += ["", "```", *(c for r in runs.values() for c in r["commands"]), "```", ""]
         write_json(out / "report.json", report)
         write_bytes(out / "report.md", "\n".join(md).encode())
+    report["summary"] = summarize(by_seed)
+    md[4:4] = summary_table(report["summary"])  # after the title and the protocol's paragraph
     report["wall_seconds"] = round(time.perf_counter() - t0, 1)
     md.append(f"Wall time of this invocation: {report['wall_seconds']} s (runs already done are not redone).")
     write_json(out / "report.json", report)

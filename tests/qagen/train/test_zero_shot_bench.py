@@ -51,6 +51,44 @@ def test_arms_report_and_rerun(corpus, tmp_path):
     assert bench.main(argv) == 0
     assert (tmp_path / "zs/seed0/keep/bench.json").stat().st_mtime_ns == stamp
     assert read_json(tmp_path / "zs/report.json")["seeds"]["0"]["runs"] == runs
+    # --report-only trains nothing (an arm never run is left out) and adds the over-seeds summary
+    assert bench.main([*argv[:-8], "--arms", "keep,drop,nontemporal", "--report-only"]) == 0
+    assert not (tmp_path / "zs/seed0/nontemporal").exists()
+    rep = read_json(tmp_path / "zs/report.json")
+    summ = rep["summary"]
+    assert set(summ["arms"]) == {"keep", "drop"} and summ["seeds"] == [0]
+    rec = runs["keep"]["zero_shot"]["seen"]["held_out"]["held_out_recall"]
+    cell = summ["arms"]["keep"]["seen"]["recall"]
+    assert cell is None if "recall" not in rec else cell == {
+        "mean": round(100 * rec["recall"], 1), "sd": None, "n": 1,
+        "min": round(100 * rec["recall"], 1), "max": round(100 * rec["recall"], 1)}
+    assert "Mean ± sd" in (tmp_path / "zs/report.md").read_text()
+
+
+def test_summary_is_mean_and_sample_sd_over_seeds():
+    bench = _bench()
+
+    def run(recall, rouge, temporal):
+        held = {"held_out_recall": {"recall": recall, "n": 10}, "rougeL": rouge, "bleu": 20.0,
+                "qa": {"temporal": {"accuracy": temporal}}, "n": 4}
+        return {"zero_shot": {"seen": {"held_out": held}, "unseen": {"held_out": {**held, "qa": {}}}}}
+
+    by_seed = {
+        0: {"keep": run(0.9, 0.4, 0.5), "drop": run(0.0, 0.5, 0.2)},
+        1: {"keep": run(0.1, 0.3, 0.3), "drop": run(0.0, 0.4, 0.2)},
+        2: {"keep": run(0.5, 0.5, 0.4)},
+    }
+    s = bench.summarize(by_seed)
+    keep = s["arms"]["keep"]["seen"]
+    assert keep["recall"] == {"mean": 50.0, "sd": 40.0, "n": 3, "min": 10.0, "max": 90.0}
+    assert keep["BLEU"]["mean"] == 20.0 and keep["BLEU"]["sd"] == 0.0
+    assert s["arms"]["keep"]["unseen"]["temporal"] is None  # no temporal accuracy in those runs
+    assert s["arms"]["drop"]["seen"]["recall"]["n"] == 2
+    # keep − drop exists for seeds 0 and 1 only: 90 and 10 points
+    assert s["deltas"]["keep-drop"]["seen"] == {"mean": 50.0, "sd": 56.6, "n": 2, "min": 10.0, "max": 90.0}
+    assert s["deltas"]["temporal-drop"]["seen"] is None
+    md = "\n".join(bench.summary_table(s))
+    assert "| keep | 3 | 50.0 ± 40.0 (10.0–90.0) |" in md and "keep-drop: 50.0 ± 56.6" in md
 
 
 def test_the_learning_protocol_reaches_each_arm_and_its_printed_command(corpus, tmp_path):
