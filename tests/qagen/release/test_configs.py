@@ -27,6 +27,7 @@ from ..qa_synth import write_replay
 
 ROOT = Path(__file__).parents[3]
 RELEASES = release_dirs(ROOT / "releases")
+NEWEST_CARRIES = bool(RELEASES) and "extended" in named_configs(read_json(RELEASES[-1] / "manifest.json"))
 
 
 def _sha(p: Path) -> str:
@@ -196,7 +197,6 @@ def test_score_grades_predictions_of_the_config_rows_per_type(v6, tmp_path):
     assert "category:temporal" in got  # the types' records are known while the folder is scored
 
 
-NEWEST_CARRIES = bool(RELEASES) and "extended" in named_configs(read_json(RELEASES[-1] / "manifest.json"))
 
 
 @pytest.mark.skipif(not NEWEST_CARRIES, reason="the newest release carries no extended config")
@@ -235,3 +235,24 @@ def test_score_on_the_release_takes_the_rows_of_the_configs_it_carries(v6, tmp_p
     # half the extended predictions: the rest of the config's rows are missing, not unknown
     part = score(release, preds + more[::2], splits=["valid_seen"])
     assert part["problems"]["missing"] == len(more) - len(more[::2]) and part["problems"]["unknown"] == 0
+
+
+def test_croissant_describes_the_config_rows_and_mlcroissant_reads_them(v6, tmp_path):
+    mlc = pytest.importorskip("mlcroissant")
+    from qagen.corpus.extended import NAMES
+    from qagen.release.croissant import write_croissant
+
+    _, release = v6
+    copy = _copy(release, tmp_path)
+    meta = read_json(write_croissant(copy))
+    assert [r["name"] for r in meta["recordSet"]] == ["questions", "episodes", "extended"]
+    ds = mlc.Dataset(jsonld=str(copy / "croissant.json"))
+    rows = [r["extended/qtype"].decode() for r in ds.records("extended")]
+    sub = read_json(copy / "extended" / "manifest.json")
+    assert len(rows) == sum(s["rows"] for s in sub["shards"]) and set(rows) <= set(NAMES)
+    files = {d["name"]: d.get("sha256") for d in meta["distribution"]}
+    for s in sub["shards"]:
+        assert files[f"extended/{s['path']}"] == s["sha256"]
+    if NEWEST_CARRIES:  # the committed release's metadata too, with the first of its extended rows
+        newest = mlc.Dataset(jsonld=str(RELEASES[-1] / "croissant.json"))
+        assert next(iter(newest.records("extended")))["extended/qtype"].decode() in NAMES
