@@ -49,7 +49,7 @@ def build(
       qagen build --source plain:build/episodes.jsonl \\
           --replay build/replay-plain --out build/corpus-plain
       qagen build --config extended --replay build/replay --out build/corpus \\
-          --priors releases/v5/priors.json
+          --priors releases/v6/priors.json
     """
     if config == "extended":
         _build_extended(replay, out, priors, splits, seed, force, quiet)

@@ -37,9 +37,9 @@ def prompts(
 
     \b
     Example:
-      qagen prompts --release releases/v5 --split valid_seen \\
+      qagen prompts --release releases/v6 --split valid_seen \\
           --replay build/replay --out build/prompts/valid_seen.jsonl --rule
-      qagen score build/prompts/valid_seen.predictions.jsonl --release releases/v5
+      qagen score build/prompts/valid_seen.predictions.jsonl --release releases/v6
     """
     from qagen.plumbing.errors import UsageError
     from qagen.release.prompts import prompt_records, write_jsonl

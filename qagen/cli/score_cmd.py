@@ -31,11 +31,13 @@ def score(
     unknown ids are each reported in one line on stderr, and a partial submission is scored on
     what it covers. Exit status: 0 every expected question scored once and no unknown id; 3
     scored, but some ids were missing, duplicate or unknown; 1 unreadable input (or no prediction
-    names a question of the release); 2 a wrong option.
+    names a question of the release); 2 a wrong option. Predictions of the rows of a config the
+    release carries (releases/v6/extended) are scored beside the others when any is given.
 
     \b
     Example:
-      qagen score preds.jsonl --release releases/v5 --out build/score
+      qagen score preds.jsonl --release releases/v6 --out build/score
+      qagen score ext.jsonl --release releases/v6/extended
     """
     need_extra("score")
     from qagen.plumbing.errors import parse_splits

@@ -16,7 +16,8 @@ def show(
     episode: str = typer.Argument(
         None, help="episode id (ALFRED task_id), task path or trial folder; leave out with --sample"
     ),
-    release: Path = typer.Option(..., help="release folder whose questions to show (e.g. releases/v5)"),
+    release: Path = typer.Option(..., help="release folder whose questions to show (e.g. releases/v6, "
+                                      "with the rows of its extended config; or releases/v6/extended)"),
     replay: Path = typer.Option(
         ..., help="replay folder the release was built from (episodes/, states/, scenes/)"
     ),
@@ -43,9 +44,9 @@ def show(
 
     \b
     Example:
-      qagen show trial_T20190906_162502_940304 --release releases/v5 \\
+      qagen show trial_T20190906_162502_940304 --release releases/v6 \\
           --replay build/replay
-      qagen show --sample 50 --release releases/v5 --replay build/replay
+      qagen show --sample 50 --release releases/v6 --replay build/replay
     """
     from qagen.plumbing.errors import UsageError
 
