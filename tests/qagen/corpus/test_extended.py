@@ -187,3 +187,21 @@ def test_cli_builds_the_extended_config_and_validate_checks_it(tmp_path):
     r = runner.invoke(app, ["build", "--config", "nine", "--replay", str(replay),
                             "--out", str(tmp_path / "d"), "--no-ingest"])
     assert r.exit_code == 2 and "unknown config" in r.output
+
+
+def test_the_newest_release_carries_these_rows(built):
+    """The valid splits built here (each split balanced on its own) are the newest release's
+    extended shards, byte for byte, where it carries the config."""
+    import hashlib
+
+    from qagen.plumbing.releases import named_configs
+
+    folder, m = built
+    entry = named_configs(read_json(RELEASES[-1] / "manifest.json")).get("extended")
+    if entry is None:
+        pytest.skip(f"{RELEASES[-1].name} carries no extended config")
+    committed = read_json(RELEASES[-1] / entry["path"])
+    sha = {(s["split"], s["path"]): s["sha256"] for s in committed["shards"] + committed["episode_shards"]}
+    for s in m["shards"] + m["episode_shards"]:
+        assert sha[(s["split"], s["path"])] == s["sha256"] == hashlib.sha256(
+            (folder / s["path"]).read_bytes()).hexdigest(), s["path"]
