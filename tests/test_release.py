@@ -1,8 +1,9 @@
 """releases/: every release validates on its own, keeps every file (card included) as it was
 made (releases/SHA256SUMS) and stays small; the newest (highest version) is exactly what the
 pipeline at hand rebuilds from ALFRED (the committed shards' sha256, the manifest byte for byte,
-re-derived answers). An older release is reproduced from the commit that made it (README,
-"Releases and versions"), not from this code."""
+the configs it carries beside the nine types, ``extended/``, likewise; re-derived answers). An
+older release is reproduced from the commit that made it (README, "Releases and versions"), not
+from this code."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import pytest
 from qagen.plumbing.fileio import read_json
 from qagen.plumbing.releases import (
     RULES_FILE,
+    named_configs,
     recorded_sums,
     release_dirs,
     release_rules,
@@ -117,6 +119,20 @@ def test_rebuild_from_alfred_reproduces_every_shard(newest, full_replay, alfred,
     out = tmp_path / "rebuilt"
     committed = read_json(newest / "manifest.json")
     build(full_replay, out, alfred=alfred, max_per_type=committed["max_per_type"], seed=0, progress=False)
+    configs = named_configs(committed)
+    if configs:  # the configs it carries, built as `make release` builds them (into <out>/<name>/)
+        from qagen.corpus.extended.build import build_extended
+
+        assert set(configs) == {"extended"}, configs
+        build_extended(full_replay, out, priors=out / "priors.json", seed=committed["seed"])
+        for name, entry in configs.items():
+            sub = read_json(newest / entry["path"])
+            assert _sha(out / entry["path"]) == entry["sha256"] == _sha(newest / entry["path"]), name
+            for s in sub["shards"] + sub["episode_shards"]:
+                path = Path(entry["path"]).parent / s["path"]
+                assert _sha(newest / path) == s["sha256"] == _sha(out / path), path
+            for f in ("priors.json", RULES_FILE):
+                assert _sha(out / name / f) == _sha(newest / name / f), f"{name}/{f}"
     rebuilt = read_json(out / "manifest.json")
     assert [(s["path"], s["sha256"]) for s in rebuilt["shards"]] == [
         (s["path"], s["sha256"]) for s in committed["shards"]
@@ -177,3 +193,25 @@ def test_the_trusted_containers_hold_their_floor_on_every_split_of_the_newest_re
         pytest.skip(f"{NEWEST.name} predates the containment table")
     assert set(c["trusted"]) == TRUSTED_CONTAINERS
     assert set(trusted_types(c["table"])) == TRUSTED_CONTAINERS
+
+
+@pytest.mark.skipif(not all((ROOT / v / "manifest.json").is_file() for v in ("v5", "v6")),
+                    reason="releases/v5 and releases/v6 are not both made")
+def test_v6_asks_v5s_nine_types_row_for_row():
+    """Generator 6.0 adds the extended config and leaves the nine types as 5.0 drew them: every
+    row of v5 is in v6 with the same question_id, question, answer and evidence (every column), and
+    v6 has no other rows of its own."""
+    import pyarrow.parquet as pq
+
+    v5, v6 = read_json(ROOT / "v5" / "manifest.json"), read_json(ROOT / "v6" / "manifest.json")
+    assert sorted(v5["splits"]) == sorted(v6["splits"])
+    for split in v5["splits"]:
+        old = pq.read_table(ROOT / "v5" / split)
+        new = pq.read_table(ROOT / "v6" / split)
+        assert old.num_rows == new.num_rows > 0, split
+        assert old.schema.remove_metadata() == new.schema.remove_metadata(), split
+        for col in ("question_id", "question", "answer", "evidence_states"):
+            assert old.column(col).equals(new.column(col)), (split, col)
+        assert old.equals(new), split
+    shards = [[(s["path"], s["sha256"]) for s in m["shards"]] for m in (v5, v6)]
+    assert shards[0] == shards[1]  # the very files: the nine types' shards are v5's, byte for byte
