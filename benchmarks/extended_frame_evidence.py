@@ -8,10 +8,12 @@ the episode (with and without ``frame_instances`` / ``frame_plan_steps``):
 - ``order_yes_no`` / ``order_either_or``: the first phrases of the two steps, in text order;
 - ``seen_by``: "yes" exactly when the type's words come before the step's phrase.
 
-A step's text becomes its phrase by dropping articles and saying "in" / "on" as "into" (the
-text's "put cup into fridge" for the plan's "put the cup in the fridge"). The share a rule gets
-right says whether the evidence is in the text (a rule that misses may still be learnable: the
-model need not use these rules; a rule at 100 % shows that nothing else is needed).
+A step's text becomes its phrase by dropping articles, saying "in" / "on" as "into" (the
+text's "put cup into fridge" for the plan's "put the cup in the fridge") and "toggle" as "turn
+on"; a sliced object's phrase matches its type's ("pick up sliced apple" for "pick up the
+apple"). The share a rule gets right says whether the evidence is in the text (a rule that misses
+may still be learnable: the model need not use these rules; a rule at 100 % shows that nothing
+else is needed).
 
     python benchmarks/extended_frame_evidence.py --extended build/ext/extended --replay build/replay
 """
@@ -32,13 +34,19 @@ ARTICLES = re.compile(r"\b(the|a|an) ")
 
 
 def phrase(step: str) -> str:
-    """A question's step text as the symbolic text writes it."""
-    p = ARTICLES.sub("", step)
-    return re.sub(r" (in|on) ", " into ", p)
+    """A question's step text as the symbolic text writes it ("toggle" is the low action's "turn on")."""
+    p = re.sub(r" (in|on) ", " into ", ARTICLES.sub("", step))
+    return re.sub(r"^toggle ", "turn on ", p)
 
 
 def first(phrases: list[str], p: str) -> int | None:
-    return next((i for i, x in enumerate(phrases) if x == p or x.startswith(p + " into ")), None)
+    """The first phrase that is the step: a plan step names a sliced object by its type ("pick up
+    apple" for the text's "pick up sliced apple")."""
+    def same(x: str) -> bool:
+        x = re.sub(r"\b(sliced|cracked) ", "", x)
+        return x == p or x.startswith(p + " into ")
+
+    return next((i for i, x in enumerate(phrases) if same(x)), None)
 
 
 def first_type(phrases: list[str], words: str) -> int | None:
@@ -103,7 +111,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{a.split}: {len(rows)} rows of {a.extended}\n")
     print("| qtype | rows | " + " | ".join(f"{v}: right / no answer" for v in variants) + " |")
     print("|---|---:|" + "---:|" * len(variants))
-    for q in rows["qtype"].drop_duplicates():
+    from qagen.corpus.extended import NAMES
+
+    for q in [q for q in NAMES if q in set(rows["qtype"])]:
         part = rows[rows["qtype"] == q]
         cells = []
         for src in variants.values():

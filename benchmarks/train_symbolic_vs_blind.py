@@ -274,6 +274,9 @@ def run_one(a: argparse.Namespace, key: str) -> dict:
             point = {"epoch": epoch, "step": step, "scores": {s: ev["scores"][COLUMN[s]] for s in splits}}
             if "extended" in ev:
                 point["extended"] = {s: ev["extended"]["scores"].get(COLUMN[s], {}) for s in splits}
+                # the folder's audit baselines (best text-only, best room), {} without its audit.json
+                point["extended_baselines"] = {s: ev["extended"]["baselines"].get(COLUMN[s], {})
+                                               for s in splits}
             curve.append(point)
             eval_s[0] += time.perf_counter() - t
 
@@ -290,7 +293,8 @@ def run_one(a: argparse.Namespace, key: str) -> dict:
             "examples_per_epoch": res["examples_per_epoch"],
             "final_loss": res["history"][-1]["loss"],
             "scores": curve[-1]["scores"],
-            **({"extended_scores": curve[-1]["extended"]} if "extended" in curve[-1] else {}),
+            **({"extended_scores": curve[-1]["extended"],
+                "extended_baselines": curve[-1]["extended_baselines"]} if "extended" in curve[-1] else {}),
             "config": str(run / "config.json"),
             "train_cmd": (f"ATEN_CPU_CAPABILITY={cap} " if cap else "") + train_command(cfg),
             "eval_cmd": (
@@ -427,8 +431,10 @@ def spread_table(sp: dict) -> list[str]:
 
 def extended_leads(runs_by_key: dict, arms, splits) -> dict:
     """``{run: {split: {qtype: {"blind", "scene", "symbolic", "symbolic_over_scene",
-    "symbolic_over_blind"}}}}``: each extended type's exact match % per arm at the last epoch and
-    the symbolic arm's margins in points (only the arms that ran; {} without --extended)."""
+    "symbolic_over_blind", "n", "text_baseline", "room_baseline"}}}}``: each extended type's exact
+    match % per arm at the last epoch, the symbolic arm's margins in points and the folder's best
+    text-only and room baselines % (only the arms that ran, the baselines only with the folder's
+    audit.json; {} without --extended)."""
     out: dict = {}
     for key, runs in runs_by_key.items():
         if not any("extended_scores" in r for r in runs.values()):
@@ -442,6 +448,11 @@ def extended_leads(runs_by_key: dict, arms, splits) -> dict:
                     if "symbolic" in cell and other in cell:
                         cell[f"symbolic_over_{other}"] = round(cell["symbolic"] - cell[other], 1)
                 cell["n"] = max(sc[f][q].get("n", 0) for f in arms if q in sc[f])
+                base = next((r["extended_baselines"][s].get(q, {}) for r in runs.values()
+                             if r.get("extended_baselines", {}).get(s, {}).get(q)), {})
+                for b in ("text", "room"):
+                    if base.get(b) is not None:
+                        cell[f"{b}_baseline"] = round(100 * base[b], 1)
                 out.setdefault(key, {}).setdefault(s, {})[q] = cell
     return out
 
@@ -453,10 +464,12 @@ def extended_table(leads: dict, arms) -> list[str]:
     margins = [f"symbolic − {o} (points)" for o in PLACE_ARMS if o in arms and "symbolic" in arms]
     lines = [
         "Extended types at the last epoch, exact match % (count: the same number; take out: the "
-        "same object), and the symbolic arm's margins:",
+        "same object), the symbolic arm's margins, and the folder's best text-only and room "
+        "baselines (its audit.json):",
         "",
-        "| run | split | qtype | n | " + " | ".join(arms) + " | " + " | ".join(margins) + " |",
-        "|---|---|---|---:|" + "---:|" * (len(arms) + len(margins)),
+        "| run | split | qtype | n | " + " | ".join(arms) + " | " + " | ".join(margins)
+        + " | text-only | room |",
+        "|---|---|---|---:|" + "---:|" * (len(arms) + len(margins) + 2),
     ]
     for key, per_split in leads.items():
         for s, per_q in per_split.items():
@@ -464,6 +477,8 @@ def extended_table(leads: dict, arms) -> list[str]:
                 cells = [f"{c[f]:.1f}" if f in c else "-" for f in arms]
                 cells += [f"{c[f'symbolic_over_{o}']:+.1f}" if f"symbolic_over_{o}" in c else "-"
                           for o in PLACE_ARMS if o in arms and "symbolic" in arms]
+                cells += [f"{c[f'{b}_baseline']:.1f}" if f"{b}_baseline" in c else "-"
+                          for b in ("text", "room")]
                 lines.append(f"| {key} | {s} | {q} | {c['n']} | " + " | ".join(cells) + " |")
     return [*lines, ""]
 

@@ -110,7 +110,7 @@ class TrainConfig:
         "train on its rows of the sampled episodes (qagen eval scores them too)",
     )
     extended_per_type: int = opt(
-        2, "--extended: questions of each extended type per episode per epoch (or --questions-per-qtype)"
+        1, "--extended: questions of each extended type per episode per epoch (or --questions-per-qtype)"
     )
     holdout_set: int | None = opt(None, "zero-shot: holdout set id in <release>/holdout.json")
     holdout_qa: str = opt(

@@ -37,7 +37,8 @@ def state_targets(episode: dict, plan_steps: bool = False) -> list[list[str]]:
     steps = {
         int(h["high_idx"]): f"{h['action']}:{h['args'][0]}"
         for h in episode.get("high_pddl", ())
-        if plan_steps and h.get("action") in PLAN_STEP_VERBS and h.get("args")
+        # an empty argument (ALFRED has a few "CoolObject: ['']") names nothing: no phrase
+        if plan_steps and h.get("action") in PLAN_STEP_VERBS and h.get("args") and h["args"][0]
     }
     out: list[list[str]] = []
     for low in episode["low_actions"]:

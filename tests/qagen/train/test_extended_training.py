@@ -147,8 +147,14 @@ def test_train_and_eval_with_the_extended_rows(extended_corpus, tmp_path):
 
 def test_benchmark_reports_every_extended_type_for_the_three_arms(extended_corpus, tmp_path):
     release, replay, folder = extended_corpus
+    from qagen.plumbing.fileio import write_json
+
     bench = load_script("benchmarks/train_symbolic_vs_blind.py", "symbolic_vs_blind_bench_ext")
     out = tmp_path / "bench"
+    # the folder's audit: the report shows its baselines beside the arms
+    audit = {"qtypes": {"count": {"splits": {"valid_seen": {
+        "best": 0.25, "best_baseline": "answer_prior", "context": {"room_best": 0.3}}}}}}  # fmt: skip
+    write_json(folder / "audit.json", audit)
     argv = [
         "--release", str(release), "--replay", str(replay), "--extended", str(folder), "--out", str(out),
         "--seeds", "0", "--jobs", "1", "--max-episodes", "8", "--epochs", "1", "--eval-episodes", "0",
@@ -171,6 +177,9 @@ def test_benchmark_reports_every_extended_type_for_the_three_arms(extended_corpu
             assert c["symbolic_over_scene"] == round(c["symbolic"] - c["scene"], 1)
             assert c["symbolic_over_blind"] == round(c["symbolic"] - c["blind"], 1)
             assert f"| 0 | {split} | {q} | {c['n']} | {c['blind']:.1f} | {c['scene']:.1f} | " in md
+    assert (leads["valid_seen"]["count"]["text_baseline"], leads["valid_seen"]["count"]["room_baseline"]) \
+        == (25.0, 30.0)
+    assert "text_baseline" not in leads["valid_unseen"]["count"]
     # every valid episode scored: each extended row of both valid splits once per arm
     n = sum(len(read_extended(folder, s)) for s in ("valid_seen", "valid_unseen"))
     assert sum(c["n"] for per in leads.values() for c in per.values()) == n
