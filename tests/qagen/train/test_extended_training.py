@@ -49,6 +49,8 @@ def test_plan_steps_name_heat_cool_clean_once_at_their_first_state():
     assert on == [["PickupObject:Apple"], ["HeatObject:apple", "OpenObject:Microwave"],
                   ["ToggleObjectOn:Microwave"], []]  # fmt: skip
     assert target_words("HeatObject:apple") == "heat apple"
+    ep["high_pddl"][1]["args"] = [""]  # ALFRED has a few steps without an argument: no phrase
+    assert state_targets(ep, plan_steps=True) == off
     vis = [[], [], [], []]
     assert episode_words(vis, on, 100) == "pick up apple, heat apple, open microwave, turn on microwave"
 
