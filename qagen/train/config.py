@@ -64,8 +64,8 @@ class TrainConfig:
     max_frame_tokens: int = opt(256, "symbolic_tokens: words of the episode text")
     frame_instances: bool = opt(
         False,
-        "symbolic_tokens: each object instance at its first sight, numbered within its type "
-        "(\"apple 1\", \"apple 2\"), not each type once: what \"how many apples did you see?\" needs",
+        "symbolic_tokens: besides each type's first mention, each later instance at its first sight, "
+        "numbered (\"apple 2\", up to a 4th): what \"how many apples did you see?\" needs",
     )
     frame_plan_steps: bool = opt(
         False,
