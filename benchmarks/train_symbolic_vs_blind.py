@@ -467,8 +467,7 @@ def extended_table(leads: dict, arms) -> list[str]:
         "same object), the symbolic arm's margins, and the folder's best text-only and room "
         "baselines (its audit.json):",
         "",
-        "| run | split | qtype | n | " + " | ".join(arms) + " | " + " | ".join(margins)
-        + " | text-only | room |",
+        "| " + " | ".join(["run", "split", "qtype", "n", *arms, *margins, "text-only", "room"]) + " |",
         "|---|---|---|---:|" + "---:|" * (len(arms) + len(margins) + 2),
     ]
     for key, per_split in leads.items():
