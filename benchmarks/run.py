@@ -4,7 +4,8 @@ Each stage runs in its own process from this checkout (``python -m``/``-c``; its
 include its worker processes, read from ``wait4``: the RSS is the largest single process's),
 in pipeline order, on a scratch folder. The floor is plain ``json.load`` of the same
 traj_data.json files in one process. A round runs the floor, ingest (``force``: it parses
-again), replay (``--force``), the build (into an empty folder) and ``validate`` in turn, so
+again), replay (``--force``), the build (into an empty folder), the extended config's build into it
+(as ``make build``) and ``validate`` (of both configs) in turn, so
 every stage of a round sees the same state of the machine as that round's floor; ``--repeat``
 rounds (default 3) give each stage's median, and the pipeline's ratio (ingest + replay + build
 over the floor) is taken per round, then its median. A shared 2-core machine's speed drifts by
@@ -99,6 +100,10 @@ def main() -> int:
                             "--workers", w, "--force"],
         "build": [py, "-m", "qagen.cli", "build", "--alfred", str(alfred), "--replay", str(replay_dir),
                   "--out", str(corpus), "--max-per-type", "10", "--seed", "0"],
+        # as `make build`: the extended config into the corpus, named in its manifest (validate checks both)
+        "build --config extended": [py, "-m", "qagen.cli", "build", "--config", "extended", "--replay",
+                                    str(replay_dir), "--out", str(corpus), "--force",
+                                    "--priors", str(corpus / "priors.json"), "--seed", "0"],
         "validate": [py, "-m", "qagen.cli", "validate", str(corpus)],
         "validate --alfred --replay": [py, "-m", "qagen.cli", "validate", str(corpus),
                                        "--alfred", str(alfred), "--replay", str(replay_dir)],
@@ -111,14 +116,14 @@ def main() -> int:
         load = os.getloadavg()[0]
         runs: dict[str, list] = {n: [] for n in names}
         for r in range(args.repeat):
-            for name in names[:5]:
+            for name in names[:-1]:
                 print(f"round {r + 1}: {name} ...", file=sys.stderr)
                 if name == floor:
                     warm(scratch / "raw")  # the floor is json.load of files in the page cache
                 if name == "build":
                     shutil.rmtree(corpus, ignore_errors=True)
                 runs[name].append(timed(stages[name]))
-        runs[names[5]].append(timed(stages[names[5]]))
+        runs[names[-1]].append(timed(stages[names[-1]]))  # the slowest, once
         med = {n: statistics.median(x[0] for x in runs[n]) for n in names}
         print(f"\nqagen benchmark — splits {args.splits}, {os.cpu_count()} cores, workers {args.workers}, "
               f"{args.repeat} rounds, load average {load:.1f} before / {os.getloadavg()[0]:.1f} after\n")
