@@ -61,13 +61,26 @@ def test_order_shape_and_text_implied_pairs():
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    if not (REPLAY / "states" / "valid_seen.parquet").exists() or not RELEASES:
-        pytest.skip(f"no replay of the valid splits at {REPLAY} (QAGEN_REPLAY) or no release for priors")
+def replay_dir(tmp_path_factory, alfred) -> Path:
+    """``build/replay`` (or ``QAGEN_REPLAY``) where it has the valid splits, else a geometry replay
+    of them made here from the real ALFRED data (a clean clone has no replay)."""
+    if all((REPLAY / "states" / f"{split}.parquet").exists() for split in SPLITS):
+        return REPLAY
+    from replay import run_replay
+
+    out = tmp_path_factory.mktemp("replay")
+    run_replay(list(SPLITS), out, alfred=alfred, backend="geometry", progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory, replay_dir):
+    if not RELEASES:
+        pytest.skip("no release for priors")
     from qagen.corpus.extended.build import build_extended
 
     out = tmp_path_factory.mktemp("extended")
-    m = build_extended(REPLAY, out, priors=RELEASES[-1] / "priors.json", splits=SPLITS)
+    m = build_extended(replay_dir, out, priors=RELEASES[-1] / "priors.json", splits=SPLITS)
     return out / "extended", m
 
 
@@ -108,9 +121,9 @@ def test_every_type_asks_and_keeps_its_balance(built):
     assert not set(NAMES) & (set(TABLE) | set(SPECS))  # known only while a reader of the folder runs
 
 
-def test_validate_rederives_every_row_and_catches_a_corrupted_one(built):
+def test_validate_rederives_every_row_and_catches_a_corrupted_one(built, replay_dir):
     folder, m = built
-    report = validate(folder, replay=REPLAY)
+    report = validate(folder, replay=replay_dir)
     assert report.ok, report.text()
     # held to its own types' caps: the build's rules record names them
     own = read_json(folder / RULES_FILE)["own_caps"]
@@ -140,7 +153,7 @@ def test_validate_rederives_every_row_and_catches_a_corrupted_one(built):
     bad_evidence = r["question_id"]
     bad = Report(str(folder))
     with known():
-        rederive(pa.Table.from_pylist(rows, schema=table.schema), m, bad, replay=REPLAY,
+        rederive(pa.Table.from_pylist(rows, schema=table.schema), m, bad, replay=replay_dir,
                  priors=Priors.load(folder / "priors.json"))
     for q, qid in bad_ids.items():
         assert any(p.startswith(qid) and "answer should be" in p for p in bad.problems), q
@@ -148,13 +161,13 @@ def test_validate_rederives_every_row_and_catches_a_corrupted_one(built):
     assert len(bad.problems) == len(NAMES) + 1
 
 
-def test_rebuilding_a_split_gives_the_same_rows(built):
+def test_rebuilding_a_split_gives_the_same_rows(built, replay_dir):
     from qagen.corpus.extended.build import split_rows
     from qagen.corpus.priors import Priors
 
     folder, _ = built
     with known():
-        table, _, _ = split_rows(REPLAY, "valid_unseen", Priors.load(folder / "priors.json"), seed=0)
+        table, _, _ = split_rows(replay_dir, "valid_unseen", Priors.load(folder / "priors.json"), seed=0)
     assert table.equals(pq.read_table(folder / "valid_unseen").select(table.column_names).cast(table.schema))
     assert len(TYPES) == len(NAMES) == 6
 
