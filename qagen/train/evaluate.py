@@ -136,6 +136,21 @@ def predict(
     return preds
 
 
+def write_and_score(rows: list[dict[str, Any]], out: Path, release, splits) -> dict[str, Any]:
+    """Sort the prediction rows, write ``<out>/predictions/<split>.parquet``, and score them with
+    ``qagen score`` against ``release`` (the splits of ``splits`` that have rows, in that order)."""
+    rows.sort(key=lambda r: (r["split"], r["column"], r["question_id"]))
+    for split in sorted({r["split"] for r in rows}):
+        part = [r for r in rows if r["split"] == split]
+        table = pa.Table.from_pylist(part, schema=PRED_SCHEMA)
+        write_parquet(out / "predictions" / f"{split}.parquet", table)
+    return score_release(
+        release,
+        [{k: r[k] for k in ("question_id", "prediction", "column")} for r in rows],
+        splits=[s for s in splits if any(r["split"] == s for r in rows)],
+    )
+
+
 def evaluate(
     checkpoint: str | Path,
     out: str | Path,
@@ -219,18 +234,8 @@ def evaluate(
             )
     for r in rows:
         r["correct"] = exact_match(r["prediction"], r["answer"])
-    rows.sort(key=lambda r: (r["split"], r["column"], r["question_id"]))
-    for split in sorted({r["split"] for r in rows}):
-        part = [r for r in rows if r["split"] == split]
-        write_parquet(
-            out / "predictions" / f"{split}.parquet", pa.Table.from_pylist(part, schema=PRED_SCHEMA)
-        )
     # the numbers are `qagen score`'s over these predictions: the answers are joined from the release
-    scored = score_release(
-        cfg.release,
-        [{k: r[k] for k in ("question_id", "prediction", "column")} for r in rows],
-        splits=[s for s in splits if any(r["split"] == s for r in rows)],
-    )
+    scored = write_and_score(rows, out, cfg.release, splits)
     report: dict[str, Any] = {
         "checkpoint": str(ck.path),
         "epoch": ck.epoch,
@@ -290,17 +295,7 @@ def evaluate_extended(
                     "question": ex.question, "answer": ex.answer, "prediction": p,
                     "correct": exact_match(p, ex.answer),
                 })  # fmt: skip
-        rows.sort(key=lambda r: (r["split"], r["column"], r["question_id"]))
-        for split in sorted({r["split"] for r in rows}):
-            part = [r for r in rows if r["split"] == split]
-            write_parquet(
-                out / "predictions" / f"{split}.parquet", pa.Table.from_pylist(part, schema=PRED_SCHEMA)
-            )
-        scored = score_release(
-            cfg.extended,
-            [{k: r[k] for k in ("question_id", "prediction", "column")} for r in rows],
-            splits=[s for s in pools if any(r["split"] == s for r in rows)],
-        )
+        scored = write_and_score(rows, out, cfg.extended, pools)
     return {
         "folder": str(cfg.extended),
         "skipped": skipped,
