@@ -48,7 +48,7 @@ from .ood import ood_table
 from .priors import Priors
 from .qtypes import DEFAULT_MAX_PER_TYPE, TABLE
 from .rules import build_rules
-from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards
+from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards, write_split
 from .visibility import STATES, replay_backends
 
 T = TypeVar("T")
@@ -166,7 +166,7 @@ def _build(
                          {s: loaded[s].states for s in splits}, executor=executor,
                          workers=workers, progress=progress)
     write_json(out / RULES_FILE, build_rules())
-    shards, summaries = _write_splits(out, rows, loaded, include_ood, skip_counts)
+    shards, annotation_shards, summaries = _write_splits(out, rows, loaded, include_ood, skip_counts)
     episode_shards = []
     for s in splits:  # the second config: one row per replay state of the split's usable episodes
         frames = source_frames(src, s) if src is not None else None
@@ -182,6 +182,7 @@ def _build(
         "holdout": hold_info,
         "splits": summaries,
         "shards": shards,
+        "annotation_shards": annotation_shards,
         "episode_shards": episode_shards,
         "excluded": [x for s in splits for x in loaded[s].excluded],
     }
@@ -225,19 +226,21 @@ def _replay_input(replay: Path, split: str) -> dict[str, str]:
 
 
 def _write_splits(out: Path, rows: dict[str, SplitRows], loaded: dict[str, SplitEpisodes], include_ood: bool,
-                  with_skips: bool) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Every split's shards and its manifest summary (the ood split last)."""
-    shards, summaries = [], {}
+                  with_skips: bool) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]]:
+    """Every split's question and annotation shards and its manifest summary (the ood split last)."""
+    shards, annotations, summaries = [], [], {}
     for s, r in rows.items():
-        shards += write_shards(out, s, r.table)
+        q, a = write_split(out, s, r.table)
+        shards, annotations = shards + q, annotations + a
         summaries[s] = split_summary(r.table, TABLE) | {"excluded": len(loaded[s].excluded)}
         if with_skips:
             summaries[s]["skipped"] = r.skipped
     if include_ood:
         table = ood_table()
-        shards += write_shards(out, OOD_SPLIT, table)
+        q, a = write_split(out, OOD_SPLIT, table)
+        shards, annotations = shards + q, annotations + a
         summaries[OOD_SPLIT] = split_summary(table, OOD_QTYPES)
-    return shards, summaries
+    return shards, annotations, summaries
 
 
 def object_states(usable, pri: Priors) -> dict[str, float]:

@@ -25,7 +25,9 @@ from .visibility import EpisodeStates, Visibility
 
 # 6.0: the release carries the extended config (qagen/corpus/extended) beside the nine types, whose
 # rules and rows are 5.0's.
-GENERATOR_VERSION = "6.0"
+# 7.0: the question rows hold what a model may read and the answer; the analysis columns are the
+# annotations config (qagen.plumbing.schema.COLUMN_ROLES).
+GENERATOR_VERSION = "7.0"
 # Reasons the base itself gives, beside the generators' own.
 ALL_ASKED = "every question already asked by an earlier type"
 NO_PAIR = "no yes/no pair left once repeats are dropped"

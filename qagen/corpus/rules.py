@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from qagen.plumbing.schema import QA_COLUMNS
+from qagen.plumbing.schema import ANNOTATION_COLUMNS, QA_COLUMNS
 from replay.geometry import NEAR_ANGLE_MARGIN_DEG, NEAR_RANGE_MARGIN
 from replay.objects import TRUSTED_CONTAINERS
 
@@ -27,6 +27,8 @@ def build_rules() -> dict[str, Any]:
 
     * ``own_caps``: per qtype the most questions an episode asks whatever ``max_per_type``;
     * ``columns``: the row columns, in order;
+    * ``annotations``: those of them the annotations config holds (the analysis columns), not
+      the question shards;
     * ``objects``: the object states (the replay's visibility rule widened by ``near_margin_m``
       and ``near_margin_deg``; the container types trusted to hide what they hold, at or over
       ``trusted_precision``) and the limits on object negatives (shares of an episode's
@@ -36,6 +38,7 @@ def build_rules() -> dict[str, Any]:
     return {
         "own_caps": {q: t.most for q, t in sorted(TABLE.items()) if t.most is not None},
         "columns": list(QA_COLUMNS),
+        "annotations": list(ANNOTATION_COLUMNS),
         "objects": {
             "in_scene_negatives": True,
             "near_margin_m": NEAR_RANGE_MARGIN,

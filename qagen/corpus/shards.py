@@ -17,6 +17,7 @@ import pyarrow as pa
 
 from qagen.plumbing.executor import default_workers
 from qagen.plumbing.fileio import write_parquet
+from qagen.plumbing.schema import ANNOTATION_COLUMNS, ANNOTATIONS_DIR, stored_columns
 
 ROWS_PER_SHARD = 250_000
 ROW_GROUP_SIZE = 50_000
@@ -30,8 +31,8 @@ def sha256_file(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def shard_path(split: str, j: int) -> str:
-    return f"{split}/part-{j:05d}.parquet"
+def shard_path(split: str, j: int, folder: str = "") -> str:
+    return f"{folder}{split}/part-{j:05d}.parquet"
 
 
 def shard_count(rows: int) -> int:
@@ -50,21 +51,31 @@ def chunked_by(t: pa.Table, size: int) -> pa.Table:
     return pa.concat_tables(groups) if groups else t.combine_chunks()
 
 
-def write_shard(out: Path, split: str, j: int, rows: pa.Table) -> dict[str, Any]:
-    """Write shard j of a split (atomically); return its manifest entry."""
-    rel = shard_path(split, j)
-    write_parquet(out / rel, chunked_by(rows, ROW_GROUP_SIZE), use_dictionary=DICT_COLUMNS,
+def write_shard(out: Path, split: str, j: int, rows: pa.Table, folder: str = "") -> dict[str, Any]:
+    """Write shard j of a split (atomically) into ``<folder><split>/``; return its manifest entry."""
+    rel = shard_path(split, j, folder)
+    write_parquet(out / rel, chunked_by(rows, ROW_GROUP_SIZE),
+                  use_dictionary=[c for c in DICT_COLUMNS if c in rows.schema.names],
                   row_group_size=ROW_GROUP_SIZE, compression_level=ZSTD_LEVEL)
     return {"path": rel, "split": split, "rows": rows.num_rows, "sha256": sha256_file(out / rel)}
 
 
-def write_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]:
-    """Write a whole split's table (in question_id order) as its shards, in threads (Arrow
-    compresses without the GIL)."""
-    remove_shards(out, split)
+def write_shards(out: Path, split: str, table: pa.Table, folder: str = "") -> list[dict[str, Any]]:
+    """Write a whole split's table (in question_id order) as its shards in ``<folder><split>/``, in
+    threads (Arrow compresses without the GIL)."""
+    remove_shards(out, folder + split)
     parts = [(j, table.slice(j * ROWS_PER_SHARD, ROWS_PER_SHARD)) for j in range(shard_count(table.num_rows))]
     with ThreadPoolExecutor(max_workers=min(len(parts), default_workers())) as pool:
-        return list(pool.map(lambda jp: write_shard(out, split, *jp), parts))
+        return list(pool.map(lambda jp: write_shard(out, split, *jp, folder=folder), parts))
+
+
+def write_split(out: Path, split: str, table: pa.Table) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """A split's rows (every column of the row schema) as its question shards, which hold what a
+    model may read and the answer, and its annotation shards (``annotations/<split>/``, the same
+    rows in the same order: ``question_id`` and the analysis columns); their manifest entries."""
+    questions, annotations = stored_columns(table.schema.names, ANNOTATION_COLUMNS)
+    return (write_shards(out, split, table.select(questions)),
+            write_shards(out, split, table.select(annotations), folder=f"{ANNOTATIONS_DIR}/"))
 
 
 def remove_shards(out: Path, split: str) -> None:
@@ -76,4 +87,4 @@ def remove_shards(out: Path, split: str) -> None:
 
 
 __all__ = ["DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "chunked_by", "remove_shards",
-           "sha256_file", "shard_count", "shard_path", "write_shard", "write_shards"]
+           "sha256_file", "shard_count", "shard_path", "write_shard", "write_shards", "write_split"]

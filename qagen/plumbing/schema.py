@@ -58,6 +58,35 @@ QA_ARROW_SCHEMA = pa.schema(
 QA_COLUMNS = tuple(QA_ARROW_SCHEMA.names)
 EVIDENCE_COLUMN = "evidence_states"
 
+# Every column has one role. *input*: what a model may read (the question rows' text, and the keys
+# that join a question to its episode's rows of the episodes config); *answer*: the gold; *analysis*:
+# what the generator knew of the answer or the plan, for error analysis and the audit only. From
+# generator 7 the question rows (``<split>/part-*.parquet``, what ``pd.read_parquet`` and
+# ``load_dataset`` return by default) hold the inputs and the answer, and every analysis column
+# lives in the annotations config (``annotations/<split>/part-*.parquet``), keyed by ``question_id``,
+# row for row with the question shards. Measured on releases/v6, where they sat beside the question:
+# ``evidence_states`` non-empty gives every yes/no answer, ``high_idx >= 0`` every action yes/no
+# answer, the task folder (``task_path``, ``task_type``) most of them.
+INPUT, ANSWER, ANALYSIS = "input", "answer", "analysis"
+COLUMN_ROLES = {
+    "question_id": INPUT, "split": INPUT, "episode_id": INPUT, "qtype": INPUT, "question": INPUT,
+    "choices": INPUT, "answer": ANSWER,
+    "task_path": ANALYSIS, "scene": ANALYSIS, "task_type": ANALYSIS, "category": ANALYSIS,
+    "objects": ANALYSIS, "high_idx": ANALYSIS, "annotation_idx": ANALYSIS, EVIDENCE_COLUMN: ANALYSIS,
+}
+ANNOTATIONS_DIR = "annotations"
+# The columns a release of this code keeps in its annotations config (beside ``question_id``),
+# as its rules.json's ``annotations`` lists them; a release made before has none there.
+ANNOTATION_COLUMNS = tuple(c for c in QA_COLUMNS if COLUMN_ROLES[c] == ANALYSIS)
+
+
+def stored_columns(columns, annotations=()) -> tuple[list[str], list[str]]:
+    """The columns of a release's question shards and of its annotation shards (``[]`` when it has
+    none), from its rules' ``columns`` (the whole row, in order) and ``annotations``."""
+    moved = set(annotations)
+    questions = [c for c in columns if c not in moved]
+    return questions, (["question_id"] + [c for c in columns if c in moved]) if moved else []
+
 
 def qa_arrow_schema(columns) -> pa.Schema:
     """The shard schema of a release whose rules list ``columns`` (``rules.json``'s ``columns``:

@@ -65,23 +65,56 @@ def release_splits(release: str | os.PathLike, manifest: dict | None = None) -> 
     return known + sorted(present - set(known))
 
 
+def annotation_paths(release: str | os.PathLike, split: str, manifest: dict | None = None) -> list[Path]:
+    """The split's annotation shards (``annotations/<split>/``, from generator 7), as the manifest
+    lists them; [] for a release whose question rows hold every column."""
+    release = Path(release)
+    manifest = manifest if manifest is not None else read_manifest(release)
+    paths = [release / s["path"] for s in manifest.get("annotation_shards", []) if s.get("split") == split]
+    for p in paths:
+        if not p.is_file():
+            raise ReleaseError(f"{p}: shard listed in {release / 'manifest.json'} is missing")
+    return sorted(paths)
+
+
+def _read(paths: list[Path], columns: Sequence[str] | None) -> pa.Table:
+    tables = []
+    for p in paths:
+        try:
+            tables.append(pq.read_table(p, columns=list(columns) if columns is not None else None))
+        except (pa.ArrowInvalid, OSError, KeyError) as e:
+            raise ReleaseError(f"{p}: cannot read: {e}") from e
+    return pa.concat_tables(tables)
+
+
 def read_split(
     release: str | os.PathLike,
     split: str,
     columns: Sequence[str] | None = None,
     manifest: dict | None = None,
 ) -> pa.Table:
-    """One split as an Arrow table (selected columns only: reading is column-wise and cheap)."""
+    """One split as an Arrow table (selected columns only: reading is column-wise and cheap), every
+    column of the row whichever config holds it: a release with an annotations config gives its
+    columns joined to the question rows (the same rows in the same order, checked by id)."""
+    manifest = manifest if manifest is not None else read_manifest(release)
     paths = shard_paths(release, split, manifest)
     if not paths:
         raise ReleaseError(f"{Path(release) / split}: no shards for split {split!r}")
-    tables = []
-    for p in paths:
-        try:
-            tables.append(pq.read_table(p, columns=list(columns) if columns else None))
-        except (pa.ArrowInvalid, OSError, KeyError) as e:
-            raise ReleaseError(f"{p}: cannot read: {e}") from e
-    return pa.concat_tables(tables)
+    extra = annotation_paths(release, split, manifest)
+    if not extra:
+        return _read(paths, columns)
+    have = pq.read_schema(paths[0]).names
+    moved = [c for c in pq.read_schema(extra[0]).names if c != "question_id"]
+    want = list(columns) if columns else have + moved
+    a_cols = [c for c in want if c not in have and c in moved]
+    q = _read(paths, [c for c in want if c not in a_cols] + (["question_id"] if a_cols else []))
+    if not a_cols:
+        return q.select([c for c in want])
+    a = _read(extra, ["question_id"] + a_cols)
+    if a.num_rows != q.num_rows or not a.column("question_id").equals(q.column("question_id")):
+        raise ReleaseError(f"{extra[0].parent}: annotation rows are not the question rows of "
+                           f"{Path(release) / split} (question_id differs)")
+    return pa.table({c: (a if c in a_cols else q).column(c) for c in want})
 
 
 @with_release_types

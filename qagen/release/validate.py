@@ -33,7 +33,7 @@ from qagen.plumbing.errors import CorruptFile, DataError
 from qagen.plumbing.jsonschemas import load_schema
 from qagen.plumbing.qtypes import names
 from qagen.plumbing.releases import cap_of, named_configs, release_rules, sum_problems
-from qagen.plumbing.schema import EVIDENCE_COLUMN, OOD_SPLIT
+from qagen.plumbing.schema import ANNOTATIONS_DIR, EVIDENCE_COLUMN, OOD_SPLIT, stored_columns
 from qagen.release.configs import with_release_types
 
 from .episodes_check import check_evidence, read_episode_shards
@@ -190,6 +190,33 @@ def _caps(qtypes: pa.ChunkedArray, manifest: dict[str, Any], rules: dict[str, An
     return pa.array([cap_of(rules, most, q) for q in qtypes.to_pylist()], pa.int64())
 
 
+def _read_shard(root: Path, p: Path, sh: dict, columns: list[str], expected: pa.Schema,
+                report: Report) -> tuple[pa.Table | None, bool]:
+    """One shard the manifest lists, held to its checksum, row count and the release's columns:
+    the table, or None (its problem reported) when it cannot be used; and whether it was unreadable."""
+    if not p.is_file():
+        report.add(f"{sh['path']}: missing")
+        return None, False
+    data = p.read_bytes()
+    try:
+        t = pq.read_table(pa.BufferReader(data))
+    except (pa.ArrowException, OSError):
+        report.add(f"{CorruptFile(p, remake=f'qagen build --replay REPLAY_DIR --out {root} --force')}")
+        return None, True
+    if hashlib.sha256(data).hexdigest() != sh["sha256"]:
+        report.add(f"{sh['path']}: sha256 differs from the manifest")
+        return None, False
+    if t.num_rows != sh["rows"]:
+        report.add(f"{sh['path']}: {t.num_rows} rows, manifest says {sh['rows']}")
+    if t.schema.names != columns:
+        report.add(f"{sh['path']}: columns {t.schema.names}, the release's rules say {columns}")
+        return None, False
+    if not t.schema.remove_metadata().equals(pa.schema([expected.field(c) for c in columns])):
+        report.add(f"{sh['path']}: columns {t.schema.names} / types differ from qa_row.schema.json")
+        return None, False
+    return t, False
+
+
 def _check_table(t: pa.Table, manifest: dict, rules: dict[str, Any], report: Report) -> None:
     """Cross-row rules: ids, counts and balance, either/or choices, per-episode limits."""
     qid = t.column("question_id")
@@ -297,6 +324,12 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
         report.add(f"rules: columns: {e}")
         return report
     expected = arrow_schema_of(row_schema)
+    q_cols, a_cols = stored_columns(rules["columns"], rules.get("annotations", ()))
+    paired = {sh["path"]: sh for sh in manifest.get("annotation_shards", [])}
+    if bool(a_cols) != ("annotation_shards" in manifest):
+        report.add("manifest.json: annotation_shards: " + ("missing (the release's rules move "
+                   f"{', '.join(a_cols[1:])} there)" if a_cols else "listed, but the release's rules name no annotations"))
+        return report
     tables, listed, unreadable = [], set(), 0
     for sh in manifest["shards"]:
         p = _safe(root, sh["path"])
@@ -304,27 +337,27 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
             report.add(f"shard path {sh['path']!r} escapes the release folder")
             continue
         listed.add(p)
-        if not p.is_file():
-            report.add(f"{sh['path']}: missing")
+        t, corrupt = _read_shard(root, p, sh, q_cols, expected, report)
+        unreadable += corrupt
+        if t is None:
             continue
-        data = p.read_bytes()
-        try:
-            t = pq.read_table(pa.BufferReader(data))
-        except (pa.ArrowException, OSError):
-            unreadable += 1
-            report.add(f"{CorruptFile(p, remake=f'qagen build --replay REPLAY_DIR --out {root} --force')}")
-            continue
-        if hashlib.sha256(data).hexdigest() != sh["sha256"]:
-            report.add(f"{sh['path']}: sha256 differs from the manifest")
-            continue
-        if t.num_rows != sh["rows"]:
-            report.add(f"{sh['path']}: {t.num_rows} rows, manifest says {sh['rows']}")
-        if t.schema.names != rules["columns"]:
-            report.add(f"{sh['path']}: columns {t.schema.names}, the release's rules say {rules['columns']}")
-            continue
-        if not t.schema.remove_metadata().equals(expected):
-            report.add(f"{sh['path']}: columns {t.schema.names} / types differ from qa_row.schema.json")
-            continue
+        if a_cols:  # the same rows' analysis columns, annotations/<shard path>
+            ash = paired.get(f"{ANNOTATIONS_DIR}/{sh['path']}")
+            ap = _safe(root, ash["path"]) if ash is not None and ash["split"] == sh["split"] else None
+            if ap is None:
+                report.add(f"{sh['path']}: no annotation shard {ANNOTATIONS_DIR}/{sh['path']} in the manifest")
+                unreadable += 1
+                continue
+            listed.add(ap)
+            a, corrupt = _read_shard(root, ap, ash, a_cols, expected, report)
+            unreadable += corrupt
+            if a is None:
+                continue
+            if not a.column("question_id").equals(t.column("question_id")):
+                report.add(f"{ash['path']}: question_id is not {sh['path']}'s, row for row")
+                unreadable += 1
+                continue
+            t = pa.table({c: (a if c in a_cols[1:] else t).column(c) for c in rules["columns"]})
         wrong = pc.not_equal(t.column("split"), sh["split"])
         if pc.any(wrong).as_py():
             report.add(f"{sh['path']}: rows of split {pc.filter(t.column('split'), wrong)[0]} in a "
@@ -334,7 +367,9 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
             report.add(f"{sh['path']}: rows not sorted by question_id")
         check_rows(t, row_schema, report, sh["path"])
         tables.append(t)
-    for stray in sorted(root.glob("*/part-*.parquet")):
+    if len(paired) != len(manifest["shards"]) and a_cols:
+        report.add(f"manifest.json: annotation_shards: {len(paired)} listed for {len(manifest['shards'])} shards")
+    for stray in sorted([*root.glob("*/part-*.parquet"), *root.glob(f"{ANNOTATIONS_DIR}/*/part-*.parquet")]):
         if stray.resolve() not in listed:
             report.add(f"{stray.relative_to(root)}: a shard the manifest does not list")
     pri = manifest["inputs"]["priors"]

@@ -29,7 +29,7 @@ from qagen.corpus.visibility import scenes_path, states_path
 from qagen.plumbing.fileio import read_parquet, write_bytes
 from qagen.plumbing.schema import QA_SPLITS
 from qagen.release.configs import carried_types, config_folders
-from qagen.release.stats import read_manifest, shard_paths
+from qagen.release.stats import read_manifest, read_split, shard_paths
 from qagen.sources.alfred import AlfredSource, stream_tar_zst
 from qagen.sources.episode import Episode, parse_episode
 from qagen.sources.ingest import episodes_path
@@ -163,11 +163,11 @@ class Sources:
         for s in states.to_pylist():
             by_ep[s["episode_id"]].append(s)
         q_by_ep: dict[str, list] = defaultdict(list)
-        shards = shard_paths(self.release, split, self.manifest)
-        for folder, m in self.configs.items():
-            shards += shard_paths(folder, split, m) if split in m["splits"] else []
-        for q in _release_rows(shards, keep):
-            q_by_ep[q["episode_id"]].append(q)
+        folders = [(self.release, self.manifest)] + [(f, m) for f, m in self.configs.items() if split in m["splits"]]
+        for folder, m in folders:
+            t = read_split(folder, split, None, m)
+            for q in t.filter(pc.is_in(t.column("episode_id"), keep)).to_pylist():
+                q_by_ep[q["episode_id"]].append(q)
         trajs = self.trajectories(split, {r["task_path"] for r in index})
         out = {}
         for r in index:
@@ -193,26 +193,6 @@ class Sources:
                 f"episodes not among the replayed {split} episodes of {self.replay}: {missing[:5]}"
             )
         return out
-
-
-def _release_rows(shards: list[Path], keep: pa.Array) -> list[dict]:
-    """The rows of some episodes, reading only the row groups whose episode_id range can hold them
-    (shards are sorted by question_id, so an episode's rows sit together)."""
-    ids = keep.to_pylist()
-    rows = []
-    for p in shards:
-        with pq.ParquetFile(p) as f:
-            col = f.schema_arrow.get_field_index("episode_id")
-            for g in range(f.metadata.num_row_groups):
-                st = f.metadata.row_group(g).column(col).statistics
-                if st is not None and st.has_min_max and not any(st.min <= e <= st.max for e in ids):
-                    continue
-                t = f.read_row_group(g)
-                rows.extend(t.filter(pc.is_in(t.column("episode_id"), keep)).to_pylist())
-    return rows
-
-
-# -- pages ---------------------------------------------------------------------------------------
 
 
 def write_page(inp: EpisodeInputs, out: str | Path) -> dict:
@@ -257,14 +237,9 @@ def sample_episodes(src: Sources, n: int, seed: int) -> list[tuple[str, str]]:
                 src.index(split).column("episode_id"), pc.equal(src.index(split).column("status"), "ok")
             ).to_pylist()
         )
-        pairs = set()
-        for p in paths:
-            t = (
-                read_parquet(p, columns=["episode_id", "scene"])
-                .group_by(["episode_id", "scene"])
-                .aggregate([])
-            )
-            pairs.update(zip(t.column("episode_id").to_pylist(), t.column("scene").to_pylist(), strict=True))
+        t = read_split(src.release, split, ["episode_id", "scene"], src.manifest).group_by(
+            ["episode_id", "scene"]).aggregate([])
+        pairs = set(zip(t.column("episode_id").to_pylist(), t.column("scene").to_pylist(), strict=True))
         for eid, scene in sorted(pairs):
             if eid in ok:
                 strata.setdefault((split, room_of(scene)), []).append(eid)

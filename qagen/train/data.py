@@ -53,11 +53,12 @@ def read_split(release: str | Path, split: str) -> pd.DataFrame:
     paths = shard_paths(release, split, manifest)
     if not paths:
         return pd.DataFrame({c: pd.Series(dtype=object) for c in COLUMNS})
-    for path in paths:
-        names = pq.read_schema(path).names
-        for c in COLUMNS:
-            if c not in names:
-                raise ValueError(f"{path}: column {c!r} missing")
+    names = set(pq.read_schema(paths[0]).names)
+    for extra in stats.annotation_paths(release, split, manifest)[:1]:  # the analysis columns, from 7.0
+        names |= set(pq.read_schema(extra).names)
+    for c in COLUMNS:
+        if c not in names:
+            raise ValueError(f"{paths[0]}: column {c!r} missing")
     df = stats.read_split(release, split, COLUMNS, manifest).to_pandas()
     return df.sort_values("question_id", kind="stable").reset_index(drop=True)
 

@@ -452,15 +452,15 @@ class BlindFeatures(FeatureSource):
 
 def read_scenes(release: str | Path, split: str) -> dict[str, str]:
     """episode_id → scene, from the split's shards (rows without an episode are left out)."""
-    out: dict[str, str] = {}
-    for path in shard_paths(release, split):
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: shard listed in the manifest is missing")
-        if not {"episode_id", "scene"} <= set(pq.read_schema(path).names):
-            raise ValueError(f"{path}: columns 'episode_id' and 'scene' needed for scene features")
-        d = pq.read_table(path, columns=["episode_id", "scene"]).to_pydict()
-        out.update((e, s) for e, s in zip(d["episode_id"], d["scene"], strict=True) if e)
-    return out
+    from qagen.release.stats import ReleaseError, read_split
+
+    if not shard_paths(release, split):
+        return {}
+    try:
+        d = read_split(release, split, ["episode_id", "scene"]).to_pydict()
+    except ReleaseError as e:
+        raise ValueError(f"{e} (columns 'episode_id' and 'scene' are needed for scene features)") from e
+    return {e: s for e, s in zip(d["episode_id"], d["scene"], strict=True) if e}
 
 
 class SceneFeatures(FeatureSource):

@@ -29,7 +29,7 @@ from qagen.corpus.questions import Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.corpus.rows import row_dict, sort_by_question_id
 from qagen.corpus.rules import build_rules
-from qagen.corpus.shards import write_shards
+from qagen.corpus.shards import write_split
 from qagen.plumbing.fileio import write_json
 from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE, record_config
@@ -93,10 +93,11 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
         inputs = _source_inputs(replay, splits, None, progress)
         pri.save(stage / PRIORS_FILE)
         write_json(stage / RULES_FILE, build_rules())  # the extended types' own caps among them
-        shards, summaries, excluded, episode_shards = [], {}, [], []
+        shards, annotation_shards, summaries, excluded, episode_shards = [], [], {}, [], []
         for s in splits:
             table, se, skipped = split_rows(replay, s, pri, seed, progress)
-            shards += write_shards(stage, s, table)
+            q, a = write_split(stage, s, table)
+            shards, annotation_shards = shards + q, annotation_shards + a
             # the episodes config the rows' evidence_states index, as the nine types' build writes it
             asked = set(table.column("episode_id").to_pylist())  # an episode's states only where it asks
             episode_shards += write_episode_shards(
@@ -114,6 +115,7 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
             "holdout": None,
             "splits": summaries,
             "shards": shards,
+            "annotation_shards": annotation_shards,
             "episode_shards": episode_shards,
             "excluded": excluded,
         }
