@@ -34,6 +34,13 @@ def words(t: str) -> str:
     return re.sub(r"(?<!^)(?=[A-Z])", " ", t).lower()
 
 
+def key(words_or_type: str) -> str:
+    """A type and the words a question names it by, alike: "TVStand" and "tv stand" → "tvstand",
+    "AppleSliced" and "sliced apple" → "slicedapple"."""
+    m = re.match(r"^(.+)Sliced$", words_or_type)
+    return ("sliced" + m[1] if m else words_or_type).replace(" ", "").lower()
+
+
 def facts(ep: pd.DataFrame) -> tuple[list[tuple[str, list[str]]], set[str]]:
     """An episode's interactions (action, target words) and what was in view at the end of each
     plan step made of navigation only."""
@@ -67,10 +74,11 @@ def did(ep: tuple[list[tuple[str, list[str]]], set[str]], step: str) -> bool:
 
 
 def answer(q: pd.Series, ep: tuple, seen: set[str]) -> str:
+    """The question's answer from its text and the episode's rows (``seen``: the types in view, as words)."""
     if q["qtype"] == "object_yes_no":
-        return "yes" if q["objects"][0] in seen else "no"
+        return "yes" if key(re.match(r"^was there an? (.+)\?$", q["question"])[1]) in seen else "no"
     if q["qtype"] == "object_either_or":
-        hits = [c for c, o in zip(q["choices"], q["objects"], strict=True) if o in seen]
+        hits = [c for c in q["choices"] if key(c) in seen]
         return hits[0] if hits else q["choices"][0]
     if q["qtype"] == "simple_action_yes_no":
         return "yes" if did(ep, q["question"][len("did you "):-1]) else "no"
@@ -86,7 +94,7 @@ for split in SPLITS:
     questions = pd.read_parquet(f"{release}/{split}")
     episodes = pd.read_parquet(f"{release}/episodes/{split}").sort_values(["episode_id", "state_idx"])
     groups = dict(tuple(episodes.groupby("episode_id")))
-    seen = {e: set().union(*map(set, g["seen_types"])) for e, g in groups.items()}
+    seen = {e: {key(t) for t in set().union(*map(set, g["seen_types"]))} for e, g in groups.items()}
     by_episode = {e: facts(g) for e, g in groups.items()}
     joined = questions.merge(episodes[["episode_id"]].drop_duplicates(), on="episode_id", how="inner")
     assert len(joined) == len(questions), "every question's episode has rows"
@@ -96,12 +104,12 @@ for split in SPLITS:
     correct = pd.Series([g == a for g, a in zip(got, asked["answer"], strict=True)], index=asked.index)
     per = {q: {"rows": int(len(c)), "accuracy": round(float(c.mean()), 4)}
            for q, c in correct.groupby(asked["qtype"])}
-    objects = asked["category"] == "object"
+    objects = asked["qtype"].str.startswith("object_")
     report["splits"][split] = {
         "questions": int(len(questions)),
         "object_accuracy": round(float(correct[objects].mean()), 4),
         "object_rows": int(objects.sum()),
-        "action_share": round(float((questions["category"] == "action").mean()), 4),
+        "action_share": round(float(questions["qtype"].str.contains("_action_").mean()), 4),
         "qtypes": per,
     }
     # every string the episode rows hold
@@ -114,7 +122,7 @@ for split in SPLITS:
     long = questions.loc[questions["qtype"] == "long_summary", "answer"]
     blob = "\n".join(sorted(text)).lower()
     report["splits"][split]["long_summaries_in_rows"] = int(sum(s in blob for s in long))
-    steps = questions.loc[questions["category"] == "temporal", "answer"].unique()
+    steps = questions.loc[questions["qtype"].str.contains("_just_"), "answer"].unique()
     report["splits"][split]["step_texts_in_rows"] = int(sum(s in blob for s in steps))
 report["strings_with_a_space"] = sorted(s for s in text if " " in s)[:5]
 report["qagen_imported"] = any(m == "qagen" or m.startswith("qagen.") for m in sys.modules)

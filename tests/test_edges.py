@@ -407,6 +407,7 @@ def test_force_replaces_a_release_whole(ws):
     )
     assert r.exit_code == 0, r.output
     assert sorted(p.name for p in (ws / "release").iterdir()) == [
+        "annotations",
         "episodes",
         "manifest.json",
         "ood",

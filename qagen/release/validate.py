@@ -329,7 +329,6 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
     if bool(a_cols) != ("annotation_shards" in manifest):
         report.add("manifest.json: annotation_shards: " + ("missing (the release's rules move "
                    f"{', '.join(a_cols[1:])} there)" if a_cols else "listed, but the release's rules name no annotations"))
-        return report
     tables, listed, unreadable = [], set(), 0
     for sh in manifest["shards"]:
         p = _safe(root, sh["path"])
@@ -337,18 +336,18 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
             report.add(f"shard path {sh['path']!r} escapes the release folder")
             continue
         listed.add(p)
+        ash = paired.get(f"{ANNOTATIONS_DIR}/{sh['path']}")
+        ap = _safe(root, ash["path"]) if ash is not None and ash["split"] == sh["split"] else None
+        listed.add(ap)
         t, corrupt = _read_shard(root, p, sh, q_cols, expected, report)
         unreadable += corrupt
         if t is None:
             continue
         if a_cols:  # the same rows' analysis columns, annotations/<shard path>
-            ash = paired.get(f"{ANNOTATIONS_DIR}/{sh['path']}")
-            ap = _safe(root, ash["path"]) if ash is not None and ash["split"] == sh["split"] else None
             if ap is None:
                 report.add(f"{sh['path']}: no annotation shard {ANNOTATIONS_DIR}/{sh['path']} in the manifest")
                 unreadable += 1
                 continue
-            listed.add(ap)
             a, corrupt = _read_shard(root, ap, ash, a_cols, expected, report)
             unreadable += corrupt
             if a is None:

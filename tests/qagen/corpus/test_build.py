@@ -19,6 +19,8 @@ from qagen.plumbing.fileio import write_json, write_parquet
 from qagen.release.validate import validate
 
 from ..qa_synth import write_replay
+from ..shard_edit import edit_rows, reseal
+from ..shard_edit import split_table
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +49,7 @@ def test_release_layout_and_validates(release, replay):
     m = orjson.loads((release / "manifest.json").read_bytes())
     assert {s["path"] for s in m["shards"]} == {"train/part-00000.parquet", "valid_seen/part-00000.parquet",
                                                 "valid_unseen/part-00000.parquet", "ood/part-00000.parquet"}
-    t = pq.read_table(release / "train/part-00000.parquet")
+    t = split_table(release, "train")
     ids = t.column("question_id").to_pylist()
     assert ids == sorted(ids)
     meta = pq.ParquetFile(release / "train/part-00000.parquet").metadata
@@ -84,13 +86,13 @@ def test_valid_only_build_needs_priors(replay, tmp_path):
 
 
 def test_holdout_drops_summaries_of_the_set(replay, release, tmp_path):
-    t = pq.read_table(release / "valid_seen/part-00000.parquet")
+    t = split_table(release, "valid_seen")
     eid = t.column("episode_id")[0].as_py()
     write_json(tmp_path / "holdout.json", {"sets": [{"id": 0, "types": [], "words": [],
                                                      "episodes": {"valid_seen": [eid]}}]})
     m = build(replay, tmp_path / "h", alfred=False, priors=release / "priors.json", splits=["valid_seen"],
               holdout=tmp_path / "holdout.json", holdout_set=0, progress=False)
-    h = pq.read_table(tmp_path / "h/valid_seen/part-00000.parquet").to_pylist()
+    h = split_table(tmp_path / "h", "valid_seen").to_pylist()
     assert not [r for r in h if r["episode_id"] == eid and r["qtype"].endswith("summary")]
     assert [r for r in h if r["episode_id"] == eid and r["qtype"] == "object_yes_no"]
     assert m["holdout"]["set"] == 0
@@ -115,19 +117,12 @@ def test_interrupted_build_leaves_nothing_that_validates(replay, release, tmp_pa
 
 
 def _tamper_rows(root, fn):
-    p = root / "valid_seen/part-00000.parquet"
-    rows = pq.read_table(p).to_pylist()
-    fn(rows)
-    write_parquet(p, pa.Table.from_pylist(rows, schema=pq.read_schema(p).remove_metadata()))
-    return p
+    edit_rows(root, fn)
+    return root
 
 
-def _fix_checksum(root, p):
-    m = orjson.loads((root / "manifest.json").read_bytes())
-    for s in m["shards"]:
-        if s["path"] == p.relative_to(root).as_posix():
-            s["sha256"] = hashlib.sha256(p.read_bytes()).hexdigest()
-    write_json(root / "manifest.json", m)
+def _fix_checksum(root, _):
+    reseal(root)
 
 
 def test_validate_rejects_changed_answer(release, replay, tmp_path):

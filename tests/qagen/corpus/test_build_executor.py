@@ -25,6 +25,7 @@ from qagen.plumbing.schema import (
 )
 
 from ..qa_synth import write_replay
+from ..shard_edit import split_table
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +91,7 @@ def test_shard_rows_are_plain_generate_rows_sorted(replay, single):
                 for r in generate(ep, vis, episode_rng(0, ep.episode_id), pri.max_per_type, priors=pri,
                                   pool=pool, facts=facts, states=se.states[ep.episode_id])]
         rows.sort(key=lambda r: r["question_id"])
-        got = pq.read_table(single / split / "part-00000.parquet").to_pylist()
+        got = split_table(single, split).to_pylist()
         assert got == rows, split
 
 
@@ -151,12 +152,12 @@ def _summary_by_rows(table: pa.Table) -> dict:
 
 
 def test_split_summary_matches_a_row_by_row_count(single):
-    t = pq.read_table(single / "train" / "part-00000.parquet")
+    t = split_table(single, "train")
     assert split_summary(t, QUESTION_QTYPES + SUMMARY_QTYPES) == _summary_by_rows(t)
 
 
 def test_rows_gathered_in_pieces_write_the_bytes_of_one_chunk(single, tmp_path):
-    t = pq.read_table(single / "train" / "part-00000.parquet").combine_chunks()
+    t = split_table(single, "train").combine_chunks()
     pieces = pa.concat_tables([t.slice(0, 7), t.slice(7, 150), t.slice(157)])  # borders off the groups
     assert pieces.column("question").num_chunks == 3
     opts = {"use_dictionary": DICT_COLUMNS, "row_group_size": 64, "compression_level": 3}

@@ -12,6 +12,7 @@ from qagen.corpus.prior_fit import compute_priors
 from qagen.plumbing.fileio import write_json, write_parquet
 from qagen.release.validate import validate
 from qagen.sources.ingest import ingest, read_episodes
+from ..shard_edit import split_table
 
 pytestmark = pytest.mark.alfred
 
@@ -98,7 +99,7 @@ def test_corrupted_copies_are_listed_and_the_rest_builds(alfred, tmp_path):
     assert m["splits"]["valid_seen"]["episodes"] == len(raws) - len(bad)
 
     short = next(tp for tp, k in damaged.items() if k == "short_annotation")
-    rows = pq.read_table(tmp_path / "out/valid_seen/part-00000.parquet").to_pylist()
+    rows = split_table(tmp_path / "out", "valid_seen").to_pylist()
     mine = [r for r in rows if r["task_path"] == short]
     assert mine, "an episode with one short annotation still builds"
     aligned = {r["annotation_idx"] for r in mine if r["qtype"].startswith("complex")}

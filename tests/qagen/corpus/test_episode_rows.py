@@ -14,6 +14,7 @@ from qagen.plumbing.schema import EPISODE_ARROW_SCHEMA
 from qagen.sources.frames import split_frames, state_frames
 
 from ..qa_synth import write_replay
+from ..shard_edit import split_table
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +81,7 @@ def test_no_plan_or_annotation_text_in_the_rows(release, replay):
     words = {c for c in cells if isinstance(c, str)}
     assert words and not any(" " in w for w in words)
     text = " ".join(sorted(words)).lower()
-    q = pq.read_table(release / "valid_seen/part-00000.parquet").to_pylist()
+    q = split_table(release, "valid_seen").to_pylist()
     answers = {r["answer"] for r in q if r["qtype"] in ("long_summary", "short_summary")}
     steps = {r["answer"] for r in q if r["category"] in ("temporal",)}
     assert answers and steps

@@ -16,6 +16,7 @@ from qagen.release.validate import validate
 
 from ..qa_synth import write_replay
 from .test_build import _fix_checksum, _tamper_rows
+from ..shard_edit import reseal, split_table, write_rows
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +32,7 @@ def release(replay, tmp_path_factory):
 
 
 def _rows(release, split):
-    return pq.read_table(release / split / "part-00000.parquet").to_pylist()
+    return split_table(release, split).to_pylist()
 
 
 @pytest.mark.parametrize("split", ["train", "valid_seen", "valid_unseen"])
@@ -103,10 +104,9 @@ def test_validate_replay_rejects_a_corrupted_evidence_row(release, replay, tmp_p
 def test_validate_replay_checks_evidence_against_the_replay_itself(release, replay, tmp_path):
     """Episode rows and evidence moved together (each consistent with the other) pass the core
     checks; the replay still tells."""
-    import orjson
     import pyarrow as pa
 
-    from qagen.plumbing.fileio import write_json, write_parquet
+    from qagen.plumbing.fileio import write_parquet
 
     root = tmp_path / "copy"
     shutil.copytree(release, root)
@@ -123,12 +123,8 @@ def test_validate_replay_checks_evidence_against_the_replay_itself(release, repl
         if q["episode_id"] == r["episode_id"] and t in q["objects"] and q["answer"] != "no":
             q["evidence_states"] = sorted(q["evidence_states"] + [k])
     write_parquet(p, pa.Table.from_pylist(ep, schema=pq.read_schema(p).remove_metadata()))
-    qp = root / "valid_seen/part-00000.parquet"
-    write_parquet(qp, pa.Table.from_pylist(rows, schema=pq.read_schema(qp).remove_metadata()))
-    m = orjson.loads((root / "manifest.json").read_bytes())
-    for s in m["shards"] + m["episode_shards"]:
-        s["sha256"] = hashlib.sha256((root / s["path"]).read_bytes()).hexdigest()
-    write_json(root / "manifest.json", m)
+    write_rows(root, rows)
+    reseal(root)
     assert validate(root).ok
     report = validate(root, replay=replay)
     assert not report.ok and any(f"{t} is not surely seen there" in x for x in report.problems), report.text()

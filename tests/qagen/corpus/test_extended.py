@@ -24,6 +24,7 @@ from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.releases import RULES_FILE, release_dirs
 from qagen.plumbing.rooms import room_type
 from qagen.release.validate import Report, validate
+from ..shard_edit import split_table
 
 ROOT = Path(__file__).parents[3]
 # The replay of the valid splits (`replay --splits valid_seen,valid_unseen --out build/replay`).
@@ -88,7 +89,7 @@ def test_every_type_asks_and_keeps_its_balance(built):
     folder, m = built
     assert m["config"] == "extended"
     for split in SPLITS:
-        t = pq.read_table(folder / split).to_pylist()
+        t = split_table(folder, split).to_pylist()
         by = defaultdict(list)
         for r in t:
             by[r["qtype"]].append(r)
@@ -135,7 +136,7 @@ def test_validate_rederives_every_row_and_catches_a_corrupted_one(built, replay_
     from qagen.corpus.priors import Priors
     from qagen.release.rederive import rederive
 
-    table = pq.read_table(folder / "valid_seen")
+    table = split_table(folder, "valid_seen")
     rows = table.to_pylist()
     wrong = {"yes": "no", "no": "yes", "0": "1", "1": "2", "2": "3", "3": "0"}
     bad_ids = {}
@@ -168,7 +169,7 @@ def test_rebuilding_a_split_gives_the_same_rows(built, replay_dir):
     folder, _ = built
     with known():
         table, _, _ = split_rows(replay_dir, "valid_unseen", Priors.load(folder / "priors.json"), seed=0)
-    assert table.equals(pq.read_table(folder / "valid_unseen").select(table.column_names).cast(table.schema))
+    assert table.equals(split_table(folder, "valid_unseen").select(table.column_names).cast(table.schema))
     assert len(TYPES) == len(NAMES) == 6
 
 

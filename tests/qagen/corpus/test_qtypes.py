@@ -37,6 +37,7 @@ from qagen.release.validate import Report, validate
 from ..qa_synth import write_replay
 from . import toy_qtype as toy
 from .toy_qtype import PREFIX
+from ..shard_edit import split_table
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +89,7 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
     # answers re-derived by its own check
     report = validate(out, replay=replay)
     assert report.ok, report.text()
-    table = pq.read_table(out / "train")
+    table = split_table(out, "train")
     rows = table.filter(pc.equal(table.column("qtype"), q))
     assert set(rows.column("category").to_pylist()) == {"action"}
     assert report.checked["rederived_rows"] >= table.num_rows
@@ -154,7 +155,7 @@ def test_every_episode_has_questions_of_a_type_or_a_reason(replay, tmp_path):
     m = build(replay, tmp_path / "s", alfred=False, progress=False, max_per_type=1, skip_counts=True)
     assert validate(tmp_path / "s").ok  # the counts fit the manifest schema
     for split in ("train", "valid_seen", "valid_unseen"):
-        t = pq.read_table(tmp_path / "s" / split).to_pylist()
+        t = split_table(tmp_path / "s", split).to_pylist()
         with_rows = Counter(q for q, _ in {(r["qtype"], r["episode_id"]) for r in t})
         summary = m["splits"][split]
         assert summary["skipped"], split  # a cap of 1 leaves no yes/no type a question

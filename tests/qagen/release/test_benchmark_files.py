@@ -15,6 +15,7 @@ from qagen.release.croissant import CROISSANT_FILE, croissant
 from qagen.release.subset import SUBSET_FILE, scene_balanced
 
 from ..release_synth import RELEASE_V1
+from ..shard_edit import split_table
 
 NEWEST = newest_release(RELEASE_V1.parent)
 
@@ -32,7 +33,7 @@ def release(built, tmp_path_factory):
 
 def test_the_subset_is_the_scene_baselines_misses_and_as_many_hits(release):
     s = read_json(release / SUBSET_FILE)
-    vs = pd.read_parquet(release / "valid_seen")
+    vs = split_table(release, "valid_seen").to_pandas()
     ids = s["question_ids"]
     assert ids == sorted(set(ids)) and set(ids) <= set(vs["question_id"])
     picked = vs[vs["question_id"].isin(s["question_ids"])]

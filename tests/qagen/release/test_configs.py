@@ -24,6 +24,7 @@ from qagen.plumbing.releases import named_configs, record_sums, release_dirs
 from qagen.release.validate import validate
 
 from ..qa_synth import write_replay
+from ..shard_edit import edit_rows, reseal, split_table
 
 ROOT = Path(__file__).parents[3]
 RELEASES = release_dirs(ROOT / "releases")
@@ -52,21 +53,11 @@ def _copy(release: Path, tmp_path: Path) -> Path:
 
 def _rewrite(release: Path, split: str, edit) -> list[str]:
     """Apply ``edit`` to the rows of the extended shard of ``split`` and re-seal it as a careful
-    tamperer would: the shard's sha256 in the config's manifest, and that manifest's sha256 in
+    tamperer would: the shards' sha256 in the config's manifest, and that manifest's sha256 in
     the release's. Returns the question ids ``edit`` reports changed."""
     folder = release / "extended"
-    m = read_json(folder / "manifest.json")
-    (sh,) = [s for s in m["shards"] if s["split"] == split]
-    path = folder / sh["path"]
-    table = pq.read_table(path)
-    rows = table.to_pylist()
-    changed = edit(rows)
-    pq.write_table(table.from_pylist(rows, schema=table.schema), path)
-    sh["sha256"] = _sha(path)
-    write_json(folder / "manifest.json", m)
-    top = read_json(release / "manifest.json")
-    top["configs"]["extended"]["sha256"] = _sha(folder / "manifest.json")
-    write_json(release / "manifest.json", top)
+    changed = edit_rows(folder, edit, f"{split}/part-00000.parquet")
+    reseal(folder)
     return changed
 
 
@@ -188,7 +179,7 @@ def _score_cli(folder: Path, rows, tmp_path: Path) -> tuple[dict, dict]:
 def test_score_grades_predictions_of_the_config_rows_per_type(v6, tmp_path):
     _, release = v6
     folder = release / "extended"
-    rows = pq.read_table(folder / "valid_seen").to_pylist()
+    rows = split_table(folder, "valid_seen").to_pylist()
     report, want = _score_cli(folder, rows, tmp_path)
     got = report["scores"]["seen"]
     assert {q: got[q]["accuracy"] for q in want} == pytest.approx(want)
@@ -203,7 +194,7 @@ def test_score_grades_predictions_of_the_config_rows_per_type(v6, tmp_path):
 def test_score_grades_every_extended_type_of_the_newest_release(tmp_path):
     """count (exact 0-3) and take_out (an object, exact) too, which the hand-made replay never asks."""
     folder = RELEASES[-1] / "extended"
-    rows = pq.read_table(folder / "valid_seen").to_pylist()
+    rows = split_table(folder, "valid_seen").to_pylist()
     report, want = _score_cli(folder, rows, tmp_path)
     got = report["scores"]["seen"]
     assert set(want) == {"order_yes_no", "order_either_or", "count", "object_state_yes_no", "take_out",
@@ -218,8 +209,8 @@ def test_score_on_the_release_takes_the_rows_of_the_configs_it_carries(v6, tmp_p
     from qagen.release.score import score
 
     _, release = v6
-    nine = pq.read_table(release / "valid_seen").to_pylist()
-    extended = pq.read_table(release / "extended" / "valid_seen").to_pylist()
+    nine = split_table(release, "valid_seen").to_pylist()
+    extended = split_table(release / "extended", "valid_seen").to_pylist()
     preds, right = _predictions(nine, 10**9)  # every nine-type answer right but each type's first
     alone = score(release, preds, splits=["valid_seen"])
     assert alone["problems"]["missing"] == 0 and alone["coverage"]["valid_seen"]["expected"] == len(nine)

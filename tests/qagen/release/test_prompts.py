@@ -18,6 +18,7 @@ from qagen.plumbing.text import words_of_type
 from qagen.release.prompts import episode_views, prompt_records, write_jsonl
 from qagen.release.readers import answer, parse_episode, read
 from qagen.release.score import score
+from ..shard_edit import split_table
 
 SPLITS = ("valid_seen", "valid_unseen")
 
@@ -44,7 +45,7 @@ def test_the_episode_text_holds_no_plan_text_nor_annotation(built, records):
         path = replay / "episodes" / f"{split}.parquet"
         t = pq.read_table(path, columns=["episode_id", "qa_view"]).to_pylist()
         human = {r["episode_id"]: orjson.loads(r["qa_view"]).get("annotations", []) for r in t}
-        summaries = pd.read_parquet(release / split)
+        summaries = split_table(release, split).to_pandas()
         summaries = summaries[summaries["category"] == "summary"]
         for rec in records[split]:
             if rec["split"] == "ood":

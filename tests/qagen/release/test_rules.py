@@ -45,7 +45,8 @@ def test_the_table_holds_what_this_code_builds_for_its_generator():
     if GENERATOR_VERSION in table:
         assert table[GENERATOR_VERSION] == RULES
     for version, rules in table.items():
-        assert set(rules) == set(RULES) and set(rules["objects"]) == set(RULES["objects"]), version
+        # every generator in the table came before the annotations config (7.0): its rows hold every column
+        assert set(rules) == set(RULES) - {"annotations"} and set(rules["objects"]) == set(RULES["objects"]), version
         # every release before the episodes config: this code's columns but the evidence
         assert rules["columns"] == [c for c in RULES["columns"] if c != "evidence_states"], version
 
@@ -63,7 +64,7 @@ def test_a_release_without_rules_json_takes_the_tables(built, tmp_path):
     # evidence_states: the table's columns tell this build's shards from a 3.0 release's
     write_json(copy / "manifest.json", m | {"generator_version": "3.0"})
     report = validate(copy)
-    assert not report.ok and "the release's rules say" in report.problems[0], report.text()
+    assert not report.ok and any("the release's rules say" in p for p in report.problems), report.text()
     assert not any("over the cap" in p for p in report.problems)
     write_json(copy / "manifest.json", m | {"generator_version": "9.9"})
     with pytest.raises(DataError, match=r"rules\.json: missing.*no rules of generator '9\.9'"):

@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from qagen.cli import app
 from qagen.plumbing.errors import DataError, UsageError
 from qagen.release.score import baselines, error_overlap, present_objects, read_predictions, score, score_file
+from ..shard_edit import split_table
 
 pytest.importorskip("rouge_score")
 pytest.importorskip("sacrebleu")
@@ -21,7 +22,7 @@ pytest.importorskip("sacrebleu")
 @pytest.fixture(scope="module")
 def answers(built):
     _, release = built
-    df = pd.concat([pd.read_parquet(release / s) for s in ("valid_seen", "valid_unseen")])
+    df = pd.concat([split_table(release, s).to_pandas() for s in ("valid_seen", "valid_unseen")])
     return df.sort_values("question_id").reset_index(drop=True)
 
 
@@ -98,7 +99,7 @@ def test_splits_declares_what_is_due(built, answers, tmp_path):
 
 def test_ood_predictions_are_keyed_by_their_column(built):
     _, release = built
-    ood = pd.read_parquet(release / "ood")
+    ood = split_table(release, "ood").to_pandas()
     preds = [{"question_id": q, "prediction": "no", "column": c}
              for q in ood["question_id"] for c in ("seen", "unseen")]
     preds[0]["prediction"] = "yes"

@@ -19,6 +19,7 @@ from typer.testing import CliRunner
 from qagen.cli import app
 from qagen.show import viewer as show
 from qagen.show.page import RULE_NEAR, RULE_NONE, render, scene_objects
+from ..shard_edit import split_table
 
 ROOT = Path(__file__).resolve().parents[3]
 # the newest committed release (v2 once it is built)
@@ -54,7 +55,7 @@ def _release_rows(eid: str) -> list[dict]:
 
     rows = []
     for folder in [RELEASE, *config_folders(RELEASE).values()]:
-        t = pq.read_table(folder / "valid_seen")
+        t = split_table(folder, "valid_seen")
         rows += t.filter(pc.equal(t.column("episode_id"), eid)).to_pylist()
     return rows
 

@@ -7,6 +7,7 @@ import json
 
 import pytest
 from typer.testing import CliRunner
+from ..shard_edit import split_table
 
 pytestmark = pytest.mark.train
 
@@ -43,7 +44,7 @@ def test_a_local_model_answers_the_prompts_and_the_answers_score(kind, tmp_path)
     build(replay, release, alfred=False, progress=False)
     import pandas as pd
 
-    texts = pd.read_parquet(release / "valid_seen")["question"].tolist() + ["step saw walk moves"]
+    texts = split_table(release, "valid_seen").to_pandas()["question"].tolist() + ["step saw walk moves"]
     model = _save_tiny(kind, tmp_path / kind, texts)
     out = tmp_path / "p.jsonl"
     args = ["prompts", "--release", str(release), "--split", "valid_seen", "--replay", str(replay),
