@@ -16,7 +16,9 @@ from .app import app
 def prompts(
     release: Path = typer.Option(..., help="release folder (shards + manifest.json)"),
     split: str = typer.Option(..., help="train | valid_seen | valid_unseen"),
-    replay: Path = typer.Option(None, help="replay tables (states/, episodes/): the episode text's source"),
+    replay: Path = typer.Option(None, help="replay tables (states/, episodes/): the episode text's source "
+                                "for a release without an episodes config (before generator 5); "
+                                "not read where the release has one"),
     out: Path = typer.Option(..., help="prompts file to write (JSON Lines)"),
     blind: bool = typer.Option(False, "--blind", help="the question alone, no episode text"),
     ood: bool = typer.Option(True, "--ood/--no-ood", help="add the ood questions, each beside an episode"),
@@ -26,19 +28,23 @@ def prompts(
                                "seq2seq; train extra)"),
     predictions: Path = typer.Option(None, help="predictions file the reader writes (JSON Lines; default: "
                                      "<out> with .predictions.jsonl)"),
+    seed: int = typer.Option(0, help="picks each type's worked example from the train split"),
     limit: int = typer.Option(None, help="only the first N prompts"),
     batch_size: int = typer.Option(8, help="prompts per model batch"),
     max_new_tokens: int = typer.Option(32, help="tokens a model may write per answer"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output"),
 ) -> None:
     """Write one JSON object per question: the episode as text (what the robot saw and did per
-    plan step, from the replay tables; never the plan's text) and the question. With --rule or
-    --model, also answer every prompt into a predictions file for `qagen score`.
+    plan step, from the release's episodes config; never the plan's text), the question, its
+    type's answer format with a worked example from train, and the release's fingerprint. With
+    --rule or --model, also answer every prompt into a predictions file for `qagen score` (each
+    prediction carries its question and the fingerprint, so it cannot be scored against another
+    release).
 
     \b
     Example:
       qagen prompts --release releases/v6 --split valid_seen \\
-          --replay build/replay --out build/prompts/valid_seen.jsonl --rule
+          --out build/prompts/valid_seen.jsonl --rule
       qagen score build/prompts/valid_seen.predictions.jsonl --release releases/v6
     """
     from qagen.plumbing.errors import UsageError
@@ -48,7 +54,7 @@ def prompts(
         raise UsageError("--rule and --model: choose one reader")
     if model is not None:
         need_extra("train")
-    records = prompt_records(release, replay, split, blind=blind, ood=ood)
+    records = prompt_records(release, replay, split, blind=blind, ood=ood, seed=seed)
     if limit is not None:
         records = records[:limit]
     write_jsonl(out, records)
@@ -60,12 +66,12 @@ def prompts(
 
         preds = read(records)
     else:
+        from qagen.release.readers import prediction
         from qagen.train.hf_reader import model_answers
 
         answers = model_answers(model, [r["prompt"] for r in records], batch_size=batch_size,
                                 max_new_tokens=max_new_tokens, progress=not quiet)
-        preds = [{"question_id": r["question_id"], "prediction": a, **({"column": r["column"]}
-                  if r.get("column") else {})} for r, a in zip(records, answers, strict=True)]
+        preds = [prediction(r, a) for r, a in zip(records, answers, strict=True)]
     target = predictions or out.with_name(out.name.removesuffix(".jsonl") + ".predictions.jsonl")
     write_jsonl(target, preds)
     typer.echo(f"wrote {len(preds):,} predictions to {target}", err=True)

@@ -7,14 +7,12 @@ from pathlib import Path
 
 import typer
 
-from qagen.plumbing.cli import need_extra
-
 from .app import app
 
 EXIT_PROBLEMS = 3
 
 
-@app.command(short_help="Score predictions (question_id, prediction) against a release (score extra).")
+@app.command(short_help="Score predictions (question_id, prediction) against a release.")
 def score(
     predictions: Path = typer.Argument(..., help="predictions: .jsonl, .csv or .parquet with question_id, "
                                        "prediction (and, for ood questions, column: seen | unseen)"),
@@ -29,17 +27,20 @@ def score(
 
     Each question of a scored split is expected once; missing, duplicate (the first counts) and
     unknown ids are each reported in one line on stderr, and a partial submission is scored on
-    what it covers. Exit status: 0 every expected question scored once and no unknown id; 3
-    scored, but some ids were missing, duplicate or unknown; 1 unreadable input (or no prediction
-    names a question of the release); 2 a wrong option. Predictions of the rows of a config the
-    release carries (releases/v6/extended) are scored beside the others when any is given.
+    what it covers. Predictions that carry another release's fingerprint (release) or another
+    question under an id (question), as those of `qagen prompts` do, are refused in one line
+    and nothing is scored. Exit status: 0 every expected question scored once and no unknown id;
+    3 scored, but some ids were missing, duplicate or unknown; 1 unreadable input, predictions
+    for another release, or no prediction naming a question of the release; 2 a wrong option.
+    Predictions of the rows of a config the release carries (releases/v6/extended) are scored
+    beside the others when any is given, in categories of their own. Exact match needs the core
+    alone; ROUGE and BLEU of the summaries the score extra.
 
     \b
     Example:
       qagen score preds.jsonl --release releases/v6 --out build/score
       qagen score ext.jsonl --release releases/v6/extended
     """
-    need_extra("score")
     from qagen.plumbing.errors import parse_splits
     from qagen.plumbing.fileio import write_bytes, write_json
     from qagen.plumbing.schema import OOD_SPLIT, QA_SPLITS
@@ -56,6 +57,12 @@ def score(
     lines = problem_lines(report)
     for line in lines:
         typer.echo(line, err=True)
+    if not report.get("origin_checked", True):
+        typer.echo("note: no prediction carries its question or release fingerprint, so nothing shows "
+                   f"they were made for {release}; write them from `qagen prompts` records", err=True)
+    if report.get("missing_metrics"):  # a note, not a problem of the predictions
+        typer.echo(f"note: no {' or '.join(m.upper() for m in report['missing_metrics'])} of the summaries: "
+                   "they need the score extra (pip install 'qagen[score]')", err=True)
     if out is not None:
         typer.echo(f"wrote {out / 'score.json'} and {out / 'score.md'}", err=True)
     if lines:

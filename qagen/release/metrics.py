@@ -1,5 +1,7 @@
 """The paper's metrics and its Table-1 shaped report: the one definition ``qagen score`` and
-``qagen eval`` share (needs the ``score`` extra for ROUGE and BLEU, not torch).
+``qagen eval`` share. Exact match, unigram precision and the tables need the core alone; ROUGE
+and BLEU of the summaries need the ``score`` extra and are left out without it
+(:func:`missing_metrics` says so), never torch.
 
 - normalisation (:func:`normalize`, the only one): lower-case, every character that is neither a
   letter, a digit, ``_`` nor a space becomes a space, runs of spaces collapse to one and the ends
@@ -17,6 +19,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import re
 from collections import Counter
 from collections.abc import Sequence
@@ -43,6 +46,15 @@ def unigram_precision(pred: str, ref: str) -> float:
     if not p:
         return 0.0
     return sum(min(c, r[w]) for w, c in Counter(p).items()) / len(p)
+
+
+# metric → the package of the score extra it needs
+EXTRA_METRICS = {"rouge": "rouge_score", "bleu": "sacrebleu"}
+
+
+def missing_metrics() -> list[str]:
+    """The summary metrics whose package is not installed (the score extra), in a fixed order."""
+    return [m for m, mod in EXTRA_METRICS.items() if importlib.util.find_spec(mod) is None]
 
 
 def rouge(preds: Sequence[str], refs: Sequence[str]) -> dict[str, float]:
@@ -98,17 +110,23 @@ def score_group(preds: Sequence[str], refs: Sequence[str], qtype: str) -> dict[s
         out["unigram_precision"] = sum(unigram_precision(p, r) for p, r in multi) / len(multi)
         out["n_multiword"] = len(multi)
     if qtype in SPECS and SPECS[qtype].category == "summary":
-        out.update(rouge(preds, refs))
-        out["bleu"] = bleu(preds, refs)
+        absent = missing_metrics()
+        if "rouge" not in absent:
+            out.update(rouge(preds, refs))
+        if "bleu" not in absent:
+            out["bleu"] = bleu(preds, refs)
     return out
 
 
 def score_predictions(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
-    """rows with column, qtype, answer, prediction → column → qtype (and "category:<c>") → metrics."""
+    """rows with column, qtype, answer, prediction → column → qtype (and "category:<c>") → metrics.
+    A row with a ``config`` (a carried config's, :func:`qagen.release.score.score`) counts in
+    ``category:<config>:<c>``: a config's rows never move another's category means."""
     groups: dict[tuple[str, str], tuple[list[str], list[str]]] = {}
     for r in rows:
         cat = SPECS[r["qtype"]].category if r["qtype"] in SPECS else "?"  # a registered type too
-        for key in (r["qtype"], f"category:{cat}"):
+        cat_key = f"category:{r['config']}:{cat}" if r.get("config") else f"category:{cat}"
+        for key in (r["qtype"], cat_key):
             p, a = groups.setdefault((r["column"], key), ([], []))
             p.append(r["prediction"])
             a.append(r["answer"])
@@ -135,7 +153,9 @@ def markdown_table(
     """Table 1 of the paper: rows = question types, columns = seen / unseen, exact-match %; with
     ``baselines`` (column → qtype → text / room / scene accuracy), those three beside each column."""
     keys = order({k for c in columns for k in scores.get(c, {}) if not k.startswith("category:")})
-    cats = sorted({k for c in columns for k in scores.get(c, {}) if k.startswith("category:")})
+    # the release's own categories first, then each carried config's
+    cats = sorted({k for c in columns for k in scores.get(c, {}) if k.startswith("category:")},
+                  key=lambda k: (k.count(":"), k))
     lines = [f"**{title}**", ""] if title else []
     extra = ("text-only", "room", "scene") if baselines else ()
     lines += [
@@ -151,7 +171,7 @@ def markdown_table(
             if baselines:
                 b = baselines.get(c, {}).get(k)
                 cells += [pct(b, key) for key in ("text", "room", "scene")]
-        name = k.replace("category:", "all ") if k.startswith("category:") else k
+        name = "all " + k.removeprefix("category:").replace(":", " ") if k.startswith("category:") else k
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     text_rows = [(k, c) for k in keys for c in columns if "unigram_precision" in scores.get(c, {}).get(k, {})]
     if text_rows:

@@ -1,8 +1,9 @@
 """Reference readers of ``qagen prompts`` records: the rule that looks the answer up in the episode
 text, and the same rule given only the question (``blind``: what a reader knowing no episode gets).
 
-The rule reads the prompt's ``episode`` text (:meth:`qagen.release.prompts.EpisodeView.text`),
-nothing else of the release or the replay:
+The rule reads what a model may read: the record's ``qtype``, ``question``, ``choices`` and
+``episode`` text (:meth:`qagen.release.prompts.EpisodeView.text`, made from the episodes config),
+nothing else of the release (no annotation: ``objects``, ``high_idx``, evidence) or the replay:
 
 - object questions: "yes" when the type was seen at some step (either/or: the option seen);
   the episode text lists every surely-seen type, so this is the ceiling perfect perception gives;
@@ -218,15 +219,20 @@ def answer(record: dict[str, Any]) -> str:
     return ""
 
 
+def prediction(record: dict[str, Any], text: str) -> dict[str, Any]:
+    """A prediction for ``qagen score`` answering one prompts record with ``text``: its id, and
+    what lets the scorer refuse it against another release (the record's question and release
+    fingerprint), and the column of an ood question."""
+    p = {"question_id": record["question_id"], "prediction": text}
+    for key in ("question", "release", "column"):
+        if record.get(key):
+            p[key] = record[key]
+    return p
+
+
 def read(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Predictions (question_id, prediction, and column for ood) for ``qagen score``."""
-    out = []
-    for r in records:
-        p = {"question_id": r["question_id"], "prediction": answer(r)}
-        if r.get("column"):
-            p["column"] = r["column"]
-        out.append(p)
-    return out
+    """The rule's predictions of ``records`` (:func:`prediction`)."""
+    return [prediction(r, answer(r)) for r in records]
 
 
-__all__ = ["Step", "answer", "parse_episode", "plan_phrases", "read", "step_phrase"]
+__all__ = ["Step", "answer", "parse_episode", "plan_phrases", "prediction", "read", "step_phrase"]

@@ -1,9 +1,20 @@
 """``qagen score``: anyone's predictions for a release, graded like the paper's tables.
 
-A prediction is ``question_id`` and ``prediction`` (JSON Lines, CSV or Parquet), and for an
-``ood`` question optionally ``column`` (``seen`` / ``unseen``: the valid split whose episode it
-was asked beside; ``split`` = ``valid_seen`` / ``valid_unseen`` says the same). The release holds
-the answers; the scorer joins them by id, so nothing but the id and the text is trusted.
+A prediction is ``question_id`` and ``prediction`` (JSON Lines, CSV or Parquet; a number is
+read as its digits, ``2`` as ``"2"``), and for an ``ood`` question optionally ``column``
+(``seen`` / ``unseen``: the valid split whose episode it was asked beside; ``split`` =
+``valid_seen`` / ``valid_unseen`` says the same). The release holds the answers; the scorer joins
+them by id, so nothing but the id and the text is trusted.
+
+Predictions for another release are refused before anything is scored
+(:class:`ForeignPredictions`, one line, no table), by what they carry of their origin (``qagen
+prompts`` writes both into every prompt, and its readers into every prediction):
+
+- ``release``: the fingerprint of the release the prompts came from
+  (:func:`qagen.release.prompts.release_fingerprint`); it must be this release's or that of a
+  config it carries;
+- ``question``: the question asked; under the same id the release must ask the same question
+  (white space aside). Ids are reused across releases for other questions.
 
 Which predictions count:
 
@@ -20,15 +31,19 @@ the release's too, scored with their own types, and expected only when some pred
 of them: a submission for the nine types alone is scored as before; the config folder itself
 (``--release <release>/extended``) is a release of its own and scores alike.
 
+Each config's rows keep their own categories: the rows of a carried config are grouped as
+``category:<config>:<category>`` (``all extended temporal``), so adding them to a file leaves the
+nine's rows and categories as they were.
+
 Each kind of problem is one line in ``problems`` (:func:`problem_lines`); the CLI exits 3 when
 there is any (``qagen score --help``). The metrics are :mod:`qagen.release.metrics`'s, the one
 definition ``qagen eval`` uses too (``qagen eval`` scores its predictions through :func:`score`).
 
 Tables: ``scores`` (Table 1: exact match per type and category, unigram precision, ROUGE, BLEU,
-column → qtype → metrics), ``ood`` (Table 4), ``error_overlap`` (Table 2,
-:func:`error_overlap`), ``baselines`` (the release's ``audit.json``: best text-only, room and
-scene baseline per type and split) and ``subsets`` (each named subset of the release, scored
-alone: :mod:`qagen.release.subsets`).
+column → qtype → metrics), ``ood`` (Table 4), ``error_overlap`` (Table 2, :func:`error_overlap`,
+with the release's alias table, :mod:`qagen.release.aliases`), ``baselines`` (the release's
+``audit.json``: best text-only, room and scene baseline per type and split) and ``subsets``
+(each named subset of the release, scored alone: :mod:`qagen.release.subsets`).
 """
 
 from __future__ import annotations
@@ -49,9 +64,11 @@ from qagen.plumbing.qtypes import SPECS, order
 from qagen.plumbing.schema import OOD_SPLIT
 from qagen.plumbing.text import type_words, words_of_type
 
+from .aliases import ALIASES_FILE, read_aliases
 from .configs import carried_types, config_folders
 from .holdout import summary_mentions
-from .metrics import exact_match, normalize, score_predictions
+from .metrics import exact_match, missing_metrics, normalize, score_predictions
+from .prompts import release_fingerprint
 from .stats import read_manifest, read_split, release_splits
 from .subsets import read_subset, subset_names
 
@@ -63,6 +80,23 @@ NO_EPISODE = "none"  # the column of an ood prediction that names no episode
 REF_COLUMNS = ["question_id", "split", "episode_id", "qtype", "category", "answer", "objects"]
 EXAMPLES = 3  # ids quoted per problem line
 KEPT = 20  # ids kept per kind of problem in the report
+
+
+class ForeignPredictions(DataError):
+    """Predictions made for another release: another fingerprint, or other questions under its ids."""
+
+
+def _text(pred: Any, where: str) -> str:
+    """A prediction as text: a JSON number (a count) is its digits; null is the empty answer."""
+    if pred is None:
+        return ""
+    if isinstance(pred, str):
+        return pred
+    if isinstance(pred, int) and not isinstance(pred, bool):
+        return str(pred)
+    if isinstance(pred, float) and pred.is_integer():
+        return str(int(pred))
+    raise DataError(f"{where}: prediction must be a string or a whole number, got {type(pred).__name__}")
 
 
 def read_predictions(path: str | os.PathLike) -> list[dict[str, Any]]:
@@ -109,10 +143,13 @@ def read_predictions(path: str | os.PathLike) -> list[dict[str, Any]]:
         qid, pred = rec["question_id"], rec["prediction"]
         if not isinstance(qid, str) or not qid:
             raise DataError(f"{path}: {where} {n}: question_id must be a non-empty string")
-        if pred is not None and not isinstance(pred, str):
-            raise DataError(f"{path}: {where} {n}: prediction must be a string, got {type(pred).__name__}")
+        text = _text(pred, f"{path}: {where} {n}")
         column = rec.get("column") or COLUMN.get(rec.get("split") or "") or None
-        out.append({"question_id": qid, "prediction": pred or "", "column": column, "line": n})
+        row = {"question_id": qid, "prediction": text, "column": column, "line": n}
+        for field in ("release", "question"):  # what the predictions say of their origin
+            if isinstance(rec.get(field), str) and rec[field]:
+                row[field] = rec[field]
+        out.append(row)
     return out
 
 
@@ -150,26 +187,69 @@ def score(
     predictions: Sequence[Mapping[str, Any]],
     splits: Sequence[str] | None = None,
     subset: str | None = None,
+    source: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
-    """Score ``predictions`` (mappings with question_id, prediction and optionally column) against
-    ``release`` (see the module doc). ``subset``: score only the questions of that named subset."""
+    """Score ``predictions`` (mappings with question_id, prediction and optionally column,
+    release, question) against ``release`` (see the module doc). ``subset``: score only the
+    questions of that named subset. ``source``: the predictions' file, named in errors.
+    Raises :class:`ForeignPredictions` for predictions made for another release."""
     with carried_types(release):  # the types of a config folder, or of the configs a release carries
-        return _score(release, predictions, splits, subset)
+        return _score(release, predictions, splits, subset, source)
 
 
-def _carried(release, predictions) -> list[tuple[Path, dict]]:
-    """The config folders the release carries that some prediction names a question of."""
+def _carried(release, predictions) -> list[tuple[str, Path, dict]]:
+    """(name, folder, manifest) of each config the release carries that some prediction names a
+    question of."""
     ids = {p["question_id"] for p in predictions}
     used = []
-    for folder in config_folders(release).values():
+    for name, folder in config_folders(release).items():
         m = read_manifest(folder)
         if ids & question_splits(folder, m).keys():
-            used.append((folder, m))
+            used.append((name, folder, m))
     return used
 
 
-def _score(release, predictions, splits, subset) -> dict[str, Any]:
+def _where(source, p: Mapping[str, Any]) -> str:
+    line = f"line {p['line']}" if p.get("line") is not None else p["question_id"]
+    return f"{source}: {line}" if source is not None else line
+
+
+def check_origin(release: str | os.PathLike, predictions: Sequence[Mapping[str, Any]],
+                 source: str | os.PathLike | None = None) -> None:
+    """Raise :class:`ForeignPredictions` when a prediction carries another release's fingerprint,
+    or a question the release asks otherwise under its id (module doc); silent otherwise."""
+    folders = [Path(release), *config_folders(release).values()]
+    ours = {release_fingerprint(f): f for f in folders}
+    foreign = [p for p in predictions if p.get("release") and p["release"] not in ours]
+    head = f"{source}: " if source is not None else ""
+    if foreign:
+        p = foreign[0]
+        raise ForeignPredictions(
+            f"{head}{_n(len(foreign), 'prediction')} of {len(predictions):,} were made for another release "
+            f"({_where(None, p)}: release {p['release'][:19]}…), not {release} "
+            f"({release_fingerprint(release)[:19]}…); score them against the release their prompts came from")
+    asked = [p for p in predictions if p.get("question")]
+    if not asked:
+        return
+    questions: dict[str, str] = {}
+    for folder in folders:
+        m = read_manifest(folder)
+        for split in release_splits(folder, m):
+            t = read_split(folder, split, ["question_id", "question"], m).to_pydict()
+            questions.update(zip(t["question_id"], t["question"], strict=True))
+    other = [p for p in asked if p["question_id"] in questions
+             and " ".join(p["question"].split()) != " ".join(questions[p["question_id"]].split())]
+    if other:
+        p = other[0]
+        raise ForeignPredictions(
+            f"{head}{_n(len(other), 'prediction')} of {len(predictions):,} name a question that {release} "
+            f"asks otherwise under the same id, e.g. {_where(None, p)}, {p['question_id']}: "
+            f"{p['question']!r}, here {questions[p['question_id']]!r}; predictions for another release?")
+
+
+def _score(release, predictions, splits, subset, source) -> dict[str, Any]:
     manifest = read_manifest(release)
+    check_origin(release, predictions, source)
     carried = _carried(release, predictions)
     present = release_splits(release, manifest)
     if splits is not None:
@@ -178,7 +258,7 @@ def _score(release, predictions, splits, subset) -> dict[str, Any]:
             raise UsageError(f"--splits: {', '.join(bad)} not in {release} (it has {', '.join(present)})")
     only = read_subset(release, subset) if subset else None
     split_of = question_splits(release, manifest)
-    for folder, m in carried:
+    for _, folder, m in carried:
         split_of.update(question_splits(folder, m))
     given: dict[tuple[str, str], str] = {}  # (question_id, column) → prediction, first one kept
     duplicate: list[str] = []
@@ -202,8 +282,9 @@ def _score(release, predictions, splits, subset) -> dict[str, Any]:
             raise DataError(f"subset {subset!r} of {release} names questions the release lacks, e.g. "
                             f"{foreign[0]}")
     refs = read_references(release, scored, manifest)
-    for folder, m in carried:
-        refs.update(read_references(folder, [s for s in scored if s in m["splits"]], m))
+    for name, folder, m in carried:  # a carried config's rows keep categories of their own
+        refs.update({q: {**r, "config": name} for q, r in
+                     read_references(folder, [s for s in scored if s in m["splits"]], m).items()})
     expected = _expected(refs, given, only)
     rows = [{**refs[q], "column": c, "prediction": given[(q, c)]}
             for q, c in sorted(expected & given.keys(), key=lambda k: (refs[k[0]]["split"], k[1], k[0]))]
@@ -221,9 +302,14 @@ def _score(release, predictions, splits, subset) -> dict[str, Any]:
                      "examples": {"missing": missing[:KEPT], "duplicate": duplicate[:KEPT],
                                   "unknown": unknown[:KEPT]}},
     }
-    report.update(tables(rows))
+    aliases = read_aliases(release)
+    report["aliases"] = (str(Path(release) / ALIASES_FILE) if (Path(release) / ALIASES_FILE).is_file()
+                         else str(Path(release).parent / ALIASES_FILE) if aliases is not None else None)
+    report.update(tables(rows, aliases))
+    if missing_metrics() and any(_category(r["qtype"]) == "summary" for r in rows):
+        report["missing_metrics"] = missing_metrics()
     report["baselines"] = baselines(release, scored)
-    for folder, _ in carried:  # a config's own audit.json: its types, none of the release's
+    for _, folder, _m in carried:  # a config's own audit.json: its types, none of the release's
         for col, cells in baselines(folder, scored).items():
             report["baselines"].setdefault(col, {}).update(cells)
     if subset is None:
@@ -232,7 +318,7 @@ def _score(release, predictions, splits, subset) -> dict[str, Any]:
             ids = read_subset(release, name)
             part = [r for r in rows if r["question_id"] in ids]
             want = _expected(refs, given, ids)
-            report["subsets"][name] = {"coverage": _coverage(want, given, refs), **tables(part)}
+            report["subsets"][name] = {"coverage": _coverage(want, given, refs), **tables(part, aliases)}
     return report
 
 
@@ -264,12 +350,14 @@ def _coverage(expected, given, refs) -> dict[str, dict[str, Any]]:
     return dict(sorted(out.items(), key=lambda kv: (order.get(kv[0], len(order)), kv[0])))
 
 
-def tables(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """Tables 1, 4 and 2 of ``rows`` (the joined rows, in (split, column, question_id) order)."""
+def tables(rows: Sequence[Mapping[str, Any]],
+           aliases: Mapping[str, Sequence[str]] | None = None) -> dict[str, Any]:
+    """Tables 1, 4 and 2 of ``rows`` (the joined rows, in (split, column, question_id) order);
+    ``aliases``: Table 2's words per type (:func:`error_overlap`)."""
     return {
         "scores": score_predictions([r for r in rows if r["split"] != OOD_SPLIT]),
         "ood": score_predictions([r for r in rows if r["split"] == OOD_SPLIT]),
-        "error_overlap": error_overlap(rows),
+        "error_overlap": error_overlap(rows, aliases),
     }
 
 
@@ -290,13 +378,15 @@ def present_objects(row: Mapping[str, Any]) -> list[str]:
     return [t for t in objects if words_of_type(t) == normalize(row["answer"])]
 
 
-def error_overlap(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+def error_overlap(rows: Sequence[Mapping[str, Any]],
+                  aliases: Mapping[str, Sequence[str]] | None = None) -> dict[str, dict[str, Any]]:
     """Table 2, per column and question type: do the objects a type's answers miss go missing
     from the predicted long summary of the same episode too?
 
     An *object* is an (episode, type) pair from a row whose answer says the type was there
     (:func:`present_objects`), in an episode whose long summary was predicted, and whose reference
-    long summary names the type (:func:`qagen.release.holdout.summary_mentions` over
+    long summary names the type (:func:`qagen.release.holdout.summary_mentions` over the type's
+    words in ``aliases``, the release's ``aliases.json``, else
     :func:`qagen.plumbing.text.type_words`): an object the reference summary leaves out is no
     miss of the summary. It is *missed by the type* when a row of the type naming it was answered
     wrong (exact match), *answered* when every such row was right. ``overlap`` is the share of the
@@ -317,7 +407,7 @@ def error_overlap(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]
     counts: dict[tuple[str, str], list[int]] = {}  # [missed, missed too, answered, summary misses]
     for (col, qtype, ep, t), right in sorted(verdict.items()):
         pred, ref = summary[(col, ep)]
-        words = type_words(t)
+        words = aliases[t] if aliases is not None and t in aliases else type_words(t)
         if not summary_mentions(ref, words):
             continue
         c = counts.setdefault((col, qtype), [0, 0, 0, 0])
@@ -393,13 +483,16 @@ def score_file(path: str | os.PathLike, release: str | os.PathLike,
                splits: Sequence[str] | None = None, subset: str | None = None) -> dict[str, Any]:
     """:func:`score` over a predictions file (:func:`read_predictions`)."""
     preds = read_predictions(path)
-    report = score(release, preds, splits=splits, subset=subset)
+    report = score(release, preds, splits=splits, subset=subset, source=path)
     if not any(c["scored"] for c in report["coverage"].values()):
         raise DataError(f"{path}: no prediction names a question of {release}"
                         + (f" in {', '.join(report['splits'])}" if report["splits"] else ""))
     report["predictions"] = str(path)
+    # nothing in such a file says which release it was made for (module doc): the CLI says so
+    report["origin_checked"] = any(p.get("release") or p.get("question") for p in preds)
     return report
 
 
-__all__ = ["COLUMN", "NO_EPISODE", "baselines", "error_overlap", "present_objects", "problem_lines",
+__all__ = ["COLUMN", "NO_EPISODE", "ForeignPredictions", "baselines", "check_origin", "error_overlap",
+           "present_objects", "problem_lines",
            "question_splits", "read_predictions", "read_references", "score", "score_file", "tables"]

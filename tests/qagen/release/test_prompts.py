@@ -1,10 +1,12 @@
-"""``qagen prompts`` and its reference readers on a synthetic build: the episode text holds what
-the robot saw and did and nothing of the plan's text; the rule answers every object question from
-it, the blind prompt through the same rule is chance."""
+"""``qagen prompts`` and its reference readers on a synthetic build: the episode text, made from
+the release alone, holds what the robot saw and did and nothing of the plan's text; the rule
+answers every object question from it, the blind prompt through the same rule is chance; each
+type's prompt says its answer format with a worked example from train."""
 
 from __future__ import annotations
 
 import json
+import shutil
 
 import orjson
 import pandas as pd
@@ -14,8 +16,9 @@ from typer.testing import CliRunner
 
 from qagen.cli import app
 from qagen.corpus.visibility import load_visibility
+from qagen.plumbing.errors import UsageError
 from qagen.plumbing.text import words_of_type
-from qagen.release.prompts import episode_views, prompt_records, write_jsonl
+from qagen.release.prompts import FORMATS, episode_views, prompt_records, release_fingerprint, write_jsonl
 from qagen.release.readers import answer, parse_episode, read
 from qagen.release.score import score
 
@@ -24,18 +27,85 @@ SPLITS = ("valid_seen", "valid_unseen")
 
 @pytest.fixture(scope="module")
 def records(built):
-    replay, release = built
-    return {s: prompt_records(release, replay, s) for s in SPLITS}
+    _, release = built
+    return {s: prompt_records(release, None, s) for s in SPLITS}  # the release alone
 
 
 def test_the_episode_text_lists_every_surely_seen_type_and_no_other(built, records):
-    replay, _ = built
+    replay, release = built
     for split in SPLITS:
         vis = load_visibility(replay, split)
-        views = episode_views(replay, split)
+        views = episode_views(release, split)
         for ep, view in views.items():
             saw = {w for s in parse_episode(view.text()) for w in s.saw}
             assert saw == {words_of_type(t) for t in vis[ep].seen}, ep
+
+
+def test_the_uncertain_line_is_the_episodes_config_s(built, records):
+    """The union of the episode's uncertain_types less every type surely seen at some state."""
+    _, release = built
+    for split in SPLITS:
+        rows = pd.read_parquet(release / "episodes" / split)
+        for ep, g in rows.groupby("episode_id"):
+            seen = {t for ts in g["seen_types"] for t in ts}
+            maybe = {t for ts in g["uncertain_types"] for t in ts} - seen
+            assert episode_views(release, split)[ep].near == tuple(sorted({words_of_type(t) for t in maybe}))
+    assert any(episode_views(release, s)[e].near for s in SPLITS for e in episode_views(release, s))
+
+
+def test_the_text_is_the_same_with_the_replay_and_the_replay_serves_older_releases(built, tmp_path):
+    replay, release = built
+    assert prompt_records(release, replay, "valid_seen") == prompt_records(release, None, "valid_seen")
+    # a release without an episodes config (generator < 5): the replay tables give the same steps
+    old = tmp_path / "old"
+    shutil.copytree(release, old, ignore=shutil.ignore_patterns("episodes"))
+    m = orjson.loads((old / "manifest.json").read_bytes())
+    del m["episode_shards"]
+    (old / "manifest.json").write_bytes(orjson.dumps(m))
+    for split in SPLITS:
+        new, var = episode_views(release, split), episode_views(old, split, replay)
+        assert new.keys() == var.keys()
+        assert all(new[e].steps == var[e].steps for e in new)
+    with pytest.raises(UsageError, match="--replay: .* has no episodes config for valid_seen"):
+        prompt_records(old, None, "valid_seen")
+
+
+def test_each_type_says_its_answer_format_with_a_worked_example_from_train(built, records):
+    _, release = built
+    train = pd.read_parquet(release / "train").set_index("question_id")
+    got = {}
+    for rec in records["valid_seen"] + records["valid_unseen"]:
+        ex = rec["example"]
+        assert rec["format"] in FORMATS.values()
+        assert f"{rec['format']} An example, about another episode:\nQuestion: {ex['question']}\n" \
+               f"Answer: {ex['answer']}\n\nQuestion: {rec['question']}\nAnswer:" in rec["prompt"]
+        row = train.loc[ex["question_id"]]  # a train row, shown with its own answer
+        assert (row["question"], row["answer"]) == (ex["question"], ex["answer"])
+        assert row["episode_id"] != rec["episode_id"]
+        if rec["split"] != "ood":
+            assert row["qtype"] == rec["qtype"]
+        got.setdefault(rec["qtype"], set()).add(ex["question_id"])
+    assert all(len(ids) == 1 for ids in got.values())  # one example per type, whatever the split
+    yes_no = {r["qtype"] for r in records["valid_seen"] if r["format"] == FORMATS["yes_no"]}
+    assert {"object_yes_no", "simple_action_yes_no", "ood_ordinary"} <= yes_no
+    # in train, the example is never about the prompt's own episode
+    for rec in prompt_records(release, None, "train", ood=False):
+        assert train.loc[rec["example"]["question_id"], "episode_id"] != rec["episode_id"]
+    ids = {r["example"]["question_id"] for r in records["valid_seen"]}
+    assert {r["example"]["question_id"] for r in prompt_records(release, None, "valid_seen", seed=1)} != ids
+
+
+def test_prompts_carry_the_release_s_fingerprint_and_frames(built, records):
+    _, release = built
+    fp = release_fingerprint(release)
+    assert fp.startswith("sha256:") and len(fp) == 7 + 64
+    assert all(r["release"] == fp for s in SPLITS for r in records[s])
+    rows = pd.read_parquet(release / "episodes" / "valid_seen")
+    n = rows.groupby("episode_id").size()
+    frames = [r["frames"] for r in records["valid_seen"]]
+    # a build without ALFRED names no frames; where it names them there is one per state
+    assert all(f is None for f in frames) or all(len(f) == n[r["episode_id"]]
+                                                 for f, r in zip(frames, records["valid_seen"], strict=True))
 
 
 def test_the_episode_text_holds_no_plan_text_nor_annotation(built, records):
@@ -67,6 +137,7 @@ def test_the_rule_answers_every_object_question_and_blind_is_chance(built, recor
         assert rep["scores"][col]["category:object"]["accuracy"] == 1.0
         assert rep["ood"][col]["category:ood"]["accuracy"] == 1.0
     blind = [p for s in SPLITS for p in read(prompt_records(release, None, s, blind=True))]
+    assert all(p["question"] and p["release"] == release_fingerprint(release) for p in preds)
     brep = score(release, blind)
     for col in ("seen", "unseen"):
         yn = brep["scores"][col]["object_yes_no"]
@@ -97,8 +168,10 @@ def test_prompts_are_deterministic_and_the_cli_answers_them(built, tmp_path):
     assert s.exit_code == 0, s.output
     assert "| Question type | unseen acc % (n) |" in s.stdout  # valid_unseen only: one column
     assert "| object_yes_no | 100.0 (" in s.stdout
+    # the release alone: the same prompts
     r = CliRunner().invoke(app, [*args[:-2], "--out", str(tmp_path / "c.jsonl")])
-    assert r.exit_code == 2 and "--replay" in r.stderr
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "c.jsonl").read_bytes() == (tmp_path / "a.jsonl").read_bytes()
     r = CliRunner().invoke(app, [*args[:-2], "--out", str(tmp_path / "c.jsonl"), "--blind"])
     assert r.exit_code == 0
     assert json.loads((tmp_path / "c.jsonl").read_text().splitlines()[0])["episode"] is None
@@ -124,6 +197,6 @@ def test_on_the_newest_release_the_rule_reads_every_object_answer(alfred, tmp_pa
     release = max(RELEASE_V1.parent.glob("v*/manifest.json"), key=lambda p: int(p.parent.name[1:])).parent
     replay = tmp_path_factory.mktemp("replay")
     run_replay(["valid_seen"], replay, alfred=alfred, backend="geometry", workers=1, progress=False)
-    rep = score(release, read(prompt_records(release, replay, "valid_seen")))
+    rep = score(release, read(prompt_records(release, None, "valid_seen")))
     assert rep["scores"]["seen"]["category:object"]["accuracy"] >= 0.99
     assert rep["scores"]["seen"]["category:action"]["accuracy"] > 0.75
