@@ -52,9 +52,16 @@ def unigram_precision(pred: str, ref: str) -> float:
 EXTRA_METRICS = {"rouge": "rouge_score", "bleu": "sacrebleu"}
 
 
+def _importable(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ImportError:  # an import hook that refuses it, a broken install
+        return False
+
+
 def missing_metrics() -> list[str]:
     """The summary metrics whose package is not installed (the score extra), in a fixed order."""
-    return [m for m, mod in EXTRA_METRICS.items() if importlib.util.find_spec(mod) is None]
+    return [m for m, mod in EXTRA_METRICS.items() if not _importable(mod)]
 
 
 def rouge(preds: Sequence[str], refs: Sequence[str]) -> dict[str, float]:

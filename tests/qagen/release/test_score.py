@@ -70,7 +70,7 @@ def test_partial_duplicate_and_unknown_each_get_one_line_and_exit_3(built, answe
     r = CliRunner().invoke(app, ["score", str(tmp_path / "p.jsonl"), "--release", str(release), "--json",
                                  "--out", str(tmp_path / "out")])
     assert r.exit_code == 3, r.output
-    err = [line for line in r.stderr.splitlines() if not line.startswith("wrote ")]
+    err = [line for line in r.stderr.splitlines() if not line.startswith(("wrote ", "note: "))]
     assert [line.split(":")[0] for line in err] == ["missing", "duplicate", "unknown"]
     assert f"missing: {len(preds) - len(kept):,} of {len(preds):,} questions" in err[0]
     assert f"scored on the {len(kept):,} covered" in err[0]
@@ -80,8 +80,9 @@ def test_partial_duplicate_and_unknown_each_get_one_line_and_exit_3(built, answe
     # scored on what it covers: the first prediction of the duplicate, so everything right
     assert all(m["accuracy"] == 1.0 for col in rep["scores"].values() for m in col.values())
     assert sum(c["scored"] for c in rep["coverage"].values()) == len(kept)
-    # the same file, complete and clean: exit 0, nothing on stderr but the files written
-    pd.DataFrame(preds).to_json(tmp_path / "full.jsonl", orient="records", lines=True)
+    # the same file, complete and clean, carrying its questions: exit 0, nothing on stderr
+    full = [p | {"question": q} for p, q in zip(preds, answers["question"], strict=True)]
+    pd.DataFrame(full).to_json(tmp_path / "full.jsonl", orient="records", lines=True)
     r = CliRunner().invoke(app, ["score", str(tmp_path / "full.jsonl"), "--release", str(release)])
     assert r.exit_code == 0 and r.stderr == "" and "| object_yes_no | 100.0 (" in r.stdout
 
