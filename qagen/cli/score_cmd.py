@@ -15,7 +15,8 @@ EXIT_PROBLEMS = 3
 @app.command(short_help="Score predictions (question_id, prediction) against a release.")
 def score(
     predictions: Path = typer.Argument(..., help="predictions: .jsonl, .csv or .parquet with question_id, "
-                                       "prediction (and, for ood questions, column: seen | unseen)"),
+                                       "prediction (and, for ood questions, column: seen | unseen; "
+                                       "recommended: question and release, from the prompt line)"),
     release: Path = typer.Option(..., help="release folder (shards + manifest.json + audit.json)"),
     splits: str = typer.Option(None, help="comma-separated splits expected in full (default: every split "
                                "the predictions touch)"),
