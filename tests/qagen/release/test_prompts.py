@@ -185,18 +185,13 @@ def test_write_jsonl_is_byte_stable(tmp_path):
     assert (tmp_path / "x.jsonl").read_bytes() == b'{"a":"x","b":1}\n'
 
 
-@pytest.mark.alfred
 @pytest.mark.slow
-def test_on_the_newest_release_the_rule_reads_every_object_answer(alfred, tmp_path_factory):
-    """The ceiling perfect perception gives: on real valid_seen episodes (replayed here) the rule
-    answers the object questions of the newest release from the episode text alone."""
-    from replay import run_replay
-
+def test_on_the_newest_release_the_rule_reads_every_object_answer():
+    """The ceiling perfect perception gives: on the newest release's valid_seen the rule answers
+    the object questions from the episode text made from the release alone (no replay)."""
     from ..release_synth import RELEASE_V1
 
     release = max(RELEASE_V1.parent.glob("v*/manifest.json"), key=lambda p: int(p.parent.name[1:])).parent
-    replay = tmp_path_factory.mktemp("replay")
-    run_replay(["valid_seen"], replay, alfred=alfred, backend="geometry", workers=1, progress=False)
     rep = score(release, read(prompt_records(release, None, "valid_seen")))
-    assert rep["scores"]["seen"]["category:object"]["accuracy"] >= 0.99
+    assert rep["scores"]["seen"]["category:object"]["accuracy"] == 1.0
     assert rep["scores"]["seen"]["category:action"]["accuracy"] > 0.75
