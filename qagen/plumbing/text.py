@@ -182,6 +182,61 @@ def _step_text(action: str, args: tuple[str, ...], known: tuple[str, ...]) -> st
     return tmpl.format(object_words(args[0], known))
 
 
+# Plurals English does not form by adding -s or -es, keyed by a type's words or their last word.
+# A mass noun counts in its units ("how many loaves of bread"), a pair in pairs. The corpus's
+# questions are lower-case (schemas/qa_row.schema.json), so where "cds" would read as a word and
+# "CDs" break that, the acronym is written out, as annotators do ("compact disc", ALIASES).
+_PLURALS = {
+    "toilet paper": "rolls of toilet paper", "bread": "loaves of bread", "lettuce": "heads of lettuce",
+    "boots": "pairs of boots", "blinds": "blinds", "curtains": "curtains",
+    "knife": "knives", "loaf": "loaves", "shelf": "shelves", "potato": "potatoes", "tomato": "tomatoes",
+    "cd": "compact discs",
+}
+
+
+def plural_words(type_name: str) -> str:
+    """The plural of a type's words: "ButterKnife" → "butter knives", "Potato" → "potatoes",
+    "ToiletPaper" → "rolls of toilet paper"."""
+    words = words_of_type(type_name)
+    if words in _PLURALS:
+        return _PLURALS[words]
+    *head, last = words.split()
+    if last in _PLURALS:
+        last = _PLURALS[last]
+    elif re.search(r"(s|x|z|ch|sh)$", last):
+        last += "es"
+    elif re.search(r"[^aeiou]y$", last):
+        last = last[:-1] + "ies"
+    else:
+        last += "s"
+    return " ".join([*head, last])
+
+
+# The plan steps' verbs (step_text's templates) in the past tense, for a clause about a moment
+# of the episode ("before you went to the sink basin").
+PAST_VERBS = {
+    "go to": "went to", "pick up": "picked up", "put": "put", "cool": "cooled", "heat": "heated",
+    "clean": "cleaned", "slice": "sliced", "toggle": "toggled",
+}
+_PAST = re.compile(r"^(" + "|".join(map(re.escape, PAST_VERBS)) + r") ")
+_BASE = {v: k for k, v in PAST_VERBS.items()}
+_BASE_OF_PAST = re.compile(r"^(" + "|".join(map(re.escape, _BASE)) + r") ")
+
+
+def past_step(text: str) -> str:
+    """A plan step's text in the past tense: "go to the sink basin" → "went to the sink basin"."""
+    m = _PAST.match(text)
+    if m is None:
+        raise ValueError(f"no past tense for plan step {text!r}")
+    return PAST_VERBS[m[1]] + text[m.end(1):]
+
+
+def step_of_past(text: str) -> str | None:
+    """The plan step's text a :func:`past_step` clause says (None for another clause): its inverse."""
+    m = _BASE_OF_PAST.match(text)
+    return _BASE[m[1]] + text[m.end(1):] if m else None
+
+
 def clean_sentence(s: str) -> str:
     """A human sentence as the corpus uses it: lower-case, trimmed, final period dropped."""
     s = s.strip().lower()
@@ -269,6 +324,7 @@ def type_words(object_type: str) -> list[str]:
 __all__ = [
     "ALIASES",
     "IN_RECEPTACLES",
+    "PAST_VERBS",
     "STATE_SUFFIXES",
     "THOR_TYPES",
     "VERBS",
@@ -278,7 +334,10 @@ __all__ = [
     "long_summary",
     "object_type",
     "object_words",
+    "past_step",
+    "plural_words",
     "resolve_type",
+    "step_of_past",
     "step_text",
     "type_words",
     "usable_sentence",

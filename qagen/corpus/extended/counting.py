@@ -1,4 +1,4 @@
-"""Counting: "how many <type>s did you see?", answered 0, 1, 2 or 3.
+"""Counting: "how many <types> did you see?" (the plural of :func:`~qagen.plumbing.text.plural_words`), answered 0, 1, 2 or 3.
 
 Asked of a type only where every instance the replay knows of is sure
 (:meth:`~qagen.corpus.extended.detail.EpisodeDetail.count_seen`): seen, or placed and never near
@@ -11,40 +11,22 @@ split asks each (room type, type) 0, 1, 2 and 3 times alike (IQA's counting answ
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, CheckContext, Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.plumbing.qtypes import OWN_CAP, QTypeSpec
-from qagen.plumbing.text import words_of_type
+from qagen.plumbing.text import plural_words
 
 from .base import ExtendedType, Unit, flat
 
 ANSWERS = ("0", "1", "2", "3")
-_IRREGULAR = {"knife": "knives", "loaf": "loaves", "shelf": "shelves", "lettuce": "heads of lettuce",
-              "bread": "loaves of bread", "glass": "glasses", "cd": "cds", "tv": "tvs"}
 _STATE_SUFFIXES = ("Sliced", "Cracked")
 
 
-def plural(t: str) -> str:
-    """The plural of a type's words ("butter knife" -> "butter knives")."""
-    words = words_of_type(t).split()
-    last = words[-1]
-    if last in _IRREGULAR:
-        last = _IRREGULAR[last]
-    elif re.search(r"(s|x|z|ch|sh)$", last):
-        last += "es"
-    elif re.search(r"[^aeiou]y$", last):
-        last = last[:-1] + "ies"
-    else:
-        last += "s"
-    return " ".join([*words[:-1], last])
-
-
 def question(t: str) -> str:
-    return f"how many {plural(t)} did you see?"
+    return f"how many {plural_words(t)} did you see?"
 
 
 def countable(ctx_types, facts) -> list[str]:

@@ -1,5 +1,5 @@
-"""Order over the whole episode: "did you <A> before you <B>?" (asked both ways: one yes, one
-no) and "which did you do first, <A> or <B>?" (the options in alphabetical order).
+"""Order over the whole episode: "did you <A> before you <B, in the past tense>?" (asked both ways:
+one yes, one no) and "which did you do first, <A> or <B>?" (the options in alphabetical order).
 
 A and B are plan steps whose text occurs once in the plan, so each names one moment. A pair
 is a unit keyed by the room type and the two texts: a split keeps as many episodes that did A
@@ -20,6 +20,7 @@ from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, CheckContext, Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.plumbing.qtypes import OWN_CAP, QTypeSpec
+from qagen.plumbing.text import past_step, step_of_past
 
 from .base import ExtendedType, Unit, flat
 
@@ -28,6 +29,21 @@ FIRST = "which did you do first, {} or {}?"
 _BEFORE = re.compile(r"^did you (.+) before you (.+)\?$")
 _FIRST = re.compile(r"^which did you do first, (.+) or (.+)\?$")
 FORWARD, BACKWARD = "forward", "backward"  # the alphabetically first text was done first, or last
+
+
+def before(first: str, last: str) -> str:
+    """"did you <first> before you <last>?", the second step in the past tense."""
+    return BEFORE.format(first, past_step(last))
+
+
+def _steps(question: str) -> tuple[str, str] | None:
+    """The two step texts an order question names (None for another question)."""
+    m = _BEFORE.match(question)
+    if m is not None:
+        last = step_of_past(m[2])
+        return (m[1], last) if last is not None else None
+    m = _FIRST.match(question)
+    return (m[1], m[2]) if m is not None else None
 
 
 def _pairs(ctx: Context) -> list[tuple[str, str, bool]]:
@@ -74,8 +90,8 @@ def order_yes_no_units(ctx: Context) -> list[Unit]:
     for x, y, x_first in _pairs(ctx):
         first, last = (x, y) if x_first else (y, x)
         units.append(Unit((room, x, y), FORWARD if x_first else BACKWARD, (
-            QA("order_yes_no", BEFORE.format(first, last), "yes"),
-            QA("order_yes_no", BEFORE.format(last, first), "no"))))
+            QA("order_yes_no", before(first, last), "yes"),
+            QA("order_yes_no", before(last, first), "no"))))
     return units
 
 
@@ -93,10 +109,10 @@ def _position(c: CheckContext, text: str) -> int | None:
 
 
 def check_order_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
-    m = _BEFORE.match(r["question"])
-    if not m:
+    texts = _steps(r["question"]) if _BEFORE.match(r["question"]) else None
+    if texts is None or r["question"] != before(*texts):
         return "question is not 'did you A before you B?'"
-    a, b = _position(c, m[1]), _position(c, m[2])
+    a, b = _position(c, texts[0]), _position(c, texts[1])
     if a is None or b is None:
         return "a step the question names is not named once in the plan"
     want = "yes" if a < b else "no"
@@ -117,13 +133,13 @@ def check_order_either_or(r: dict[str, Any], c: CheckContext) -> str | None:
 def evidence_order(q: QA, c: EvidenceContext) -> tuple[int, ...]:
     """The states of both steps the question names (their order is the answer); a "no" has none,
     as every "no" of a release (the episodes check holds a "no" to be a sure absence)."""
-    m = _BEFORE.match(q.question) or _FIRST.match(q.question)
+    texts = _steps(q.question)
     if q.answer == "no":
         return ()
     steps = {s.text: s.high_idx for s in c.facts.steps}
-    if not m or m[1] not in steps or m[2] not in steps:
+    if texts is None or texts[0] not in steps or texts[1] not in steps:
         return ()
-    return tuple(sorted(c.states.step_states(steps[m[1]]) + c.states.step_states(steps[m[2]])))
+    return tuple(sorted(c.states.step_states(steps[texts[0]]) + c.states.step_states(steps[texts[1]])))
 
 
 ORDER_YES_NO = ExtendedType(

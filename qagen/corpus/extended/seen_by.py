@@ -1,4 +1,5 @@
-"""Seen by a moment: "had you seen a <type> before you <step>?".
+"""Seen by a moment: "had you seen a <type> before you <step, in the past tense>?" ("before you
+went to the sink basin").
 
 The step is a plan step named once in the plan (not the first: before it there is no state).
 "yes" where an instance of the type was in view in a state before the step's first one; "no"
@@ -19,7 +20,7 @@ from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, CheckContext, Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.plumbing.qtypes import OWN_CAP, QTypeSpec
-from qagen.plumbing.text import with_article, words_of_type
+from qagen.plumbing.text import past_step, with_article, words_of_type
 
 from .base import ExtendedType, Unit, flat
 
@@ -32,7 +33,7 @@ PER_EPISODE = 60
 
 
 def question(t: str, step: str) -> str:
-    return f"had you seen {with_article(words_of_type(t))} before you {step}?"
+    return f"had you seen {with_article(words_of_type(t))} before you {past_step(step)}?"
 
 
 def _named(t: str, step: str) -> bool:

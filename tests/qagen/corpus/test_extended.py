@@ -148,7 +148,9 @@ def test_validate_rederives_every_row_and_catches_a_corrupted_one(built, replay_
         else:
             r["answer"] = wrong[r["answer"]]
         bad_ids[q] = r["question_id"]
-    r = next(r for r in rows if r["qtype"] == "seen_by" and len(r["evidence_states"]) > 1)
+    # a row whose answer is still right: the check reports one problem a row, the answer's first
+    r = next(r for r in rows if r["qtype"] == "seen_by" and len(r["evidence_states"]) > 1
+             and r["question_id"] not in bad_ids.values())
     r["evidence_states"] = r["evidence_states"][:-1]  # one state that supports the answer left out
     bad_evidence = r["question_id"]
     bad = Report(str(folder))
