@@ -29,10 +29,10 @@ import pyarrow.compute as pc
 from qagen.plumbing.fileio import read_json, write_bytes
 from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.releases import release_rules
-from qagen.plumbing.schema import OOD_SPLIT, QA_ARROW_SCHEMA, SCHEMA_VERSION, qa_arrow_schema
+from qagen.plumbing.schema import OOD_SPLIT, QA_ARROW_SCHEMA, SCHEMA_VERSION, qa_arrow_schema, stored_columns
 
-from .card_configs import config_folders, configs_front_matter, configs_section
-from .card_episodes import episodes_config, episodes_section, has_episodes
+from .card_configs import config_folders, configs_front_matter, configs_section, write_config_cards
+from .card_episodes import episodes_section, has_episodes
 from .card_previous import changes_section
 from .card_rules import caps_phrase, rules_section
 from .card_sections import (
@@ -315,10 +315,10 @@ def render_card(release: str | os.PathLike) -> str:
     splits = release_splits(release, manifest)
     table = counts(release)
     total = sum(sum(v.values()) for v in table.values())
+    # the default config holds the question shards' columns
+    question_columns, _ = stored_columns(rules["columns"], rules.get("annotations", ()))
     parts = [
-        front_matter(splits, total, qa_arrow_schema(rules["columns"]),
-                     (episodes_config(manifest) if has_episodes(manifest) else [])
-                     + configs_front_matter(release, manifest)),
+        front_matter(splits, total, qa_arrow_schema(question_columns), configs_front_matter(release, manifest)),
         "",
         *_facts(release, manifest, rules, splits, total),
         "",
@@ -356,7 +356,9 @@ def render_card(release: str | os.PathLike) -> str:
 
 
 def write_card(release: str | os.PathLike) -> Path:
-    """Write ``<release>/README.md``; return its path."""
+    """Write ``<release>/README.md`` (and each config folder's, which declares its configs to
+    ``load_dataset``); return its path."""
     path = Path(release) / "README.md"
     write_bytes(path, render_card(release).encode())
+    write_config_cards(Path(release))
     return path

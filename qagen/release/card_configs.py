@@ -11,13 +11,13 @@ from typing import Any
 
 import pyarrow.compute as pc
 
-from qagen.plumbing.fileio import read_json
+from qagen.plumbing.fileio import read_json, write_bytes
 from qagen.plumbing.qtypes import spec
 from qagen.plumbing.releases import named_configs
-from qagen.plumbing.schema import QA_SPLITS
+from qagen.plumbing.schema import ANNOTATIONS_DIR, EPISODES_DIR, QA_SPLITS
 
 from .configs import release_types
-from .stats import counts, read_manifest, read_split, release_splits
+from .stats import counts, read_manifest, read_split
 
 EVAL = ("valid_seen", "valid_unseen")
 
@@ -27,15 +27,84 @@ def config_folders(release: Path, manifest: dict[str, Any]) -> dict[str, Path]:
     return {n: release / Path(e["path"]).parent for n, e in sorted(named_configs(manifest).items())}
 
 
-def configs_front_matter(release: Path, manifest: dict[str, Any]) -> list[str]:
-    """The front matter's configs for them (after ``default`` and ``episodes``)."""
-    lines: list[str] = []
+# A release folder's own data configs, by the manifest key that lists their shards: the question
+# rows (``default``, what ``load_dataset(folder)`` returns), their analysis columns (from generator 7)
+# and the episodes' replay states (from generator 5).
+DATA_CONFIGS = (("default", "shards"), (ANNOTATIONS_DIR, "annotation_shards"),
+                (EPISODES_DIR, "episode_shards"))
+
+
+def data_files(manifest: dict[str, Any], key: str) -> dict[str, str]:
+    """split → the glob of its shards of one manifest list (``shards``, ...), the splits in the
+    corpus's order; {} where the manifest has no such shards."""
+    dirs = {e["split"]: Path(e["path"]).parent.as_posix() for e in manifest.get(key, [])}
+    order = [s for s in QA_SPLITS if s in dirs] + sorted(set(dirs) - set(QA_SPLITS))
+    return {s: f"{dirs[s]}/*.parquet" for s in order}
+
+
+def folder_configs(manifest: dict[str, Any], prefix: str = "",
+                   tag: str = "") -> list[tuple[str, dict[str, str]]]:
+    """(config name, split → data files) of one release folder's configs; ``prefix``: the folder's
+    path in the release, ``tag``: its config's name (``extended``: ``extended``,
+    ``extended_annotations``, ``extended_episodes``)."""
+    out = []
+    for name, key in DATA_CONFIGS:
+        files = data_files(manifest, key)
+        if files:
+            full = (tag if name == "default" else f"{tag}_{name}") if tag else name
+            out.append((full, {s: prefix + f for s, f in files.items()}))
+    return out
+
+
+def hf_configs(release: Path, manifest: dict[str, Any]) -> list[tuple[str, dict[str, str]]]:
+    """Every config ``load_dataset(release, name)`` opens: the folder's own, then those of each
+    config folder its manifest names, each with its own data files (one shape of row per config)."""
+    out = folder_configs(manifest)
     for name, folder in config_folders(release, manifest).items():
         rel = folder.relative_to(release).as_posix()
+        out += folder_configs(read_manifest(folder), rel + "/", name)
+    return out
+
+
+def configs_yaml(configs: list[tuple[str, dict[str, str]]]) -> list[str]:
+    """The front matter's ``configs:`` entries (YAML lines) for ``configs``."""
+    lines: list[str] = []
+    for name, files in configs:
         lines += [f"- config_name: {name}", "  data_files:"]
-        for s in release_splits(folder):
-            lines += [f"  - split: {s}", f"    path: {rel}/{s}/*.parquet"]
+        for s, path in files.items():
+            lines += [f"  - split: {s}", f"    path: {path}"]
     return lines
+
+
+def configs_front_matter(release: Path, manifest: dict[str, Any]) -> list[str]:
+    """The front matter's configs after ``default``: the annotations and episodes configs, and
+    every config folder's own."""
+    return configs_yaml([c for c in hf_configs(release, manifest) if c[0] != "default"])
+
+
+def config_card(folder: Path) -> str:
+    """``<config folder>/README.md``: front matter declaring the folder's own configs, so that
+    ``load_dataset(folder)`` reads its question rows and ``load_dataset(folder, "episodes")`` its
+    states (without it, datasets takes every parquet file below the folder as one table), and a
+    pointer to the release's card, which documents them."""
+    manifest = read_manifest(folder)
+    name = manifest.get("config", folder.name)
+    return "\n".join([
+        "---", "license: mit", "configs:", *configs_yaml(folder_configs(manifest)), "---", "",
+        f"# `{name}`", "",
+        f"The `{name}` config of the release one folder up, as a release folder of its own: its question "
+        "rows (`<split>/`), their annotations (`annotations/<split>/`, where the release has them) and the "
+        "episodes they index (`episodes/<split>/`). The release's card (`../README.md`) documents them.", "",
+    ])
+
+
+def write_config_cards(release: Path) -> list[Path]:
+    """Write ``README.md`` into every config folder the release's manifest names."""
+    paths = []
+    for folder in config_folders(release, read_manifest(release)).values():
+        write_bytes(folder / "README.md", config_card(folder).encode())
+        paths.append(folder / "README.md")
+    return paths
 
 
 def _share(n: int, total: int) -> str:
@@ -125,4 +194,6 @@ def configs_section(release: Path, manifest: dict[str, Any]) -> str:
     return "\n".join(parts).rstrip("\n")
 
 
-__all__ = ["balance_cell", "config_folders", "config_table", "configs_front_matter", "configs_section"]
+__all__ = ["DATA_CONFIGS", "balance_cell", "config_card", "config_folders", "config_table",
+           "configs_front_matter", "configs_section", "configs_yaml", "data_files", "folder_configs",
+           "hf_configs", "write_config_cards"]

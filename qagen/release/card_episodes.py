@@ -27,15 +27,6 @@ def has_episodes(manifest: dict[str, Any]) -> bool:
     return bool(manifest.get("episode_shards"))
 
 
-def episodes_config(manifest: dict[str, Any]) -> list[str]:
-    """The front matter's ``episodes`` config (after the questions' ``default``)."""
-    splits = sorted({e["split"] for e in manifest["episode_shards"]})
-    lines = ["- config_name: episodes", "  data_files:"]
-    for s in splits:
-        lines += [f"  - split: {s}", f"    path: {EPISODES_DIR}/{s}/*.parquet"]
-    return lines
-
-
 def _subset_lines(release: Path) -> list[str]:
     if not (release / SUBSET_FILE).is_file():
         return []
@@ -106,4 +97,4 @@ def episodes_section(release: Path, manifest: dict[str, Any]) -> str:
     ])
 
 
-__all__ = ["episodes_config", "episodes_section", "has_episodes"]
+__all__ = ["episodes_section", "has_episodes"]

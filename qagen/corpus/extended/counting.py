@@ -1,4 +1,5 @@
-"""Counting: "how many <types> did you see?" (the plural of :func:`~qagen.plumbing.text.plural_words`), answered 0, 1, 2 or 3.
+"""Counting: "how many <types> did you see?", answered 0, 1, 2 or 3 (the plural:
+:func:`~qagen.plumbing.text.plural_words`).
 
 Asked of a type only where every instance the replay knows of is sure
 (:meth:`~qagen.corpus.extended.detail.EpisodeDetail.count_seen`): seen, or placed and never near

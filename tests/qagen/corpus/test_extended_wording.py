@@ -23,7 +23,6 @@ from qagen.plumbing.text import (
 )
 from qagen.release.stats import read_manifest, read_split
 
-
 # Generator 6 asked these types in the same words as this code, save the plurals and tenses fixed here.
 V6 = Path(__file__).resolve().parents[3] / "releases" / "v6"
 SPLITS = ("train", "valid_seen", "valid_unseen")
@@ -99,7 +98,8 @@ def test_every_step_after_before_is_in_the_past_tense(extended_rows):
     steps = _steps_after_before(extended_rows)
     verbs = {v for s in steps for v in PAST_VERBS if s.startswith(v + " ")}
     # Every verb a plan step can start with occurs in the real rows, and has a past tense.
-    assert verbs == set(PAST_VERBS) == {t.split(" {")[0].removesuffix(" the") for t in VERB_TEMPLATES.values()} | {"put"}
+    templates = {t.split(" {")[0].removesuffix(" the") for t in VERB_TEMPLATES.values()}
+    assert verbs == set(PAST_VERBS) == templates | {"put"}
     for s in steps:
         past = past_step(s)
         assert past != s or s.startswith("put "), s
