@@ -25,11 +25,12 @@ from typing import Any
 
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.parquet as pq
 
 from qagen.plumbing.fileio import read_json, write_bytes
 from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.releases import release_rules
-from qagen.plumbing.schema import OOD_SPLIT, QA_ARROW_SCHEMA, SCHEMA_VERSION, qa_arrow_schema, stored_columns
+from qagen.plumbing.schema import OOD_SPLIT, QA_ARROW_SCHEMA, SCHEMA_VERSION, qa_arrow_schema
 
 from .card_configs import config_folders, configs_front_matter, configs_section, write_config_cards
 from .card_episodes import episodes_section, has_episodes
@@ -315,8 +316,9 @@ def render_card(release: str | os.PathLike) -> str:
     splits = release_splits(release, manifest)
     table = counts(release)
     total = sum(sum(v.values()) for v in table.values())
-    # the default config holds the question shards' columns
-    question_columns, _ = stored_columns(rules["columns"], rules.get("annotations", ()))
+    # the default config's features: its shards' own columns (from generator 7 without the
+    # analysis columns, which the annotations config holds)
+    question_columns = pq.read_schema(release / manifest["shards"][0]["path"]).names
     parts = [
         front_matter(splits, total, qa_arrow_schema(question_columns), configs_front_matter(release, manifest)),
         "",

@@ -131,3 +131,75 @@ def test_datasets_release_folder_via_card_configs(release, hf_offline):
 
     assert os.environ["HF_DATASETS_OFFLINE"] == "1"
     _check_hf(load_dataset(str(release), cache_dir=str(hf_offline)), _splits(release))
+
+
+@pytest.fixture(scope="module")
+def built_release(tmp_path_factory) -> Path:
+    """The nine types and the extended config built from the hand-made replay, in this code's
+    layout (question rows, annotations, episodes; the same again in extended/), with its cards."""
+    from qagen.corpus.build import build
+    from qagen.corpus.extended.build import build_extended
+    from qagen.release.card import write_card
+
+    from ..qa_synth import write_replay
+
+    replay = write_replay(tmp_path_factory.mktemp("replay"))
+    out = tmp_path_factory.mktemp("built") / "r"
+    build(replay, out, alfred=False, progress=False)
+    build_extended(replay, out, priors=out / "priors.json")
+    write_card(out)
+    return out
+
+
+def _load_every_config(folder: Path, configs, cache: Path) -> set[str]:
+    """load_dataset(folder, name) for each (name, split → files) of ``configs``: each split has the
+    rows and the columns of its own shards, and nothing of another config's."""
+    import pyarrow.parquet as pq
+    from datasets import load_dataset
+
+    for name, files in configs:
+        dsd = load_dataset(str(folder), name, cache_dir=str(cache))
+        assert list(dsd) == list(files), name
+        for split, glob in files.items():
+            shards = sorted(folder.glob(glob))
+            assert shards, glob
+            assert dsd[split].num_rows == sum(pq.read_metadata(p).num_rows for p in shards), (name, split)
+            assert dsd[split].column_names == pq.read_schema(shards[0]).names, (name, split)
+    return {name for name, _ in configs}
+
+
+def test_datasets_opens_every_config_of_a_release_and_of_its_config_folder(built_release, hf_offline):
+    from qagen.release.card_configs import folder_configs, hf_configs
+    from qagen.release.stats import read_manifest
+
+    manifest = read_manifest(built_release)
+    names = _load_every_config(built_release, hf_configs(built_release, manifest), hf_offline)
+    assert {"default", "episodes", "extended", "extended_episodes"} <= names
+    if manifest.get("annotation_shards"):
+        assert {"annotations", "extended_annotations"} <= names
+    # the config folder alone: its README.md declares its configs, so its episode shards stay apart
+    ext = built_release / "extended"
+    assert _load_every_config(ext, folder_configs(read_manifest(ext)), hf_offline) == {
+        n.removeprefix("extended_") if n != "extended" else "default" for n in names if n.startswith("extended")}
+    # the default question rows are the same rows whichever folder they are opened from
+    from datasets import load_dataset
+
+    here = load_dataset(str(ext), cache_dir=str(hf_offline))
+    above = load_dataset(str(built_release), "extended", cache_dir=str(hf_offline))
+    assert {s: d.num_rows for s, d in here.items()} == {s: d.num_rows for s, d in above.items()}
+
+
+def test_without_its_card_a_config_folder_mixes_its_configs(built_release, hf_offline, tmp_path):
+    """Why the config folder carries a README.md: datasets otherwise reads every parquet file
+    below it as one config, and the episode rows do not cast to the question rows."""
+    import shutil
+
+    from datasets import load_dataset
+    from datasets.exceptions import DatasetGenerationError
+
+    bare = tmp_path / "extended"
+    shutil.copytree(built_release / "extended", bare)
+    (bare / "README.md").unlink()
+    with pytest.raises(DatasetGenerationError) as e:
+        load_dataset(str(bare), cache_dir=str(hf_offline))
+    assert "Couldn't cast" in str(e.value.__cause__)
