@@ -55,8 +55,8 @@ release: data  ## the only way a release is produced: data → replay → build 
 	$(VENV)/bin/qagen build --alfred "$(ALFRED_DATA)" --replay $(BUILD)/release-replay --out $(RELEASE).tmp \
 		--max-per-type 14 --seed 0
 	# the extended config: $(RELEASE).tmp/extended, a release-shaped folder the release's manifest names
-	$(VENV)/bin/qagen build --config extended --replay $(BUILD)/release-replay --out $(RELEASE).tmp \
-		--priors $(RELEASE).tmp/priors.json --seed 0
+	$(VENV)/bin/qagen build --config extended --alfred "$(ALFRED_DATA)" --replay $(BUILD)/release-replay \
+		--out $(RELEASE).tmp --priors $(RELEASE).tmp/priors.json --seed 0
 	$(VENV)/bin/qagen validate $(RELEASE).tmp --alfred "$(ALFRED_DATA)" --replay $(BUILD)/release-replay
 	cp $(BUILD)/release-replay/report.json $(RELEASE).tmp/fidelity.json
 	$(VENV)/bin/qagen stats $(RELEASE).tmp

@@ -124,7 +124,7 @@ def test_rebuild_from_alfred_reproduces_every_shard(newest, full_replay, alfred,
         from qagen.corpus.extended.build import build_extended
 
         assert set(configs) == {"extended"}, configs
-        build_extended(full_replay, out, priors=out / "priors.json", seed=committed["seed"])
+        build_extended(full_replay, out, priors=out / "priors.json", seed=committed["seed"], source=alfred)
         for name, entry in configs.items():
             sub = read_json(newest / entry["path"])
             assert _sha(out / entry["path"]) == entry["sha256"] == _sha(newest / entry["path"]), name

@@ -52,7 +52,10 @@ def build(
           --priors releases/v6/priors.json
     """
     if config == "extended":
-        _build_extended(replay, out, priors, splits, seed, force, quiet)
+        from qagen.corpus.buildcheck import one_source
+
+        named = one_source(source, alfred)  # the frames' source only where one is named
+        _build_extended(replay, out, priors, splits, seed, force, quiet, named if named is not None else False)
         return
     if config != "default":
         raise typer.BadParameter(f"unknown config {config!r}; expected default or extended",
@@ -88,7 +91,7 @@ def build(
 
 
 def _build_extended(replay: Path, out: Path, priors: Path | None, splits: str | None, seed: int, force: bool,
-                    quiet: bool) -> None:
+                    quiet: bool, source) -> None:
     if priors is None:
         raise typer.BadParameter("the extended config draws from a release's priors.json: pass --priors",
                                  param_hint="--priors")
@@ -96,7 +99,7 @@ def _build_extended(replay: Path, out: Path, priors: Path | None, splits: str | 
 
     t0 = time.perf_counter()
     m = build_extended(replay, out, priors=priors, splits=splits.split(",") if splits else SPLITS, seed=seed,
-                       force=force, progress=not quiet)
+                       force=force, progress=not quiet, source=source)
     for split, s in m["splits"].items():
         typer.echo(f"{split}: {s['rows']:,} extended questions from {s['episodes']:,} episodes")
     typer.echo(f"wrote {out / 'extended' / 'manifest.json'} in {time.perf_counter() - t0:.1f} s")

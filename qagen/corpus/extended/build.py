@@ -19,7 +19,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from qagen.corpus.build import PRIORS_FILE, _inputs, _source_inputs
+from qagen.corpus.build import PRIORS_FILE, _inputs, _open_source, _source_inputs
 from qagen.corpus.counts import skip_counts, split_summary
 from qagen.corpus.episode_rows import episode_table, write_episode_shards
 from qagen.corpus.generate import GENERATOR_VERSION, episode_rng
@@ -34,6 +34,7 @@ from qagen.plumbing.fileio import write_json
 from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE, record_config
 from qagen.plumbing.schema import QA_ARROW_SCHEMA, SCHEMA_VERSION
+from qagen.sources.frames import source_frames
 from qagen.sources.replay_tables import require_tables
 
 from . import CONFIG, NAMES, TYPES, known
@@ -80,14 +81,17 @@ def split_rows(replay: Path, split: str, priors: Priors, seed: int, progress: bo
 
 
 def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, splits=SPLITS, seed: int = 0,
-                   progress: bool = False, force: bool = False) -> dict[str, Any]:
+                   progress: bool = False, force: bool = False, source: Any = False) -> dict[str, Any]:
     """Write ``<out>/extended/`` from the replay folder and a release's ``priors.json`` (the room
-    types' object universes); return its manifest."""
+    types' object universes); return its manifest. ``source``: the episode source whose frames the
+    episodes config names, as ``build``'s (None: ALFRED at its default location if it is there;
+    False: none, the frames are null)."""
     replay, folder = Path(replay), Path(out) / CONFIG
     splits = list(splits)
     for s in splits:
         require_tables(replay, s)
     pri = Priors.load(priors)
+    src = _open_source(source)
     with known(), staged_output(folder, force=force) as stage:
         stage.mkdir(parents=True, exist_ok=True)
         inputs = _source_inputs(replay, splits, None, progress)
@@ -101,7 +105,8 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
             # the episodes config the rows' evidence_states index, as the nine types' build writes it
             asked = set(table.column("episode_id").to_pylist())  # an episode's states only where it asks
             episode_shards += write_episode_shards(
-                stage, s, episode_table(replay, s, [u for u in se.usable if u.episode.episode_id in asked]))
+                stage, s, episode_table(replay, s, [u for u in se.usable if u.episode.episode_id in asked],
+                                        source_frames(src, s) if src is not None else None))
             summaries[s] = split_summary(table, NAMES) | {"excluded": len(se.excluded), "skipped": skipped}
             excluded += se.excluded
         manifest = {
