@@ -55,7 +55,8 @@ def build(
         from qagen.corpus.buildcheck import one_source
 
         named = one_source(source, alfred)  # the frames' source only where one is named
-        _build_extended(replay, out, priors, splits, seed, force, quiet, named if named is not None else False)
+        _build_extended(replay, out, priors, splits, seed, force, quiet,
+                        named if named is not None else False)
         return
     if config != "default":
         raise typer.BadParameter(f"unknown config {config!r}; expected default or extended",

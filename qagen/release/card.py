@@ -320,7 +320,8 @@ def render_card(release: str | os.PathLike) -> str:
     # analysis columns, which the annotations config holds)
     question_columns = pq.read_schema(release / manifest["shards"][0]["path"]).names
     parts = [
-        front_matter(splits, total, qa_arrow_schema(question_columns), configs_front_matter(release, manifest)),
+        front_matter(splits, total, qa_arrow_schema(question_columns),
+                     configs_front_matter(release, manifest)),
         "",
         *_facts(release, manifest, rules, splits, total),
         "",

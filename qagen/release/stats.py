@@ -107,7 +107,8 @@ def read_split(
     moved = [c for c in pq.read_schema(extra[0]).names if c != "question_id"]
     want = list(columns) if columns else have + moved
     a_cols = [c for c in want if c not in have and c in moved]
-    q = _read(paths, [c for c in want if c not in a_cols] + (["question_id"] if a_cols and "question_id" not in want else []))
+    key = ["question_id"] if a_cols and "question_id" not in want else []  # to check the join by
+    q = _read(paths, [c for c in want if c not in a_cols] + key)
     if not a_cols:
         return q.select([c for c in want])
     a = _read(extra, ["question_id"] + a_cols)
