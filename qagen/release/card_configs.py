@@ -51,9 +51,14 @@ def folder_configs(manifest: dict[str, Any], prefix: str = "",
     for name, key in DATA_CONFIGS:
         files = data_files(manifest, key)
         if files:
-            full = (tag if name == "default" else f"{tag}_{name}") if tag else name
-            out.append((full, {s: prefix + f for s, f in files.items()}))
+            out.append((config_name(name, tag), {s: prefix + f for s, f in files.items()}))
     return out
+
+
+def config_name(kind: str, tag: str = "") -> str:
+    """The card's name of a folder's config of ``kind`` (``DATA_CONFIGS``), ``tag`` the folder's
+    config name ("" for the release folder itself)."""
+    return (tag if kind == "default" else f"{tag}_{kind}") if tag else kind
 
 
 def hf_configs(release: Path, manifest: dict[str, Any]) -> list[tuple[str, dict[str, str]]]:
@@ -194,6 +199,6 @@ def configs_section(release: Path, manifest: dict[str, Any]) -> str:
     return "\n".join(parts).rstrip("\n")
 
 
-__all__ = ["DATA_CONFIGS", "balance_cell", "config_card", "config_folders", "config_table",
+__all__ = ["DATA_CONFIGS", "balance_cell", "config_card", "config_folders", "config_name", "config_table",
            "configs_front_matter", "configs_section", "configs_yaml", "data_files", "folder_configs",
            "hf_configs", "write_config_cards"]

@@ -1,53 +1,74 @@
 """``croissant.json``: the release described in MLCommons Croissant 1.0 (JSON-LD), as the dataset
-tracks ask for: its files (each shard with its sha256), and one record set per config: the
-questions (one row per question, every split) and the episodes (one row per replay state), with
-each column's type, plus the scene-balanced subset's file where the release has it, and one record
-set per other config the release carries (``extended``: its question rows, ``extended/<split>/``).
+tracks ask for: its files (each shard with its sha256), and one record set per config the card
+declares to ``load_dataset`` (:func:`qagen.release.card_configs.hf_configs`): the questions (one
+row per question, every split), their annotations (from generator 7: the analysis columns, keyed
+by ``question_id``), the episodes (one row per replay state), and the same for every config folder
+the release carries (``extended``, ``extended_annotations``, ``extended_episodes``), each field
+typed from its shards; plus the scene-balanced subset's file where the release has it.
 
-Written from the release's own files (manifest, rules, subset); ``mlcroissant`` validates it
-(``tests/qagen/release/test_croissant.py``). Nothing here imports mlcroissant: the metadata is
-data, and validating it is a test's job.
+Its name is the release's (``qagen-alfred-v7``, the staging folder's ``.tmp`` left out), its url the
+release folder itself (relative: the metadata sits in it, and the project names no host of its
+own), and its datePublished the day the release is made: ``SOURCE_DATE_EPOCH`` where set (as
+reproducible builds do), else the date an earlier ``croissant.json`` of the folder already gives
+(so rewriting it changes no byte), else today (UTC).
+
+Written from the release's own files (manifest, shards, subset); ``mlcroissant`` validates it
+with no warnings (``tests/qagen/release/test_croissant.py``). Nothing here imports mlcroissant: the
+metadata is data, and validating it is a test's job.
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import hashlib
 import os
+import re
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 
-from qagen.plumbing.fileio import write_json
-from qagen.plumbing.releases import named_configs, release_rules
-from qagen.plumbing.schema import EPISODE_ARROW_SCHEMA, EPISODES_DIR, qa_arrow_schema
+from qagen.plumbing.fileio import read_json, write_json
 
+from .card_configs import DATA_CONFIGS, config_folders, config_name, data_files
 from .stats import read_manifest
 from .subset import SUBSET_FILE
 
 CROISSANT_FILE = "croissant.json"
 CONFORMS_TO = "http://mlcommons.org/croissant/1.0"
-# The Croissant 1.0 JSON-LD context (mlcommons/croissant, docs/croissant-spec.md).
+# The Croissant 1.0 JSON-LD context (mlcommons/croissant, docs/croissant-spec.md), every key the
+# spec's context has (mlcroissant warns of a context that lacks one).
 CONTEXT = {
     "@language": "en", "@vocab": "https://schema.org/", "citeAs": "cr:citeAs", "column": "cr:column",
     "conformsTo": "dct:conformsTo", "cr": "http://mlcommons.org/croissant/",
     "rai": "http://mlcommons.org/croissant/RAI/", "data": {"@id": "cr:data", "@type": "@json"},
     "dataType": {"@id": "cr:dataType", "@type": "@vocab"}, "dct": "http://purl.org/dc/terms/",
-    "examples": {"@id": "cr:examples", "@type": "@json"}, "extract": "cr:extract", "field": "cr:field",
+    "equivalentProperty": "cr:equivalentProperty", "examples": {"@id": "cr:examples", "@type": "@json"},
+    "extract": "cr:extract", "field": "cr:field",
     "fileProperty": "cr:fileProperty", "fileObject": "cr:fileObject", "fileSet": "cr:fileSet",
     "format": "cr:format", "includes": "cr:includes", "isLiveDataset": "cr:isLiveDataset",
     "jsonPath": "cr:jsonPath", "key": "cr:key", "md5": "cr:md5", "parentField": "cr:parentField",
     "path": "cr:path", "recordSet": "cr:recordSet", "references": "cr:references", "regex": "cr:regex",
-    "repeated": "cr:repeated", "replace": "cr:replace", "sc": "https://schema.org/",
+    "repeated": "cr:repeated", "replace": "cr:replace", "samplingRate": "cr:samplingRate",
+    "sc": "https://schema.org/",
     "separator": "cr:separator", "source": "cr:source", "subField": "cr:subField",
     "transform": "cr:transform",
 }
 PARQUET = "application/x-parquet"
+STAGING_SUFFIX = ".tmp"  # make release writes releases/vN.tmp, then moves it to releases/vN
 _TYPES = {pa.string(): "sc:Text", pa.int32(): "sc:Integer", pa.float64(): "sc:Float"}
 QUESTION_DOCS = {
     "question_id": "{episode_id}/{qtype}/{k:02d}, unique in the release",
     "evidence_states": "state_idx of the episode's rows (the episodes record set) that support the answer; "
                        "empty for a sure absence",
+}
+RECORD_DOCS = {
+    "question": "one row per question (or summary prompt) about one ALFRED episode: what a model may "
+                "read, and the answer",
+    "annotation": "the analysis columns of the question rows, row for row (keyed by question_id): what "
+                  "the generator knew of the answer and the plan; for error analysis, never a model input",
+    "episode": "one row per replay state of each episode: what a model with perfect perception knows",
 }
 EPISODE_DOCS = {
     "state_idx": "state k: low action k is taken from it; the last state is the final one",
@@ -83,59 +104,64 @@ def _fields(record: str, fileset: str, schema: pa.Schema, docs: dict[str, str]) 
     return out
 
 
+def _name(release: Path) -> str:
+    """The release's name: its folder's, less the staging suffix ``make release`` writes it under."""
+    return release.name.removesuffix(STAGING_SUFFIX)
+
+
+def date_published(release: Path) -> str:
+    """The day the release is made (see the module docstring), ISO 8601."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch:
+        return dt.datetime.fromtimestamp(int(epoch), dt.UTC).date().isoformat()
+    old = release / CROISSANT_FILE
+    if old.is_file():
+        date = read_json(old).get("datePublished")
+        if isinstance(date, str) and re.fullmatch(r"\d{4}-\d{2}-\d{2}", date):
+            return date
+    return dt.datetime.now(dt.UTC).date().isoformat()
+
+
+def _config_parts(release: Path, name: str, manifest: dict[str, Any], files: dict[str, str],
+                  key: str, prefix: str) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The FileObjects, FileSet and RecordSet of one config: ``name`` (a card config's), its shards
+    as ``manifest[key]`` lists them, ``prefix`` the folder they are relative to."""
+    entries = manifest.get(key, [])
+    objects = [{"@type": "cr:FileObject", "@id": prefix + e["path"], "name": prefix + e["path"],
+                "contentUrl": prefix + e["path"], "encodingFormat": PARQUET, "sha256": e["sha256"]}
+               for e in entries]
+    kind = {"shards": "question", "annotation_shards": "annotation", "episode_shards": "episode"}[key]
+    fileset = {"@type": "cr:FileSet", "@id": f"{name}-files", "name": f"{name}-files",
+               "description": f"the {kind} rows of the {name} config, every split",
+               "encodingFormat": PARQUET, "includes": list(files.values())}
+    schema = pq.read_schema(release / prefix / entries[0]["path"])
+    docs = {"question": QUESTION_DOCS, "annotation": QUESTION_DOCS, "episode": EPISODE_DOCS}[kind]
+    record: dict[str, Any] = {"@type": "cr:RecordSet", "@id": name, "name": name,
+                              "description": RECORD_DOCS[kind],
+                              "field": _fields(name, fileset["@id"], schema, docs)}
+    if kind != "episode":
+        record["key"] = {"@id": f"{name}/question_id"}
+    return [*objects, fileset], record
+
+
 def croissant(release: str | os.PathLike, *, name: str | None = None) -> dict[str, Any]:
     """The release's Croissant metadata (a JSON-LD document)."""
     release = Path(release)
     manifest = read_manifest(release)
-    rules = release_rules(release, manifest)
     version = str(manifest.get("generator_version", "0"))
-    files: list[dict[str, Any]] = []
-    for sh in manifest["shards"] + manifest.get("episode_shards", []):
-        files.append({"@type": "cr:FileObject", "@id": sh["path"], "name": sh["path"],
-                      "contentUrl": sh["path"],
-                      "encodingFormat": PARQUET, "sha256": sh["sha256"]})
-    questions = {"@type": "cr:FileSet", "@id": "question-shards", "name": "question-shards",
-                 "description": "the question rows of every split (<split>/part-NNNNN.parquet)",
-                 "encodingFormat": PARQUET,
-                 "includes": [f"{s}/*.parquet" for s in sorted(manifest["splits"])]}
-    record_sets = [{
-        "@type": "cr:RecordSet", "@id": "questions", "name": "questions",
-        "description": "one row per question (or summary prompt) about one ALFRED episode",
-        "key": {"@id": "questions/question_id"},
-        "field": _fields("questions", "question-shards", qa_arrow_schema(rules["columns"]), QUESTION_DOCS),
-    }]
-    distribution = [*files, questions]
-    if manifest.get("episode_shards"):
-        distribution.append({"@type": "cr:FileSet", "@id": "episode-shards", "name": "episode-shards",
-                             "description": "the episode rows of every split "
-                                            "(episodes/<split>/part-NNNNN.parquet)",
-                             "encodingFormat": PARQUET, "includes": f"{EPISODES_DIR}/*/*.parquet"})
-        record_sets.append({
-            "@type": "cr:RecordSet", "@id": "episodes", "name": "episodes",
-            "description": "one row per replay state of each episode: what a model with perfect "
-                           "perception knows",
-            "field": _fields("episodes", "episode-shards", EPISODE_ARROW_SCHEMA, EPISODE_DOCS),
-        })
-    for cname, entry in sorted(named_configs(manifest).items()):
-        folder = Path(entry["path"]).parent.as_posix()
-        sub = read_manifest(release / folder)
-        paths = [(f"{folder}/{sh['path']}", sh["sha256"]) for sh in sub["shards"]]
-        distribution += [{"@type": "cr:FileObject", "@id": path, "name": path, "contentUrl": path,
-                          "encodingFormat": PARQUET, "sha256": sha} for path, sha in paths]
-        distribution.append({"@type": "cr:FileSet", "@id": f"{cname}-shards", "name": f"{cname}-shards",
-                             "description": f"the question rows of the {cname} config, every split "
-                                            f"({folder}/<split>/part-NNNNN.parquet)",
-                             "encodingFormat": PARQUET,
-                             "includes": [f"{folder}/{s}/*.parquet" for s in sorted(sub["splits"])]})
-        types = sorted({q for m in sub["splits"].values() for q, n in m.get("counts", {}).items() if n})
-        record_sets.append({
-            "@type": "cr:RecordSet", "@id": cname, "name": cname,
-            "description": f"one row per question of the {cname} config ({', '.join(types)}); its "
-                           "evidence_states index the same episode's rows of the episodes record set",
-            "key": {"@id": f"{cname}/question_id"},
-            "field": _fields(cname, f"{cname}-shards",
-                             qa_arrow_schema(release_rules(release / folder, sub)["columns"]), QUESTION_DOCS),
-        })
+    distribution: list[dict[str, Any]] = []
+    record_sets: list[dict[str, Any]] = []
+    folders = [("", "", manifest)] + [(n, f.relative_to(release).as_posix() + "/", read_manifest(f))
+                                      for n, f in config_folders(release, manifest).items()]
+    for tag, prefix, m in folders:  # the release folder's own configs, then each config folder's
+        for kind, key in DATA_CONFIGS:
+            files = data_files(m, key)
+            if files:
+                config = config_name(kind, tag)
+                objs, record = _config_parts(release, "questions" if config == "default" else config, m,
+                                             {s: prefix + f for s, f in files.items()}, key, prefix)
+                distribution += objs
+                record_sets.append(record)
     if (release / SUBSET_FILE).is_file():
         distribution.append({"@type": "cr:FileObject", "@id": SUBSET_FILE, "name": SUBSET_FILE,
                              "contentUrl": SUBSET_FILE, "encodingFormat": "application/json",
@@ -146,12 +172,13 @@ def croissant(release: str | os.PathLike, *, name: str | None = None) -> dict[st
         "@context": CONTEXT,
         "@type": "sc:Dataset",
         "conformsTo": CONFORMS_TO,
-        "name": name or f"qagen-alfred-{release.name}",
+        "name": name or f"qagen-alfred-{_name(release)}",
         "description": "Questions and summaries about a virtual robot's past actions, generated from the "
                        "ALFRED episodes (DeChant, Akinola & Bauer, 2023), with the episodes' replay states "
                        "that support each answer.",
         "license": "https://opensource.org/licenses/MIT",
-        "url": "https://github.com/askforalfred/alfred",
+        "url": "./",
+        "datePublished": date_published(release),
         "version": f"{version}.0" if version.count(".") == 1 else version,
         "citeAs": "DeChant, Akinola and Bauer. Learning to Summarize and Answer Questions about a Virtual "
                   "Robot's Past Actions. Autonomous Robots, 2023. arXiv:2306.09922",

@@ -52,7 +52,9 @@ def test_croissant_validates_with_mlcroissant_and_reads_both_record_sets(release
     mlc = pytest.importorskip("mlcroissant")
     meta = read_json(release / CROISSANT_FILE)
     assert meta == croissant(release)
-    assert [r["name"] for r in meta["recordSet"]] == ["questions", "episodes"]
+    # the annotations config, from generator 7, holds the question rows' analysis columns
+    annotations = ["annotations"] if read_json(release / "manifest.json").get("annotation_shards") else []
+    assert [r["name"] for r in meta["recordSet"]] == ["questions", *annotations, "episodes"]
     ds = mlc.Dataset(jsonld=str(release / CROISSANT_FILE))  # raises on a metadata error
     first = next(iter(ds.records("episodes")))
     assert first["episodes/state_idx"] == 0
@@ -99,11 +101,13 @@ def test_the_card_of_a_release_with_episodes_loads_both_configs_with_datasets(re
     monkeypatch.setenv("HF_HOME", str(tmp_path / "hf"))
     text = write_card(release).read_text()
     meta = yaml.safe_load(text.split("---\n", 2)[1])
-    assert [c["config_name"] for c in meta["configs"]] == ["default", "episodes"]
-    assert "## Episodes, evidence and evaluation" in text and "### Scene-balanced subset" in text
     m = read_json(release / "manifest.json")
+    annotations = ["annotations"] if m.get("annotation_shards") else []
+    assert [c["config_name"] for c in meta["configs"]] == ["default", *annotations, "episodes"]
+    assert "## Episodes, evidence and evaluation" in text and "### Scene-balanced subset" in text
     questions = load_dataset(str(release), cache_dir=str(tmp_path / "c"))
-    assert "evidence_states" in questions["valid_seen"].column_names
+    # the evidence sits beside the question only in releases without an annotations config
+    assert ("evidence_states" in questions["valid_seen"].column_names) == (not annotations)
     episodes = load_dataset(str(release), "episodes", cache_dir=str(tmp_path / "c"))
     for s in ("train", "valid_seen", "valid_unseen"):
         assert episodes[s].num_rows == sum(e["rows"] for e in m["episode_shards"] if e["split"] == s)

@@ -245,7 +245,10 @@ def test_croissant_describes_the_config_rows_and_mlcroissant_reads_them(v6, tmp_
     _, release = v6
     copy = _copy(release, tmp_path)
     meta = read_json(write_croissant(copy))
-    assert [r["name"] for r in meta["recordSet"]] == ["questions", "episodes", "extended"]
+    names = ["questions", "annotations", "episodes", "extended", "extended_annotations", "extended_episodes"]
+    if not read_json(copy / "manifest.json").get("annotation_shards"):  # before generator 7
+        names = [n for n in names if not n.endswith("annotations")]
+    assert [r["name"] for r in meta["recordSet"]] == names
     ds = mlc.Dataset(jsonld=str(copy / "croissant.json"))
     rows = [r["extended/qtype"].decode() for r in ds.records("extended")]
     sub = read_json(copy / "extended" / "manifest.json")
