@@ -59,7 +59,7 @@ def episodes_section(release: Path, manifest: dict[str, Any]) -> str:
     for f in EPISODE_ARROW_SCHEMA:
         schema.append(f"| `{f.name}` | {READER_TYPES[f.type][0] if f.type in READER_TYPES else f.type} | "
                       f"{_EPISODE_DOCS.get(f.name, '')} |")
-    croissant = (f" `{CROISSANT_FILE}` describes both configs in MLCommons Croissant 1.0."
+    croissant = (f" `{CROISSANT_FILE}` describes every config in MLCommons Croissant 1.0, one record set each."
                  if (release / CROISSANT_FILE).is_file() else "")
     return "\n".join([
         f"The second config, `episodes` (`{EPISODES_DIR}/<split>/part-NNNNN.parquet`: "
