@@ -41,8 +41,10 @@ def subset(
 
 @app.command(short_help="Write croissant.json: the release's MLCommons Croissant metadata.")
 def croissant(release: Path = typer.Argument(..., help="release folder")) -> None:
-    """Write <release>/croissant.json (Croissant 1.0): the files with their sha256, the questions and
-    episodes record sets with their columns, and the subset file where there is one.
+    """Write <release>/croissant.json (Croissant 1.0): the files with their sha256, one record set
+    per config the card declares (questions, annotations, episodes, and each config folder's) with
+    its columns, and the subset file where there is one. datePublished: SOURCE_DATE_EPOCH where set,
+    else the date an earlier croissant.json of the folder gives, else today.
 
     \b
     Example:
