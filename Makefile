@@ -6,10 +6,10 @@ EXTRAS ?= dev,train,score,audit,stats,loaders,ray,thor
 BUILD ?= build
 # The newest release: `make release` writes it, and stats/audit/show/train-smoke read it. An older
 # one (releases/v1) stays as committed; it is remade by checking out its commit (README, "Releases").
-RELEASE ?= releases/v6
+RELEASE ?= releases/v7
 # The release the new one's card compares with (previous.json: its summary, and the rows of it that
 # the new object states would no longer ask). Making releases/v6: RELEASE=releases/v6 PREVIOUS=releases/v5.
-PREVIOUS ?= releases/v5
+PREVIOUS ?= releases/v6
 SPLITS ?= train,valid_seen,valid_unseen
 SEED ?= 0
 MAX_PER_TYPE ?= 14
@@ -61,6 +61,7 @@ release: data  ## the only way a release is produced: data → replay → build 
 	cp $(BUILD)/release-replay/report.json $(RELEASE).tmp/fidelity.json
 	$(VENV)/bin/qagen stats $(RELEASE).tmp
 	$(VENV)/bin/qagen holdout $(RELEASE).tmp --seed 0
+	$(PY) -c "from qagen.release.aliases import write_aliases; print('wrote', write_aliases('$(RELEASE).tmp'))"  # Table 2's type words
 	$(VENV)/bin/qagen previous $(RELEASE).tmp --previous $(PREVIOUS) --replay $(BUILD)/release-replay
 	$(VENV)/bin/qagen subset $(RELEASE).tmp --seed 0
 	$(VENV)/bin/qagen croissant $(RELEASE).tmp

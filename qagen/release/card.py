@@ -30,7 +30,15 @@ import pyarrow.parquet as pq
 from qagen.plumbing.fileio import read_json, write_bytes
 from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.releases import release_rules
-from qagen.plumbing.schema import OOD_SPLIT, QA_ARROW_SCHEMA, SCHEMA_VERSION, qa_arrow_schema
+from qagen.plumbing.schema import (
+    ANALYSIS,
+    COLUMN_ROLES,
+    EPISODE_COLUMNS,
+    OOD_SPLIT,
+    QA_ARROW_SCHEMA,
+    SCHEMA_VERSION,
+    qa_arrow_schema,
+)
 
 from .card_configs import config_folders, configs_front_matter, configs_section, write_config_cards
 from .card_episodes import episodes_section, has_episodes
@@ -240,10 +248,11 @@ def _schema_and_counts(release: Path, manifest: dict[str, Any], rules: dict[str,
     return [
         "## Schema",
         "",
-        "One row per question; the same columns in every split. Types as each reader reports them "
-        "(pandas 3; pandas 2 shows the string columns as `object`):",
+        "One row per question; the same columns in every split, each with its role (above) and the config "
+        "that holds it. Types as each reader reports them (pandas 3; pandas 2 shows the string columns as "
+        "`object`):",
         "",
-        schema_section(qa_arrow_schema(rules["columns"])),
+        schema_section(qa_arrow_schema(rules["columns"]), rules.get("annotations", ())),
         "",
         "Question types (`qtype`): object yes/no and either/or; simple and complex action yes/no; simple "
         "action either/or; simple/complex *just before* and *just after* (temporal order); short and long "
@@ -270,6 +279,41 @@ def _schema_and_counts(release: Path, manifest: dict[str, Any], rules: dict[str,
         "Either/or questions: share of answers that are the first option (0.5 = the order tells nothing):",
         "",
         balance_section(option_balance(release)),
+    ]
+
+
+def tracks_section(rules: dict[str, Any]) -> list[str]:
+    """What a model may read, per track, from the columns' declared roles (``COLUMN_ROLES``); for a
+    release whose question rows hold every column (before generator 7), the columns it must not read."""
+    annotations = rules.get("annotations", [])
+    analysis = [c for c in rules["columns"] if COLUMN_ROLES.get(c) == ANALYSIS]
+    where = ("in the `annotations` config (`annotations/<split>/part-*.parquet`, the question rows' "
+             "`question_id` row for row)" if annotations else "beside the question in the same rows")
+    episodes = ", ".join(f"`{c}`" for c in EPISODE_COLUMNS)
+    return [
+        "## What a model may read",
+        "",
+        "A track is exactly what a model receives; the answer and the analysis columns are never among it.",
+        "",
+        "| track | inputs |",
+        "|---|---|",
+        "| blind | the question row's `question`, `choices` and `qtype` |",
+        f"| symbolic | the blind inputs, and that episode's rows of the `episodes` config (joined by "
+        f"`episode_id`, in `state_idx` order): {episodes} |",
+        "| frames | the blind inputs, and ALFRED's ego-centric images the episode rows' `frame` names "
+        "(the paper's setting) |",
+        "",
+        "`question_id`, `split` and `episode_id` are keys: they join a question to its episode and carry "
+        "no answer (the audit's metadata panel measures them too). `answer` is the gold. The analysis columns "
+        f"({', '.join(f'`{c}`' for c in analysis)}) are {where}: what the generator knew of the answer and "
+        "the plan, for error analysis and the audit only. Beside the question they give most answers "
+        "outright (non-empty `evidence_states` is \"yes\"; the task folder names the task's objects), so "
+        "a model that reads them is not evaluated on this benchmark.",
+        "",
+        "The episodes config holds what the robot did and saw, state by state. Its `high_idx` is the "
+        "index of the plan step the robot was executing (its own step counter: a number, no text): it "
+        "tells where one step of the robot's program ends, never what the step was; no step text or "
+        "human annotation is in any input.",
     ]
 
 
@@ -334,6 +378,8 @@ def render_card(release: str | os.PathLike) -> str:
         changes_section(release),
         "",
         *LOADING,
+        "",
+        *tracks_section(rules),
         "",
         *_schema_and_counts(release, manifest, rules, splits, table),
         "",

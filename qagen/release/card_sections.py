@@ -8,7 +8,7 @@ from typing import Any
 import pyarrow as pa
 
 from qagen.plumbing.qtypes import order
-from qagen.plumbing.schema import QA_ARROW_SCHEMA
+from qagen.plumbing.schema import COLUMN_ROLES, QA_ARROW_SCHEMA
 
 COLUMN_DOCS = {
     "question_id": '"{episode_id}/{qtype}/{k:02d}", unique in the release',
@@ -125,15 +125,18 @@ def cell(s: Any, limit: int = 160) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
-def schema_section(schema: pa.Schema = QA_ARROW_SCHEMA) -> str:
-    """The columns of ``schema`` (a release's own: :func:`qagen.plumbing.schema.qa_arrow_schema`)."""
+def schema_section(schema: pa.Schema = QA_ARROW_SCHEMA, annotations=()) -> str:
+    """The columns of ``schema`` (a release's own: :func:`qagen.plumbing.schema.qa_arrow_schema`),
+    each with its role and config (``annotations``: the columns the annotations config holds)."""
     lines = [
-        "| column | Arrow | pandas | DuckDB | Polars | 🤗 datasets | meaning |",
-        "|---|---|---|---|---|---|---|",
+        "| column | role | config | Arrow | pandas | DuckDB | Polars | 🤗 datasets | meaning |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for f in schema:
         types = " | ".join(READER_TYPES[f.type])
-        lines.append(f"| `{f.name}` | {types} | {COLUMN_DOCS.get(f.name, '')} |")
+        config = "annotations" if f.name in annotations else "default"
+        lines.append(f"| `{f.name}` | {COLUMN_ROLES.get(f.name, '')} | {config} | {types} | "
+                     f"{COLUMN_DOCS.get(f.name, '')} |")
     return "\n".join(lines)
 
 

@@ -23,8 +23,8 @@ from qagen.plumbing.fileio import read_json
 from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.releases import RULES_FILE, release_dirs
 from qagen.plumbing.rooms import room_type
+from qagen.release.stats import read_split
 from qagen.release.validate import Report, validate
-from ..shard_edit import split_table
 
 ROOT = Path(__file__).parents[3]
 # The replay of the valid splits (`replay --splits valid_seen,valid_unseen --out build/replay`).
@@ -75,21 +75,29 @@ def replay_dir(tmp_path_factory, alfred) -> Path:
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory, replay_dir):
+def built(tmp_path_factory, replay_dir, alfred):
     if not RELEASES:
         pytest.skip("no release for priors")
     from qagen.corpus.extended.build import build_extended
 
     out = tmp_path_factory.mktemp("extended")
-    m = build_extended(replay_dir, out, priors=RELEASES[-1] / "priors.json", splits=SPLITS)
+    m = build_extended(replay_dir, out, priors=RELEASES[-1] / "priors.json", splits=SPLITS, source=alfred)
     return out / "extended", m
+
+
+def test_the_episodes_config_names_alfreds_frame_of_every_state(built):
+    """Given ALFRED, the extended build's episodes config names each state's frame, as the nine's."""
+    folder, m = built
+    for sh in m["episode_shards"]:
+        frames = pq.read_table(folder / sh["path"], columns=["frame"]).column("frame")
+        assert frames.null_count == 0 and len(frames) == sh["rows"] > 0, sh["path"]
 
 
 def test_every_type_asks_and_keeps_its_balance(built):
     folder, m = built
     assert m["config"] == "extended"
     for split in SPLITS:
-        t = split_table(folder, split).to_pylist()
+        t = read_split(folder, split).to_pylist()
         by = defaultdict(list)
         for r in t:
             by[r["qtype"]].append(r)
@@ -136,7 +144,7 @@ def test_validate_rederives_every_row_and_catches_a_corrupted_one(built, replay_
     from qagen.corpus.priors import Priors
     from qagen.release.rederive import rederive
 
-    table = split_table(folder, "valid_seen")
+    table = read_split(folder, "valid_seen")
     rows = table.to_pylist()
     wrong = {"yes": "no", "no": "yes", "0": "1", "1": "2", "2": "3", "3": "0"}
     bad_ids = {}
@@ -149,7 +157,9 @@ def test_validate_rederives_every_row_and_catches_a_corrupted_one(built, replay_
         else:
             r["answer"] = wrong[r["answer"]]
         bad_ids[q] = r["question_id"]
-    r = next(r for r in rows if r["qtype"] == "seen_by" and len(r["evidence_states"]) > 1)
+    # a row whose answer is still right: the check reports one problem a row, the answer's first
+    r = next(r for r in rows if r["qtype"] == "seen_by" and len(r["evidence_states"]) > 1
+             and r["question_id"] not in bad_ids.values())
     r["evidence_states"] = r["evidence_states"][:-1]  # one state that supports the answer left out
     bad_evidence = r["question_id"]
     bad = Report(str(folder))
@@ -169,7 +179,7 @@ def test_rebuilding_a_split_gives_the_same_rows(built, replay_dir):
     folder, _ = built
     with known():
         table, _, _ = split_rows(replay_dir, "valid_unseen", Priors.load(folder / "priors.json"), seed=0)
-    assert table.equals(split_table(folder, "valid_unseen").select(table.column_names).cast(table.schema))
+    assert table.equals(read_split(folder, "valid_unseen").select(table.column_names).cast(table.schema))
     assert len(TYPES) == len(NAMES) == 6
 
 

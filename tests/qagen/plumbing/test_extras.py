@@ -21,7 +21,6 @@ CASES = [  # (app, command line, the extra it needs); paths need not exist: the 
     ("qagen", ["show", "--sample", "2", "--release", "{tmp}/release", "--replay", "{tmp}/replay"], "stats"),
     ("qagen", ["train", "--release", "{tmp}/release", "--out", "{tmp}/run"], "train"),
     ("qagen", ["eval", "{tmp}/run", "--out", "{tmp}/eval"], "train"),
-    ("qagen", ["score", "{tmp}/p.jsonl", "--release", "{tmp}/release"], "score"),
     ("qagen", ["build", "--replay", "{tmp}/replay", "--out", "{tmp}/out", "--executor", "ray"], "ray"),
     ("replay", ["--splits", "valid_seen", "--out", "{tmp}/out", "--executor", "ray"], "ray"),
 ]

@@ -26,6 +26,7 @@ from qagen.release.readers import read
 from qagen.release.score import ForeignPredictions, read_predictions, score
 
 from ..qa_synth import write_replay
+from ..shard_edit import split_table
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -109,8 +110,8 @@ def test_a_count_may_be_a_json_number(tmp_path):
 
 def test_mixing_the_configs_leaves_each_config_s_rows_unchanged(both):
     release, _, _ = both
-    nine = pd.read_parquet(release / "valid_seen")
-    ext = pd.read_parquet(release / "extended" / "valid_seen")
+    nine = split_table(release, "valid_seen").to_pandas()
+    ext = split_table(release / "extended", "valid_seen").to_pandas()
     # right on the nine's temporal rows but wrong elsewhere, right on every extended row
     p9 = [{"question_id": q, "prediction": a if c == "temporal" else "wrong"}
           for q, a, c in zip(nine["question_id"], nine["answer"], nine["category"], strict=True)]
