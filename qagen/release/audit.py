@@ -45,6 +45,9 @@ from .audit_context import (
     score_context,
     with_rooms,
 )
+from .audit_panels import SUBSET_SPLIT, Panels, panels_markdown, verdicts
+from .audit_panels import target as panel_target
+from .audit_panels import extra_columns
 from .configs import with_release_types
 from .stats import ReleaseError, read_manifest, read_split
 
@@ -79,6 +82,8 @@ def kind(qtype: str) -> str:
 def _load(release: Path, split: str, manifest: dict) -> pd.DataFrame:
     t = read_split(release, split, _COLUMNS, manifest)
     df = t.to_pandas()
+    extra = extra_columns(release, split, manifest)
+    df = pd.concat([df, extra[[c for c in extra if c not in df]]], axis=1)
     for q in sorted(set(df["qtype"])):
         try:
             spec(q)
@@ -193,6 +198,8 @@ def audit(
     train = _load(release, train_split, manifest)
     evals = {s: _load(release, s, manifest) for s in eval_splits}
     qtypes = [q for q in names(question=True) if (train["qtype"] == q).any()]
+    panels = Panels(release, manifest, train, train_split)
+    subset = _subset_rows(release, evals)
     kinds = {kind(q) for q in qtypes}
     result: dict[str, Any] = {
         "generator_version": manifest.get("generator_version"),
@@ -206,10 +213,11 @@ def audit(
     }
     from qagen.plumbing.progress import iterate
 
-    missed, context_missed = [], []
+    missed, context_missed, all_verdicts = [], [], []
     for q in iterate(qtypes, "audit", "question types", enabled=progress):
         tr = train[train["qtype"] == q]
         fitted = _fit(q, tr)
+        fitted_panels = panels.fit(q, kind(q), tr)
         target = (TARGETS | COUNT_TARGET).get(kind(q))
         entry: dict[str, Any] = {
             "kind": kind(q),
@@ -217,6 +225,7 @@ def audit(
             "target": target,
             "train_rows": len(tr),
             "note": KNOWN_LIMITS.get(q),
+            "panel_target": panel_target(kind(q), _chance(q, tr)),
             "splits": {},
         }
         for split, df in evals.items():
@@ -233,6 +242,9 @@ def audit(
                 context_missed.append(
                     {"qtype": q, "split": split, "best": c["room_best"], "target": c["target"]}
                 )
+            extra = panels.score(q, kind(q), fitted_panels, rows, split, fitted["prior"])
+            scene_seen = bool(set(rows["scene"]) & panels.train_scenes)
+            all_verdicts += verdicts(q, kind(q), entry["chance"], split, acc, extra, scene_seen)
             entry["splits"][split] = {
                 "rows": len(rows),
                 "accuracy": acc,
@@ -240,14 +252,39 @@ def audit(
                 "best_baseline": best_name,
                 "meets_target": ok,
                 "context": c,
+                **extra,
             }
+        sub = subset[subset["qtype"] == q] if subset is not None else None
+        if sub is not None and len(sub) and "memory" in fitted_panels:
+            extra = panels.score(q, kind(q), fitted_panels, sub, SUBSET_SPLIT, fitted["prior"])
+            entry[SUBSET_SPLIT] = {"rows": len(sub), "memory": extra["memory"]}
+            all_verdicts += verdicts(q, kind(q), entry["chance"], SUBSET_SPLIT, {}, extra, True)
         result["qtypes"][q] = entry
     result["missed"] = missed
     result["context_missed"] = context_missed
     # Passed: every text target met or its miss explained (the card then says why), and every
     # room baseline under its target.
-    result["passed"] = all(m["qtype"] in KNOWN_LIMITS for m in missed) and not context_missed
+    result["verdicts"] = all_verdicts
+    result["verdicts_passed"] = all(v["ok"] for v in all_verdicts if v["must_hold"])
+    result["passed"] = (all(m["qtype"] in KNOWN_LIMITS for m in missed) and not context_missed
+                        and result["verdicts_passed"])
     return result
+
+
+def _subset_rows(release: Path, evals: dict[str, pd.DataFrame]) -> pd.DataFrame | None:
+    """The scene-balanced subset's rows (of the split it draws from), where the release has one."""
+    from .subset import SUBSET_NAME
+    from .subsets import read_subset, subset_names
+
+    if SUBSET_NAME not in subset_names(release):
+        return None
+    ids = read_subset(release, SUBSET_NAME)
+    for df in evals.values():
+        if "question_id" in df:
+            got = df[df["question_id"].isin(ids)]
+            if len(got):
+                return got.reset_index(drop=True)
+    return None
 
 
 def _pct(v: float | None) -> str:
@@ -293,6 +330,8 @@ def audit_markdown(result: dict[str, Any]) -> str:
     if missed:
         out += "\n\nUnexplained misses: " + ", ".join(f"`{m['qtype']}` on `{m['split']}`" for m in missed)
     out += "\n\n" + context_section(result, qtypes)
+    if "verdicts" in result:
+        out += "\n\n" + panels_markdown(result, qtypes)
     return out
 
 

@@ -1,0 +1,153 @@
+"""Metadata baselines: how well does each column beside the question answer it?
+
+A question row carries more than the model's inputs. Each column is turned into one or more
+*rules* (a key per row: its value, whether it is set, how many of the question's words it shares,
+which option it matches), and each rule into two baselines fitted on train: the majority answer
+per key, and per (key, question) falling back to the key's. Either/or types learn the answer's
+position (first or second option) instead of the answer, so a key that points at one option
+shows up.
+
+Two kinds of column:
+
+- *allowed*: a model may read them beside the question — the trailing index ``k`` of
+  ``question_id`` (``{episode_id}/{qtype}/{k:02d}``), how many rows of the type its episode has,
+  ``split`` and ``episode_id``. Their baselines must meet the audit's targets.
+- *annotation*: answer- or plan-derived (``task_path``, ``scene``, ``task_type``, ``category``,
+  ``objects``, ``high_idx``, ``annotation_idx``, ``evidence_states``), for analysis only; their
+  baselines are reported so a reader sees why a model must not get them.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+ALLOWED = ("question_index", "type_rows_in_episode", "split", "episode_id")
+ANNOTATIONS = ("task_path", "scene", "task_type", "category", "objects", "high_idx", "annotation_idx",
+               "evidence_states")
+METADATA_COLUMNS = ALLOWED + ANNOTATIONS
+# What the panel reads of a split (beside the audit's own columns), where the release has it.
+READ_COLUMNS = ("question_id", "split", "episode_id", "task_path", "task_type", "category", "objects",
+                "high_idx", "annotation_idx", "evidence_states")
+_STOP = frozenset("a an the did you do of to in on or and which what how many had before after first "
+                  "then is it".split())
+_WORD = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
+
+
+def words(text: str) -> frozenset[str]:
+    """Lower-case words of any text, CamelCase and snake_case split ("BathtubBasin" → bathtub, basin)."""
+    return frozenset(w.lower() for w in _WORD.findall(str(text))) - _STOP
+
+
+def _match(col_words: list[frozenset[str]], df: pd.DataFrame, kind: str) -> list:
+    """Rule key: for either/or, which option shares more words with the column; else how many of
+    the question's words it shares (at most 3)."""
+    if kind == "either_or":
+        out = []
+        for w, c in zip(col_words, df["choices"], strict=True):
+            a = len(w & words(c[0])) if len(c) else 0
+            b = len(w & words(c[1])) if len(c) > 1 else 0
+            out.append("first" if a > b else "second" if b > a else "tie")
+        return out
+    return [min(len(w & words(q)), 3) for w, q in zip(col_words, df["question"], strict=True)]
+
+
+def _rules(column: str, df: pd.DataFrame, kind: str, state_words: Callable | None) -> dict[str, list]:
+    """Rule name → key per row of ``df`` for one column (no rule: the release lacks the column)."""
+    if column == "question_index":
+        k = [int(str(q).rsplit("/", 1)[-1]) if str(q).rsplit("/", 1)[-1].isdigit() else -1
+             for q in df["question_id"]]
+        n = df.groupby(["episode_id", "qtype"])["qtype"].transform("size").tolist()
+        return {"k": k, "k of n": list(zip(k, n, strict=True)), "k is last": [a == b - 1 for a, b in zip(k, n, strict=True)]}
+    if column == "type_rows_in_episode":
+        return {"n": df.groupby(["episode_id", "qtype"])["qtype"].transform("size").tolist()}
+    if column not in df:
+        return {}
+    values = df[column].tolist()
+    if column in ("objects", "evidence_states"):
+        values = [tuple(v) if v is not None else () for v in values]
+    rules: dict[str, list] = {"value": values}
+    if column in ("high_idx", "annotation_idx"):
+        rules[">= 0"] = [v >= 0 for v in values]
+    if column == "evidence_states":
+        rules = {"non-empty": [len(v) > 0 for v in values], "length": [min(len(v), 10) for v in values]}
+        if state_words is not None:
+            rules["states' words match"] = _match(
+                [state_words(e, v) for e, v in zip(df["episode_id"], values, strict=True)], df, kind)
+    if column in ("task_path", "task_type", "objects"):
+        rules["words match"] = _match([words(" ".join(v) if isinstance(v, tuple) else v) for v in values],
+                                      df, kind)
+    return rules
+
+
+def _labels(df: pd.DataFrame, kind: str) -> np.ndarray:
+    answers = df["answer"].to_numpy(dtype=object)
+    if kind != "either_or":
+        return answers
+    first = np.array([c[0] if len(c) else "" for c in df["choices"]], dtype=object)
+    return np.where(answers == first, "first", "second").astype(object)
+
+
+def _majority(keys: list, labels: np.ndarray) -> dict:
+    n = pd.DataFrame({"k": keys, "a": labels}).groupby(["k", "a"], sort=False).size().reset_index(name="n")
+    n["s"] = n["a"].astype(str)
+    n = n.sort_values(["n", "s"], ascending=[False, True], kind="stable").drop_duplicates("k")
+    return dict(zip(n["k"], n["a"], strict=True))
+
+
+def _hashable(keys: list) -> list:
+    return [tuple(k) if isinstance(k, list | np.ndarray) else k for k in keys]
+
+
+def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: str,
+                   state_words: dict[str, Callable] | None = None) -> dict[str, dict[str, Any]]:
+    """Per column: every rule's two baselines' accuracy on ``rows`` (fitted on ``train``, one
+    qtype), the best, and whether a model may read the column."""
+    train_labels = _labels(train, kind)
+    answers = rows["answer"].to_numpy(dtype=object)
+    first = np.array([c[0] if len(c) else "" for c in rows["choices"]], dtype=object)
+    second = np.array([c[1] if len(c) > 1 else "" for c in rows["choices"]], dtype=object)
+    fallback = prior if kind != "either_or" else _majority([0] * len(train), train_labels)[0]
+    out: dict[str, dict[str, Any]] = {}
+    sw = state_words or {}
+    for column in METADATA_COLUMNS:
+        fit_rules = _rules(column, train, kind, sw.get("train"))
+        ev_rules = _rules(column, rows, kind, sw.get("eval"))
+        acc: dict[str, float] = {}
+        for name, keys in fit_rules.items():
+            keys, ev_keys = _hashable(keys), _hashable(ev_rules[name])
+            alone = _majority(keys, train_labels)
+            pred = np.array([alone.get(k, fallback) for k in ev_keys], dtype=object)
+            with_q = _majority(list(zip(keys, train["question"], strict=True)), train_labels)
+            pred_q = np.array([with_q.get((k, q), p) for k, q, p in zip(ev_keys, rows["question"], pred,
+                                                                            strict=True)], dtype=object)
+            for label, p in ((name, pred), (f"{name} + question", pred_q)):
+                if kind == "either_or":
+                    p = np.where(p == "first", first, second)
+                acc[label] = round(float(np.mean(p == answers)), 4)
+        if not acc:
+            continue
+        best = max(acc, key=lambda b: (acc[b], b))
+        out[column] = {"allowed": column in ALLOWED, "accuracy": acc, "best": acc[best], "best_rule": best}
+    return out
+
+
+def state_words_of(states: pd.DataFrame) -> Callable[[str, tuple[int, ...]], frozenset[str]]:
+    """A function (episode, state indices) → words of those states in the episodes config: the types
+    seen there, the action and its targets."""
+    by: dict[tuple[str, int], frozenset[str]] = {}
+    for e, k, seen, act, tgt in zip(states["episode_id"], states["state_idx"], states["seen_types"],
+                                    states["action"], states["action_targets"], strict=True):
+        by[(e, int(k))] = words(" ".join([*(() if seen is None else seen), str(act), *(() if tgt is None else tgt)]))
+
+    def get(episode: str, idx: tuple[int, ...]) -> frozenset[str]:
+        out: set[str] = set()
+        for k in idx:
+            out |= by.get((episode, int(k)), frozenset())
+        return frozenset(out)
+
+    return get
