@@ -14,11 +14,12 @@ from .app import app
 @app.command(short_help="Write subsets/scene_balanced.json: valid_seen questions the scene does not answer.")
 def subset(
     release: Path = typer.Argument(..., help="release folder"),
-    seed: int = typer.Option(0, help="seed of the draw among the questions the scene baseline gets right"),
+    seed: int = typer.Option(0, help="seed of the draw that balances the answers"),
 ) -> None:
-    """Write <release>/subsets/scene_balanced.json: per object yes/no and either/or type, every
-    valid_seen question the train-fitted scene baseline gets wrong and as many, drawn by seed, that
-    it gets right; with each baseline's accuracy on the subset.
+    """Write <release>/subsets/scene_balanced.json: per object yes/no and either/or type, valid_seen
+    questions balanced (as many yes as no; either/or: first as second option) within each combination
+    of the train-fitted baselines' answers (text-only, room, scene, memory), so each scores one half;
+    with each baseline's accuracy on the subset.
 
     \b
     Example:

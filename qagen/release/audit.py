@@ -156,23 +156,30 @@ def _fit(qtype: str, train: pd.DataFrame) -> dict[str, Any]:
     return fitted
 
 
-def _score(qtype: str, fitted: dict[str, Any], rows: pd.DataFrame) -> dict[str, float | None]:
-    answers = rows["answer"].to_numpy(dtype=object)
+def predict(qtype: str, fitted: dict[str, Any], rows: pd.DataFrame) -> dict[str, np.ndarray]:
+    """Each text-only baseline's answer per row of ``rows`` (one qtype; a baseline the kind lacks: none)."""
     k = kind(qtype)
-    acc: dict[str, float | None] = dict.fromkeys(BASELINES)
-    acc["answer_prior"] = float(np.mean(answers == fitted["prior"]))
-    maj = rows["question"].map(fitted["majority"]).fillna(fitted["prior"]).to_numpy(dtype=object)
-    acc["question_majority"] = float(np.mean(answers == maj))
+    prior = np.array([fitted["prior"]] * len(rows), dtype=object)
+    out = {"answer_prior": prior,
+           "question_majority": rows["question"].map(fitted["majority"]).fillna(fitted["prior"]).to_numpy(dtype=object)}
     if k in ("yes_no", "count"):
-        acc["bow_logreg"] = float(np.mean(fitted["bow"].predict(rows["question"].tolist()) == answers))
+        out["bow_logreg"] = np.asarray(fitted["bow"].predict(rows["question"].tolist()), dtype=object)
     elif k == "either_or":
         first, second = _first(rows["choices"]), _second(rows["choices"])
         pos = fitted["bow"].predict(rows["question"].tolist())
-        acc["bow_logreg"] = float(np.mean(np.where(pos == "first", first, second) == answers))
+        out["bow_logreg"] = np.where(pos == "first", first, second).astype(object)
         counts = fitted["answer_counts"]
         c1 = np.array([counts.get(a, 0) for a in first])
         c2 = np.array([counts.get(a, 0) for a in second])
-        acc["option_frequency"] = float(np.mean(np.where(c2 > c1, second, first) == answers))
+        out["option_frequency"] = np.where(c2 > c1, second, first).astype(object)
+    return out
+
+
+def _score(qtype: str, fitted: dict[str, Any], rows: pd.DataFrame) -> dict[str, float | None]:
+    answers = rows["answer"].to_numpy(dtype=object)
+    acc: dict[str, float | None] = dict.fromkeys(BASELINES)
+    for b, pred in predict(qtype, fitted, rows).items():
+        acc[b] = float(np.mean(pred == answers))
     return {b: (None if v is None else round(v, 4)) for b, v in acc.items()}
 
 

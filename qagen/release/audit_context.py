@@ -119,14 +119,11 @@ def majority_predictions(fitted: dict[str, Any], rows: pd.DataFrame) -> tuple[np
     return room, _lookup(fitted["scene_q"], rows, ["scene", "question"], room)
 
 
-def score_context(fitted: dict[str, Any], rows: pd.DataFrame, first, second) -> dict[str, float | None]:
-    """Accuracy of each context baseline on ``rows`` (one qtype of one split, with ``room``)."""
-    answers = rows["answer"].to_numpy(dtype=object)
-    acc: dict[str, float | None] = dict.fromkeys(CONTEXT_BASELINES)
+def predict_context(fitted: dict[str, Any], rows: pd.DataFrame, first, second) -> dict[str, np.ndarray]:
+    """Each context baseline's answer per row of ``rows`` (one qtype of one split, with ``room``)."""
     prior = np.array([fitted["prior"]] * len(rows), dtype=object)
     room, scene = majority_predictions(fitted, rows)
-    acc["room_majority"] = float(np.mean(room == answers))
-    acc["scene_majority"] = float(np.mean(scene == answers))
+    out = {"room_majority": room, "scene_majority": scene}
     if "bow" in fitted:
         pred = prior.copy()
         for r, idx in rows.groupby("room", sort=True).indices.items():
@@ -135,14 +132,23 @@ def score_context(fitted: dict[str, Any], rows: pd.DataFrame, first, second) -> 
                 pred[idx] = model.predict(rows["question"].iloc[idx].tolist())
         if fitted["kind"] == "either_or":
             pred = np.where(pred == "first", first(rows["choices"]), second(rows["choices"]))
-        acc["room_bow_logreg"] = float(np.mean(pred == answers))
+        out["room_bow_logreg"] = np.asarray(pred, dtype=object)
     if "option_rate" in fitted:
         rate = fitted["option_rate"]
         a, b = first(rows["choices"]), second(rows["choices"])
         r = rows["room"].to_numpy()
         ra = np.array([rate.get((int(x), o), 0.0) for x, o in zip(r, a, strict=True)])
         rb = np.array([rate.get((int(x), o), 0.0) for x, o in zip(r, b, strict=True)])
-        acc["room_option_prior"] = float(np.mean(np.where(rb > ra, b, a) == answers))
+        out["room_option_prior"] = np.where(rb > ra, b, a).astype(object)
+    return out
+
+
+def score_context(fitted: dict[str, Any], rows: pd.DataFrame, first, second) -> dict[str, float | None]:
+    """Accuracy of each context baseline on ``rows`` (one qtype of one split, with ``room``)."""
+    answers = rows["answer"].to_numpy(dtype=object)
+    acc: dict[str, float | None] = dict.fromkeys(CONTEXT_BASELINES)
+    for b, pred in predict_context(fitted, rows, first, second).items():
+        acc[b] = float(np.mean(pred == answers))
     return {k: (None if v is None else round(v, 4)) for k, v in acc.items()}
 
 

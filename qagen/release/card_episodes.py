@@ -44,18 +44,20 @@ def _subset_lines(release: Path) -> list[str]:
         "### Scene-balanced subset",
         "",
         f"`{SUBSET_FILE}` names {s['rows']:,} `{s['split']}` questions on which knowing the scene is no "
-        "help: per object type, every question the train-fitted scene baseline (majority answer per scene "
-        f"and question) gets wrong and as many, drawn with seed {s['seed']}, that it gets right. Every "
+        "help: per object type, within each combination of the train-fitted baselines' answers (text-only, "
+        "room, scene and the memory of what each scene holds), as many yes as no answers (either/or: first "
+        f"as second option), drawn with seed {s['seed']}. Every "
         "`valid_seen` scene is a train scene, so on the whole split a model that memorises scenes looks "
         "better than it is; score it on this subset too. Baselines on the subset:",
         "",
-        "| qtype | rows (of) | scene | best text-only | best room | text / room target |",
-        "|---|---:|---:|---:|---:|---|",
+        "| qtype | rows (of) | scene | best text-only | best room | best memory | text / room target |",
+        "|---|---:|---:|---:|---:|---:|---|",
     ]
     for q, e in s["qtypes"].items():
+        mem = e.get("memory_best")
         lines.append(f"| `{q}` | {e['rows']:,} ({e['of']:,}) | {e['accuracy']['scene_majority']:.3f} | "
-                     f"{e['text_best']:.3f} | {e['room_best']:.3f} | ≤ {e['text_target']:.2f} / "
-                     f"≤ {e['room_target']:.2f} |")
+                     f"{e['text_best']:.3f} | {e['room_best']:.3f} | {'–' if mem is None else f'{mem:.3f}'} | "
+                     f"≤ {e['text_target']:.2f} / ≤ {e['room_target']:.2f} |")
     return lines + [""]
 
 

@@ -30,7 +30,7 @@ def release(built, tmp_path_factory):
     return copy
 
 
-def test_the_subset_is_the_scene_baselines_misses_and_as_many_hits(release):
+def test_the_subset_balances_answers_against_every_baseline(release):
     s = read_json(release / SUBSET_FILE)
     vs = pd.read_parquet(release / "valid_seen")
     ids = s["question_ids"]
@@ -38,14 +38,29 @@ def test_the_subset_is_the_scene_baselines_misses_and_as_many_hits(release):
     picked = vs[vs["question_id"].isin(s["question_ids"])]
     assert set(picked["category"]) == {"object"} and s["rows"] == len(picked)
     for q, e in s["qtypes"].items():
-        assert e["rows"] == (picked["qtype"] == q).sum()
-        hits = e["rows"] - e["scene_wrong"]  # every miss is in, and as many hits where there are
-        assert 0 <= hits <= e["scene_wrong"] and e["accuracy"]["scene_majority"] == round(hits / e["rows"], 4)
-    # a seed draws the hits: the same seed the same subset, and another seed other hits
+        rows = picked[picked["qtype"] == q]
+        assert e["rows"] == len(rows)
+        first = rows["answer"] == (rows["choices"].str[0] if q.endswith("either_or") else "yes")
+        assert first.sum() * 2 == len(rows), q  # yes as often as no, first option as the second
+        # balanced within every combination of the baselines' answers: none beats one half
+        assert max(e["accuracy"].values()) <= 0.5, (q, e["accuracy"])
+    # a seed draws the kept rows: the same seed the same subset, another seed the same sizes
     assert scene_balanced(release, seed=3) == s
     other = scene_balanced(release, seed=4)
     sizes = {q: e["rows"] for q, e in s["qtypes"].items()}
     assert {q: e["rows"] for q, e in other["qtypes"].items()} == sizes
+
+
+def test_balance_keeps_equal_sides_per_signature():
+    import numpy as np
+
+    from qagen.release.subset import balance
+
+    positive = np.array([True, True, True, False, True, False, False])
+    signature = [(1,), (1,), (1,), (1,), (0,), (0,), (0,)]
+    keep = balance(positive, signature, np.random.default_rng(0))
+    assert len(keep) == 4 and positive[keep].sum() == 2
+    assert 3 in keep and 4 in keep  # the smaller side of each signature is kept whole
 
 
 def test_croissant_validates_with_mlcroissant_and_reads_both_record_sets(release):
@@ -79,6 +94,8 @@ def test_the_newest_releases_subset_tells_nothing_by_scene_text_or_room():
     for q, e in s["qtypes"].items():
         assert e["accuracy"]["scene_majority"] <= 0.55, q
         assert e["text_best"] <= e["text_target"], q
+        if e.get("memory_best") is not None:  # releases before generator 7 balanced one baseline only
+            assert e["memory_best"] <= 0.55, q
         assert e["room_best"] <= {"object_yes_no": 0.55, "object_either_or": 0.60}[q], q
     mlc = pytest.importorskip("mlcroissant")
     mlc.Dataset(jsonld=str(NEWEST / CROISSANT_FILE))
