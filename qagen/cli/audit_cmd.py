@@ -29,6 +29,9 @@ def audit(
 ) -> None:
     """Fit text-only baselines on the train split and report accuracy per qtype and split.
 
+    Beside them, the context, metadata and memory panels; exits 1 when a target that must hold
+    (a baseline a model's inputs allow) is missed.
+
     \b
     Example:
       qagen audit releases/v6 --eval-splits valid_seen,valid_unseen --write-card
@@ -51,5 +54,9 @@ def audit(
     typer.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else audit_markdown(result))
     if write_card:
         typer.echo(f"wrote {release / 'audit.json'} and {release / 'README.md'}", err=True)
+    over = [v for v in result.get("verdicts", []) if v["must_hold"] and not v["ok"]]
+    if over:  # a baseline a model's inputs allow beats its target: the release leaks
+        typer.echo(f"{len(over)} targets that must hold are missed (see the verdicts)", err=True)
+        raise typer.Exit(1)
     if check and not result["passed"]:
         raise typer.Exit(1)

@@ -111,9 +111,13 @@ def test_command_json_write_card_and_check(tmp_path):
     rel = write_release(tmp_path / "r", leak=frozenset({"option_order"}))
     runner = CliRunner()
     res = runner.invoke(app, ["audit", str(rel), "--json"])
-    assert res.exit_code == 0, res.output
+    # the planted option order beats a text target that must hold: the JSON is printed, the exit is 1
+    assert res.exit_code == 1, res.output
     out = json.loads(res.stdout)
     assert out["qtypes"]["object_either_or"]["splits"]["valid_seen"]["best"] >= 0.95
+    assert not out["verdicts_passed"]
+    assert any(v["panel"] == "text" and v["qtype"] == "object_either_or" and not v["ok"]
+               for v in out["verdicts"])
     assert not (rel / "audit.json").exists()  # a plain audit leaves the release untouched
     res = runner.invoke(app, ["audit", str(rel), "--write-card", "--check"])
     assert res.exit_code == 1

@@ -1,0 +1,73 @@
+"""qagen.release.audit_metadata and audit_memory: each rule finds a leak planted in a column, a
+random column stays near chance, and memory of what a scene holds answers object questions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from qagen.release.audit_memory import Memory, TypeWords, fit_memory, score_memory
+from qagen.release.audit_metadata import metadata_panel
+from qagen.release.audit_panels import verdicts
+
+
+def _frame(n: int, seed: int, split: str) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    answers = rng.choice(["yes", "no"], size=n)
+    eps = [f"{split}_e{i // 4}" for i in range(n)]
+    return pd.DataFrame({
+        "question_id": [f"{e}/object_yes_no/{i % 4:02d}" for i, e in enumerate(eps)],
+        "split": split,
+        "episode_id": eps,
+        "qtype": "object_yes_no",
+        "question": rng.choice(["did you see a cup?", "did you see a mug?"], size=n),
+        "answer": answers,
+        "choices": [[] for _ in range(n)],
+        # planted: evidence only for a "yes"; high_idx random
+        "evidence_states": [[1, 2] if a == "yes" else [] for a in answers],
+        "high_idx": rng.integers(-1, 3, size=n).astype(int),
+    })
+
+
+def test_a_column_equal_to_the_answer_scores_one_and_a_random_one_near_chance():
+    train, ev = _frame(2000, 0, "train"), _frame(1000, 1, "valid_seen")
+    panel = metadata_panel("yes_no", train, ev, "no")
+    assert panel["evidence_states"]["best"] == 1.0 and not panel["evidence_states"]["allowed"]
+    assert abs(panel["high_idx"]["best"] - 0.5) < 0.06
+    assert panel["question_index"]["allowed"] and panel["question_index"]["best"] < 0.56
+
+
+def test_an_allowed_column_that_leaks_fails_its_verdict():
+    train, ev = _frame(2000, 0, "train"), _frame(1000, 1, "valid_seen")
+    for df in (train, ev):  # the index numbers yes before no: k tells the answer
+        df["question_id"] = [f"{e}/object_yes_no/{0 if a == 'yes' else 1:02d}"
+                             for e, a in zip(df["episode_id"], df["answer"], strict=True)]
+    panel = metadata_panel("yes_no", train, ev, "no")
+    assert panel["question_index"]["best"] == 1.0
+    got = verdicts("object_yes_no", "yes_no", 0.5, "valid_seen", {}, {"metadata": panel}, True)
+    bad = {v["baseline"] for v in got if v["must_hold"] and not v["ok"]}
+    assert bad == {"question_index"}
+    assert any(v["baseline"] == "evidence_states" and not v["must_hold"] for v in got)
+
+
+def _scene_rows(scenes, types, answers, split):
+    return pd.DataFrame({
+        "episode_id": [f"{split}{i}" for i in range(len(scenes))],
+        "scene": scenes, "room": [int(s[9:]) // 100 for s in scenes],
+        "question": [f"did you see a {t}?" for t in types], "answer": answers,
+        "choices": [[] for _ in scenes],
+    })
+
+
+def test_scene_memory_answers_what_a_scene_always_holds_and_room_memory_does_not():
+    # FloorPlan1 always shows a mug, FloorPlan2 never; both kitchens: the room cannot tell them apart
+    seen = {f"a{i}": frozenset({"Mug"}) for i in range(10)} | {f"b{i}": frozenset({"Cup"}) for i in range(10)}
+    scene_of = {e: "FloorPlan1" if e[0] == "a" else "FloorPlan2" for e in seen}
+    memory = Memory(seen, scene_of, {"FloorPlan1": 0, "FloorPlan2": 0})
+    words = TypeWords(memory.types)
+    scenes = ["FloorPlan1", "FloorPlan2"] * 50
+    train = _scene_rows(scenes, ["mug"] * 100, ["yes", "no"] * 50, "t")
+    ev = _scene_rows(scenes, ["mug"] * 100, ["yes", "no"] * 50, "v")
+    acc = score_memory("object_yes_no", fit_memory("yes_no", train, memory, words), ev)
+    assert acc["scene_share"] == 1.0 and acc["scene_type_majority"] == 1.0
+    assert acc["room_share"] == 0.5
