@@ -5,8 +5,11 @@ The step is a plan step named once in the plan (not the first: before it there i
 only where the type was surely unseen in every earlier state (each instance placed and never
 in or near the view before it; a type absent from the scene), and no type confusable with it
 was seen before (a person who saw a cup may say they saw a mug). A type the step names is not
-asked (you see the fridge you go to). A unit is one question keyed by the room type and its
-text, so within a split every such question is a "yes" as often as a "no".
+asked (you see the fridge you go to). A unit is one question keyed by the scene and its text, so
+within a split every such question is a "yes" as often as a "no" in every scene: a furniture
+type that the scene always has (and a type it never has) tells nothing, and neither does any
+memory of the scene, its room type or the type (keying by room type alone left "yes iff the
+scene has it" right on 0.68 of valid_seen).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ _STATE_SUFFIXES = ("Sliced", "Cracked")
 # Candidates an episode offers before the split is balanced, at most, per answer: an episode has
 # some 50 types times 8 steps, and the balance keeps only questions other episodes answer the
 # other way, so a bounded random share of them is as good and keeps a train build short.
-PER_EPISODE = 60
+PER_EPISODE = 200
 
 
 def question(t: str, step: str) -> str:
@@ -63,7 +66,7 @@ def seen_before(d, types, k0: int) -> frozenset[str]:
 
 
 def seen_by_units(ctx: Context) -> list[Unit]:
-    f, d, room = ctx.facts, ctx.extra["detail"], ctx.visibility.room
+    f, d, scene = ctx.facts, ctx.extra["detail"], ctx.visibility.scene_name
     types = sorted(t for t in set(ctx.priors.object_universe) | ctx.visibility.scene
                    if not t.endswith(_STATE_SUFFIXES))
     everything = set(types) | ctx.visibility.scene | ctx.visibility.seen  # what may confuse a "no"
@@ -79,7 +82,7 @@ def seen_by_units(ctx: Context) -> list[Unit]:
             a = answer(d, before, t, k0)
             if a is not None:
                 q = question(t, s.text)
-                by[a].append(Unit((room, q), a, (QA("seen_by", q, a, (), (t,), s.high_idx),)))
+                by[a].append(Unit((scene, q), a, (QA("seen_by", q, a, (), (t,), s.high_idx),)))
     if not by["yes"] or not by["no"]:
         raise NoQuestion("no step named once with a type surely seen and one surely unseen before it")
     out = []

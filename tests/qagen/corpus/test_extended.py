@@ -118,6 +118,11 @@ def test_every_type_asks_and_keeps_its_balance(built):
         for r in eo:
             per[(room_type(r["scene"]), r["question"])][r["answer"] == r["choices"][0]] += 1
         assert all(c[True] == c[False] for c in per.values()), split
+        # seen_by: balanced within each scene too, so what a scene holds tells no answer
+        per = defaultdict(Counter)
+        for r in by["seen_by"]:
+            per[(r["scene"], r["question"])][r["answer"]] += 1
+        assert per and all(c["yes"] == c["no"] for c in per.values()), split
     assert not set(NAMES) & (set(TABLE) | set(SPECS))  # known only while a reader of the folder runs
 
 
