@@ -19,7 +19,10 @@ every evaluation split. A type the generator cannot bring under its target must 
 
 Beside them, the context baselines of ``qagen.release.audit_context`` (fitted on the same train rows,
 knowing the room type and scene besides the question) go into each split's ``context`` block,
-with their own targets; a room baseline over its target fails the audit.
+with their own targets; a room baseline over its target fails the audit. The metadata and memory
+panels of ``qagen.release.audit_panels`` (each column beside the question; what the train
+episodes say each scene and room type holds) go into each split's ``metadata`` and ``memory``
+blocks, and every target into ``verdicts``: one that must hold and is missed fails the audit.
 """
 
 from __future__ import annotations
@@ -45,9 +48,8 @@ from .audit_context import (
     score_context,
     with_rooms,
 )
-from .audit_panels import SUBSET_SPLIT, Panels, panels_markdown, verdicts
+from .audit_panels import SUBSET_SPLIT, Panels, extra_columns, panels_markdown, verdicts
 from .audit_panels import target as panel_target
-from .audit_panels import extra_columns
 from .configs import with_release_types
 from .stats import ReleaseError, read_manifest, read_split
 
@@ -161,7 +163,8 @@ def predict(qtype: str, fitted: dict[str, Any], rows: pd.DataFrame) -> dict[str,
     k = kind(qtype)
     prior = np.array([fitted["prior"]] * len(rows), dtype=object)
     out = {"answer_prior": prior,
-           "question_majority": rows["question"].map(fitted["majority"]).fillna(fitted["prior"]).to_numpy(dtype=object)}
+           "question_majority": rows["question"].map(fitted["majority"]).fillna(fitted["prior"])
+           .to_numpy(dtype=object)}
     if k in ("yes_no", "count"):
         out["bow_logreg"] = np.asarray(fitted["bow"].predict(rows["question"].tolist()), dtype=object)
     elif k == "either_or":
@@ -280,12 +283,11 @@ def audit(
 
 def _subset_rows(release: Path, evals: dict[str, pd.DataFrame]) -> pd.DataFrame | None:
     """The scene-balanced subset's rows (of the split it draws from), where the release has one."""
-    from .subset import SUBSET_NAME
     from .subsets import read_subset, subset_names
 
-    if SUBSET_NAME not in subset_names(release):
+    if SUBSET_SPLIT not in subset_names(release):
         return None
-    ids = read_subset(release, SUBSET_NAME)
+    ids = read_subset(release, SUBSET_SPLIT)
     for df in evals.values():
         if "question_id" in df:
             got = df[df["question_id"].isin(ids)]

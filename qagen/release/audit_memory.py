@@ -13,12 +13,12 @@ room type and the object types the question's words name:
 4. ``memory_logreg`` — a logistic regression from scene, room type and type one-hots to
    "surely seen", fitted on every (train episode, type) pair.
 
-A share (or the regression's probability) answers by the type's answer kind: yes/no, "yes" when
-the share is over one half (a type asked about but not in the question's words, as in "did you
-clean the plate?", answers like the majority train answer of the share's bin); either/or, the
-option with the larger share (ties: the first); a count, the majority train answer of the share's
-bin; an object answer (take_out), the train answer to the same question whose type has the
-largest share. ``room_share`` and, on a split without train scenes, every baseline are *room*
+A share (or the regression's probability) answers by the type's answer kind: yes/no and counts,
+the majority train answer of the share's bin (so "seen in most of the scene's episodes" learns
+"yes" where that is what the type asks, and whatever it tells where it asks something else, as
+"did you clean the plate?" does); either/or, the option with the larger share (ties: the first);
+an object answer (take_out), the train answer to the same question whose type has the largest
+share. ``room_share`` and, on a split without train scenes, every baseline are *room*
 memory; the others are *scene* memory.
 """
 
@@ -56,7 +56,8 @@ def episode_seen(release: Path, manifest: dict, split: str) -> dict[str, frozens
     seen: dict[str, set[str]] = {}
     for p in sorted(paths):
         t = pq.read_table(p, columns=["episode_id", "seen_types"])
-        for e, types in zip(t.column("episode_id").to_pylist(), t.column("seen_types").to_pylist(), strict=True):
+        episodes, types_per_state = t.column("episode_id").to_pylist(), t.column("seen_types").to_pylist()
+        for e, types in zip(episodes, types_per_state, strict=True):
             seen.setdefault(e, set()).update(types or ())
     return {e: frozenset(v) for e, v in seen.items()}
 

@@ -62,7 +62,8 @@ def _rules(column: str, df: pd.DataFrame, kind: str, state_words: Callable | Non
         k = [int(str(q).rsplit("/", 1)[-1]) if str(q).rsplit("/", 1)[-1].isdigit() else -1
              for q in df["question_id"]]
         n = df.groupby(["episode_id", "qtype"])["qtype"].transform("size").tolist()
-        return {"k": k, "k of n": list(zip(k, n, strict=True)), "k is last": [a == b - 1 for a, b in zip(k, n, strict=True)]}
+        return {"k": k, "k of n": list(zip(k, n, strict=True)),
+                "k is last": [a == b - 1 for a, b in zip(k, n, strict=True)]}
     if column == "type_rows_in_episode":
         return {"n": df.groupby(["episode_id", "qtype"])["qtype"].transform("size").tolist()}
     if column not in df:
@@ -142,7 +143,8 @@ def state_words_of(states: pd.DataFrame) -> Callable[[str, tuple[int, ...]], fro
     by: dict[tuple[str, int], frozenset[str]] = {}
     for e, k, seen, act, tgt in zip(states["episode_id"], states["state_idx"], states["seen_types"],
                                     states["action"], states["action_targets"], strict=True):
-        by[(e, int(k))] = words(" ".join([*(() if seen is None else seen), str(act), *(() if tgt is None else tgt)]))
+        parts = [*(() if seen is None else seen), str(act), *(() if tgt is None else tgt)]
+        by[(e, int(k))] = words(" ".join(parts))
 
     def get(episode: str, idx: tuple[int, ...]) -> frozenset[str]:
         out: set[str] = set()

@@ -23,16 +23,25 @@ from typing import Any
 import pandas as pd
 import pyarrow.parquet as pq
 
-from .audit_memory import MEMORY_BASELINES, MEMORY_TITLES, SCENE_MEMORY, Memory, TypeWords, asks_objects
-from .audit_memory import episode_seen, fit_memory, score_memory
-from .audit_metadata import METADATA_COLUMNS, READ_COLUMNS, metadata_panel, state_words_of
+from .audit_memory import (
+    MEMORY_BASELINES,
+    MEMORY_TITLES,
+    SCENE_MEMORY,
+    Memory,
+    TypeWords,
+    asks_objects,
+    episode_seen,
+    fit_memory,
+    score_memory,
+)
+from .audit_metadata import ALLOWED, METADATA_COLUMNS, READ_COLUMNS, metadata_panel, state_words_of
 from .stats import ReleaseError, read_split
 
 TARGETS = {"yes_no": 0.55, "either_or": 0.60}
 CHANCE_TIMES = 1.5  # any other answer kind: at most 1.5 times chance
 # Scene memory must hold on every split for these types (their negatives are scene-neutral).
 SCENE_NEUTRAL = ("seen_by",)
-SUBSET_SPLIT = "scene_balanced"
+SUBSET_SPLIT = "scene_balanced"  # the subset's name (qagen.release.subset), its rows' split here
 
 
 def target(kind: str, chance: float) -> float | None:
@@ -136,9 +145,10 @@ def panels_markdown(result: dict[str, Any], qtypes: list[str]) -> str:
              "*allowed* columns are ones a model may read, and must meet the type's target; the others "
              "are annotations, reported).", ""]
     cols = [c for c in METADATA_COLUMNS
-            if any(c in s.get("metadata", {}) for q in qtypes for s in result["qtypes"][q]["splits"].values())]
+            if any(c in s.get("metadata", {}) for q in qtypes
+                   for s in result["qtypes"][q]["splits"].values())]
     lines.append("| qtype | split | " + " | ".join(
-        f"{c} (allowed)" if c in ("question_index", "type_rows_in_episode", "split", "episode_id") else c
+        f"{c} (allowed)" if c in ALLOWED else c
         for c in cols) + " | target |")
     lines.append("|---|---|" + "---:|" * (len(cols) + 1))
     for q in qtypes:
@@ -151,7 +161,8 @@ def panels_markdown(result: dict[str, Any], qtypes: list[str]) -> str:
     lines += ["", "Memory panel: what remembering the train episodes' scenes and room types answers "
               "(share of a scene's or room type's train episodes that surely saw the type, the majority "
               "answer per scene + named types, a logistic regression on scene, room type and type).", ""]
-    lines.append("| qtype | split | " + " | ".join(MEMORY_TITLES[b] for b in MEMORY_BASELINES) + " | target |")
+    titles = " | ".join(MEMORY_TITLES[b] for b in MEMORY_BASELINES)
+    lines.append(f"| qtype | split | {titles} | target |")
     lines.append("|---|---|" + "---:|" * (len(MEMORY_BASELINES) + 1))
     for q in qtypes:
         e = result["qtypes"][q]
@@ -162,7 +173,8 @@ def panels_markdown(result: dict[str, Any], qtypes: list[str]) -> str:
         sub = e.get(SUBSET_SPLIT)
         if sub:
             cells = [_f(sub["memory"][b]) for b in MEMORY_BASELINES]
-            lines.append(f"| {q} | {SUBSET_SPLIT} | " + " | ".join(cells) + f" | {_f(e.get('panel_target'))} |")
+            target_cell = _f(e.get("panel_target"))
+            lines.append(f"| {q} | {SUBSET_SPLIT} | " + " | ".join(cells) + f" | {target_cell} |")
     bad = [v for v in result.get("verdicts", []) if not v["ok"]]
     must = [v for v in bad if v["must_hold"]]
     lines += ["", f"Verdicts: {len(result.get('verdicts', []))} targets, {len(bad)} over "

@@ -145,8 +145,21 @@ def _audit_section(audit: dict[str, Any] | None) -> str:
         "fitted on the same train rows, also know the room type and the scene (the second table). The "
         "paper's "
         "corpus let a model without vision reach about 0.63 on object yes/no and about 0.5 on action *just "
-        "before*. " + verdict + " " + _context_verdict(audit) + "\n\n" + audit_markdown(audit)
+        "before*. " + verdict + " " + _context_verdict(audit) + _panels_verdict(audit) + "\n\n"
+        + audit_markdown(audit)
     )
+
+
+def _panels_verdict(audit: dict[str, Any]) -> str:
+    """The metadata and memory panels' verdict (an audit made before them has none)."""
+    if "verdicts" not in audit:
+        return ""
+    over = [v for v in audit["verdicts"] if v["must_hold"] and not v["ok"]]
+    if not over:
+        return (" Every baseline a model's inputs allow (text, the columns beside the question a model may "
+                "read, room memory and, where it must hold, scene memory) meets its target.")
+    return (f" {len(over)} baselines a model's inputs allow miss their target (listed under the memory "
+            "panel); the audit fails on them.")
 
 
 def _context_verdict(audit: dict[str, Any]) -> str:

@@ -54,9 +54,9 @@ def _subset_lines(release: Path) -> list[str]:
         "|---|---:|---:|---:|---:|---:|---|",
     ]
     for q, e in s["qtypes"].items():
-        mem = e.get("memory_best")
+        mem = "–" if e.get("memory_best") is None else f"{e['memory_best']:.3f}"
         lines.append(f"| `{q}` | {e['rows']:,} ({e['of']:,}) | {e['accuracy']['scene_majority']:.3f} | "
-                     f"{e['text_best']:.3f} | {e['room_best']:.3f} | {'–' if mem is None else f'{mem:.3f}'} | "
+                     f"{e['text_best']:.3f} | {e['room_best']:.3f} | {mem} | "
                      f"≤ {e['text_target']:.2f} / ≤ {e['room_target']:.2f} |")
     return lines + [""]
 

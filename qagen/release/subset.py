@@ -34,11 +34,11 @@ from qagen.plumbing.qtypes import names
 from .audit import BASELINES, TARGETS, _first, _fit, _second, kind, predict
 from .audit_context import CONTEXT_TARGETS, ROOM_BASELINES, predict_context, with_rooms
 from .audit_memory import MEMORY_BASELINES, predict_memory
-from .audit_panels import Panels
+from .audit_panels import SUBSET_SPLIT, Panels
 from .stats import read_manifest, read_split
 
 SUBSET_FILE = "subsets/scene_balanced.json"
-SUBSET_NAME = "scene_balanced"
+SUBSET_NAME = SUBSET_SPLIT
 _COLUMNS = ("question_id", "episode_id", "qtype", "question", "answer", "choices", "scene")
 
 

@@ -3,8 +3,11 @@ random column stays near chance, and memory of what a scene holds answers object
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
+import pytest
 
 from qagen.release.audit_memory import Memory, TypeWords, fit_memory, score_memory
 from qagen.release.audit_metadata import metadata_panel
@@ -71,3 +74,31 @@ def test_scene_memory_answers_what_a_scene_always_holds_and_room_memory_does_not
     acc = score_memory("object_yes_no", fit_memory("yes_no", train, memory, words), ev)
     assert acc["scene_share"] == 1.0 and acc["scene_type_majority"] == 1.0
     assert acc["room_share"] == 0.5
+
+
+V6 = Path(__file__).resolve().parents[3] / "releases" / "v6"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (V6 / "manifest.json").is_file(), reason="releases/v6 not here")
+def test_on_v6_the_panels_find_the_known_leaks_and_the_rebuilt_subset_has_none():
+    from qagen.release.audit import _load
+    from qagen.release.stats import read_manifest
+    from qagen.release.subset import scene_balanced
+
+    manifest = read_manifest(V6)
+    train, ev = _load(V6, "train", manifest), _load(V6, "valid_seen", manifest)
+    q = "object_yes_no"
+    tr, rows = train[train["qtype"] == q], ev[ev["qtype"] == q]
+    panel = metadata_panel("yes_no", tr, rows, "no")
+    assert panel["evidence_states"]["best"] == 1.0  # evidence only for a "yes"
+    assert panel["split"]["best"] == 0.5 and panel["episode_id"]["best"] == 0.5
+    from qagen.release.audit_panels import Panels
+
+    panels = Panels(V6, manifest, train, "train")
+    memory = panels.score(q, "yes_no", panels.fit(q, "yes_no", tr), rows, "valid_seen", "no")["memory"]
+    assert memory["scene_share"] > 0.7 and memory["room_share"] <= 0.55
+    s = scene_balanced(V6)
+    assert sum(e["rows"] for e in s["qtypes"].values()) >= 500
+    for e in s["qtypes"].values():
+        assert e["memory_best"] <= 0.5 and e["best"] <= 0.5
