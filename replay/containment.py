@@ -7,8 +7,9 @@ frame (its front faces the agent that works it, x to the agent's right, z away f
 fitted here on train; a type with too little evidence keeps its hand volume.
 
 The evidence is ALFRED's expert, which picks up only what it sees: its first ``PickupObject``
-of an object made while a container it opened is still open says the object was in that
-container; one made with no container open says it was in none. ``pickup_evidence`` collects
+of an object made while a container it opened where it stands is still open says the object
+was in the last such container; one made with none open there says it was in none (a fridge
+left open while the agent walks to a counter is not where the knife it picks up came from). ``pickup_evidence`` collects
 those pickups with the inference run *without* the pickup correction (which would otherwise
 grade itself), ``containment_table`` turns them into precision and recall per container type
 and split, and a container type is *trusted* to hide what it holds only where that precision
@@ -20,6 +21,7 @@ scene reads; this module measures it.
 
 from __future__ import annotations
 
+import math
 from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
@@ -41,14 +43,19 @@ TRUSTED_PRECISION = 0.95
 # train objects taken out of an opened container, widened by INTERIOR_MARGIN metres on each side.
 INTERIOR_QUANTILE = 1.0
 INTERIOR_MARGIN = 0.03
+# A trusted container keeps what it holds from counting as seen or near, so its interior must hold
+# every object the expert took out of one: the whole span of train's pickups (no tail cut), widened
+# only by the uncertainty of the container's position, which its objectId gives to 0.01 m.
+TRUSTED_QUANTILE = 0.0
+TRUSTED_MARGIN = 0.005
 INTERIOR_MIN_N = 10  # fewer pickups than this: the type keeps its hand volume
 SPLITS = ("train", "valid_seen", "valid_unseen")
 
 
 def pickup_evidence(ep: Episode, layout: SceneLayout) -> list[dict[str, Any]]:
     """One row per first pickup of an object the scene places: the container the inference puts
-    it in (uncorrected; None: none), the containers open when it was picked up (the last one
-    opened is where the expert took it from), and the object's position in the frame of every
+    it in (uncorrected; None: none), the containers opened where the agent stands and open when
+    it was picked up (the last one opened is where the expert took it from), and the object's position in the frame of every
     hiding container of the scene near it (what the interior fit reads)."""
     from .geometry import follow_poses
     from .scene import SceneState
@@ -56,11 +63,11 @@ def pickup_evidence(ep: Episode, layout: SceneLayout) -> list[dict[str, Any]]:
     scene = SceneState(ep, layout, follow_poses(ep), correct=False)
     boxes = [o for o in scene.objs.values() if o.type in HIDING_CONTAINERS and not o.movable]
     rows = []
-    for oid, opened in scene.first_pickups(ep):
+    for oid, _, here in scene.first_pickups(ep):
         o = scene.objs.get(oid)
         if o is None:
             continue
-        open_now = [c for c in opened if c in scene.objs and scene.objs[c].type in HIDING_CONTAINERS]
+        open_now = [c for c in here if c in scene.objs and scene.objs[c].type in HIDING_CONTAINERS]
         local = {}
         for b in boxes:
             p = b.rot.T @ (o.pivot - b.pivot)
@@ -84,15 +91,20 @@ def fit_interiors(rows: list[dict[str, Any]]) -> dict[str, Any]:
         if len(pts) < INTERIOR_MIN_N:
             continue
         a = np.array(pts)
-        lo = np.percentile(a, INTERIOR_QUANTILE, axis=0) - INTERIOR_MARGIN
-        hi = np.percentile(a, 100 - INTERIOR_QUANTILE, axis=0) + INTERIOR_MARGIN
-        types[t] = {"low": [round(float(v), 4) for v in lo], "high": [round(float(v), 4) for v in hi],
-                    "n": len(pts)}
+        q, m = (TRUSTED_QUANTILE, TRUSTED_MARGIN) if t in TRUSTED_CONTAINERS else (INTERIOR_QUANTILE, INTERIOR_MARGIN)
+        lo = np.percentile(a, q, axis=0) - m
+        hi = np.percentile(a, 100 - q, axis=0) + m
+        # rounded outwards, so that the written box still holds every point it was fitted on
+        types[t] = {"low": [math.floor(float(v) * 1e4) / 1e4 for v in lo],
+                    "high": [math.ceil(float(v) * 1e4) / 1e4 for v in hi],
+                    "n": len(pts), "quantile": q, "margin": m}
     return {
         "about": "Interiors of static hiding containers, in the container's frame (x right, y up, "
                  "z away from the agent that works it), relative to its objectId position; "
-                 "fitted by replay.containment.fit_interiors on train's first pickups.",
+                 "fitted by replay.containment.fit_interiors on train's first pickups from one "
+                 "opened where the agent stood; a trusted type's spans all of them.",
         "quantile": INTERIOR_QUANTILE, "margin": INTERIOR_MARGIN, "min_n": INTERIOR_MIN_N,
+        "trusted_quantile": TRUSTED_QUANTILE, "trusted_margin": TRUSTED_MARGIN,
         "types": types,
     }
 

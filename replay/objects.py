@@ -25,7 +25,7 @@ import orjson
 # Bumped whenever the geometry model (sizes, pivots, rotations, slices, visibility rule) changes:
 # replays of different model versions are not comparable. Written to the replay's manifest.json
 # ("replay_model_version") and to the stamp beside each states table.
-REPLAY_MODEL_VERSION = "3"
+REPLAY_MODEL_VERSION = "4"
 CALIBRATION_FILE = "data/calibration.json"
 
 # type → (size x, size y, size z, pivot)

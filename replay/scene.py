@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from qagen.sources.episode import Episode
+from qagen.sources.episode import NAV_ACTIONS, Episode
 
 from . import camera
 from .base import ReplayError, SceneLayout, object_type
@@ -168,34 +168,47 @@ class SceneState:
             dist[:, j] = np.where(inside, np.einsum("mk,mk->m", d, d), np.inf)
         ids = np.array([o.oid for o in movable])
         dist[ids[:, None] == np.array([b.oid for b in boxes])[None, :]] = np.inf  # a Box is not in itself
+        # Interiors may overlap (a cabinet above a fridge, a microwave built into a cabinet): a
+        # trusted type's interior holds exactly what the expert took out of one (precision 1.00,
+        # README, "Fidelity"), so it wins over an untrusted one; among the same kind, the nearest.
+        trusted = np.array([b.type in TRUSTED_CONTAINERS for b in boxes])
         for m in np.flatnonzero(np.isfinite(dist).any(axis=1)):
-            o, box = movable[m], boxes[int(np.argmin(dist[m]))]
+            held = np.isfinite(dist[m]) & trusted
+            o, box = movable[m], boxes[int(np.argmin(np.where(held, dist[m], np.inf) if held.any() else dist[m]))]
             o.container = o.parent = box.oid
             box.children.append(o.oid)
 
-    def first_pickups(self, ep: Episode) -> list[tuple[str, list[str]]]:
-        """(object id, the objects opened and not closed again, in opening order) at the plan's
-        first pickup of each object (a slice counts as its parent)."""
+    def first_pickups(self, ep: Episode) -> list[tuple[str, list[str], list[str]]]:
+        """(object id, the objects opened and not closed again, those of them opened since the agent
+        last moved) at the plan's first pickup of each object (a slice counts as its parent), both
+        in opening order. The expert takes an object out of the last container it opened where it
+        stands; one it left open behind it (and walked away from) is not where the object was."""
         opened: list[str] = []
+        here: list[str] = []
         done: set[str] = set()
         out = []
         for la in ep.low_actions:
-            if la.action == "OpenObject":
+            if la.action in NAV_ACTIONS:
+                here = []
+            elif la.action == "OpenObject":
                 opened.append(la.object_id)
-            elif la.action == "CloseObject" and la.object_id in opened:
-                opened.remove(la.object_id)
+                here.append(la.object_id)
+            elif la.action == "CloseObject":
+                for lst in (opened, here):
+                    if la.object_id in lst:
+                        lst.remove(la.object_id)
             elif la.action == "PickupObject":
                 oid = la.object_id
                 base = oid.rsplit("|", 1)[0] if self._is_piece(oid) else oid
                 if base not in done:
                     done.add(base)
-                    out.append((base, list(opened)))
+                    out.append((base, list(opened), list(here)))
         return out
 
     def _release_contradicted(self, ep: Episode) -> None:
         """Take out of its container every object the plan picks up (first time) while the inferred
         container is closed: ALFRED's planner only picks up what it sees, so it never was inside."""
-        for base, opened in self.first_pickups(ep):
+        for base, opened, _ in self.first_pickups(ep):
             o = self.objs.get(base)
             chain, c = [], o.container if o is not None else None
             while c is not None and c not in chain:

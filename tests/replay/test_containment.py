@@ -130,3 +130,44 @@ def test_evidence_keeps_the_guess_the_pickup_correction_would_undo():
     (r,) = pickup_evidence(ep, FRIDGE_ROOM)
     assert r["inferred"] == FRIDGE and r["open"] == []
     assert FRIDGE in r["local"]
+
+
+def test_a_pickup_after_walking_away_from_an_open_fridge_is_not_from_it():
+    # ALFRED's expert sometimes leaves a fridge open and walks to the counter: the knife it picks
+    # up there is evidence of nothing inside the fridge; the apple taken where it stands is
+    apple, knife = "Apple|+00.00|+01.20|+01.00", "Knife|+01.00|+00.91|-00.20"
+    poses = [_pose("Apple_1", 0.0, 1.2, 1.0), _pose("Knife_1", 1.0, 0.91, -0.2)]
+    lows = [low("OpenObject", 0, FRIDGE), low("PickupObject", 0, apple), low("PutObject", 0, apple, FRIDGE),
+            low("RotateRight", 1), low("PickupObject", 1, knife)]
+    ev = {r["object_id"]: r for r in pickup_evidence(episode(lows, poses=poses), FRIDGE_ROOM)}
+    assert ev[apple]["open"] == [FRIDGE]
+    assert ev[knife]["open"] == []  # the fridge is still open, but behind the agent
+
+
+def test_a_trusted_interior_spans_every_pickup_from_it_and_an_untrusted_one_cuts_its_tails():
+    f, c = "Fridge|+00.00|+00.00|+01.00", "Cabinet|+00.00|+01.00|+01.00"
+    ys = [0.3 + 0.01 * i for i in range(100)] + [1.9]  # one far shelf: a tail
+    rows = [_row("train", None, [f], {f: [0.0, y, 0.0]}) for y in ys]
+    rows += [_row("train", None, [c], {c: [0.0, -y, 0.0]}) for y in ys]
+    fit = fit_interiors(rows)["types"]
+    assert fit["Fridge"]["high"][1] == pytest.approx(1.9 + 0.005, abs=1e-4)  # every pickup held
+    assert fit["Fridge"]["low"][1] == pytest.approx(0.3 - 0.005, abs=1e-4)
+    assert fit["Cabinet"]["low"][1] > -1.9  # untrusted: the 1 % tail is cut
+
+
+CABINET_ABOVE = "Cabinet|+00.00|+02.00|+01.00"  # its interior reaches down into the fridge's top shelf
+FRIDGE_AND_CABINET = SceneLayout("FloorPlan7", ("Fridge", "Cabinet", "Tomato"), {FRIDGE: POSE, CABINET_ABOVE: POSE})
+
+
+def test_an_object_in_a_fridge_and_in_the_cabinet_above_it_is_in_the_fridge():
+    # both interiors hold it; the fridge's (trusted: it holds exactly what the expert took out of
+    # one) wins, so opening the cabinet does not show what the shut fridge holds
+    tomato = "Tomato|+00.00|+01.50|+01.00"
+    lo, hi = interiors()["Cabinet"]
+    assert lo[1] < 1.5 - 2.0 < hi[1]  # inside the cabinet's interior too
+    lows = [low("LookDown", 0), low("OpenObject", 0, CABINET_ABOVE), low("LookUp", 0), low("LookUp", 0)]
+    rep = _replay([_pose("Tomato_1", 0.0, 1.5, 1.0)], lows, FRIDGE_AND_CABINET)
+    assert all(tomato not in s.visible_object_ids and tomato not in s.near_object_ids for s in rep.states)
+    (r,) = [r for r in pickup_evidence(episode([low("OpenObject", 0, FRIDGE), low("PickupObject", 0, tomato)],
+                                                poses=[_pose("Tomato_1", 0.0, 1.5, 1.0)]), FRIDGE_AND_CABINET)]
+    assert r["inferred"] == FRIDGE
