@@ -8,16 +8,17 @@ sliced. A unit is one question keyed by the room type and its text, so within a 
 such question is a "yes" as often as a "no".
 
 "what did you take out of the <container>?": the expert opened a container and, without moving
-or closing it, picked up an object that was out of view in the state it opened it from and in
-view when it picked it up (so the opening showed it: it was inside). Asked where every opening
-of that container type in the episode was of one instance and everything taken out of it is of
-one type; the answer is that type with its article.
+or closing it, picked up an object (it came out of the last container it opened there). Asked
+only where the question has one right answer: every opening of that container type in the
+episode was of one instance, exactly one object came out of it, and the replay saw it come out
+(out of view in the state the container was opened from, in view when picked up: the opening
+showed it). The answer is that object's type with its article.
 """
 
 from __future__ import annotations
 
 import re
-from typing import Any
+from typing import Any, NamedTuple
 
 from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, CheckContext, Context, NoQuestion
@@ -96,11 +97,23 @@ def check_state(r: dict[str, Any], c: CheckContext) -> str | None:
     return None if r["answer"] == want else f"answer should be {want!r}"
 
 
-def taken_out(episode, detail) -> dict[str, tuple[set[str], set[str], set[int]]]:
-    """container type -> (the instances of it opened, the types taken out of them, the plan
-    steps of those pickups)."""
+class TakenOut(NamedTuple):
+    """What came out of the containers of one type in an episode."""
+
+    opened: frozenset[str]  # the instances of it opened
+    objects: frozenset[str]  # every object picked up from one of them, opened where the robot stood
+    types: frozenset[str]  # the types of those the replay saw come out (out of view, then in view)
+    steps: frozenset[int]  # the plan steps of those pickups
+
+
+def taken_out(episode, detail) -> dict[str, TakenOut]:
+    """container type -> :class:`TakenOut`. An object came out of a container when the robot
+    picked it up while that container, opened where the robot stood, was still open (ALFRED's
+    expert opens a container to take out or put in, and picks up only what it sees); the replay
+    saw it come out when it was out of view in the state the container was opened from and in
+    view when it was picked up."""
     opened: dict[str, int] = {}  # open container id -> the state it was opened from
-    out: dict[str, tuple[set[str], set[str], set[int]]] = {}
+    acc: dict[str, tuple[set[str], set[str], set[str], set[int]]] = {}
     last = -1
     for a in episode.low_actions:
         moved = a.idx - last > 1  # the QA view of an episode drops navigation actions
@@ -109,29 +122,40 @@ def taken_out(episode, detail) -> dict[str, tuple[set[str], set[str], set[int]]]
             opened = {}  # a container left behind: what is picked up next is not from it
         if a.action == "OpenObject" and a.object_id:
             opened[a.object_id] = a.idx
-            out.setdefault(object_type(a.object_id), (set(), set(), set()))[0].add(a.object_id)
+            acc.setdefault(object_type(a.object_id), (set(), set(), set(), set()))[0].add(a.object_id)
         elif a.action == "CloseObject" and a.object_id:
             opened.pop(a.object_id, None)
-        elif a.action == "PickupObject" and a.object_id:
-            for cid, k in opened.items():
-                if a.object_id not in detail.visible[k] and a.object_id in detail.visible[a.idx]:
-                    out[object_type(cid)][1].add(object_type(a.object_id))
-                    out[object_type(cid)][2].add(a.high_idx)
-    return out
+        elif a.action == "PickupObject" and a.object_id and opened:
+            cid, k = max(opened.items(), key=lambda kv: kv[1])  # the last one opened is where it was
+            got = acc[object_type(cid)]
+            got[1].add(a.object_id)
+            if a.object_id not in detail.visible[k] and a.object_id in detail.visible[a.idx]:
+                got[2].add(object_type(a.object_id))
+                got[3].add(a.high_idx)
+    return {t: TakenOut(*map(frozenset, v)) for t, v in acc.items()}
+
+
+def _one_answer(got: TakenOut) -> str | None:
+    """The one type that came out of the containers of a type, where the question has one right
+    answer: one instance opened, one object out of it, and the replay saw it come out."""
+    if len(got.opened) == 1 and len(got.objects) == 1 and len(got.types) == 1:
+        (t,) = got.types
+        return t
+    return None
 
 
 def take_out_units(ctx: Context) -> list[Unit]:
     room = ctx.visibility.room
     out = []
     found = taken_out(ctx.facts.episode, ctx.extra["detail"])
-    for ctype, (ids, taken, steps) in sorted(found.items()):
-        if len(ids) == 1 and len(taken) == 1:
+    for ctype, got in sorted(found.items()):
+        t = _one_answer(got)
+        if t is not None:
             q = f"what did you take out of the {words_of_type(ctype)}?"
-            (t,) = taken
-            qa = QA("take_out", q, with_article(words_of_type(t)), (), (t,), min(steps))
+            qa = QA("take_out", q, with_article(words_of_type(t)), (), (t,), min(got.steps))
             out.append(Unit((room, q), "", (qa,)))
     if not out:
-        raise NoQuestion("nothing surely taken out of a container opened once")
+        raise NoQuestion("nothing surely taken out of a container opened once, or more than one object")
     return out
 
 
@@ -140,10 +164,13 @@ def check_take_out(r: dict[str, Any], c: CheckContext) -> str | None:
     if not m:
         return "question is not 'what did you take out of the <container>?'"
     hits = [v for ct, v in taken_out(c.facts.episode, c.detail).items() if words_of_type(ct) == m[1]]
-    if len(hits) != 1 or len(hits[0][0]) != 1 or len(hits[0][1]) != 1:
-        return "not one container instance with one type surely taken out of it"
-    (t,) = hits[0][1]
-    if list(r["objects"]) != [t] or r["high_idx"] != min(hits[0][2]):
+    if len(hits) == 1 and len(hits[0].objects) > 1:
+        return (f"{len(hits[0].objects)} objects came out of the {m[1]}: "
+                f"{', '.join(sorted(hits[0].objects))}; the question has no one answer")
+    t = _one_answer(hits[0]) if len(hits) == 1 else None
+    if t is None:
+        return "not one container instance with one object surely taken out of it"
+    if list(r["objects"]) != [t] or r["high_idx"] != min(hits[0].steps):
         return "objects or high_idx are not the type taken out and the step it was taken in"
     want = with_article(words_of_type(t))
     return None if r["answer"] == want else f"answer should be {want!r}"
