@@ -91,7 +91,8 @@ def test_scene_rows_carry_the_instances_and_the_model_version(report, work_dir):
 
 def test_containment_is_graded_and_trusted_types_hold_their_floor(report):
     """The containment table is in the report, and every type the replay trusts to hide what
-    it holds keeps its precision floor on both held-out splits (the v2 guess: drawers 0.11)."""
+    it holds keeps its precision floor on both held-out splits (the v2 guess: drawers 0.11) and
+    finds every object the expert took out of one (an object inside a shut fridge is never seen)."""
     from replay.containment import TRUSTED_CONTAINERS, TRUSTED_PRECISION
 
     c = report["containment"]
@@ -101,5 +102,6 @@ def test_containment_is_graded_and_trusted_types_hold_their_floor(report):
         for t in TRUSTED_CONTAINERS:
             m = c["table"][split][t]
             assert m["inferred"] >= 1 and m["precision"] >= TRUSTED_PRECISION, (split, t, m)
+            assert m["positives"] >= 1 and m["recall"] == 1.0, (split, t, m)
         for m in c["table"][split].values():
             assert m["correct"] <= m["inferred"] and m["found"] <= m["positives"]

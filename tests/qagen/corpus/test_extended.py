@@ -218,3 +218,56 @@ def test_the_newest_release_carries_these_rows(built):
     for s in m["shards"] + m["episode_shards"]:
         assert sha[(s["split"], s["path"])] == s["sha256"] == hashlib.sha256(
             (folder / s["path"]).read_bytes()).hexdigest(), s["path"]
+
+
+# Two rows releases/v6 carried that the raw trajectory contradicts: the only cup sits inside a
+# microwave the robot never opened (0.12 m above its base, deep at its back), yet it was counted
+# as seen; and a plate was "what you took out of the cabinet" after a glass bottle came out of it.
+CONTRADICTED = {"valid_seen": "trial_T20190906_180021_201134/count/00",
+                "valid_unseen": "trial_T20190908_015839_519239/take_out/00"}
+
+
+def _sha(p: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def test_validate_rejects_the_rows_the_trajectory_contradicts(built, replay_dir, tmp_path):
+    """Each of those rows put into the build in place of one of its type (so the counts the
+    manifest records still hold) and the shard re-sealed as a careful tamperer would: the files
+    agree with each other, and ``validate --replay`` flags exactly those two rows, each with why."""
+    import shutil
+
+    from qagen.plumbing.fileio import write_json
+
+    v6 = next((r for r in RELEASES if r.name == "v6"), None)
+    if v6 is None:
+        pytest.skip("releases/v6 is not here")
+    folder, _ = built
+    bad = tmp_path / "extended"
+    shutil.copytree(folder, bad)
+    m = read_json(bad / "manifest.json")
+    for split, qid in CONTRADICTED.items():
+        (payload,) = [r for r in pq.read_table(v6 / "extended" / split).to_pylist() if r["question_id"] == qid]
+        (sh,) = [s for s in m["shards"] if s["split"] == split]
+        table = pq.read_table(bad / sh["path"])
+        rows = table.to_pylist()
+        per_episode = Counter(r["episode_id"] for r in rows)
+        # the same id where the build has it, else a row of the type from an episode with others
+        out = next((i for i, r in enumerate(rows) if r["question_id"] == qid), None)
+        if out is None:
+            out = next(i for i, r in enumerate(rows) if r["qtype"] == payload["qtype"]
+                       and per_episode[r["episode_id"]] > 1 and r["episode_id"] != payload["episode_id"])
+        rows[out] = {k: payload[k] for k in table.column_names}
+        rows.sort(key=lambda r: r["question_id"])
+        pq.write_table(pa.Table.from_pylist(rows, schema=table.schema), bad / sh["path"])
+        sh["sha256"] = _sha(bad / sh["path"])
+    write_json(bad / "manifest.json", m)
+    assert validate(bad).ok, validate(bad).text()  # sealed: nothing in the files gives it away
+    report = validate(bad, replay=replay_dir)
+    assert report.n_problems == 2, report.text()
+    count, take = (next(p for p in report.problems if p.startswith(CONTRADICTED[s] + ": "))
+                   for s in ("valid_seen", "valid_unseen"))
+    assert "answer should be 0" in count or "no sure count" in count, count
+    assert "2 objects came out of the cabinet" in take and "Glassbottle|" in take, take
