@@ -186,10 +186,17 @@ def _score(qtype: str, fitted: dict[str, Any], rows: pd.DataFrame) -> dict[str, 
     return {b: (None if v is None else round(v, 4)) for b, v in acc.items()}
 
 
-def _chance(qtype: str, train: pd.DataFrame) -> float:
+def _chance(qtype: str, train: pd.DataFrame, rows: pd.DataFrame | None = None) -> float:
+    """A uniform guess's accuracy: among the two answers (yes/no, either/or), the type's train answers,
+    or for an object answer (``take_out``) among the answers train gives the row's own question
+    (what came out of a fridge is food: a guess knows the container), averaged over ``rows``."""
     if kind(qtype) in ("yes_no", "either_or"):
         return 0.5
-    return round(1.0 / max(train["answer"].nunique(), 1), 4)
+    overall = 1.0 / max(train["answer"].nunique(), 1)
+    if spec(qtype).answers != "object" or rows is None or rows.empty:
+        return round(overall, 4)
+    per = train.groupby("question")["answer"].nunique()
+    return round(float(np.mean([1.0 / per[q] if q in per.index else overall for q in rows["question"]])), 4)
 
 
 @with_release_types
@@ -254,9 +261,11 @@ def audit(
                 )
             extra = panels.score(q, kind(q), fitted_panels, rows, split, fitted["prior"])
             scene_seen = bool(set(rows["scene"]) & panels.train_scenes)
-            all_verdicts += verdicts(q, kind(q), entry["chance"], split, acc, extra, scene_seen)
+            chance = _chance(q, tr, rows)
+            all_verdicts += verdicts(q, kind(q), chance, split, acc, extra, scene_seen)
             entry["splits"][split] = {
                 "rows": len(rows),
+                "chance": chance,
                 "accuracy": acc,
                 "best": acc[best_name],
                 "best_baseline": best_name,

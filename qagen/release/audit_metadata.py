@@ -10,8 +10,12 @@ shows up.
 Two kinds of column:
 
 - *allowed*: a model may read them beside the question — the trailing index ``k`` of
-  ``question_id`` (``{episode_id}/{qtype}/{k:02d}``), how many rows of the type its episode has,
-  ``split`` and ``episode_id``. Their baselines must meet the audit's targets.
+  ``question_id`` (``{episode_id}/{qtype}/{k:02d}``), ``split`` and ``episode_id``. Their baselines
+  must meet the audit's targets.
+- *protocol*: what only the release's other question rows tell — how many rows of the type the
+  episode has (``n``, and ``k`` read against it). A question is posed alone (the tracks' inputs are
+  one question row and its episode's rows), so these are reported: they measure what a model that
+  read the whole file would gain (``n`` follows the plan's length).
 - *annotation*: answer- or plan-derived (``task_path``, ``scene``, ``task_type``, ``category``,
   ``objects``, ``high_idx``, ``annotation_idx``, ``evidence_states``), for analysis only; their
   baselines are reported so a reader sees why a model must not get them.
@@ -26,10 +30,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-ALLOWED = ("question_index", "type_rows_in_episode", "split", "episode_id")
+ALLOWED = ("question_index", "split", "episode_id")
+PROTOCOL = ("type_rows_in_episode",)
 ANNOTATIONS = ("task_path", "scene", "task_type", "category", "objects", "high_idx", "annotation_idx",
                "evidence_states")
-METADATA_COLUMNS = ALLOWED + ANNOTATIONS
+METADATA_COLUMNS = ALLOWED + PROTOCOL + ANNOTATIONS
 # What the panel reads of a split (beside the audit's own columns), where the release has it.
 READ_COLUMNS = ("question_id", "split", "episode_id", "task_path", "task_type", "category", "objects",
                 "high_idx", "annotation_idx", "evidence_states")
@@ -58,14 +63,14 @@ def _match(col_words: list[frozenset[str]], df: pd.DataFrame, kind: str) -> list
 
 def _rules(column: str, df: pd.DataFrame, kind: str, state_words: Callable | None) -> dict[str, list]:
     """Rule name → key per row of ``df`` for one column (no rule: the release lacks the column)."""
-    if column == "question_index":
+    if column in ("question_index", "type_rows_in_episode"):
         k = [int(str(q).rsplit("/", 1)[-1]) if str(q).rsplit("/", 1)[-1].isdigit() else -1
              for q in df["question_id"]]
+        if column == "question_index":
+            return {"k": k}
         n = df.groupby(["episode_id", "qtype"])["qtype"].transform("size").tolist()
-        return {"k": k, "k of n": list(zip(k, n, strict=True)),
+        return {"n": n, "k of n": list(zip(k, n, strict=True)),
                 "k is last": [a == b - 1 for a, b in zip(k, n, strict=True)]}
-    if column == "type_rows_in_episode":
-        return {"n": df.groupby(["episode_id", "qtype"])["qtype"].transform("size").tolist()}
     if column not in df:
         return {}
     values = df[column].tolist()

@@ -142,8 +142,9 @@ def _f(v: float | None) -> str:
 def panels_markdown(result: dict[str, Any], qtypes: list[str]) -> str:
     """The metadata and memory panels as Markdown tables, and the verdicts that fail."""
     lines = ["Metadata panel: the best rule of each column beside the question (fitted on train; "
-             "*allowed* columns are ones a model may read, and must meet the type's target; the others "
-             "are annotations, reported).", ""]
+             "*allowed* columns are ones a model may read, and must meet the type's target; "
+             "`type_rows_in_episode` is what only the release's other question rows tell, which no track "
+             "reads, as a question is posed alone; the others are annotations; both reported).", ""]
     cols = [c for c in METADATA_COLUMNS
             if any(c in s.get("metadata", {}) for q in qtypes
                    for s in result["qtypes"][q]["splits"].values())]

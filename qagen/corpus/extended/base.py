@@ -37,7 +37,7 @@ class Unit(NamedTuple):
 class ExtendedType:
     record: QType  # the type's record, generator (every sure candidate, unbalanced) and check
     units: Callable[[Context], list[Unit]]
-    classes: tuple[str, ...] | None  # the answer classes balanced per key; None: open answers, not balanced
+    classes: tuple[str, ...] | None  # the answer classes balanced per key; None: open answers, each key's own
 
     @property
     def name(self) -> str:
@@ -59,16 +59,21 @@ def select(units: list[tuple[int, Unit]], classes: tuple[str, ...] | None, cap: 
     """The (episode index, QA) kept of a split's ``(episode index, unit)``: per key, groups of one
     unit of every class (units of the same class in random order), a group kept while none of its
     episodes has ``cap`` rows of the type yet; keys in random order so the cap favours none.
-    With ``classes`` None (open answers) every unit is kept up to the cap."""
+    With ``classes`` None (open answers) the classes of a key are the answers its units have: a key
+    keeps as many rows of each answer, so neither the key (the question, the room) nor a prior over
+    answers tells which (measured on releases/v6's take_out, kept unbalanced: the train majority of
+    the question answered 0.185 of valid_unseen, three times a uniform guess among its answers)."""
     by_key: dict[Hashable, dict[str, list[tuple[int, Unit]]]] = defaultdict(lambda: defaultdict(list))
     for e, u in units:
-        by_key[u.key][u.answer if classes is not None else ""].append((e, u))
+        by_key[u.key][u.answer].append((e, u))
     keys = sorted(by_key, key=repr)
     used: Counter[int] = Counter()
     kept: list[tuple[int, QA]] = []
     for ki in rng.permutation(len(keys)).tolist():
         groups = by_key[keys[ki]]
-        lists = [groups.get(c, []) for c in (classes or ("",))]
+        if classes is None and len(groups) < 2:
+            continue  # one answer only: the question would tell it
+        lists = [groups.get(c, []) for c in (classes or sorted(groups))]
         lists = [[lst[i] for i in rng.permutation(len(lst)).tolist()] for lst in lists]
         for group in zip(*lists, strict=False):
             need: Counter[int] = Counter()

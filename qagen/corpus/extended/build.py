@@ -13,7 +13,7 @@ rebuild of this folder gives the same bytes here.
 
 from __future__ import annotations
 
-from collections import Counter
+import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -73,7 +73,10 @@ def split_rows(replay: Path, split: str, priors: Priors, seed: int, progress: bo
             per_episode.setdefault(e, []).append(q)
         for e, qs in sorted(per_episode.items()):
             ep = se.usable[e].episode
-            qs.sort(key=lambda q: (q.question, q.answer))
+            # numbered in a seeded order that knows nothing of the answer: sorted by (question,
+            # answer), k told the answer of a type with few rows per episode (object states: k of n
+            # gave 0.62 on valid_seen)
+            qs.sort(key=lambda q: hashlib.sha256(f"{seed}:{ep.episode_id}:{q.question}".encode()).digest())
             ev = EvidenceContext(se.usable[e].facts, se.states[ep.episode_id])
             rows += [row_dict(ep, q, k, t.record.evidence_states(q, ev)) for k, q in enumerate(qs)]
     table = sort_by_question_id(pa.Table.from_pylist(rows, schema=QA_ARROW_SCHEMA))
@@ -129,10 +132,6 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
     if (Path(out) / "manifest.json").is_file():  # a release of the nine types: it carries this config
         record_config(out, CONFIG)
     return manifest
-
-
-def type_counts(table: pa.Table) -> dict[str, int]:
-    return dict(sorted(Counter(table.column("qtype").to_pylist()).items()))
 
 
 __all__ = ["EXTENDED_VERSION", "SPLITS", "build_extended", "split_rows"]

@@ -153,7 +153,7 @@ def take_out_units(ctx: Context) -> list[Unit]:
         if t is not None:
             q = f"what did you take out of the {words_of_type(ctype)}?"
             qa = QA("take_out", q, with_article(words_of_type(t)), (), (t,), min(got.steps))
-            out.append(Unit((room, q), "", (qa,)))
+            out.append(Unit((room, q), qa.answer, (qa,)))
     if not out:
         raise NoQuestion("nothing surely taken out of a container opened once, or more than one object")
     return out

@@ -26,6 +26,8 @@ from qagen.plumbing.rooms import room_type
 from qagen.release.stats import read_split
 from qagen.release.validate import Report, validate
 
+from ..shard_edit import read_rows, reseal, write_rows
+
 ROOT = Path(__file__).parents[3]
 # The replay of the valid splits (`replay --splits valid_seen,valid_unseen --out build/replay`).
 REPLAY = Path(os.environ.get("QAGEN_REPLAY", ROOT / "build" / "replay"))
@@ -50,8 +52,14 @@ def test_select_keeps_one_unit_of_every_class_per_key_within_the_cap():
     for seed in range(20):  # key k always keeps one group: episode 2's "no" and one of the "yes"
         kept = select(units, ("yes", "no"), 3, np.random.default_rng(seed))
         assert sum(q.question.startswith("k ") for _, q in kept) == 2
-    # open answers: the cap only (episode 4 keeps one of its two 2-row units)
-    assert len(select(units, None, 2, np.random.default_rng(0))) == 8
+    # open answers: each key's own answers are its classes, as many rows of each (key j, one
+    # answer only, keeps none; key k one "yes" and one "no"; key m one group of each within the cap)
+    for seed in range(20):
+        kept = select(units, None, 2, np.random.default_rng(seed))
+        by = Counter((q.question.split()[0], q.answer) for _, q in kept)
+        assert len(kept) > 0 and not any(k == "j" for k, _ in by)
+        for key in {k for k, _ in by}:
+            assert by[(key, "yes")] == by[(key, "no")], (seed, by)
 
 
 def test_order_shape_and_text_implied_pairs():
@@ -243,19 +251,11 @@ CONTRADICTED = {"valid_seen": "trial_T20190906_180021_201134/count/00",
                 "valid_unseen": "trial_T20190908_015839_519239/take_out/00"}
 
 
-def _sha(p: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(p.read_bytes()).hexdigest()
-
-
 def test_validate_rejects_the_rows_the_trajectory_contradicts(built, replay_dir, tmp_path):
     """Each of those rows put into the build in place of one of its type (so the counts the
     manifest records still hold) and the shard re-sealed as a careful tamperer would: the files
     agree with each other, and ``validate --replay`` flags exactly those two rows, each with why."""
     import shutil
-
-    from qagen.plumbing.fileio import write_json
 
     v6 = next((r for r in RELEASES if r.name == "v6"), None)
     if v6 is None:
@@ -267,19 +267,17 @@ def test_validate_rejects_the_rows_the_trajectory_contradicts(built, replay_dir,
     for split, qid in CONTRADICTED.items():
         (payload,) = [r for r in pq.read_table(v6 / "extended" / split).to_pylist() if r["question_id"] == qid]
         (sh,) = [s for s in m["shards"] if s["split"] == split]
-        table = pq.read_table(bad / sh["path"])
-        rows = table.to_pylist()
+        rows = read_rows(bad, sh["path"])
         per_episode = Counter(r["episode_id"] for r in rows)
         # the same id where the build has it, else a row of the type from an episode with others
         out = next((i for i, r in enumerate(rows) if r["question_id"] == qid), None)
         if out is None:
             out = next(i for i, r in enumerate(rows) if r["qtype"] == payload["qtype"]
                        and per_episode[r["episode_id"]] > 1 and r["episode_id"] != payload["episode_id"])
-        rows[out] = {k: payload[k] for k in table.column_names}
+        rows[out] = {k: payload[k] for k in rows[out]}
         rows.sort(key=lambda r: r["question_id"])
-        pq.write_table(pa.Table.from_pylist(rows, schema=table.schema), bad / sh["path"])
-        sh["sha256"] = _sha(bad / sh["path"])
-    write_json(bad / "manifest.json", m)
+        write_rows(bad, rows, sh["path"])
+    reseal(bad)
     assert validate(bad).ok, validate(bad).text()  # sealed: nothing in the files gives it away
     report = validate(bad, replay=replay_dir)
     assert report.n_problems == 2, report.text()
