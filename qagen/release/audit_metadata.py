@@ -38,6 +38,12 @@ METADATA_COLUMNS = ALLOWED + PROTOCOL + ANNOTATIONS
 # What the panel reads of a split (beside the audit's own columns), where the release has it.
 READ_COLUMNS = ("question_id", "split", "episode_id", "task_path", "task_type", "category", "objects",
                 "high_idx", "annotation_idx", "evidence_states")
+# Train rows a key of an allowed column needs before its baseline answers by it (else it answers as
+# without the key): whether a key carries information is the question there, and a key seen once or
+# twice tells only noise (a seeded, answer-blind k reached 0.45 to 0.58 on valid_unseen's 336 order
+# yes/no rows over eight seeds without it). Annotation columns are fitted on every key: their panel
+# shows the most a model reading them could take.
+MIN_SUPPORT = 10
 _STOP = frozenset("a an the did you do of to in on or and which what how many had before after first "
                   "then is it".split())
 _WORD = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
@@ -98,8 +104,10 @@ def _labels(df: pd.DataFrame, kind: str) -> np.ndarray:
     return np.where(answers == first, "first", "second").astype(object)
 
 
-def _majority(keys: list, labels: np.ndarray) -> dict:
+def _majority(keys: list, labels: np.ndarray, support: int = 1) -> dict:
+    """Key → its majority train label, for keys with at least ``support`` train rows."""
     n = pd.DataFrame({"k": keys, "a": labels}).groupby(["k", "a"], sort=False).size().reset_index(name="n")
+    n = n[n.groupby("k", sort=False)["n"].transform("sum") >= support]
     n["s"] = n["a"].astype(str)
     n = n.sort_values(["n", "s"], ascending=[False, True], kind="stable").drop_duplicates("k")
     return dict(zip(n["k"], n["a"], strict=True))
@@ -124,11 +132,12 @@ def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: st
         fit_rules = _rules(column, train, kind, sw.get("train"))
         ev_rules = _rules(column, rows, kind, sw.get("eval"))
         acc: dict[str, float] = {}
+        support = MIN_SUPPORT if column in ALLOWED else 1
         for name, keys in fit_rules.items():
             keys, ev_keys = _hashable(keys), _hashable(ev_rules[name])
-            alone = _majority(keys, train_labels)
+            alone = _majority(keys, train_labels, support)
             pred = np.array([alone.get(k, fallback) for k in ev_keys], dtype=object)
-            with_q = _majority(list(zip(keys, train["question"], strict=True)), train_labels)
+            with_q = _majority(list(zip(keys, train["question"], strict=True)), train_labels, support)
             pred_q = np.array([with_q.get((k, q), p) for k, q, p in zip(ev_keys, rows["question"], pred,
                                                                             strict=True)], dtype=object)
             for label, p in ((name, pred), (f"{name} + question", pred_q)):
