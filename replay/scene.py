@@ -16,9 +16,11 @@ meets the receptacle's top, inside a container at its centre); open/close change
 container hides; slicing replaces an object by its slices, where the calibration puts them.
 Which objects start inside a closed container is not recorded by ALFRED: an object whose
 position lies within a container's interior (``Fridge, Cabinet, Drawer, Microwave, Safe, Box``)
-starts inside the nearest one. A static container's interior is the box fitted on ALFRED's
-expert pickups in the container's own frame (``replay.containment``: an object resting on a
-dresser's top is not in its drawers); a type without a fit keeps its volume. An object the plan
+starts inside it: a trusted one where interiors overlap (a cabinet above a fridge), else the
+nearest. A static container's interior is the box fitted on ALFRED's expert pickups in the
+container's own frame (``replay.containment``: an object resting on a dresser's top is not in
+its drawers; a trusted type's spans every object taken out of one); a type without a fit keeps
+its volume. An object the plan
 picks up while its inferred container is closed was never inside (the expert picks up only what
 it sees). Every container starts closed, as AI2-THOR's scenes do.
 
