@@ -9,12 +9,13 @@ fitted here on train; a type with too little evidence keeps its hand volume.
 The evidence is ALFRED's expert, which picks up only what it sees: its first ``PickupObject``
 of an object made while a container it opened where it stands is still open says the object
 was in the last such container; one made with none open there says it was in none (a fridge
-left open while the agent walks to a counter is not where the knife it picks up came from). ``pickup_evidence`` collects
-those pickups with the inference run *without* the pickup correction (which would otherwise
-grade itself), ``containment_table`` turns them into precision and recall per container type
-and split, and a container type is *trusted* to hide what it holds only where that precision
-is at least ``TRUSTED_PRECISION`` on train and on both validation splits
-(``TRUSTED_CONTAINERS``, held by the fidelity tests against the real data). The model
+left open while the agent walks to a counter is not where the knife it picks up came from).
+``pickup_evidence`` collects those pickups with the inference run *without* the pickup
+correction (which would otherwise grade itself), ``containment_table`` turns them into
+precision and recall per container type and split, and a container type is *trusted* to
+hide what it holds only where that precision is at least ``TRUSTED_PRECISION`` on train and on
+both validation splits (``TRUSTED_CONTAINERS``, held by the fidelity tests against the real
+data). The model
 itself (the fitted interiors and the trusted types) lives in ``replay.objects``, which the
 scene reads; this module measures it.
 """
@@ -55,8 +56,9 @@ SPLITS = ("train", "valid_seen", "valid_unseen")
 def pickup_evidence(ep: Episode, layout: SceneLayout) -> list[dict[str, Any]]:
     """One row per first pickup of an object the scene places: the container the inference puts
     it in (uncorrected; None: none), the containers opened where the agent stands and open when
-    it was picked up (the last one opened is where the expert took it from), and the object's position in the frame of every
-    hiding container of the scene near it (what the interior fit reads)."""
+    it was picked up (the last one opened is where the expert took it from), and the object's
+    position in the frame of every hiding container of the scene near it (what the interior fit
+    reads)."""
     from .geometry import follow_poses
     from .scene import SceneState
 
@@ -91,7 +93,8 @@ def fit_interiors(rows: list[dict[str, Any]]) -> dict[str, Any]:
         if len(pts) < INTERIOR_MIN_N:
             continue
         a = np.array(pts)
-        q, m = (TRUSTED_QUANTILE, TRUSTED_MARGIN) if t in TRUSTED_CONTAINERS else (INTERIOR_QUANTILE, INTERIOR_MARGIN)
+        trusted = t in TRUSTED_CONTAINERS
+        q, m = (TRUSTED_QUANTILE, TRUSTED_MARGIN) if trusted else (INTERIOR_QUANTILE, INTERIOR_MARGIN)
         lo = np.percentile(a, q, axis=0) - m
         hi = np.percentile(a, 100 - q, axis=0) + m
         # rounded outwards, so that the written box still holds every point it was fitted on

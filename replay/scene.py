@@ -176,7 +176,8 @@ class SceneState:
         trusted = np.array([b.type in TRUSTED_CONTAINERS for b in boxes])
         for m in np.flatnonzero(np.isfinite(dist).any(axis=1)):
             held = np.isfinite(dist[m]) & trusted
-            o, box = movable[m], boxes[int(np.argmin(np.where(held, dist[m], np.inf) if held.any() else dist[m]))]
+            row = np.where(held, dist[m], np.inf) if held.any() else dist[m]
+            o, box = movable[m], boxes[int(np.argmin(row))]
             o.container = o.parent = box.oid
             box.children.append(o.oid)
 

@@ -156,7 +156,8 @@ def test_a_trusted_interior_spans_every_pickup_from_it_and_an_untrusted_one_cuts
 
 
 CABINET_ABOVE = "Cabinet|+00.00|+02.00|+01.00"  # its interior reaches down into the fridge's top shelf
-FRIDGE_AND_CABINET = SceneLayout("FloorPlan7", ("Fridge", "Cabinet", "Tomato"), {FRIDGE: POSE, CABINET_ABOVE: POSE})
+FRIDGE_AND_CABINET = SceneLayout("FloorPlan7", ("Fridge", "Cabinet", "Tomato"),
+                                 {FRIDGE: POSE, CABINET_ABOVE: POSE})
 
 
 def test_an_object_in_a_fridge_and_in_the_cabinet_above_it_is_in_the_fridge():
@@ -168,6 +169,7 @@ def test_an_object_in_a_fridge_and_in_the_cabinet_above_it_is_in_the_fridge():
     lows = [low("LookDown", 0), low("OpenObject", 0, CABINET_ABOVE), low("LookUp", 0), low("LookUp", 0)]
     rep = _replay([_pose("Tomato_1", 0.0, 1.5, 1.0)], lows, FRIDGE_AND_CABINET)
     assert all(tomato not in s.visible_object_ids and tomato not in s.near_object_ids for s in rep.states)
-    (r,) = [r for r in pickup_evidence(episode([low("OpenObject", 0, FRIDGE), low("PickupObject", 0, tomato)],
-                                                poses=[_pose("Tomato_1", 0.0, 1.5, 1.0)]), FRIDGE_AND_CABINET)]
+    taken = episode([low("OpenObject", 0, FRIDGE), low("PickupObject", 0, tomato)],
+                    poses=[_pose("Tomato_1", 0.0, 1.5, 1.0)])
+    (r,) = pickup_evidence(taken, FRIDGE_AND_CABINET)
     assert r["inferred"] == FRIDGE

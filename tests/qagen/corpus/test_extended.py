@@ -249,7 +249,8 @@ def test_validate_rejects_the_rows_the_trajectory_contradicts(built, replay_dir,
     shutil.copytree(folder, bad)
     m = read_json(bad / "manifest.json")
     for split, qid in CONTRADICTED.items():
-        (payload,) = [r for r in pq.read_table(v6 / "extended" / split).to_pylist() if r["question_id"] == qid]
+        (payload,) = [r for r in pq.read_table(v6 / "extended" / split).to_pylist()
+                      if r["question_id"] == qid]
         (sh,) = [s for s in m["shards"] if s["split"] == split]
         table = pq.read_table(bad / sh["path"])
         rows = table.to_pylist()
@@ -271,3 +272,33 @@ def test_validate_rejects_the_rows_the_trajectory_contradicts(built, replay_dir,
                    for s in ("valid_seen", "valid_unseen"))
     assert "answer should be 0" in count or "no sure count" in count, count
     assert "2 objects came out of the cabinet" in take and "Glassbottle|" in take, take
+
+
+def test_take_out_counts_every_object_that_came_out_not_only_those_the_replay_saw():
+    """A glass bottle taken out of the cabinet the replay already had in view (its containment was
+    missed) still came out of it: "what did you take out of the cabinet?" has no one answer, so
+    it is not asked. A knife picked up after walking away from an open fridge did not come out."""
+    from types import SimpleNamespace as NS
+
+    from qagen.corpus.extended.object_states import _one_answer, taken_out
+
+    cab, fridge = "Cabinet|+01.00|+01.70|-02.00", "Fridge|+00.00|+00.00|+01.00"
+    bottle, plate = "Glassbottle|+01.15|+01.67|-01.89", "Plate|+01.10|+01.67|-02.17"
+    apple, knife = "Apple|+00.00|+00.90|+01.00", "Knife|+01.00|+00.91|-00.20"
+
+    def la(idx, action, oid, high=0):
+        return NS(idx=idx, action=action, object_id=oid, high_idx=high)
+
+    lows = [la(10, "OpenObject", cab), la(11, "PickupObject", bottle, 1), la(12, "CloseObject", cab),
+            la(20, "OpenObject", cab, 3), la(21, "PickupObject", plate, 3), la(22, "CloseObject", cab, 3),
+            la(30, "OpenObject", fridge, 5), la(31, "PutObject", apple, 5), la(40, "PickupObject", knife, 6)]
+    visible = [frozenset()] * 41
+    visible[10] = visible[11] = frozenset({bottle})  # in view before the opening: the replay missed it
+    visible[21] = frozenset({plate})
+    visible[40] = frozenset({knife})
+    got = taken_out(NS(low_actions=lows), NS(visible=visible))
+    assert got["Cabinet"].objects == {bottle, plate} and got["Cabinet"].types == {"Plate"}
+    assert _one_answer(got["Cabinet"]) is None  # the replay alone would have answered "a plate"
+    assert got["Fridge"].objects == set()  # the knife came from the counter, the fridge open behind
+    one = taken_out(NS(low_actions=lows[3:6]), NS(visible=visible))
+    assert _one_answer(one["Cabinet"]) == "Plate" and one["Cabinet"].steps == {3}
