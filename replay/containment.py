@@ -46,9 +46,9 @@ INTERIOR_QUANTILE = 1.0
 INTERIOR_MARGIN = 0.03
 # A trusted container keeps what it holds from counting as seen or near, so its interior must hold
 # every object the expert took out of one: the whole span of train's pickups (no tail cut), widened
-# only by the uncertainty of the container's position, which its objectId gives to 0.01 m.
+# as every interior is, so that it holds all the untrimmed fit held and more.
 TRUSTED_QUANTILE = 0.0
-TRUSTED_MARGIN = 0.005
+TRUSTED_MARGIN = INTERIOR_MARGIN
 INTERIOR_MIN_N = 10  # fewer pickups than this: the type keeps its hand volume
 SPLITS = ("train", "valid_seen", "valid_unseen")
 

@@ -9,6 +9,7 @@ import pytest
 from qagen.corpus.visibility import SURELY_SEEN, SURELY_UNSEEN, UNCERTAIN, Visibility
 from replay.base import SceneLayout
 from replay.containment import (
+    INTERIOR_MARGIN,
     TRUSTED_CONTAINERS,
     containment_table,
     fit_interiors,
@@ -150,8 +151,8 @@ def test_a_trusted_interior_spans_every_pickup_from_it_and_an_untrusted_one_cuts
     rows = [_row("train", None, [f], {f: [0.0, y, 0.0]}) for y in ys]
     rows += [_row("train", None, [c], {c: [0.0, -y, 0.0]}) for y in ys]
     fit = fit_interiors(rows)["types"]
-    assert fit["Fridge"]["high"][1] == pytest.approx(1.9 + 0.005, abs=1e-4)  # every pickup held
-    assert fit["Fridge"]["low"][1] == pytest.approx(0.3 - 0.005, abs=1e-4)
+    assert fit["Fridge"]["high"][1] == pytest.approx(1.9 + INTERIOR_MARGIN, abs=1e-4)  # every pickup held
+    assert fit["Fridge"]["low"][1] == pytest.approx(0.3 - INTERIOR_MARGIN, abs=1e-4)
     assert fit["Cabinet"]["low"][1] > -1.9  # untrusted: the 1 % tail is cut
 
 
