@@ -40,7 +40,8 @@ from . import CONFIG, NAMES, TYPES, known
 from .base import select
 from .detail import load_details
 
-EXTENDED_VERSION = "1.0"
+# The extended types' rules; 1.1: take_out only where exactly one object came out of the container type
+EXTENDED_VERSION = "1.1"
 SPLITS = ("train", "valid_seen", "valid_unseen")
 
 
