@@ -9,6 +9,7 @@ import pytest
 from qagen.corpus.visibility import SURELY_SEEN, SURELY_UNSEEN, UNCERTAIN, Visibility
 from replay.base import SceneLayout
 from replay.containment import (
+    INTERIOR_MARGIN,
     TRUSTED_CONTAINERS,
     containment_table,
     fit_interiors,
@@ -150,13 +151,14 @@ def test_a_trusted_interior_spans_every_pickup_from_it_and_an_untrusted_one_cuts
     rows = [_row("train", None, [f], {f: [0.0, y, 0.0]}) for y in ys]
     rows += [_row("train", None, [c], {c: [0.0, -y, 0.0]}) for y in ys]
     fit = fit_interiors(rows)["types"]
-    assert fit["Fridge"]["high"][1] == pytest.approx(1.9 + 0.005, abs=1e-4)  # every pickup held
-    assert fit["Fridge"]["low"][1] == pytest.approx(0.3 - 0.005, abs=1e-4)
+    assert fit["Fridge"]["high"][1] == pytest.approx(1.9 + INTERIOR_MARGIN, abs=1e-4)  # every pickup held
+    assert fit["Fridge"]["low"][1] == pytest.approx(0.3 - INTERIOR_MARGIN, abs=1e-4)
     assert fit["Cabinet"]["low"][1] > -1.9  # untrusted: the 1 % tail is cut
 
 
 CABINET_ABOVE = "Cabinet|+00.00|+02.00|+01.00"  # its interior reaches down into the fridge's top shelf
-FRIDGE_AND_CABINET = SceneLayout("FloorPlan7", ("Fridge", "Cabinet", "Tomato"), {FRIDGE: POSE, CABINET_ABOVE: POSE})
+FRIDGE_AND_CABINET = SceneLayout("FloorPlan7", ("Fridge", "Cabinet", "Tomato"),
+                                 {FRIDGE: POSE, CABINET_ABOVE: POSE})
 
 
 def test_an_object_in_a_fridge_and_in_the_cabinet_above_it_is_in_the_fridge():
@@ -168,6 +170,7 @@ def test_an_object_in_a_fridge_and_in_the_cabinet_above_it_is_in_the_fridge():
     lows = [low("LookDown", 0), low("OpenObject", 0, CABINET_ABOVE), low("LookUp", 0), low("LookUp", 0)]
     rep = _replay([_pose("Tomato_1", 0.0, 1.5, 1.0)], lows, FRIDGE_AND_CABINET)
     assert all(tomato not in s.visible_object_ids and tomato not in s.near_object_ids for s in rep.states)
-    (r,) = [r for r in pickup_evidence(episode([low("OpenObject", 0, FRIDGE), low("PickupObject", 0, tomato)],
-                                                poses=[_pose("Tomato_1", 0.0, 1.5, 1.0)]), FRIDGE_AND_CABINET)]
+    taken = episode([low("OpenObject", 0, FRIDGE), low("PickupObject", 0, tomato)],
+                    poses=[_pose("Tomato_1", 0.0, 1.5, 1.0)])
+    (r,) = pickup_evidence(taken, FRIDGE_AND_CABINET)
     assert r["inferred"] == FRIDGE
