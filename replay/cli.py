@@ -110,6 +110,9 @@ def replay(
     from qagen.plumbing import progress
 
     progress.set_quiet(quiet)
+    from qagen.sources.replay_tables import scenes_path
+
+    from .quarantine import quarantined, summary
     from .run import run_replay
 
     opts: dict = {
@@ -131,6 +134,9 @@ def replay(
             f"{split}: {c['ok']} ok, {c['quarantined']} quarantined, {c['states']} states "
             f"({run['replayed']} replayed, {run['reused']} reused) — backend {m['backend'][split]}"
         )
+        rest = f"every reason: column reason of {scenes_path(out, split)}"
+        for line in summary(quarantined(out, split), rest_in=rest):
+            typer.echo(f"  {line}")
     typer.echo(f"wrote {out}/states, {out}/scenes, {out}/manifest.json")
 
 
@@ -138,20 +144,33 @@ def replay(
 def report(
     replay_dir: Path = typer.Argument(..., help="a folder written by `replay --out`"),
     alfred: Path = typer.Option(None, help="ALFRED data, for the receptacle-pose check (else $ALFRED_DATA)"),
+    source: str = typer.Option(
+        None, help="episode source the replay was made from, for the scenes' layouts: plain:PATH, "
+        "alfred:PATH or a path (default: ALFRED, where it knows the replayed scenes)"
+    ),
 ) -> None:
-    """Fidelity of a replay against what ALFRED recorded; writes report.md and report.json there.
+    """Fidelity of a replay against what its source recorded (ALFRED's planner poses and boxes, a
+    plain file's where it has them); writes report.md and report.json there.
 
     \b
     Example:
       replay report build/replay
+      replay report build/replay-plain --source plain:build/episodes.jsonl
     """
+    from qagen.sources.registry import one_source, source_path
+
     from .report import ReplayMissing, fidelity_report, render_markdown
+
+    spec = one_source(source, alfred)
+    where = source_path(spec)
+    if where is not None and not where.exists():
+        raise DataError(f"{'--alfred' if alfred is not None else '--source'} {where}: no such file or folder")
 
     for folder in ("states", "scenes", "episodes"):  # a truncated table: named, before any work
         for p in sorted((replay_dir / folder).glob("*.parquet")):
             check_parquet(p)
     try:
-        rep = fidelity_report(replay_dir, alfred=alfred)
+        rep = fidelity_report(replay_dir, source=spec)
     except ReplayMissing as e:
         _fail(str(e))
     typer.echo(render_markdown(rep))

@@ -1,13 +1,16 @@
-"""``replay report``: how well a replay agrees with what ALFRED itself recorded.
+"""``replay report``: how well a replay agrees with what its episode source recorded (ALFRED's
+planner poses, boxes and layouts; a plain source's where its lines carry them). A measure whose
+records the source lacks is n/a, never a failure.
 
 Per split and backend:
 
-- GotoLocation end poses versus the planner's ``loc|x|z|rot|horizon`` (floor 99.5 %);
+- GotoLocation end poses versus the planner's ``loc|x|z|rot|horizon``, where the plan step records
+  one (floor 99.5 %);
 - the target of every interaction low action visible in the state it runs from (floor 97 %);
 - pickup targets projected into the frame versus the ``bbox`` ALFRED recorded: the first pickup of
   each episode inside the box ± 5 px (floor 90 %), median centre error over all pickups (< 10 px);
-- each receptacle visible from its ``-openable.json`` pose (floor 95 %; geometry model only: the
-  simulator backends' tables do not hold those poses);
+- each receptacle visible from the pose the scene's layout gives (ALFRED: ``-openable.json``;
+  floor 95 %; geometry model only: the simulator backends' tables do not hold those poses);
 - the distribution of distinct types seen per episode, and of objects visible per state;
 - the calibration evidence: every interaction's ``target_bbox`` against the box ALFRED recorded —
   median IoU, width and height ratio (ours / recorded) and centre error, overall, for movable and
@@ -18,6 +21,7 @@ Per split and backend:
 
 from __future__ import annotations
 
+import re
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -26,9 +30,10 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from qagen.plumbing.fileio import read_json, write_bytes, write_json
-from qagen.sources.alfred import AlfredNotFound, AlfredSource
+from qagen.sources.base import EpisodeSource, SourceNotFound
 from qagen.sources.episode import INTERACT_ACTIONS
 from qagen.sources.ingest import read_episodes
+from qagen.sources.registry import one_source, open_source
 from qagen.sources.replay_tables import episodes_path, scenes_path, states_path
 
 from .base import object_type
@@ -47,6 +52,9 @@ MIN_MEDIAN_IOU = 0.55  # overall and for movable targets (not cut by the frame e
 MIN_TYPE_IOU, MIN_TYPE_N = 0.30, 20  # every movable type with that many interactions
 
 
+_LOCATION = re.compile(r"[^|]*(\|-?\d+){3}\|-?\d+(\.\d*)?")
+
+
 class ReplayMissing(FileNotFoundError):
     """The folder is not a replay output."""
 
@@ -62,7 +70,7 @@ def _rate(hits: int, total: int) -> float | None:
     return hits / total if total else None
 
 
-def _split_report(out: Path, split: str, src: AlfredSource | None) -> dict[str, dict[str, Any]]:
+def _split_report(out: Path, split: str, src: EpisodeSource | None) -> dict[str, dict[str, Any]]:
     """The split's measures per backend (a replay may mix backends over its scenes)."""
     scenes, st, by_ep, episodes = _read_split(out, split)
     groups: dict[str, list[dict]] = defaultdict(list)
@@ -106,7 +114,7 @@ def _read_split(out: Path, split: str) -> tuple[list[dict], dict[str, list], dic
 
 
 def _backend_report(backend: str, rows: list[dict], st: dict[str, list], by_ep: dict[str, list[int]],
-                    episodes: dict, src: AlfredSource | None) -> dict[str, Any]:
+                    episodes: dict, src: EpisodeSource | None) -> dict[str, Any]:
     """Every measure of the episodes one backend replayed, and which floors they pass."""
     c: dict[str, int] = defaultdict(int)
     errs: list[float] = []
@@ -140,15 +148,17 @@ def _backend_report(backend: str, rows: list[dict], st: dict[str, list], by_ep: 
 
 
 def _check_gotos(ep, idx: list[int], st: dict[str, list], c: dict[str, int]) -> None:
-    """Counts the GotoLocation steps whose end pose is the planner's ``loc|x|z|rot|horizon``."""
+    """Counts the GotoLocation steps whose end pose is the planner's ``loc|x|z|rot|horizon``
+    (a step whose planner records no such location is not counted: a plain source need not)."""
     last_low: dict[int, int] = {}
     for la in ep.low_actions:
         last_low[la.high_idx] = la.idx
     for h in ep.steps:
-        if h.action != "GotoLocation" or h.high_idx not in last_low:
+        loc = h.planner.get("location") if isinstance(h.planner, dict) else None
+        if h.action != "GotoLocation" or h.high_idx not in last_low or not _is_location(loc):
             continue
         i = idx[last_low[h.high_idx] + 1]
-        _, gx, gz, gr, gh = h.planner["location"].split("|")
+        _, gx, gz, gr, gh = loc.split("|")
         ok = (
             abs(st["x"][i] - int(gx) * 0.25) < 1e-6
             and abs(st["z"][i] - int(gz) * 0.25) < 1e-6
@@ -157,6 +167,11 @@ def _check_gotos(ep, idx: list[int], st: dict[str, list], c: dict[str, int]) -> 
         )
         c["goto_total"] += 1
         c["goto_ok"] += ok
+
+
+def _is_location(loc: Any) -> bool:
+    """ALFRED's ``loc|x|z|rot|horizon``: grid cells, quarter turns and a horizon in degrees."""
+    return isinstance(loc, str) and _LOCATION.fullmatch(loc) is not None
 
 
 def _check_interactions(ep, idx: list[int], st: dict[str, list], c: dict[str, int], errs: list[float],
@@ -281,17 +296,19 @@ def _box_stats(ours: np.ndarray, rec: np.ndarray) -> dict[str, Any]:
 
 
 def fidelity_report(
-    out_dir: str | Path, alfred: str | Path | AlfredSource | None = None, write: bool = True
+    out_dir: str | Path, alfred: Any = None, write: bool = True, source: Any = None
 ) -> dict[str, Any]:
-    """Compute the fidelity report of a replay folder; writes ``report.json`` and ``report.md`` there."""
+    """Compute the fidelity report of a replay folder; writes ``report.json`` and ``report.md`` there.
+
+    ``source`` (or its older spelling ``alfred``, a path there being ALFRED's): the episode source
+    the replay was made from, a spec or a source; left out, ALFRED where it is found. Only the
+    scenes' layouts are read from it (the receptacle and containment checks); everything else
+    comes from the replay folder."""
     out = Path(out_dir)
     splits = _splits(out)
     if not splits:
         raise ReplayMissing(f"{out}: no replay output (manifest.json or scenes/*.parquet) found")
-    try:
-        src = alfred if isinstance(alfred, AlfredSource) else AlfredSource(alfred)
-    except AlfredNotFound:
-        src = None  # the receptacle check needs the layouts; everything else reads the replay folder
+    src = _layout_source(out, splits, one_source(source, alfred))
     rep = {
         "floors": {
             **FLOORS,
@@ -309,7 +326,22 @@ def fidelity_report(
     return rep
 
 
-def containment_report(src: AlfredSource, out: Path, splits: list[str]) -> dict[str, Any]:
+def _layout_source(out: Path, splits: list[str], spec: Any) -> EpisodeSource | None:
+    """The source to read the scenes' layouts from: the one named; else ALFRED's default location
+    when it is there and knows a layout of every replayed scene (a plain source's own scenes are
+    not ALFRED's: their layout checks are then n/a rather than measured against no layout)."""
+    if spec is not None:
+        return open_source(spec)
+    try:
+        src = open_source(None)
+    except SourceNotFound:
+        return None
+    scenes = {r.scene for s in splits for r in read_episodes(out, s) if r.status == "ok"}
+    known = all(src.scene_layout(sc).object_types for sc in sorted(scenes))
+    return src if known else None
+
+
+def containment_report(src: EpisodeSource, out: Path, splits: list[str]) -> dict[str, Any]:
     """"Starts inside" graded by the expert's first pickups (``replay.containment``), per split
     and container type, with the types it trusts and those the table would trust."""
     from .containment import (
@@ -424,7 +456,7 @@ def _distributions_table(rep: dict[str, Any]) -> list[str]:
 def _boxes_table(rep: dict[str, Any]) -> list[str]:
     f = rep["floors"]
     lines = [
-        f"Target boxes against ALFRED's recorded ones (not cut by the frame edge; floors: median IoU "
+        f"Target boxes against the recorded ones (not cut by the frame edge; floors: median IoU "
         f"≥ {f['median_iou']:g} overall and movable, every movable type with ≥ {f['movable_type_iou'][1]} "
         f"interactions ≥ {f['movable_type_iou'][0]:g}):",
         "",

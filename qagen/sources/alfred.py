@@ -9,11 +9,13 @@ are streamed member by member, never unpacked to disk.
 from __future__ import annotations
 
 import hashlib
+import io
 import os
 import tarfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import orjson
 import zstandard
@@ -21,14 +23,14 @@ import zstandard
 from qagen.plumbing.errors import ALFRED_SPLITS as SPLITS
 from qagen.plumbing.errors import QA_SPLITS
 
-from .base import Layout, Unreadable
+from .base import Layout, SourceNotFound, Unreadable
 from .episode import Episode, EpisodeError, parse_episode
 
 # zstd --long=27 was used to pack the archives; the reader must allow that window.
 _ZSTD_WINDOW = 2**27
 
 
-class AlfredNotFound(FileNotFoundError):
+class AlfredNotFound(SourceNotFound):
     """No ALFRED data where we looked."""
 
 
@@ -86,6 +88,7 @@ class AlfredSource:
                 f"{self.path}: neither json_2.1.0_<split>.tar.zst archives nor data/json_2.1.0/ found"
             )
         self._layouts: dict[str, bytes] | None = None
+        self._grids: dict[str, Any] | None = None
         self.spec = f"{self.name}:{self.path}"
 
     # -- as an episode source ----------------------------------------------------------
@@ -184,6 +187,36 @@ class AlfredSource:
         """objectId → [x, z, rotation, horizon] of ``gen/layouts/<scene>-openable.json``."""
         data = self._layout_files().get(f"gen/layouts/{scene}-openable.json")
         return dict(orjson.loads(data)) if data else {}
+
+    def floor_grid(self, scene: str) -> Any:
+        """The scene's reachable ``x, z`` (``gen/layouts/<scene>-layout.npy``), None when absent."""
+        if self._grids is None:
+            import numpy as np
+
+            archive = self.path / "layouts_splits.tar.zst"
+            if self.kind == "archives" and archive.exists():
+                files = ((m.name, read()) for m, read in stream_tar_zst(archive)
+                         if m.name.endswith("-layout.npy"))
+            else:
+                tree = sorted((self.path / "gen/layouts").glob("*-layout.npy"))
+                files = ((f.name, f.read_bytes()) for f in tree)
+            self._grids = {name.rsplit("/", 1)[-1].removesuffix("-layout.npy"):
+                           np.load(io.BytesIO(data), allow_pickle=False)[:, :2] for name, data in files}
+        return self._grids.get(scene)
+
+    def recorded_masks(self, split: str, task_paths: set[str]) -> dict[str, dict[int, Any]]:
+        """task path → {low action index: the mask ALFRED recorded}, streaming the split once and
+        stopping when every one asked for is found."""
+        out: dict[str, dict[int, Any]] = {}
+        for raw in self.iter_split(split):
+            if raw.task_path in task_paths:
+                lows = orjson.loads(raw.data)["plan"]["low_actions"]
+                args = [(la.get("discrete_action") or {}).get("args") for la in lows]
+                out[raw.task_path] = {k: a["mask"] for k, a in enumerate(args)
+                                      if isinstance(a, dict) and a.get("mask")}
+                if len(out) == len(task_paths):
+                    break
+        return out
 
     def official_splits(self) -> dict[str, list[dict]]:
         data = self._layout_files().get("data/splits/oct21.json")

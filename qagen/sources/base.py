@@ -7,15 +7,23 @@ A source is a place episodes come from (ALFRED's archives, a plain episode file 
 of its inputs for the manifests. Room type and task type travel on the episode itself
 (``Episode.room``, ``Episode.task_type``), so a build that reads only the replay folder has them
 too, and nothing downstream knows which source ran.
+
+Beyond the protocol a source may have what only some recordings hold; the stages after ingest ask
+for it through :func:`floor_grid` and :func:`recorded_masks`, which answer "none" for a source
+without it, so that they never name a source.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 from .episode import Episode
+
+
+class SourceNotFound(FileNotFoundError):
+    """A source's data is not where it was looked for (ALFRED's default location, for one)."""
 
 
 @dataclass(frozen=True)
@@ -66,4 +74,18 @@ class EpisodeSource(Protocol):
         ...
 
 
-__all__ = ["EpisodeSource", "Layout", "Unreadable"]
+def floor_grid(src: Any, scene: str) -> Any:
+    """The scene's reachable floor positions, an ``(N, 2)`` array of ``x, z``, where the source
+    records them (ALFRED: ``gen/layouts/<scene>-layout.npy``); else None."""
+    own = getattr(src, "floor_grid", None)
+    return own(scene) if own is not None else None
+
+
+def recorded_masks(src: Any, split: str, task_paths: set[str]) -> dict[str, dict[int, Any]]:
+    """task path → {low action index: the target's recorded run-length mask}, for the episodes
+    of ``task_paths`` whose source recorded masks ({} for a source that records none)."""
+    own = getattr(src, "recorded_masks", None)
+    return own(split, task_paths) if own is not None else {}
+
+
+__all__ = ["EpisodeSource", "Layout", "SourceNotFound", "Unreadable", "floor_grid", "recorded_masks"]

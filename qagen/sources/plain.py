@@ -124,6 +124,19 @@ class _FramesOf(msgspec.Struct):
 _FRAMES = msgspec.json.Decoder(_FramesOf)
 
 
+class _MaskOf(msgspec.Struct):
+    mask: Any = None
+
+
+class _MasksOf(msgspec.Struct):
+    episode_id: Any = None
+    task_path: Any = None
+    low_actions: list[_MaskOf] = []
+
+
+_MASKS = msgspec.json.Decoder(_MasksOf)
+
+
 class _Head(msgspec.Struct):
     """What a line is filed under, read without the rest."""
 
@@ -292,11 +305,16 @@ class PlainSource:
                         yield f"{f}:{n}", line
 
     def _head(self, where: str, line: bytes) -> _Head:
+        # A line that cannot be filed under a split belongs to none: it stops the run (a line
+        # that can is quarantined by episodes() with its field instead).
         try:
             return _HEAD.decode(line)
-        except (msgspec.ValidationError, msgspec.DecodeError) as e:
-            raise DataError(f"{where}: split: cannot be read ({e}); every line is one JSON object "
-                            "with its split (schemas/episode.schema.json)") from None
+        except msgspec.ValidationError as e:  # JSON, but no object with a string split
+            raise DataError(f"{where}: split: {e}; every line is one JSON object with its split "
+                            "(schemas/episode.schema.json)") from None
+        except msgspec.DecodeError as e:
+            raise DataError(f"{where}: not JSON ({e}); every line is one JSON object "
+                            "(schemas/episode.schema.json)") from None
 
     def splits(self) -> tuple[str, ...]:
         """The splits the lines name, in the order they first occur."""
@@ -336,6 +354,21 @@ class PlainSource:
             if isinstance(d.episode_id, str) and d.frames is not None:
                 out[d.episode_id] = tuple(d.frames)
         return out or None
+
+    def recorded_masks(self, split: str, task_paths: set[str]) -> dict[str, dict[int, Any]]:
+        """task path → {low action index: its ``mask``}, for the split's lines that give masks."""
+        out: dict[str, dict[int, Any]] = {}
+        for where, line in self._lines():
+            if self._head(where, line).split != split:
+                continue
+            try:
+                d = _MASKS.decode(line)
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                continue  # episodes() quarantines the line with its reason
+            path = d.task_path if isinstance(d.task_path, str) and d.task_path else d.episode_id
+            if path in task_paths:
+                out[path] = {k: a.mask for k, a in enumerate(d.low_actions) if a.mask}
+        return out
 
     def scene_layout(self, scene: str) -> Layout:
         """The layout the scene's lines give: the same on each line that gives one (else a DataError
