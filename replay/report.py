@@ -30,10 +30,10 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from qagen.plumbing.fileio import read_json, write_bytes, write_json
-from qagen.sources.base import EpisodeSource, SourceNotFound
+from qagen.sources.base import EpisodeSource
 from qagen.sources.episode import INTERACT_ACTIONS
 from qagen.sources.ingest import read_episodes
-from qagen.sources.registry import one_source, open_source
+from qagen.sources.registry import one_source, source_of_scenes
 from qagen.sources.replay_tables import episodes_path, scenes_path, states_path
 
 from .base import object_type
@@ -327,18 +327,12 @@ def fidelity_report(
 
 
 def _layout_source(out: Path, splits: list[str], spec: Any) -> EpisodeSource | None:
-    """The source to read the scenes' layouts from: the one named; else ALFRED's default location
-    when it is there and knows a layout of every replayed scene (a plain source's own scenes are
-    not ALFRED's: their layout checks are then n/a rather than measured against no layout)."""
-    if spec is not None:
-        return open_source(spec)
-    try:
-        src = open_source(None)
-    except SourceNotFound:
-        return None
-    scenes = {r.scene for s in splits for r in read_episodes(out, s) if r.status == "ok"}
-    known = all(src.scene_layout(sc).object_types for sc in sorted(scenes))
-    return src if known else None
+    """The source of the scenes' layouts (:func:`~qagen.sources.registry.source_of_scenes`): a
+    plain source's own scenes are not measured against ALFRED's missing layouts."""
+    scenes = {r["scene"] for s in splits if scenes_path(out, s).exists()
+              for r in pq.read_table(scenes_path(out, s), columns=["scene", "status"]).to_pylist()
+              if r["status"] == "ok"}
+    return source_of_scenes(spec, scenes)
 
 
 def containment_report(src: EpisodeSource, out: Path, splits: list[str]) -> dict[str, Any]:

@@ -30,7 +30,11 @@ def show(
     alfred: Path = typer.Option(
         None,
         help="ALFRED archives or tree, for the floor grid and recorded masks "
-        "(default: $ALFRED_DATA, else ../shared/alfred)",
+        "(default: $ALFRED_DATA, else ../shared/alfred, where it knows the episode's scene)",
+    ),
+    source: str = typer.Option(
+        None, help="episode source the replay was made from instead of ALFRED, for the scene's layout "
+        "and recorded masks: plain:PATH, alfred:PATH or a path"
     ),
     screenshot: Path = typer.Option(
         None, help="also save a PNG of EPISODE's page as headless Chromium shows it (1400x1000)"
@@ -47,19 +51,26 @@ def show(
       qagen show trial_T20190906_162502_940304 --release releases/v6 \\
           --replay build/replay
       qagen show --sample 50 --release releases/v6 --replay build/replay
+      qagen show mykitchen1_mug_sink --release build/corpus-plain \\
+          --replay build/replay-plain --source plain:build/episodes.jsonl
     """
-    from qagen.plumbing.errors import UsageError
+    from qagen.plumbing.errors import DataError, UsageError
 
     need_extra("stats")  # matplotlib draws the map
     from qagen.show.viewer import screenshot as take_screenshot
     from qagen.show.viewer import show_episode, show_sample
+    from qagen.sources.registry import one_source, source_path
 
     if (episode is None) == (sample <= 0):
         raise UsageError("give either an EPISODE or --sample N")
+    spec = one_source(source, alfred)
+    where = source_path(spec)
+    if where is not None and not where.exists():
+        raise DataError(f"{'--alfred' if alfred is not None else '--source'} {where}: no such file or folder")
     if episode is None:
-        page = show_sample(release, replay, out, sample, seed, alfred=alfred, progress=progress)
+        page = show_sample(release, replay, out, sample, seed, source=spec, progress=progress)
     else:
-        page = show_episode(episode, release, replay, out, split=split, alfred=alfred)
+        page = show_episode(episode, release, replay, out, split=split, source=spec)
         if screenshot is not None:
             typer.echo(f"wrote {take_screenshot(page, screenshot, fragment=f'#step={step}')}")
     typer.echo(f"wrote {page}")

@@ -3,15 +3,16 @@ path, what it saw at each step, and every question the corpus asks about it.
 
 A page is ``<out>/<episode_id>/index.html`` with ``map.png`` (and ``fidelity.png`` when the
 episode has interactions) beside it: no server, it opens from disk. It reads the release (the
-questions), the replay folder the release was built from (episodes, states, scenes) and ALFRED
-(the scene's reachable floor grid and the recorded target masks). ``show_sample`` writes an index
+questions), the replay folder the release was built from (the episodes ingest wrote, states,
+scenes) and, where it has them, the episode source (the scene's layout, its reachable floor grid
+and the recorded target masks, through :mod:`qagen.sources.base`; ALFRED has all three, a page
+without them draws no floor and no recorded mask). ``show_sample`` writes an index
 of N episodes spread over splits and room types. ``qagen.show.page`` draws a page;
 ``dump_dom``/``screenshot`` look at one in headless Chromium. Output is deterministic.
 """
 
 from __future__ import annotations
 
-import io
 import shutil
 import subprocess
 import tempfile
@@ -20,19 +21,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import orjson
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.parquet as pq
 
 from qagen.corpus.visibility import scenes_path, states_path
 from qagen.plumbing.fileio import read_parquet, write_bytes
 from qagen.plumbing.schema import QA_SPLITS
 from qagen.release.configs import carried_types, config_folders
 from qagen.release.stats import read_manifest, read_split, shard_paths
-from qagen.sources.alfred import AlfredSource, stream_tar_zst
-from qagen.sources.episode import Episode, parse_episode
+from qagen.sources.base import floor_grid, recorded_masks
+from qagen.sources.episode import Episode
 from qagen.sources.ingest import episodes_path
+from qagen.sources.registry import one_source, source_of_scenes
 from replay.base import SceneLayout
 from replay.run import layout_of
 
@@ -70,20 +70,24 @@ class EpisodeInputs:
     states: list[dict]
     questions: list[dict]
     layout: SceneLayout
-    grid: np.ndarray  # (N, 2) reachable x, z
-    masks: dict[int, list]  # low action index → ALFRED's recorded run-length mask
+    grid: np.ndarray  # (N, 2) reachable x, z; (0, 2) where the source records none
+    masks: dict[int, list]  # low action index → the recorded run-length mask, where there is one
 
 
 class Sources:
-    """The release, its replay folder and ALFRED, each split's tables read once."""
+    """The release, its replay folder and the episode source, each split's tables read once.
 
-    def __init__(self, release: str | Path, replay: str | Path, alfred: str | Path | None = None):
+    ``source`` (or its older spelling ``alfred``, a path there being ALFRED's): the episode source
+    the replay was made from; left out, ALFRED where it knows the shown episodes' scenes."""
+
+    def __init__(self, release: str | Path, replay: str | Path, alfred: str | Path | None = None,
+                 source: object = None):
         self.release, self.replay = Path(release), Path(replay)
         self.manifest = read_manifest(self.release)
         # the configs the release carries beside its own rows (extended/): their rows are shown too
         self.configs = {folder: read_manifest(folder) for folder in config_folders(self.release).values()}
-        self.alfred = AlfredSource(alfred)
-        self._grids: dict[str, np.ndarray] | None = None
+        self.spec = one_source(source, alfred)
+        self._sources: dict[frozenset[str], object] = {}
         self._index: dict[str, pa.Table] = {}
 
     def index(self, split: str) -> pa.Table:
@@ -110,36 +114,20 @@ class Sources:
             raise ShowError(f"episode {key!r} is in {', '.join(sorted({s for s, _ in hits}))}: pass --split")
         return hits[0]
 
-    def grid(self, scene: str) -> np.ndarray:
-        if self._grids is None:
-            self._grids = {}
-            src = self.alfred.path / "layouts_splits.tar.zst"
-            files = (
-                ((m.name, read()) for m, read in stream_tar_zst(src) if m.name.endswith("-layout.npy"))
-                if self.alfred.kind == "archives"
-                else ((str(f), f.read_bytes()) for f in (self.alfred.path / "gen/layouts").glob("*.npy"))
-            )
-            for name, data in files:
-                if name.endswith("-layout.npy"):
-                    scene_name = name.rsplit("/", 1)[-1].removesuffix("-layout.npy")
-                    self._grids[scene_name] = np.load(io.BytesIO(data), allow_pickle=False)[:, :2]
-        if scene not in self._grids:
-            raise ShowError(f"{self.alfred.path}: gen/layouts/{scene}-layout.npy not found")
-        return self._grids[scene]
+    def source(self, scenes: set[str]):
+        """The episode source for episodes of ``scenes`` (None: none at hand that knows them)."""
+        key = frozenset(scenes) if self.spec is None else frozenset()
+        if key not in self._sources:
+            self._sources[key] = source_of_scenes(self.spec, set(scenes))
+        return self._sources[key]
 
-    def trajectories(self, split: str, task_paths: set[str]) -> dict[str, tuple[Episode, dict[int, list]]]:
-        """task path → (episode, {low action index: ALFRED's recorded mask}), streaming the split's
-        trajectories once and stopping when every one asked for is found."""
-        out: dict[str, tuple[Episode, dict[int, list]]] = {}
-        for raw in self.alfred.iter_split(split):
-            if raw.task_path in task_paths:
-                d = orjson.loads(raw.data)
-                args = [(la.get("discrete_action") or {}).get("args") for la in d["plan"]["low_actions"]]
-                masks = {k: a["mask"] for k, a in enumerate(args) if isinstance(a, dict) and a.get("mask")}
-                out[raw.task_path] = (parse_episode(d, split, raw.task_path, raw.source), masks)
-                if len(out) == len(task_paths):
-                    break
-        return out
+    def episodes(self, split: str, keep: pa.Array) -> dict[str, Episode]:
+        """episode_id → the episode as ingest wrote it into the replay folder."""
+        cols = ["episode_id", "status", "episode"]
+        t = read_parquet(episodes_path(self.replay, split), columns=cols)
+        t = t.filter(pc.is_in(t.column("episode_id"), keep))
+        ok = (r for r in t.to_pylist() if r["status"] == "ok")
+        return {r["episode_id"]: Episode.from_json(r["episode"]) for r in ok}
 
     def load(self, split: str, episode_ids: list[str]) -> dict[str, EpisodeInputs]:
         """Everything the pages of some episodes of one split are drawn from."""
@@ -163,29 +151,31 @@ class Sources:
         for s in states.to_pylist():
             by_ep[s["episode_id"]].append(s)
         q_by_ep: dict[str, list] = defaultdict(list)
-        folders = [(self.release, self.manifest)] + [(f, m) for f, m in self.configs.items() if split in m["splits"]]
+        folders = [(self.release, self.manifest)]
+        folders += [(f, m) for f, m in self.configs.items() if split in m["splits"]]
         for folder, m in folders:
             t = read_split(folder, split, None, m)
             for q in t.filter(pc.is_in(t.column("episode_id"), keep)).to_pylist():
                 q_by_ep[q["episode_id"]].append(q)
-        trajs = self.trajectories(split, {r["task_path"] for r in index})
+        episodes = self.episodes(split, keep)
+        src = self.source({r["scene"] for r in index})
+        masks = recorded_masks(src, split, {r["task_path"] for r in index}) if src is not None else {}
         out = {}
         for r in index:
             eid = r["episode_id"]
-            if not by_ep.get(eid) or eid not in scenes:
+            if not by_ep.get(eid) or eid not in scenes or eid not in episodes:
                 raise ShowError(f"episode {eid} ({split}): not replayed in {self.replay}")
-            if r["task_path"] not in trajs:
-                raise ShowError(f"{self.alfred.path}: {split}/{r['task_path']} not found")
-            ep, masks = trajs[r["task_path"]]
+            ep = episodes[eid]
+            grid = floor_grid(src, ep.scene) if src is not None else None
             out[eid] = EpisodeInputs(
                 ep,
                 scenes[eid]["backend"] or "",
                 list(scenes[eid]["object_types"] or []),
                 by_ep[eid],
                 sorted(q_by_ep[eid], key=lambda q: q["question_id"]),
-                layout_of(self.alfred, ep.scene),
-                self.grid(ep.scene),
-                masks,
+                layout_of(src, ep.scene) if src is not None else SceneLayout(ep.scene, (), {}),
+                np.zeros((0, 2)) if grid is None else grid,
+                masks.get(r["task_path"], {}),
             )
         missing = sorted(set(episode_ids) - set(out))
         if missing:
@@ -214,9 +204,10 @@ def show_episode(
     out: str | Path,
     split: str | None = None,
     alfred: str | Path | None = None,
+    source: object = None,
 ) -> Path:
     """One episode's page (``key``: episode id, task path or trial folder); returns its path."""
-    src = Sources(release, replay, alfred)
+    src = Sources(release, replay, alfred, source)
     split, eid = src.resolve(key, split)
     with carried_types(release):  # the order and kinds of the types of its configs' rows too
         write_page(src.load(split, [eid])[eid], out)
@@ -261,13 +252,14 @@ def show_sample(
     seed: int = 0,
     alfred: str | Path | None = None,
     progress: bool = True,
+    source: object = None,
 ) -> Path:
     """Pages of ``n`` sampled episodes and ``<out>/index.html`` linking to them."""
     from tqdm.auto import tqdm
 
     from .page import _esc, fill_template, index_rows
 
-    src = Sources(release, replay, alfred)
+    src = Sources(release, replay, alfred, source)
     picked = sample_episodes(src, n, seed)
     if not picked:
         raise ShowError(f"no episode of {release} is replayed in {replay}")

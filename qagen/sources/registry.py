@@ -13,7 +13,7 @@ from typing import Any
 
 from qagen.plumbing.errors import UsageError
 
-from .base import EpisodeSource
+from .base import EpisodeSource, SourceNotFound
 
 
 def _alfred(path: str | None) -> EpisodeSource:
@@ -86,4 +86,18 @@ def source_path(spec: Any) -> Path | None:
     return Path(str(spec))
 
 
-__all__ = ["SOURCES", "one_source", "open_source", "source_path"]
+def source_of_scenes(spec: Any, scenes: set[str]) -> EpisodeSource | None:
+    """The source to read what a replay's files do not hold (layouts, floor grids, recorded
+    masks) from: the one ``spec`` names; with none named, ALFRED at its default location when it
+    is there and knows a layout of every scene in ``scenes`` (another source's own scenes are not
+    ALFRED's); else None, and what needs a source is left out."""
+    if spec is not None:
+        return open_source(spec)
+    try:
+        src = open_source(None)
+    except SourceNotFound:
+        return None
+    return src if all(src.scene_layout(s).object_types for s in sorted(scenes)) else None
+
+
+__all__ = ["SOURCES", "one_source", "open_source", "source_of_scenes", "source_path"]
