@@ -28,7 +28,7 @@ import pyarrow.compute as pc
 
 from qagen.plumbing.executor import map_items
 from qagen.plumbing.fileio import write_json, write_parquet
-from qagen.sources.alfred import AlfredSource
+from qagen.sources.base import EpisodeSource
 from qagen.sources.episode import Episode
 
 from . import camera
@@ -124,7 +124,7 @@ def _evidence_item(item: tuple[bytes, str]) -> list[dict[str, Any]]:
 
 
 def collect_evidence(
-    src: AlfredSource, work: Path, split: str, workers: int | None = None, progress: bool = True
+    src: EpisodeSource, work: Path, split: str, workers: int | None = None, progress: bool = True
 ) -> pa.Table:
     """Evidence rows of one split (ingested into ``work``), mapped over the shared executor."""
     from qagen.sources.ingest import ingest, read_episodes
@@ -359,7 +359,7 @@ FIT_SPLIT, CHECK_SPLITS = "train", ("valid_seen", "valid_unseen")
 
 
 def evidence(
-    src: AlfredSource, work: Path, split: str, workers: int | None = None, progress: bool = True
+    src: EpisodeSource, work: Path, split: str, workers: int | None = None, progress: bool = True
 ) -> pa.Table:
     """``collect_evidence`` cached as ``<work>/evidence_<split>.parquet`` beside the ALFRED
     checksums and model version it was collected under."""
@@ -378,7 +378,7 @@ def evidence(
 
 
 def calibrate(
-    alfred: str | Path | AlfredSource | None,
+    alfred: str | Path | EpisodeSource | None,
     out: str | Path,
     work: str | Path = "build/calibrate",
     workers: int | None = None,
@@ -386,7 +386,10 @@ def calibrate(
 ) -> dict[str, Any]:
     """Collect the evidence (train to fit, both valid splits to check the static boxes; cached in
     ``work``), fit, and write the calibration JSON to ``out``; returns it."""
-    src = alfred if isinstance(alfred, AlfredSource) else AlfredSource(alfred)
+    from qagen.sources.registry import one_source, open_source
+
+    # ALFRED's recorded boxes are what the model is fitted to: a path here is ALFRED's
+    src = open_source(one_source(None, alfred))
     work = Path(work)
     train = evidence(src, work, FIT_SPLIT, workers, progress)
     valid = pa.concat_tables([evidence(src, work, s, workers, progress) for s in CHECK_SPLITS])

@@ -210,7 +210,7 @@ def interiors(
     Example:
       replay interiors --alfred ../shared/alfred --out replay/data/interiors.json
     """
-    from qagen.sources.alfred import AlfredSource
+    from qagen.sources.registry import one_source, open_source
 
     from .containment import (
         SPLITS,
@@ -223,7 +223,7 @@ def interiors(
     )
     from .report import containment_markdown
 
-    src = AlfredSource(alfred)
+    src = open_source(one_source(None, alfred))
     fit = fit_and_write(src, work, out, workers=workers)
     table = containment_table(collect_evidence(src, work, SPLITS, workers=workers))
 

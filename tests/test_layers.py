@@ -115,6 +115,35 @@ def test_the_rule_sees_a_violation(tmp_path):
     assert _stage("qagen.corpus.build")[1] > _stage("qagen.plumbing.bad")[1]
 
 
+# A source's own module: read only by ingest (through the registry) and the other source modules,
+# so that nothing after qagen.sources knows which source ran.
+SOURCE_MODULES = ("qagen.sources.alfred",)
+
+
+def _source_imports(graph: dict[str, set[str]]) -> set[str]:
+    """``module -> source module`` for each module after qagen.sources that imports one."""
+    rank = _stage("qagen.sources")[1]
+    return {f"{m} -> {d}" for m, deps in graph.items() if _stage(m)[1] > rank
+            for d in deps if d in SOURCE_MODULES}
+
+
+def test_no_module_after_the_sources_imports_a_source():
+    assert not _source_imports(_graph()), sorted(_source_imports(_graph()))
+
+
+def test_the_source_rule_sees_a_violation(tmp_path):
+    # a later stage importing ALFRED's module, even inside a function, is caught
+    mods = _modules()
+    assert set(SOURCE_MODULES) <= set(mods)
+    f = tmp_path / "bad.py"
+    f.write_text("def f():\n    from qagen.sources.alfred import AlfredSource\n")
+    graph = {"qagen.show.bad": _imports("qagen.show.bad", f, {**mods, "qagen.show.bad": f})}
+    assert _source_imports(graph) == {"qagen.show.bad -> qagen.sources.alfred"}
+    f.write_text("from qagen.sources import alfred\n")
+    graph = {"replay.bad": _imports("replay.bad", f, {**mods, "replay.bad": f})}
+    assert _source_imports(graph) == {"replay.bad -> qagen.sources.alfred"}
+
+
 def test_at_most_fifteen_top_level_modules():
     top = sorted(p.name for p in (ROOT / "qagen").glob("*.py"))
     assert len(top) <= TOP_LEVEL_MAX, top

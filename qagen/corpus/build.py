@@ -25,8 +25,7 @@ from qagen.plumbing.fileio import read_json, write_json
 from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE
 from qagen.plumbing.schema import OOD_QTYPES, OOD_SPLIT, SCHEMA_VERSION
-from qagen.sources.alfred import AlfredNotFound
-from qagen.sources.base import EpisodeSource
+from qagen.sources.base import EpisodeSource, SourceNotFound
 from qagen.sources.frames import source_frames
 from qagen.sources.ingest import ingest, ingest_stamp
 from qagen.sources.registry import open_source
@@ -275,7 +274,7 @@ def _open_source(source: Any) -> EpisodeSource | None:
         return open_source(source)
     try:
         return open_source(None)
-    except AlfredNotFound:
+    except SourceNotFound:
         return None
 
 
