@@ -26,7 +26,7 @@ import pyarrow.compute as pc
 
 from qagen.corpus.visibility import scenes_path, states_path
 from qagen.plumbing.fileio import read_parquet, write_bytes
-from qagen.plumbing.schema import QA_SPLITS
+from qagen.plumbing.schema import OOD_SPLIT
 from qagen.release.configs import carried_types, config_folders
 from qagen.release.stats import read_manifest, read_split, shard_paths
 from qagen.sources.base import floor_grid, recorded_masks
@@ -86,6 +86,8 @@ class Sources:
         self.manifest = read_manifest(self.release)
         # the configs the release carries beside its own rows (extended/): their rows are shown too
         self.configs = {folder: read_manifest(folder) for folder in config_folders(self.release).values()}
+        # the release's splits with episodes (a source's own, not only ALFRED's), in its order
+        self.splits = [s for s in self.manifest["splits"] if s != OOD_SPLIT]
         self.spec = one_source(source, alfred)
         self._sources: dict[frozenset[str], object] = {}
         self._index: dict[str, pa.Table] = {}
@@ -102,13 +104,13 @@ class Sources:
     def resolve(self, key: str, split: str | None = None) -> tuple[str, str]:
         """(split, episode_id) of an episode id, a task path or its trial folder name."""
         hits = []
-        for s in [split] if split else [s for s in QA_SPLITS if episodes_path(self.replay, s).is_file()]:
+        for s in [split] if split else [s for s in self.splits if episodes_path(self.replay, s).is_file()]:
             t = self.index(s).to_pydict()
             for eid, tp, status in zip(t["episode_id"], t["task_path"], t["status"], strict=True):
                 if status == "ok" and key in (eid, tp, tp.rsplit("/", 1)[-1]):
                     hits.append((s, eid))
         if not hits:
-            where = split or ", ".join(QA_SPLITS)
+            where = split or ", ".join(self.splits)
             raise ShowError(f"episode {key!r}: not among the replayed episodes of {where} in {self.replay}")
         if len({s for s, _ in hits}) > 1:
             raise ShowError(f"episode {key!r} is in {', '.join(sorted({s for s, _ in hits}))}: pass --split")
@@ -219,7 +221,7 @@ def sample_episodes(src: Sources, n: int, seed: int) -> list[tuple[str, str]]:
     seeded order, so every split and room type is shown while there are episodes of it left
     (splits the replay folder lacks are left out)."""
     strata: dict[tuple[str, str], list[str]] = {}
-    for split in QA_SPLITS:
+    for split in src.splits:
         paths = shard_paths(src.release, split, src.manifest)
         if not paths or not episodes_path(src.replay, split).is_file():
             continue  # a split the release or the replay lacks
@@ -266,7 +268,7 @@ def show_sample(
     entries = []
     bar = tqdm(total=len(picked), desc="show", unit="page", disable=not progress)
     with carried_types(release), bar:
-        for split in QA_SPLITS:
+        for split in src.splits:
             ids = sorted(e for s, e in picked if s == split)
             if ids:
                 inputs = src.load(split, ids)
