@@ -301,9 +301,9 @@ def fidelity_report(
     """Compute the fidelity report of a replay folder; writes ``report.json`` and ``report.md`` there.
 
     ``source`` (or its older spelling ``alfred``, a path there being ALFRED's): the episode source
-    the replay was made from, a spec or a source; left out, ALFRED where it is found. Only the
-    scenes' layouts are read from it (the receptacle and containment checks); everything else
-    comes from the replay folder."""
+    the replay was made from, a spec or a source; left out, ALFRED where it knows every replayed
+    scene (:func:`~qagen.sources.registry.source_of_scenes`). Only the scenes' layouts are read
+    from it (the receptacle and containment checks); everything else comes from the replay folder."""
     out = Path(out_dir)
     splits = _splits(out)
     if not splits:
