@@ -159,7 +159,8 @@ def report(
     """
     from qagen.sources.registry import one_source, source_path
 
-    from .report import ReplayMissing, fidelity_report, render_markdown
+    from .report import ReplayMissing, fidelity_report
+    from .report_md import render_markdown
 
     spec = one_source(source, alfred)
     where = source_path(spec)
@@ -221,7 +222,7 @@ def interiors(
         fit_and_write,
         trusted_types,
     )
-    from .report import containment_markdown
+    from .report_md import containment_markdown
 
     src = open_source(one_source(None, alfred))
     fit = fit_and_write(src, work, out, workers=workers)
