@@ -124,14 +124,10 @@ class _FramesOf(msgspec.Struct):
 _FRAMES = msgspec.json.Decoder(_FramesOf)
 
 
-class _MaskOf(msgspec.Struct):
-    mask: Any = None
-
-
 class _MasksOf(msgspec.Struct):
     episode_id: Any = None
     task_path: Any = None
-    low_actions: list[_MaskOf] = []
+    low_actions: list[dict[str, Any]] = []
 
 
 _MASKS = msgspec.json.Decoder(_MasksOf)
@@ -367,7 +363,7 @@ class PlainSource:
                 continue  # episodes() quarantines the line with its reason
             path = d.task_path if isinstance(d.task_path, str) and d.task_path else d.episode_id
             if path in task_paths:
-                out[path] = {k: a.mask for k, a in enumerate(d.low_actions) if a.mask}
+                out[path] = {k: a["mask"] for k, a in enumerate(d.low_actions) if a.get("mask")}
         return out
 
     def scene_layout(self, scene: str) -> Layout:
