@@ -1,13 +1,16 @@
-"""``replay report``: how well a replay agrees with what ALFRED itself recorded.
+"""``replay report``: how well a replay agrees with what its episode source recorded (ALFRED's
+planner poses, boxes and layouts; a plain source's where its lines carry them). A measure whose
+records the source lacks is n/a, never a failure.
 
 Per split and backend:
 
-- GotoLocation end poses versus the planner's ``loc|x|z|rot|horizon`` (floor 99.5 %);
+- GotoLocation end poses versus the planner's ``loc|x|z|rot|horizon``, where the plan step records
+  one (floor 99.5 %);
 - the target of every interaction low action visible in the state it runs from (floor 97 %);
 - pickup targets projected into the frame versus the ``bbox`` ALFRED recorded: the first pickup of
   each episode inside the box ± 5 px (floor 90 %), median centre error over all pickups (< 10 px);
-- each receptacle visible from its ``-openable.json`` pose (floor 95 %; geometry model only: the
-  simulator backends' tables do not hold those poses);
+- each receptacle visible from the pose the scene's layout gives (ALFRED: ``-openable.json``;
+  floor 95 %; geometry model only: the simulator backends' tables do not hold those poses);
 - the distribution of distinct types seen per episode, and of objects visible per state;
 - the calibration evidence: every interaction's ``target_bbox`` against the box ALFRED recorded —
   median IoU, width and height ratio (ours / recorded) and centre error, overall, for movable and
@@ -18,6 +21,7 @@ Per split and backend:
 
 from __future__ import annotations
 
+import re
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -26,13 +30,15 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from qagen.plumbing.fileio import read_json, write_bytes, write_json
-from qagen.sources.alfred import AlfredNotFound, AlfredSource
+from qagen.sources.base import EpisodeSource
 from qagen.sources.episode import INTERACT_ACTIONS
 from qagen.sources.ingest import read_episodes
+from qagen.sources.registry import one_source, source_of_scenes
 from qagen.sources.replay_tables import episodes_path, scenes_path, states_path
 
 from .base import object_type
 from .objects import MOVABLE
+from .report_md import containment_markdown, render_markdown  # noqa: F401 (the card reads it here)
 from .run import layout_of
 
 FLOORS = {
@@ -45,6 +51,9 @@ MAX_MEDIAN_PICKUP_ERROR_PX = 10.0
 BBOX_SLACK_PX = 5
 MIN_MEDIAN_IOU = 0.55  # overall and for movable targets (not cut by the frame edge)
 MIN_TYPE_IOU, MIN_TYPE_N = 0.30, 20  # every movable type with that many interactions
+
+
+_LOCATION = re.compile(r"[^|]*(\|-?\d+){3}\|-?\d+(\.\d*)?")
 
 
 class ReplayMissing(FileNotFoundError):
@@ -62,7 +71,7 @@ def _rate(hits: int, total: int) -> float | None:
     return hits / total if total else None
 
 
-def _split_report(out: Path, split: str, src: AlfredSource | None) -> dict[str, dict[str, Any]]:
+def _split_report(out: Path, split: str, src: EpisodeSource | None) -> dict[str, dict[str, Any]]:
     """The split's measures per backend (a replay may mix backends over its scenes)."""
     scenes, st, by_ep, episodes = _read_split(out, split)
     groups: dict[str, list[dict]] = defaultdict(list)
@@ -106,7 +115,7 @@ def _read_split(out: Path, split: str) -> tuple[list[dict], dict[str, list], dic
 
 
 def _backend_report(backend: str, rows: list[dict], st: dict[str, list], by_ep: dict[str, list[int]],
-                    episodes: dict, src: AlfredSource | None) -> dict[str, Any]:
+                    episodes: dict, src: EpisodeSource | None) -> dict[str, Any]:
     """Every measure of the episodes one backend replayed, and which floors they pass."""
     c: dict[str, int] = defaultdict(int)
     errs: list[float] = []
@@ -140,15 +149,17 @@ def _backend_report(backend: str, rows: list[dict], st: dict[str, list], by_ep: 
 
 
 def _check_gotos(ep, idx: list[int], st: dict[str, list], c: dict[str, int]) -> None:
-    """Counts the GotoLocation steps whose end pose is the planner's ``loc|x|z|rot|horizon``."""
+    """Counts the GotoLocation steps whose end pose is the planner's ``loc|x|z|rot|horizon``
+    (a step whose planner records no such location is not counted: a plain source need not)."""
     last_low: dict[int, int] = {}
     for la in ep.low_actions:
         last_low[la.high_idx] = la.idx
     for h in ep.steps:
-        if h.action != "GotoLocation" or h.high_idx not in last_low:
+        loc = h.planner.get("location") if isinstance(h.planner, dict) else None
+        if h.action != "GotoLocation" or h.high_idx not in last_low or not _is_location(loc):
             continue
         i = idx[last_low[h.high_idx] + 1]
-        _, gx, gz, gr, gh = h.planner["location"].split("|")
+        _, gx, gz, gr, gh = loc.split("|")
         ok = (
             abs(st["x"][i] - int(gx) * 0.25) < 1e-6
             and abs(st["z"][i] - int(gz) * 0.25) < 1e-6
@@ -157,6 +168,11 @@ def _check_gotos(ep, idx: list[int], st: dict[str, list], c: dict[str, int]) -> 
         )
         c["goto_total"] += 1
         c["goto_ok"] += ok
+
+
+def _is_location(loc: Any) -> bool:
+    """ALFRED's ``loc|x|z|rot|horizon``: grid cells, quarter turns and a horizon in degrees."""
+    return isinstance(loc, str) and _LOCATION.fullmatch(loc) is not None
 
 
 def _check_interactions(ep, idx: list[int], st: dict[str, list], c: dict[str, int], errs: list[float],
@@ -281,17 +297,19 @@ def _box_stats(ours: np.ndarray, rec: np.ndarray) -> dict[str, Any]:
 
 
 def fidelity_report(
-    out_dir: str | Path, alfred: str | Path | AlfredSource | None = None, write: bool = True
+    out_dir: str | Path, alfred: Any = None, write: bool = True, source: Any = None
 ) -> dict[str, Any]:
-    """Compute the fidelity report of a replay folder; writes ``report.json`` and ``report.md`` there."""
+    """Compute the fidelity report of a replay folder; writes ``report.json`` and ``report.md`` there.
+
+    ``source`` (or its older spelling ``alfred``, a path there being ALFRED's): the episode source
+    the replay was made from, a spec or a source; left out, ALFRED where it knows every replayed
+    scene (:func:`~qagen.sources.registry.source_of_scenes`). Only the scenes' layouts are read
+    from it (the receptacle and containment checks); everything else comes from the replay folder."""
     out = Path(out_dir)
     splits = _splits(out)
     if not splits:
         raise ReplayMissing(f"{out}: no replay output (manifest.json or scenes/*.parquet) found")
-    try:
-        src = alfred if isinstance(alfred, AlfredSource) else AlfredSource(alfred)
-    except AlfredNotFound:
-        src = None  # the receptacle check needs the layouts; everything else reads the replay folder
+    src = _layout_source(out, splits, one_source(source, alfred))
     rep = {
         "floors": {
             **FLOORS,
@@ -309,7 +327,16 @@ def fidelity_report(
     return rep
 
 
-def containment_report(src: AlfredSource, out: Path, splits: list[str]) -> dict[str, Any]:
+def _layout_source(out: Path, splits: list[str], spec: Any) -> EpisodeSource | None:
+    """The source of the scenes' layouts (:func:`~qagen.sources.registry.source_of_scenes`): a
+    plain source's own scenes are not measured against ALFRED's missing layouts."""
+    scenes = {r["scene"] for s in splits if scenes_path(out, s).exists()
+              for r in pq.read_table(scenes_path(out, s), columns=["scene", "status"]).to_pylist()
+              if r["status"] == "ok"}
+    return source_of_scenes(spec, scenes)
+
+
+def containment_report(src: EpisodeSource, out: Path, splits: list[str]) -> dict[str, Any]:
     """"Starts inside" graded by the expert's first pickups (``replay.containment``), per split
     and container type, with the types it trusts and those the table would trust."""
     from .containment import (
@@ -323,141 +350,3 @@ def containment_report(src: AlfredSource, out: Path, splits: list[str]) -> dict[
     table = containment_table(collect_evidence(src, out, splits, progress=False))
     return {"table": table, "trusted": sorted(TRUSTED_CONTAINERS), "trusted_by_table": trusted_types(table),
             "precision_floor": TRUSTED_PRECISION}
-
-
-def containment_markdown(c: dict[str, Any]) -> str:
-    """The containment table as Markdown (the README and the release card show it too)."""
-    lines = [
-        "| split | container | inferred inside | of them opened first | precision | taken out opened "
-        "| of them inferred | recall |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
-    ]
-    for split, by in c["table"].items():
-        for t, m in by.items():
-            mark = " (trusted)" if t in c["trusted"] else ""
-            lines.append(f"| {split} | {t}{mark} | {m['inferred']} | {m['correct']} | "
-                         f"{_fmt(m['precision'], False)} | {m['positives']} | {m['found']} | "
-                         f"{_fmt(m['recall'], False)} |")
-    return "\n".join(lines)
-
-
-def _fmt(v: Any, pct: bool = True) -> str:
-    if v is None:
-        return "n/a"
-    return f"{100 * v:.2f} %" if pct else f"{v:.2f}"
-
-
-def render_markdown(rep: dict[str, Any]) -> str:
-    """report.md: the floors' table, the distributions, the target boxes, the IoU per type and,
-    with the layouts, containment."""
-    lines = [
-        "# Replay fidelity",
-        "",
-        *_floors_table(rep),
-        "",
-        *_distributions_table(rep),
-        "",
-        *_boxes_table(rep),
-        "",
-        *_type_iou_table(rep),
-    ]
-    if "containment" in rep:
-        c = rep["containment"]
-        lines += [
-            "",
-            "Containment against the expert's first pickups (the inference without the pickup "
-            "correction; a pickup made while a container it opened is open says the object was in it, "
-            f"one with none open that it was in none). Trusted (precision ≥ {c['precision_floor']:g} on "
-            f"train and both valid splits): {', '.join(c['trusted']) or 'none'}.",
-            "",
-            containment_markdown(c),
-        ]
-    lines.append("")
-    return "\n".join(lines)
-
-
-def _floors_table(rep: dict[str, Any]) -> list[str]:
-    f = rep["floors"]
-    lines = [
-        "| split | backend | episodes | quarantined | GotoLocation pose | target visible "
-        "| first pickup in bbox | median pickup error px | receptacle visible |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
-        f"| floor | | | | ≥ {_fmt(f['goto_pose'])} | ≥ {_fmt(f['target_visible'])} | "
-        f"≥ {_fmt(f['first_pickup_in_bbox'])} | < {f['median_pickup_error_px']:g} | "
-        f"≥ {_fmt(f['receptacle_visible'])} |",
-    ]
-    for split, by in rep["splits"].items():
-        for backend, m in by.items():
-            ok = m["passes"]
-
-            def cell(key: str, pct: bool = True, m=m, ok=ok) -> str:
-                mark = {True: "", False: " ✗", None: ""}[ok.get(key)]
-                return _fmt(m[key], pct) + mark
-
-            lines.append(
-                f"| {split} | {backend} | {m['episodes']} | {m['quarantined']} | {cell('goto_pose')} | "
-                f"{cell('target_visible')} | {cell('first_pickup_in_bbox')} | "
-                f"{cell('median_pickup_error_px', False)} | {cell('receptacle_visible')} |"
-            )
-    return lines
-
-
-def _distributions_table(rep: dict[str, Any]) -> list[str]:
-    lines = [
-        "Distinct types seen per episode (and objects visible per state):",
-        "",
-        "| split | backend | min | p10 | p25 | median | p75 | p90 | max | mean "
-        "| objects/state median | mean |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
-    ]
-    for split, by in rep["splits"].items():
-        for backend, m in by.items():
-            t, v = m["types_seen_per_episode"], m["visible_objects_per_state"]
-            lines.append(
-                f"| {split} | {backend} | "
-                + " | ".join(f"{t[k]:g}" for k in ("p0", "p10", "p25", "p50", "p75", "p90", "p100"))
-                + f" | {t['mean']:.1f} | {v['p50']:g} | {v['mean']:.1f} |"
-            )
-    return lines
-
-
-def _boxes_table(rep: dict[str, Any]) -> list[str]:
-    f = rep["floors"]
-    lines = [
-        f"Target boxes against ALFRED's recorded ones (not cut by the frame edge; floors: median IoU "
-        f"≥ {f['median_iou']:g} overall and movable, every movable type with ≥ {f['movable_type_iou'][1]} "
-        f"interactions ≥ {f['movable_type_iou'][0]:g}):",
-        "",
-        "| split | backend | targets | median IoU | movable | static | width ratio | height ratio "
-        "| centre error px | edge-cut targets | their IoU | worst movable types |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
-    ]
-    for split, by in rep["splits"].items():
-        for backend, m in by.items():
-            b = m["boxes"]
-            worst = sorted(
-                (r["median_iou"], t) for t, r in b["types"].items() if r["movable"] and r["n"] >= MIN_TYPE_N
-            )[:3]
-            lines.append(
-                f"| {split} | {backend} | {b['all']['n']} | {_fmt(b['all']['median_iou'], False)} | "
-                f"{_fmt(b['movable']['median_iou'], False)} | {_fmt(b['static']['median_iou'], False)} | "
-                f"{_fmt(b['all']['width_ratio'], False)} | {_fmt(b['all']['height_ratio'], False)} | "
-                f"{_fmt(b['all']['centre_error_px'], False)} | {b['edge_cut']['n']} | "
-                f"{_fmt(b['edge_cut']['median_iou'], False)} | "
-                + ", ".join(f"{t} {v:.2f}" for v, t in worst)
-                + " |"
-            )
-    return lines
-
-
-def _type_iou_table(rep: dict[str, Any]) -> list[str]:
-    lines = ["Median IoU per type (not cut by the frame edge; * movable):", ""]
-    splits = list(rep["splits"])
-    lines += ["| type | " + " | ".join(splits) + " |", "| --- |" + " ---: |" * len(splits)]
-    rows: dict[str, list[str]] = {}
-    for j, split in enumerate(splits):
-        for m in rep["splits"][split].values():
-            for t, r in m["boxes"]["types"].items():
-                cells = rows.setdefault(t + ("*" if r["movable"] else ""), ["–"] * len(splits))
-                cells[j] = f"{r['median_iou']:.2f} ({r['n']})"
-    return lines + [f"| {t} | " + " | ".join(c) + " |" for t, c in sorted(rows.items())]
