@@ -18,6 +18,7 @@ from qagen.corpus.build import build
 from replay import run_replay
 from replay.cli import app as replay_app
 
+from .extras import need
 from .qagen.qa_synth import write_replay
 from .replay.handmade import fetch_apple, low, trajectory, write_tree
 
@@ -81,6 +82,7 @@ class Row:
     says: tuple[str, ...]  # all in the one error line
     setup: Callable[[Path], None] | None = None
     env: dict[str, str] = field(default_factory=dict)
+    extra: str | None = None  # the command stops on a missing extra before it reads its input
 
 
 def _trunc(rel: str) -> Callable[[Path], None]:
@@ -304,10 +306,10 @@ ROWS = [
         1,
         ("{ws}/nonexistent: no such release",),
     ),
-    Row("stats-missing", "qagen", ["stats", "{ws}/nonexistent"], 1, ("{ws}/nonexistent",)),
+    Row("stats-missing", "qagen", ["stats", "{ws}/nonexistent"], 1, ("{ws}/nonexistent",), extra="stats"),
     Row("holdout-missing", "qagen", ["holdout", "{ws}/nonexistent"], 1, ("{ws}/nonexistent",)),
     Row("card-missing", "qagen", ["card", "{ws}/nonexistent"], 1, ("{ws}/nonexistent",)),
-    Row("audit-missing", "qagen", ["audit", "{ws}/nonexistent"], 1, ("{ws}/nonexistent",)),
+    Row("audit-missing", "qagen", ["audit", "{ws}/nonexistent"], 1, ("{ws}/nonexistent",), extra="audit"),
     Row("replay-no-splits", "replay", ["--out", "{ws}/x"], 2, ("give --splits and --out",)),
     Row(
         "replay-unknown-backend",
@@ -351,6 +353,8 @@ APPS = {"qagen": qagen_app, "replay": replay_app}
 
 @pytest.mark.parametrize("row", ROWS, ids=[r.name for r in ROWS])
 def test_bad_input_is_one_line_and_changes_nothing(row, ws, monkeypatch):
+    if row.extra:
+        need(row.extra)
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("QAGEN_TRACEBACK", raising=False)
     if row.setup:
@@ -430,6 +434,7 @@ def test_validate_names_a_truncated_shard(ws):
 
 
 def test_an_internal_error_is_one_line_and_the_switch_shows_the_traceback(ws, monkeypatch):
+    need("stats")  # `qagen stats` checks its extra before it calls write_stats
     import qagen.release.stats
 
     def broken(*a, **k):
@@ -479,7 +484,9 @@ def test_help_fits_80_columns_with_an_example(name):
     import typer
 
     root = typer.main.get_command(APPS[name])
-    for path, _ in _commands(root):
+    commands = list(_commands(root))
+    assert len(commands) > 1  # the group and its commands
+    for path, _ in commands:
         r = CliRunner().invoke(APPS[name], [*path, "--help"], terminal_width=80, env={"COLUMNS": "80"})
         assert r.exit_code == 0, r.output
         long = [x for x in r.output.splitlines() if len(x) > 80]

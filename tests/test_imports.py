@@ -8,6 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from .extras import extras, missing
+
 ROOT = Path(__file__).resolve().parent.parent
 RUNS_ON_IMPORT = {"qagen.cli.__main__"}  # `python -m qagen.cli`: importing it runs the CLI
 
@@ -39,7 +43,8 @@ for name in sys.argv[1:]:
         try:
             importlib.import_module(name)
         except BaseException as e:
-            print(f"{name}: {type(e).__name__}: {e}", flush=True)
+            gone = e.name if isinstance(e, ModuleNotFoundError) else ""
+            print(f"{name}\t{gone}\t{type(e).__name__}: {e}", flush=True)
             os._exit(1)
         os._exit(0)
     running[pid] = name
@@ -62,9 +67,26 @@ def _modules() -> list[str]:
     return out
 
 
+def _extra_of(module: str | None) -> str | None:
+    """The extra, not installed here, whose distribution ``module`` (a top-level import name) is."""
+    top = (module or "").split(".")[0]
+    return next((x for x, mods in extras().items() if top in mods and top in missing(x)), None)
+
+
 def test_every_module_imports_first():
+    """A module that fails only because an extra is not installed here (qagen.train without the
+    train extra) is left out and named in a skip; any other failure fails the test."""
     mods = _modules()
     assert "replay.tables" in mods and "qagen.corpus.questions.base" in mods
     r = subprocess.run([sys.executable, "-c", CHILD, *mods], cwd=ROOT, capture_output=True, text=True,
                        timeout=600)
-    assert r.returncode == 0, r.stdout + r.stderr
+    failed = [line.split("\t") for line in r.stdout.splitlines() if line.count("\t") == 2]
+    excused = {name: _extra_of(gone) for name, gone, _ in failed if _extra_of(gone)}
+    wrong = [f"{name}: {why}" for name, _, why in failed if name not in excused]
+    assert not wrong, "\n".join(wrong) + r.stderr
+    assert r.returncode == (1 if excused else 0), r.stdout + r.stderr
+    if excused:
+        by_extra = sorted({(x, n) for n, x in excused.items()})
+        names = {x: [n for y, n in by_extra if y == x] for x, _ in by_extra}
+        pytest.skip(f"{len(mods) - len(excused)} of {len(mods)} modules import; not tried without their "
+                    + "; ".join(f"{x} extra: {', '.join(ns)}" for x, ns in names.items()))

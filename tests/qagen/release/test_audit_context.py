@@ -11,6 +11,7 @@ from qagen.plumbing.rooms import room_type, scene_num
 from qagen.release import audit as audit_mod
 from qagen.release.audit_context import CONTEXT_BASELINES, CONTEXT_WORDS, context_summary_markdown
 
+from ...extras import need
 from ..release_synth import RELEASE_V1, row, write_release, write_rows
 
 TYPES = ["apple", "mug", "towel", "pillow", "soap bar", "laptop", "knife", "plate"]
@@ -52,6 +53,7 @@ def _room_leak_rows(split, n, rng, scenes):
 
 @pytest.fixture(scope="module")
 def room_leak(tmp_path_factory):
+    need("audit")
     rng = np.random.default_rng(0)
     by_split = {
         "train": _room_leak_rows("train", 400, rng, SCENES),
@@ -72,6 +74,7 @@ def test_room_type_of_a_scene():
 
 
 def test_a_row_without_a_room_is_a_clean_error(tmp_path):
+    need("audit")
     from typer.testing import CliRunner
 
     from qagen.cli import app
@@ -87,6 +90,7 @@ def test_a_row_without_a_room_is_a_clean_error(tmp_path):
 
 
 def test_baselines_on_a_hand_made_release(tmp_path):
+    need("audit")
     q, e = "object_yes_no", "object_either_or"
     k1, k2, b1 = "FloorPlan1", "FloorPlan2", "FloorPlan401"
     train = [
@@ -128,6 +132,7 @@ def test_baselines_on_a_hand_made_release(tmp_path):
 
 
 def test_room_leak_is_invisible_to_text_and_caught_by_context(room_leak):
+    need("audit")
     _, room_leak = room_leak
     for split in ("valid_seen", "valid_unseen"):
         yn = room_leak["qtypes"]["object_yes_no"]["splits"][split]
@@ -146,6 +151,7 @@ def test_room_leak_is_invisible_to_text_and_caught_by_context(room_leak):
 
 
 def test_clean_corpus_has_no_context_miss(tmp_path):
+    need("audit")
     r = audit_mod.audit(
         write_release(tmp_path / "r", {"train": 1000, "valid_seen": 400, "valid_unseen": 400})
     )
@@ -153,6 +159,7 @@ def test_clean_corpus_has_no_context_miss(tmp_path):
 
 
 def test_markdown_tables(room_leak):
+    need("audit")
     _, room_leak = room_leak
     md = audit_mod.audit_markdown(room_leak)
     assert "Context baselines" in md and "| object_yes_no | valid_seen |" in md.split("Context baselines")[1]
@@ -165,6 +172,7 @@ def test_markdown_tables(room_leak):
 
 
 def test_command_writes_the_context_tables_into_audit_json_and_the_card(room_leak):
+    need("audit")
     from typer.testing import CliRunner
 
     from qagen.cli import app
@@ -183,6 +191,7 @@ def test_command_writes_the_context_tables_into_audit_json_and_the_card(room_lea
 @pytest.mark.skipif(not (RELEASE_V1 / "manifest.json").exists(), reason="releases/v1 not built yet")
 def test_releases_v1_answers_follow_from_the_room():
     """The first measurement on releases/v1: the place alone answers most questions."""
+    need("audit")
     r = audit_mod.audit(RELEASE_V1)
     best = {(q, s): e["splits"][s]["context"] for q, e in r["qtypes"].items() for s in e["splits"]}
     assert best[("object_yes_no", "valid_seen")]["accuracy"]["scene_majority"] >= 0.98

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import shutil
 
-import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
@@ -14,6 +13,7 @@ from qagen.plumbing.releases import newest_release
 from qagen.release.croissant import CROISSANT_FILE, croissant
 from qagen.release.subset import SUBSET_FILE, scene_balanced
 
+from ...extras import need
 from ..release_synth import RELEASE_V1
 from ..shard_edit import split_table
 
@@ -22,6 +22,7 @@ NEWEST = newest_release(RELEASE_V1.parent)
 
 @pytest.fixture(scope="module")
 def release(built, tmp_path_factory):
+    need("audit")  # qagen subset draws by the audit's scene baseline
     copy = tmp_path_factory.mktemp("bench") / "r"
     shutil.copytree(built[1], copy)
     runner = CliRunner()

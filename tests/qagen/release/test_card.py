@@ -13,11 +13,13 @@ from qagen.plumbing.schema import QA_COLUMNS
 from qagen.release import card, card_rules, card_sections, holdout, stats
 from qagen.release.audit import audit
 
+from ...extras import need
 from ..release_synth import row, write_release, write_rows
 
 
 @pytest.fixture(scope="module")
 def release(tmp_path_factory):
+    need("stats", "audit")  # the card shows counts.png and audit.json, which they make
     rel = write_release(tmp_path_factory.mktemp("c") / "r")
     stats.write_stats(rel)
     holdout.write_holdout(rel)

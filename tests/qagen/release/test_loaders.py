@@ -14,6 +14,7 @@ from qagen.plumbing.schema import QA_ARROW_SCHEMA
 from qagen.release.card import render_card
 from qagen.release.card_sections import READER_TYPES
 
+from ...extras import need
 from ..release_synth import RELEASE_V1, write_release
 
 pytestmark = pytest.mark.loaders
@@ -44,7 +45,10 @@ def release(request, tmp_path_factory) -> Path:
 
 
 def _splits(release: Path) -> dict[str, int]:
-    return {s: v["rows"] for s, v in read_json(release / "manifest.json")["splits"].items()}
+    """Rows per split, as the manifest says: never empty, so a reader's loop over it checks something."""
+    out = {s: v["rows"] for s, v in read_json(release / "manifest.json")["splits"].items()}
+    assert out and all(n > 0 for n in out.values()), out
+    return out
 
 
 def test_pandas(release):
@@ -75,6 +79,7 @@ def test_pyarrow_dataset(release):
 
 
 def test_duckdb(release):
+    need("loaders")
     import duckdb
 
     con = duckdb.connect()
@@ -87,6 +92,7 @@ def test_duckdb(release):
 
 
 def test_polars(release):
+    need("loaders")
     import polars as pl
 
     for split, n in _splits(release).items():
@@ -100,6 +106,7 @@ def test_polars(release):
 @pytest.fixture
 def hf_offline(tmp_path, monkeypatch):
     """datasets must not reach for the network: offline switches, and a private cache."""
+    need("loaders")
     monkeypatch.setenv("HF_DATASETS_OFFLINE", "1")
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     monkeypatch.setenv("HF_HOME", str(tmp_path / "hf"))
@@ -137,6 +144,7 @@ def test_datasets_release_folder_via_card_configs(release, hf_offline):
 def built_release(tmp_path_factory) -> Path:
     """The nine types and the extended config built from the hand-made replay, in this code's
     layout (question rows, annotations, episodes; the same again in extended/), with its cards."""
+    need("loaders")
     from qagen.corpus.build import build
     from qagen.corpus.extended.build import build_extended
     from qagen.release.card import write_card

@@ -18,6 +18,7 @@ from qagen.release import card_previous, previous
 from qagen.release.audit import audit
 from qagen.release.stats import PAPER_TOTALS
 
+from ...extras import need
 from ..release_synth import write_release
 
 
@@ -25,6 +26,7 @@ def test_a_release_asks_nothing_its_own_replay_would_not(built):
     replay, release = built
     prev = previous.previous_rows(release, replay)
     manifest = orjson.loads((release / "manifest.json").read_bytes())
+    assert prev["splits"] and all(prev["splits"].values())
     for split, by in prev["splits"].items():
         for q, c in by.items():
             assert c["rows"] == manifest["splits"][split]["counts"].get(q, 0), (split, q)
@@ -63,6 +65,7 @@ def test_cli_writes_previous_json_into_the_new_release(built, tmp_path):
 @pytest.fixture(scope="module")
 def two(tmp_path_factory):
     """Two audited synthetic releases, "old" and "new" (of other sizes), side by side."""
+    need("audit")
     root = tmp_path_factory.mktemp("two")
     old = write_release(root / "old", {"train": 300, "valid_seen": 60, "valid_unseen": 60}, seed=1)
     new = write_release(root / "new", {"train": 320, "valid_seen": 70, "valid_unseen": 50}, seed=2)

@@ -13,6 +13,7 @@ from qagen.cli import app
 from qagen.plumbing.fileio import read_json
 from qagen.release import stats
 
+from ...extras import need
 from ..release_synth import row, write_release, write_rows
 
 
@@ -66,6 +67,7 @@ def test_yes_no_balance(tmp_path):
 
 
 def test_png_is_a_stable_image_of_the_counts(release):
+    need("stats")
     table = stats.counts(release)
     a, b = stats.counts_png(table), stats.counts_png(table)
     assert a == b
@@ -78,6 +80,7 @@ def test_png_is_a_stable_image_of_the_counts(release):
 
 
 def test_stats_command_prints_table_and_writes_png(release):
+    need("stats")
     (release / "counts.png").unlink(missing_ok=True)
     res = CliRunner().invoke(app, ["stats", str(release)])
     assert res.exit_code == 0, res.output
@@ -87,6 +90,7 @@ def test_stats_command_prints_table_and_writes_png(release):
 
 
 def test_missing_release_is_a_clean_error(tmp_path):
+    need("stats")  # `qagen stats` checks its extra first
     res = CliRunner().invoke(app, ["stats", str(tmp_path / "nope")])
     assert res.exit_code == 1
     assert "manifest.json" in res.output and "Traceback" not in res.output

@@ -1,13 +1,11 @@
-"""Trainer tests: skipped without torch/transformers; a tiny synthetic corpus shared per session."""
+"""Trainer tests: a tiny synthetic corpus shared per session. The modules that need torch or
+transformers skip themselves (``tests.extras.need("train")``); the rest run on a core + dev install."""
 
 from __future__ import annotations
 
 import pytest
 
-pytest.importorskip("torch")
-pytest.importorskip("transformers")
-
-from .synth import write_corpus  # noqa: E402
+from .synth import write_corpus
 
 
 @pytest.fixture(scope="session")

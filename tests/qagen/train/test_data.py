@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from ...extras import need
+
+need("train")  # before any import that loads torch or transformers
+
 import numpy as np
 import pytest
 import torch

@@ -4,6 +4,10 @@ it; the kernel path (ATEN_CPU_CAPABILITY) is part of "the same machine"."""
 
 from __future__ import annotations
 
+from ...extras import need
+
+need("train")  # before any import that loads torch or transformers
+
 import json
 import os
 import subprocess

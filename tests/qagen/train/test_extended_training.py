@@ -3,6 +3,10 @@ symbolic text carrying what those types ask (instances at first sight, heat / co
 
 from __future__ import annotations
 
+from ...extras import need
+
+need("train")  # before any import that loads torch or transformers
+
 import re
 
 import pandas as pd

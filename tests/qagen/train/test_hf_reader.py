@@ -3,10 +3,15 @@ tiny random models built from a config and saved to a temp folder, nothing downl
 
 from __future__ import annotations
 
+from ...extras import need
+
+need("train")  # before any import that loads torch or transformers
+
 import json
 
 import pytest
 from typer.testing import CliRunner
+
 from ..shard_edit import split_table
 
 pytestmark = pytest.mark.train
@@ -42,7 +47,6 @@ def test_a_local_model_answers_the_prompts_and_the_answers_score(kind, tmp_path)
     replay = write_replay(tmp_path / "replay")
     release = tmp_path / "release"
     build(replay, release, alfred=False, progress=False)
-    import pandas as pd
 
     texts = split_table(release, "valid_seen").to_pandas()["question"].tolist() + ["step saw walk moves"]
     model = _save_tiny(kind, tmp_path / kind, texts)

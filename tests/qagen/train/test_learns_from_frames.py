@@ -8,6 +8,10 @@ near the base rate. Through the real tokenizer, collate and FrameT5 code paths.
 
 from __future__ import annotations
 
+from ...extras import need
+
+need("train")  # before any import that loads torch or transformers
+
 import numpy as np
 import pytest
 import torch

@@ -15,6 +15,8 @@ from qagen.train.metrics import (
     unigram_precision,
 )
 
+from ...extras import need
+
 pytestmark = pytest.mark.train
 
 
@@ -32,6 +34,7 @@ def test_unigram_precision_clips_counts():
 
 
 def test_rouge_and_bleu_known_values():
+    need("score")
     r = rouge(["the cat sat"], ["the cat sat"])
     assert r == {"rouge1": 1.0, "rouge2": 1.0, "rougeL": 1.0}
     # "the cat" vs "the cat sat": P = 1, R = 2/3 → F1 = 0.8 (unigrams); bigram P=1, R=1/2 → 2/3
@@ -45,6 +48,7 @@ def test_rouge_and_bleu_known_values():
 
 
 def test_score_group_and_table():
+    need("score")
     g = score_group(["yes", "no", "yes"], ["yes", "yes", "yes"], "object_yes_no")
     assert g["n"] == 3 and g["accuracy"] == pytest.approx(2 / 3) and "unigram_precision" not in g
     s = score_group(["walk to the table"], ["walk to the sofa"], "long_summary")

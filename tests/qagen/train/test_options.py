@@ -14,6 +14,8 @@ from qagen.plumbing.errors import UsageError
 from qagen.train import options
 from qagen.train.config import ADDED_LATER, TrainConfig
 
+from ...extras import need
+
 
 def test_every_option_has_help_and_qagen_train_lists_it():
     text = CliRunner().invoke(app, ["train", "--help"], terminal_width=200).output
@@ -61,6 +63,7 @@ def _parse(argv: list[str]) -> dict:
 
 
 def test_the_printed_line_trains_the_same_config(corpus, tmp_path):
+    need("train")
     release, replay = corpus
     cfg = TrainConfig(release=str(release), out=str(tmp_path / "a"), replay=str(replay), epochs=1,
                       max_episodes=4, questions_per_type=1, train_qtypes=("object_yes_no", "long_summary"))
@@ -78,6 +81,10 @@ def test_bad_values_are_usage_errors_naming_the_option():
         options.from_options({"release": "r", "out": "o", "questions_per_qtype": "simple_just_before"})
     with pytest.raises(UsageError, match="features"):
         options.from_options({"release": "r", "out": "o", "features": "pixels"})
+
+
+def test_qagen_train_reports_a_bad_value_as_a_usage_error():
+    need("train")  # without it, `qagen train` stops first on the missing extra (exit 1)
     r = CliRunner().invoke(app, ["train", "--release", "r", "--out", "o", "--epochs", "0"])
     assert r.exit_code == 2 and r.output.startswith("qagen: error: config epochs: must be >= 1")
 

@@ -3,6 +3,10 @@ starting as keys, per-qtype question counts, T5 shape overrides; resume stays ex
 
 from __future__ import annotations
 
+from ...extras import need
+
+need("train")  # before any import that loads torch or transformers
+
 import dataclasses
 
 import pytest

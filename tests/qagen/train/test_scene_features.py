@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from ...extras import need
+
+need("train")  # before any import that loads torch or transformers
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -70,6 +74,8 @@ def test_frame_is_room_one_hot_plus_scene_one_hot(placed):
 def test_unseen_scene_has_only_its_room_and_an_unseen_room_nothing(placed):
     release, _, where = placed
     src = SceneFeatures.from_train(release)
+    scenes = set(where["valid_unseen"].values())
+    assert "FloorPlan10" in scenes and len(scenes) > 1, scenes  # both branches below are met
     for ep, scene in where["valid_unseen"].items():
         on = _on(src.frames("valid_unseen", ep))
         assert on == ({src.vocab["rooms"].index(0)} if scene == "FloorPlan10" else set()), scene

@@ -4,6 +4,10 @@ silences."""
 
 from __future__ import annotations
 
+from ...extras import need
+
+need("train")  # before any import that loads torch or transformers
+
 import os
 import re
 import subprocess

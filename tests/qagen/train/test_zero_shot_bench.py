@@ -6,6 +6,7 @@ import pytest
 
 from qagen.plumbing.fileio import read_json
 
+from ...extras import need
 from ...scripts import load_script
 
 pytestmark = pytest.mark.train
@@ -17,6 +18,7 @@ def _bench():
 
 
 def test_arms_report_and_rerun(corpus, tmp_path):
+    need("train")
     release, replay = corpus
     bench = _bench()
     argv = [
@@ -95,6 +97,7 @@ def test_the_learning_protocol_reaches_each_arm_and_its_printed_command(corpus, 
     """The arms train TrainConfig's defaults (the protocol that learns); the options it derives
     from TrainConfig reach the arm's config.json, and its printed `qagen train` line trains the
     same configuration."""
+    need("train")
     import shlex
 
     from typer.testing import CliRunner
