@@ -23,6 +23,8 @@ from qagen.plumbing.releases import (
     sum_problems,
 )
 
+from .documented import TRUSTED_PRECISION
+
 ROOT = Path(__file__).resolve().parent.parent / "releases"
 RELEASES = release_dirs(ROOT)
 NEWEST = RELEASES[-1] if RELEASES else ROOT / "none"
@@ -193,6 +195,10 @@ def test_the_trusted_containers_hold_their_floor_on_every_split_of_the_newest_re
         pytest.skip(f"{NEWEST.name} predates the containment table")
     assert set(c["trusted"]) == TRUSTED_CONTAINERS
     assert set(trusted_types(c["table"])) == TRUSTED_CONTAINERS
+    assert len(c["table"]) == 3 and TRUSTED_CONTAINERS
+    for split, types in c["table"].items():
+        for t in TRUSTED_CONTAINERS:
+            assert types[t]["precision"] >= TRUSTED_PRECISION, (split, t, types[t])
 
 
 @pytest.mark.skipif(not all((ROOT / v / "manifest.json").is_file() for v in ("v5", "v6")),

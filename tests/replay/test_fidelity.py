@@ -5,7 +5,15 @@ from __future__ import annotations
 import pytest
 
 from replay import fidelity_report, run_replay
-from replay.report import FLOORS, MAX_MEDIAN_PICKUP_ERROR_PX
+
+from ..documented import (
+    FIDELITY_FLOORS,
+    MAX_MEDIAN_PICKUP_ERROR_PX,
+    MIN_MEDIAN_IOU,
+    MIN_TYPE_IOU,
+    MIN_TYPE_N,
+    TRUSTED_PRECISION,
+)
 
 pytestmark = pytest.mark.alfred
 SPLITS = ("valid_seen", "valid_unseen")
@@ -23,7 +31,7 @@ def test_floors_hold(report, split):
     assert m["quarantined"] == 0
     assert m["goto_steps"] > 700 and m["interactions"] > 1500 and m["first_pickups"] > 200
     assert m["receptacles"] > 50  # valid_unseen has only 4 scenes
-    for key, floor in FLOORS.items():
+    for key, floor in FIDELITY_FLOORS.items():
         assert m[key] >= floor, (key, m[key])
     assert m["median_pickup_error_px"] < MAX_MEDIAN_PICKUP_ERROR_PX
     assert all(m["passes"].values())
@@ -45,8 +53,6 @@ def test_report_files(report, work_dir):
 
 @pytest.mark.parametrize("split", SPLITS)
 def test_target_boxes_agree_with_the_recorded_ones(report, split):
-    from replay.report import MIN_MEDIAN_IOU, MIN_TYPE_IOU, MIN_TYPE_N
-
     b = report["splits"][split]["geometry"]["boxes"]
     assert b["all"]["n"] > 700 and b["movable"]["n"] > 300 and b["edge_cut"]["n"] > 300
     assert b["all"]["median_iou"] >= MIN_MEDIAN_IOU
@@ -92,7 +98,7 @@ def test_scene_rows_carry_the_instances_and_the_model_version(report, work_dir):
 def test_containment_is_graded_and_trusted_types_hold_their_floor(report):
     """The containment table is in the report, and every type the replay trusts to hide what
     it holds keeps its precision floor on both held-out splits (the v2 guess: drawers 0.11)."""
-    from replay.containment import TRUSTED_CONTAINERS, TRUSTED_PRECISION
+    from replay.containment import TRUSTED_CONTAINERS
 
     c = report["containment"]
     assert set(c["table"]) == set(SPLITS)

@@ -10,7 +10,6 @@ from collections import Counter
 import orjson
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.parquet as pq
 import pytest
 
 from qagen.corpus import buildgen, qtypes
@@ -30,14 +29,15 @@ from qagen.plumbing.schema import (
     YES_NO_QTYPES,
 )
 from qagen.release import card, stats
-from qagen.release.audit import TARGETS, AuditError, audit, audit_markdown
+from qagen.release.audit import AuditError, audit, audit_markdown
 from qagen.release.rederive import rederive
 from qagen.release.validate import Report, validate
 
+from ...documented import AUDIT_TARGETS
 from ..qa_synth import write_replay
+from ..shard_edit import split_table
 from . import toy_qtype as toy
 from .toy_qtype import PREFIX
-from ..shard_edit import split_table
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +102,8 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
 
     # audit: its baselines and target are those of a yes/no type
     result = audit(out)
-    assert result["qtypes"][q]["kind"] == "yes_no" and result["qtypes"][q]["target"] == TARGETS["yes_no"]
+    assert result["qtypes"][q]["kind"] == "yes_no"
+    assert result["qtypes"][q]["target"] == AUDIT_TARGETS["yes_no"]
     assert set(result["qtypes"][q]["splits"]) == {"valid_seen", "valid_unseen"}
     assert f"| {q} | valid_seen |" in audit_markdown(result)
     write_json(out / "audit.json", result)

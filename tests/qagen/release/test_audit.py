@@ -12,7 +12,11 @@ from qagen.cli import app
 from qagen.plumbing.schema import EITHER_OR_QTYPES, YES_NO_QTYPES
 from qagen.release import audit as audit_mod
 
+from ...documented import AUDIT_TARGETS
+from ...extras import need
 from ..release_synth import RELEASE_V1, row, write_release, write_rows
+
+need("audit")  # every test here runs the text baselines (scikit-learn)
 
 BIG = {"train": 1000, "valid_seen": 400, "valid_unseen": 400}
 
@@ -52,11 +56,12 @@ def test_baselines_on_a_hand_made_release(tmp_path):
 
 
 def test_clean_corpus_stays_near_chance(clean):
+    assert YES_NO_QTYPES and EITHER_OR_QTYPES
     for split in ("valid_seen", "valid_unseen"):
         for q in YES_NO_QTYPES:
-            assert _best(clean, q, split) <= audit_mod.TARGETS["yes_no"], (q, split)
+            assert _best(clean, q, split) <= AUDIT_TARGETS["yes_no"], (q, split)
         for q in EITHER_OR_QTYPES:
-            assert _best(clean, q, split) <= audit_mod.TARGETS["either_or"], (q, split)
+            assert _best(clean, q, split) <= AUDIT_TARGETS["either_or"], (q, split)
 
 
 def test_detects_negatives_drawn_from_rare_types(tmp_path, clean):
@@ -71,6 +76,7 @@ def test_detects_negatives_drawn_from_rare_types(tmp_path, clean):
 
 def test_detects_option_order_that_tracks_the_answer(tmp_path):
     r = audit_mod.audit(write_release(tmp_path / "r", BIG, leak=frozenset({"option_order"})))
+    assert EITHER_OR_QTYPES
     for q in EITHER_OR_QTYPES:
         for split in ("valid_seen", "valid_unseen"):
             s = r["qtypes"][q]["splits"][split]
