@@ -92,7 +92,7 @@ def test_shard_rows_are_plain_generate_rows_sorted(replay, single):
                                   pool=pool, facts=facts, states=se.states[ep.episode_id])]
         rows.sort(key=lambda r: r["question_id"])
         got = split_table(single, split).to_pylist()
-        assert got == rows, split
+        assert rows and got == rows, split
 
 
 def test_fit_and_pools_on_workers_are_the_plain_fit_and_pools(replay):

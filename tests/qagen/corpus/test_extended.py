@@ -88,6 +88,7 @@ def built(tmp_path_factory, replay_dir, alfred):
 def test_the_episodes_config_names_alfreds_frame_of_every_state(built):
     """Given ALFRED, the extended build's episodes config names each state's frame, as the nine's."""
     folder, m = built
+    assert m["episode_shards"]
     for sh in m["episode_shards"]:
         frames = pq.read_table(folder / sh["path"], columns=["frame"]).column("frame")
         assert frames.null_count == 0 and len(frames) == sh["rows"] > 0, sh["path"]
@@ -226,6 +227,7 @@ def test_the_newest_release_carries_these_rows(built):
         pytest.skip(f"{RELEASES[-1].name} carries no extended config")
     committed = read_json(RELEASES[-1] / entry["path"])
     sha = {(s["split"], s["path"]): s["sha256"] for s in committed["shards"] + committed["episode_shards"]}
+    assert m["shards"] and m["episode_shards"]
     for s in m["shards"] + m["episode_shards"]:
         assert sha[(s["split"], s["path"])] == s["sha256"] == hashlib.sha256(
             (folder / s["path"]).read_bytes()).hexdigest(), s["path"]

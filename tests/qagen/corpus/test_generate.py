@@ -34,15 +34,21 @@ def _all(synth, max_per_type=10, seed=0):
 
 
 def test_yes_no_balanced_within_every_episode(synth):
-    for _, _, _, rows in _all(synth):
+    episodes, asked = _all(synth), Counter()
+    assert episodes
+    for _, _, _, rows in episodes:
         for q in YES_NO_QTYPES:
             c = Counter(r["answer"] for r in rows if r["qtype"] == q)
             assert c["yes"] == c["no"], (q, c)
+            asked[q] += c["yes"]
+    assert all(asked[q] > 0 for q in YES_NO_QTYPES), asked  # each type asked somewhere, not 0 == 0
 
 
 def test_object_answers_true_and_either_or_has_exactly_one_seen(synth):
+    checked = Counter()
     for _, vis, _, rows in _all(synth):
         for r in rows:
+            checked[r["qtype"], r["answer"] if r["qtype"] == "object_yes_no" else ""] += 1
             if r["qtype"] == "object_yes_no":
                 (t,) = r["objects"]
                 assert (t in vis.seen) == (r["answer"] == "yes")
@@ -52,6 +58,8 @@ def test_object_answers_true_and_either_or_has_exactly_one_seen(synth):
                 seen = [t for t in r["objects"] if t in vis.seen]
                 assert len(seen) == 1 and r["answer"] == type_phrase(seen[0])
                 assert r["answer"] in r["choices"] and len(set(r["choices"])) == 2
+    assert min(checked["object_yes_no", "yes"], checked["object_yes_no", "no"],
+               checked["object_either_or", ""]) > 0, checked
 
 
 def test_action_negatives_never_done_even_at_low_level(synth):
@@ -77,43 +85,54 @@ def test_action_negatives_never_done_even_at_low_level(synth):
 
 def test_complex_negatives_come_from_other_episodes_of_the_room_and_name_no_plan_step(synth):
     _, splits, _, pools = synth
+    negatives = 0
     for ep, vis, facts, rows in _all(synth):
         for r in rows:
             if r["qtype"] == "complex_action_yes_no" and r["answer"] == "no":
+                negatives += 1
                 s = r["question"][len("did you "):-1]
                 assert s not in facts.sentences
                 assert not (pools[ep.split][vis.room].described[s] & facts.done)
                 others = [f for _, v, f in splits[ep.split].usable
                           if f.episode.episode_id != ep.episode_id and v.room == vis.room]
                 assert any(s in f.sentences for f in others)
+    assert negatives > 0
 
 
 def test_answers_are_simple_language_never_human_sentences(synth):
+    step_answers = 0
     for _, _, facts, rows in _all(synth):
         texts = {s.text for s in facts.steps}
         for r in rows:
             if r["qtype"] in TEMPORAL_QTYPES or r["qtype"] == "simple_action_either_or":
+                step_answers += 1
                 assert r["answer"] in texts
             elif r["qtype"] in YES_NO_QTYPES:
                 assert r["answer"] in ("yes", "no")
             assert r["answer"] not in facts.sentences or r["answer"] in texts
+    assert step_answers > 0
 
 
 def test_temporal_questions_name_only_unique_steps(synth):
+    temporal = 0
     for _, _, facts, rows in _all(synth):
         counts = Counter(s.text for s in facts.steps)
         by_idx = {s.high_idx: j for j, s in enumerate(facts.steps)}
         for r in rows:
             if r["qtype"] in TEMPORAL_QTYPES:
+                temporal += 1
                 j = by_idx[r["high_idx"]]
                 assert counts[facts.steps[j].text] == 1
                 k = j - 1 if "before" in r["qtype"] else j + 1
                 assert r["answer"] == facts.steps[k].text
+    assert temporal > 0
 
 
 def test_limits_and_no_repeats(synth):
     for max_per_type in (1, 3, 10):
-        for _, _, _, rows in _all(synth, max_per_type):
+        episodes = _all(synth, max_per_type)
+        assert episodes and all(rows for *_, rows in episodes)  # max() of no counts would raise, not pass
+        for _, _, _, rows in episodes:
             c = Counter(r["qtype"] for r in rows)
             assert max(c.values()) <= max_per_type
             pairs = [(r["question"], r["answer"]) for r in rows]
@@ -216,10 +235,13 @@ def test_types_with_their_own_cap_keep_it_under_a_larger_run_cap(synth):
 
 
 def test_either_or_option_position_is_balanced(synth):
+    asked = 0
     for _, _, _, rows in _all(synth):
         for q in EITHER_OR_QTYPES:
             firsts = [r["answer"] == r["choices"][0] for r in rows if r["qtype"] == q]
             assert abs(sum(firsts) - len(firsts) / 2) <= 0.5  # exact within each episode
+            asked += len(firsts)
+    assert asked > 0
 
 
 def test_priors_weights_flatten_per_type_answers(synth):

@@ -37,6 +37,7 @@ def test_the_episode_text_lists_every_surely_seen_type_and_no_other(built, recor
     for split in SPLITS:
         vis = load_visibility(replay, split)
         views = episode_views(release, split)
+        assert views, split
         for ep, view in views.items():
             saw = {w for s in parse_episode(view.text()) for w in s.saw}
             assert saw == {words_of_type(t) for t in vis[ep].seen}, ep
@@ -117,6 +118,7 @@ def test_the_episode_text_holds_no_plan_text_nor_annotation(built, records):
         human = {r["episode_id"]: orjson.loads(r["qa_view"]).get("annotations", []) for r in t}
         summaries = split_table(release, split).to_pandas()
         summaries = summaries[summaries["category"] == "summary"]
+        assert len(summaries) and any(rec["split"] != "ood" for rec in records[split]), split
         for rec in records[split]:
             if rec["split"] == "ood":
                 continue

@@ -38,6 +38,7 @@ def _write(path, records) -> None:
 
 def test_every_handmade_line_follows_the_schema():
     check = jsonschema.Draft202012Validator(load_schema("episode.schema.json"))
+    assert len(_lines()) >= 2
     for i, rec in enumerate(_lines(), 1):
         assert not list(check.iter_errors(rec)), (i, [e.message for e in check.iter_errors(rec)])
 
@@ -104,7 +105,9 @@ def test_the_source_names_splits_rooms_and_layouts():
 
 
 def test_an_episode_reads_back_byte_for_byte():
-    for ep in PlainSource(HANDMADE).episodes("train"):
+    episodes = list(PlainSource(HANDMADE).episodes("train"))
+    assert episodes
+    for ep in episodes:
         line = plain_record(ep)
         assert parse_plain(orjson.dumps(line), "x").to_json() == ep.to_json()
         assert parse_plain(line, "x").qa_view().to_json() == ep.qa_view().to_json()
