@@ -21,6 +21,10 @@ from qagen.corpus.build import build
 from .qagen.qa_synth import write_replay
 
 ROOT = Path(__file__).resolve().parent.parent
+# How long a stopped parent and its workers may take to be gone here. The workers below sleep a
+# minute an item, so ending within this proves the stop, not the end of the work, and a loaded
+# machine does not fail it. The README's "within two seconds" is timed by benchmarks/stop_latency.py.
+STOP_BOUND = 20.0
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
 
 
@@ -141,8 +145,8 @@ def test_map_items_workers_die_with_a_killed_parent(tmp_path, how):
     p = start([str(_script(tmp_path))], tmp_path)
     kids = workers_of(p)
     os.kill(p.pid, getattr(signal, how))
-    p.wait(10)
-    assert wait_for(lambda: not alive(kids), 5), f"workers {alive(kids)} outlived their parent"
+    p.wait(STOP_BOUND)
+    assert wait_for(lambda: not alive(kids), STOP_BOUND), f"workers {alive(kids)} outlived their parent"
 
 
 SWALLOWING_MAP = textwrap.dedent("""
@@ -170,23 +174,24 @@ def test_a_worker_that_swallows_the_stop_still_dies_with_its_parent(tmp_path):
     p = start([str(script)], tmp_path)
     kids = workers_of(p)
     os.kill(p.pid, signal.SIGKILL)
-    p.wait(10)
-    assert wait_for(lambda: not alive(kids), 5), f"workers outlived their parent: {describe(alive(kids))}"
+    p.wait(STOP_BOUND)
+    gone = wait_for(lambda: not alive(kids), STOP_BOUND)
+    assert gone, f"workers outlived their parent: {describe(alive(kids))}"
 
 
 @pytest.mark.parametrize("where", ["parent", "group"])
-def test_ctrl_c_stops_map_items_within_2_s(tmp_path, where):
+def test_ctrl_c_stops_map_items_and_its_workers(tmp_path, where):
     # "group" is a terminal's Ctrl-C (every process of the job); "parent": kill -INT of the parent only
     p = start([str(_script(tmp_path))], tmp_path)
     kids = workers_of(p)
     t0 = time.monotonic()
     (os.killpg(p.pid, signal.SIGINT) if where == "group" else os.kill(p.pid, signal.SIGINT))
     try:
-        p.wait(10)
+        p.wait(STOP_BOUND)
     except subprocess.TimeoutExpired:
         pytest.fail(f"the parent did not end: {describe([p.pid, *alive(kids)])}")
-    assert wait_for(lambda: not alive(kids), 2 - (time.monotonic() - t0)), alive(kids)
-    assert time.monotonic() - t0 < 2.5
+    assert wait_for(lambda: not alive(kids), STOP_BOUND - (time.monotonic() - t0)), alive(kids)
+    assert time.monotonic() - t0 < STOP_BOUND
 
 
 @pytest.fixture(scope="module")
@@ -203,8 +208,8 @@ def test_build_workers_die_with_a_killed_parent(big_replay, tmp_path):
     p = start([*BUILD, "--replay", str(big_replay), "--out", str(tmp_path / "out")], tmp_path)
     kids = workers_of(p)
     os.kill(p.pid, signal.SIGKILL)
-    p.wait(10)
-    assert wait_for(lambda: not alive(kids), 5), f"build workers {alive(kids)} outlived their parent"
+    p.wait(STOP_BOUND)
+    assert wait_for(lambda: not alive(kids), STOP_BOUND), f"build workers {alive(kids)} outlived their parent"
     assert not (tmp_path / "out").exists()  # the killed build's stage is hidden beside it
     m = build(big_replay, tmp_path / "out", alfred=False, progress=False, workers=1,
               splits=["valid_seen", "valid_unseen", "train"])  # and the next build clears it
@@ -213,14 +218,14 @@ def test_build_workers_die_with_a_killed_parent(big_replay, tmp_path):
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_a_build_within_2_s_and_leaves_nothing(big_replay, tmp_path):
+def test_ctrl_c_stops_a_build_and_leaves_nothing(big_replay, tmp_path):
     p = start([*BUILD, "--replay", str(big_replay), "--out", str(tmp_path / "out")], tmp_path)
     kids = workers_of(p)
     t0 = time.monotonic()
     os.killpg(p.pid, signal.SIGINT)
-    _, err = p.communicate(timeout=10)
-    assert wait_for(lambda: not alive(kids), 2 - (time.monotonic() - t0)), alive(kids)
-    assert p.returncode == 130 and time.monotonic() - t0 < 2.5, (p.returncode, err)
+    _, err = p.communicate(timeout=STOP_BOUND)
+    assert wait_for(lambda: not alive(kids), STOP_BOUND - (time.monotonic() - t0)), alive(kids)
+    assert p.returncode == 130 and time.monotonic() - t0 < STOP_BOUND, (p.returncode, err)
     assert "qagen: interrupted" in err.splitlines()[-1] and "Traceback" not in err, err
     assert list(tmp_path.iterdir()) == []
 
@@ -258,18 +263,19 @@ def test_replay_workers_die_with_a_killed_parent(tmp_path):
     p = _slow_replay(tmp_path)
     kids = workers_of(p)
     os.kill(p.pid, signal.SIGKILL)
-    p.wait(10)
-    assert wait_for(lambda: not alive(kids), 5), f"workers outlived their parent: {describe(alive(kids))}"
+    p.wait(STOP_BOUND)
+    gone = wait_for(lambda: not alive(kids), STOP_BOUND)
+    assert gone, f"workers outlived their parent: {describe(alive(kids))}"
 
 
 @pytest.mark.slow
-def test_sigterm_of_the_replay_parent_stops_it_cleanly_within_2_s(tmp_path):
+def test_sigterm_of_the_replay_parent_stops_it_cleanly(tmp_path):
     p = _slow_replay(tmp_path)
     kids = workers_of(p)
     t0 = time.monotonic()
     os.kill(p.pid, signal.SIGTERM)  # the parent only, as `kill PID` or a scheduler does
-    _, err = p.communicate(timeout=10)
-    assert wait_for(lambda: not alive(kids), 2 - (time.monotonic() - t0)), alive(kids)
+    _, err = p.communicate(timeout=STOP_BOUND)
+    assert wait_for(lambda: not alive(kids), STOP_BOUND - (time.monotonic() - t0)), alive(kids)
     assert p.returncode == 143 and err.strip().splitlines()[-1] == "replay: terminated", err
     assert "Traceback" not in err
 
@@ -307,5 +313,5 @@ def test_on_worker_exit_runs_in_every_worker_however_it_ends(tmp_path, end):
         # hook has nothing to run.
         assert wait_for(lambda: all((tmp_path / f"started-{k}").exists() for k in kids), 30)
         os.kill(p.pid, signal.SIGKILL)
-    assert wait_for(lambda: not alive(kids), 5)
+    assert wait_for(lambda: not alive(kids), STOP_BOUND)
     assert sorted(f.name for f in tmp_path.glob("closed-*")) == sorted(f"closed-{k}" for k in kids)

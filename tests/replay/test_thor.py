@@ -420,6 +420,12 @@ def test_other_exceptions_are_dumped_with_their_reason(tmp_path):
         CacheBackend(tmp_path).replay(ep, None)
 
 
+# A hung fake blocks until released; a healthy one answers in microseconds. The deadline is far
+# above the latter, so a loaded machine never turns a healthy call into a "hang", and the
+# tests still take only a few seconds a hang.
+HANG_TIMEOUT = 2.0
+
+
 def _factory(made, **kw):
     fired = thor_fakes.Fired()
 
@@ -433,7 +439,7 @@ def _factory(made, **kw):
 def test_a_hung_player_is_killed_restarted_and_the_episode_retried_once():
     made: list = []
     faults = [{"action": "RotateRight", "kind": "hang", "times": 1}]
-    b = ThorBackend(controller_factory=_factory(made, faults=faults), timeout=0.3)
+    b = ThorBackend(controller_factory=_factory(made, faults=faults), timeout=HANG_TIMEOUT)
     r = b.replay(make_episode(), None)
     assert len(made) == 2 and b.restarts == 1 and len(r.states) == 9
     assert made[1].calls == expected_calls()  # the retry replays the whole episode on the new player
@@ -446,10 +452,10 @@ def test_a_hung_player_is_killed_restarted_and_the_episode_retried_once():
 def test_a_player_that_hangs_again_quarantines_the_episode_and_the_next_one_runs(tmp_path):
     made: list = []
     faults = [{"action": "RotateRight", "kind": "hang", "times": 2}]
-    b = ThorBackend(controller_factory=_factory(made, faults=faults), timeout=0.3, dump_dir=tmp_path)
+    b = ThorBackend(controller_factory=_factory(made, faults=faults), timeout=HANG_TIMEOUT, dump_dir=tmp_path)
     ep = make_episode()
-    msg = (r"^simulator: plan\.low_actions\[2\]: RotateRight: no answer from the Unity player within 0\.3 s; "
-           r"killed it; first try: plan\.low_actions\[2\]: RotateRight: no answer")
+    msg = (rf"^simulator: plan\.low_actions\[2\]: RotateRight: no answer from the Unity player within "
+           rf"{HANG_TIMEOUT:g} s; killed it; first try: plan\.low_actions\[2\]: RotateRight: no answer")
     with pytest.raises(ReplayError, match=msg):
         b.replay(ep, None)
     with pytest.raises(ReplayError, match="^simulator: "):
@@ -463,7 +469,7 @@ def test_a_player_that_hangs_again_quarantines_the_episode_and_the_next_one_runs
 
 def test_an_injected_controller_is_never_restarted():
     fake = FakeController(VISIBLE, faults=[{"action": "MoveAhead", "kind": "hang"}])
-    b = ThorBackend(controller=fake, timeout=0.2)
+    b = ThorBackend(controller=fake, timeout=HANG_TIMEOUT)
     with pytest.raises(ReplayError, match=r"^simulator: plan\.low_actions\[1\]: MoveAhead: no answer"):
         b.replay(make_episode(), None)
     fake.release.set()
@@ -472,25 +478,44 @@ def test_an_injected_controller_is_never_restarted():
 
 
 def test_player_starts_are_serialised_across_processes(tmp_path, monkeypatch):
+    """While one start holds the lock, another open of the file (as another process makes) cannot
+    take it, and a second start waits for the first to leave: events order the threads, no sleep."""
+    import fcntl
     import threading
-    import time
 
     from replay import thor_player
 
     monkeypatch.setenv("HOME", str(tmp_path))
+    lock = tmp_path / ".ai2thor" / "qagen-start.lock"
     order: list[str] = []
+    a_in, a_may_leave = threading.Event(), threading.Event()
 
     def start(name):
         with thor_player._start_lock():  # each holder opens the file itself, as another process would
             order.append(f"{name} in")
-            time.sleep(0.2)
+            if name == "a":
+                a_in.set()
+                assert a_may_leave.wait(60)
             order.append(f"{name} out")
 
-    ts = [threading.Thread(target=start, args=(n,)) for n in "ab"]
-    for t in ts:
-        t.start()
-        time.sleep(0.05)
-    for t in ts:
-        t.join()
+    def can_take() -> bool:
+        with open(lock, "a") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return False
+            fcntl.flock(fh, fcntl.LOCK_UN)
+            return True
+
+    a, b = (threading.Thread(target=start, args=(n,), daemon=True) for n in "ab")
+    a.start()
+    try:
+        assert a_in.wait(60)
+        assert not can_take()  # held: exclusive against any other open of the file
+        b.start()  # blocks in flock until a leaves
+    finally:
+        a_may_leave.set()  # a failed assert above must not leave a waiting
+    a.join(60)
+    b.join(60)
     assert order == ["a in", "a out", "b in", "b out"]
-    assert (tmp_path / ".ai2thor" / "qagen-start.lock").exists()
+    assert can_take()  # both released it
