@@ -8,7 +8,7 @@ BUILD ?= build
 # one (releases/v1) stays as committed; it is remade by checking out its commit (README, "Releases").
 RELEASE ?= releases/v7
 # The release the new one's card compares with (previous.json: its summary, and the rows of it that
-# the new object states would no longer ask). Making releases/v6: RELEASE=releases/v6 PREVIOUS=releases/v5.
+# the new object states would no longer ask). Making releases/v7: RELEASE=releases/v7 PREVIOUS=releases/v6.
 PREVIOUS ?= releases/v6
 SPLITS ?= train,valid_seen,valid_unseen
 SEED ?= 0

@@ -34,7 +34,7 @@ def audit(
 
     \b
     Example:
-      qagen audit releases/v6 --eval-splits valid_seen,valid_unseen --write-card
+      qagen audit releases/v7 --eval-splits valid_seen,valid_unseen --write-card
     """
     need_extra("audit")
     from qagen.plumbing import progress

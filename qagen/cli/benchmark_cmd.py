@@ -23,7 +23,7 @@ def subset(
 
     \b
     Example:
-      qagen subset releases/v6 --seed 0
+      qagen subset releases/v7 --seed 0
     """
     need_extra("audit")  # the baselines are the audit's
     from qagen.release.subset import write_subset
@@ -49,7 +49,7 @@ def croissant(release: Path = typer.Argument(..., help="release folder")) -> Non
 
     \b
     Example:
-      qagen croissant releases/v6
+      qagen croissant releases/v7
     """
     from qagen.release.croissant import write_croissant
 

@@ -49,7 +49,7 @@ def build(
       qagen build --source plain:build/episodes.jsonl \\
           --replay build/replay-plain --out build/corpus-plain
       qagen build --config extended --replay build/replay --out build/corpus \\
-          --priors releases/v6/priors.json
+          --priors releases/v7/priors.json
     """
     if config == "extended":
         from qagen.corpus.buildcheck import one_source

@@ -43,9 +43,9 @@ def prompts(
 
     \b
     Example:
-      qagen prompts --release releases/v6 --split valid_seen \\
+      qagen prompts --release releases/v7 --split valid_seen \\
           --out build/prompts/valid_seen.jsonl --rule
-      qagen score build/prompts/valid_seen.predictions.jsonl --release releases/v6
+      qagen score build/prompts/valid_seen.predictions.jsonl --release releases/v7
     """
     from qagen.plumbing.errors import UsageError
     from qagen.release.prompts import prompt_records, write_jsonl

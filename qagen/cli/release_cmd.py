@@ -20,7 +20,7 @@ def stats(
 
     \b
     Example:
-      qagen stats releases/v6
+      qagen stats releases/v7
     """
     if figure:
         need_extra("stats")  # matplotlib draws the figure
@@ -41,7 +41,7 @@ def holdout(
 
     \b
     Example:
-      qagen holdout releases/v6 --seed 0
+      qagen holdout releases/v7 --seed 0
     """
     from qagen.release.holdout import write_holdout
 
@@ -58,7 +58,7 @@ def card(release: Path = typer.Argument(..., help="release folder")) -> None:
 
     \b
     Example:
-      qagen card releases/v6
+      qagen card releases/v7
     """
     from qagen.release.card import write_card
 
@@ -79,7 +79,7 @@ def previous(
 
     \b
     Example:
-      qagen previous releases/v6 --previous releases/v5 --replay build/replay
+      qagen previous releases/v7 --previous releases/v6 --replay build/replay
     """
     from qagen.release.previous import write_previous
 

@@ -33,14 +33,14 @@ def score(
     and nothing is scored. Exit status: 0 every expected question scored once and no unknown id;
     3 scored, but some ids were missing, duplicate or unknown; 1 unreadable input, predictions
     for another release, or no prediction naming a question of the release; 2 a wrong option.
-    Predictions of the rows of a config the release carries (releases/v6/extended) are scored
+    Predictions of the rows of a config the release carries (releases/v7/extended) are scored
     beside the others when any is given, in categories of their own. Exact match needs the core
     alone; ROUGE and BLEU of the summaries the score extra.
 
     \b
     Example:
-      qagen score preds.jsonl --release releases/v6 --out build/score
-      qagen score ext.jsonl --release releases/v6/extended
+      qagen score preds.jsonl --release releases/v7 --out build/score
+      qagen score ext.jsonl --release releases/v7/extended
     """
     from qagen.plumbing.errors import parse_splits
     from qagen.plumbing.fileio import write_bytes, write_json

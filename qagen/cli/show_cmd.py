@@ -16,8 +16,8 @@ def show(
     episode: str = typer.Argument(
         None, help="episode id (ALFRED task_id), task path or trial folder; leave out with --sample"
     ),
-    release: Path = typer.Option(..., help="release folder whose questions to show (e.g. releases/v6, "
-                                      "with the rows of its extended config; or releases/v6/extended)"),
+    release: Path = typer.Option(..., help="release folder whose questions to show (e.g. releases/v7, "
+                                      "with the rows of its extended config; or releases/v7/extended)"),
     replay: Path = typer.Option(
         ..., help="replay folder the release was built from (episodes/, states/, scenes/)"
     ),
@@ -48,9 +48,9 @@ def show(
 
     \b
     Example:
-      qagen show trial_T20190906_162502_940304 --release releases/v6 \\
+      qagen show trial_T20190906_162502_940304 --release releases/v7 \\
           --replay build/replay
-      qagen show --sample 50 --release releases/v6 --replay build/replay
+      qagen show --sample 50 --release releases/v7 --replay build/replay
       qagen show mykitchen1_mug_sink --release build/corpus-plain \\
           --replay build/replay-plain --source plain:build/episodes.jsonl
     """

@@ -74,9 +74,9 @@ _train.__doc__ = """Train the bridge network + T5 on a release's train split; on
 
     \b
     Example:
-      qagen train --release releases/v6 --replay build/replay --out runs/sym
-      qagen train --release releases/v6 --replay build/replay --out runs/ext \\
-          --extended releases/v6/extended --frame-instances --frame-plan-steps
+      qagen train --release releases/v7 --replay build/replay --out runs/sym
+      qagen train --release releases/v7 --replay build/replay --out runs/ext \\
+          --extended releases/v7/extended --frame-instances --frame-plan-steps
     """
 app.command(name="train", short_help="Train the bridge network + T5 on a release (train extra).")(_train)
 

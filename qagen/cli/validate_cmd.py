@@ -22,13 +22,13 @@ def validate(
 ) -> None:
     """Check the manifest, every shard and every row; with the sources, re-derive every answer.
 
-    Every config the release carries (releases/v6/extended) is validated too.
+    Every config the release carries (releases/v7/extended) is validated too.
     Exit 0 only when everything holds.
 
     \b
     Example:
-      qagen validate releases/v6 --alfred ../shared/alfred --replay build/replay
-      qagen validate releases/v6/extended --replay build/replay
+      qagen validate releases/v7 --alfred ../shared/alfred --replay build/replay
+      qagen validate releases/v7/extended --replay build/replay
     """
     from qagen.plumbing.errors import DataError, check_parquet
     from qagen.release.validate import validate as run_validate

@@ -452,14 +452,19 @@ class BlindFeatures(FeatureSource):
 
 def read_scenes(release: str | Path, split: str) -> dict[str, str]:
     """episode_id → scene, from the split's shards (rows without an episode are left out)."""
-    from qagen.release.stats import ReleaseError, read_split
+    from qagen.release.stats import annotation_paths, read_split
 
-    if not shard_paths(release, split):
+    paths = shard_paths(release, split)
+    for path in paths:  # the scene: in the question rows, or from generator 7 in the annotations
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: shard listed in the manifest is missing")
+        have = set(pq.read_schema(path).names).union(*(pq.read_schema(a).names for a in
+                                                        annotation_paths(release, split)[:1]))
+        if not {"episode_id", "scene"} <= have:
+            raise ValueError(f"{path}: columns 'episode_id' and 'scene' needed for scene features")
+    if not paths:
         return {}
-    try:
-        d = read_split(release, split, ["episode_id", "scene"]).to_pydict()
-    except ReleaseError as e:
-        raise ValueError(f"{e} (columns 'episode_id' and 'scene' are needed for scene features)") from e
+    d = read_split(release, split, ["episode_id", "scene"]).to_pydict()
     return {e: s for e, s in zip(d["episode_id"], d["scene"], strict=True) if e}
 
 

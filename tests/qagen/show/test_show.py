@@ -17,13 +17,14 @@ from PIL import Image, ImageStat
 from typer.testing import CliRunner
 
 from qagen.cli import app
+from qagen.plumbing.releases import newest_release
 from qagen.show import viewer as show
 from qagen.show.page import RULE_NEAR, RULE_NONE, render, scene_objects
 from ..shard_edit import split_table
 
 ROOT = Path(__file__).resolve().parents[3]
-# the newest committed release (v2 once it is built)
-RELEASE = max((ROOT / "releases").glob("v*/manifest.json"), key=lambda p: int(p.parent.name[1:])).parent
+# the newest committed release (a folder like v7.tmp that `make release` is writing is none)
+RELEASE = newest_release(ROOT / "releases")
 KITCHEN = "trial_T20190906_211222_551053"  # FloorPlan11: knife, slice an apple, microwave, garbage can
 BATHROOM = "trial_T20190906_162502_940304"  # FloorPlan405: a cloth from a cabinet into the bathtub
 
