@@ -306,7 +306,9 @@ def tracks_section(rules: dict[str, Any]) -> list[str]:
     return [
         "## What a model may read",
         "",
-        "A track is exactly what a model receives; the answer and the analysis columns are never among it.",
+        "A track is exactly what a model receives; the answer and the analysis columns are never among it. "
+        "A question is posed alone: a model reads no other question row (how many rows of a type an episode "
+        "has follows the plan's length, and the audit reports what it would tell).",
         "",
         "| track | inputs |",
         "|---|---|",
