@@ -50,12 +50,6 @@ class RoomPriors:
     def object_universe(self) -> tuple[str, ...]:
         return tuple(sorted(t for t, n in self.object_seen.items() if n > 0))
 
-    def object_pos_weight(self, qtype: str, t: str) -> float:
-        return self.object_weights.get(qtype, {}).get(t, 1.0)
-
-    def step_pos_weight(self, qtype: str, text: str) -> float:
-        return self.step_weights.get(qtype, {}).get(text, 1.0)
-
     def step_count(self, text: str) -> int:
         return self.step_counts.get(text, 1)
 

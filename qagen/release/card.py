@@ -27,9 +27,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from qagen.plumbing.errors import DataError
 from qagen.plumbing.fileio import read_json, write_bytes
 from qagen.plumbing.qtypes import SPECS
-from qagen.plumbing.releases import release_rules
+from qagen.plumbing.releases import release_rules, sum_problems
 from qagen.plumbing.schema import (
     ANALYSIS,
     COLUMN_ROLES,
@@ -421,8 +422,21 @@ def render_card(release: str | os.PathLike) -> str:
 
 def write_card(release: str | os.PathLike) -> Path:
     """Write ``<release>/README.md`` (and each config folder's, which declares its configs to
-    ``load_dataset``); return its path."""
+    ``load_dataset``); return its path. A made release (``SHA256SUMS`` records it) keeps its card:
+    where this code renders it otherwise, nothing is written and :class:`DataError` says so."""
+    from qagen.corpus.generate import GENERATOR_VERSION
+
     path = Path(release) / "README.md"
-    write_bytes(path, render_card(release).encode())
+    text = render_card(release).encode()
+    made = sum_problems(release) is not None
+    version = read_manifest(release).get("generator_version")
+    if (made or version != GENERATOR_VERSION) and not (path.is_file() and path.read_bytes() == text):
+        why = ("is a made release (SHA256SUMS records it)" if made else
+               f"was made by generator {version}, and this code renders generator {GENERATOR_VERSION}'s card")
+        old, new = (path.read_text().splitlines() if path.is_file() else []), text.decode().splitlines()
+        differ = sum(a != b for a, b in zip(old, new)) + abs(len(old) - len(new))
+        raise DataError(f"{path}: {Path(release).name} {why}; its card stays as it was "
+                        f"(this code would write {differ} line(s) otherwise)")
+    write_bytes(path, text)
     write_config_cards(Path(release))
     return path

@@ -73,7 +73,6 @@ from .stats import read_manifest, read_split, release_splits
 from .subsets import read_subset, subset_names
 
 COLUMN = {"valid_seen": "seen", "valid_unseen": "unseen", "train": "train"}
-SPLIT_OF_COLUMN = {c: s for s, c in COLUMN.items()}
 OOD_COLUMNS = ("seen", "unseen")
 SPLIT_ORDER = ("train", "valid_seen", "valid_unseen", OOD_SPLIT)
 NO_EPISODE = "none"  # the column of an ood prediction that names no episode

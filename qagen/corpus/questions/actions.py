@@ -119,7 +119,7 @@ def _positive_texts(ctx: Context, qtype: str) -> list[tuple[str, int, str]]:
     for s in ctx.facts.steps:
         first.setdefault(s.text, (s.high_idx, s.verb))
     items = [(t, hi, v) for t, (hi, v) in first.items()]
-    sw = ctx.priors.step_weights.get(qtype, {})  # what step_pos_weight reads, without a call per step
+    sw = ctx.priors.step_weights.get(qtype, {})  # a step's weight (1.0 where none), read once
     return weighted_order(ctx.rng, items, [sw.get(t, 1.0) for t, _, _ in items])
 
 

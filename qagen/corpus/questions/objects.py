@@ -122,7 +122,7 @@ def _draws(ctx: Context, qtype: str, cap: int, limit=None) -> tuple[list[str], l
     k = min(cap, len(pos), len(neg) if limit is None else int(limit(len(neg), sum(t in scene for t in neg))))
     if k <= 0:
         raise NoQuestion("too few candidate negatives to draw from")
-    ow = pri.object_weights.get(qtype, {})  # what object_pos_weight reads, without a call per type
+    ow = pri.object_weights.get(qtype, {})  # a type's weight (1.0 where none), read once
     pos_w = [ow.get(t, 1.0) for t in pos]
     nw = pri.object_neg_weights.get(qtype, {})  # a type without a fitted factor: 1
     neg_w = [pri.object_seen[t] * (IN_SCENE_WEIGHT if t in scene else 1.0) * nw.get(t, 1.0) for t in neg]
