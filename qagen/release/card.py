@@ -430,10 +430,11 @@ def write_card(release: str | os.PathLike) -> Path:
     text = render_card(release).encode()
     made = sum_problems(release) is not None
     version = read_manifest(release).get("generator_version")
-    if (made or version != GENERATOR_VERSION) and not (path.is_file() and path.read_bytes() == text):
+    old_card = path.read_bytes() if path.is_file() else None
+    if (made or (version != GENERATOR_VERSION and old_card is not None)) and old_card != text:
         why = ("is a made release (SHA256SUMS records it)" if made else
                f"was made by generator {version}, and this code renders generator {GENERATOR_VERSION}'s card")
-        old, new = (path.read_text().splitlines() if path.is_file() else []), text.decode().splitlines()
+        old, new = (old_card or b"").decode().splitlines(), text.decode().splitlines()
         differ = sum(a != b for a, b in zip(old, new)) + abs(len(old) - len(new))
         raise DataError(f"{path}: {Path(release).name} {why}; its card stays as it was "
                         f"(this code would write {differ} line(s) otherwise)")

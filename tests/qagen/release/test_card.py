@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+
 import pyarrow.parquet as pq
 import pytest
 import yaml
@@ -175,3 +177,29 @@ def test_the_rules_section_says_the_releases_own_rules(release, tmp_path):
 def test_a_card_without_previous_json_says_how_to_add_it(release):
     text = _section((release / "README.md").read_text(), "Changes since the previous release")
     assert "`qagen previous` writes it" in text
+
+
+def test_a_made_or_older_release_keeps_its_card(release, tmp_path):
+    """`qagen card` never re-renders an old card with today's code: a release of another generator
+    whose card differs, and a release SHA256SUMS records, are refused in one line, untouched."""
+    from qagen.plumbing.errors import DataError
+    from qagen.plumbing.releases import record_sums
+
+    old = tmp_path / "old"
+    shutil.copytree(release, old)
+    m = read_json(old / "manifest.json")
+    write_json(old / "manifest.json", m | {"generator_version": "3.0"})
+    (old / "README.md").write_text("the card it was made with\n")
+    with pytest.raises(DataError, match=r"README\.md: old was made by generator 3\.0.*stays as it was"):
+        card.write_card(old)
+    assert (old / "README.md").read_text() == "the card it was made with\n"
+
+    made = tmp_path / "releases" / "v9"
+    shutil.copytree(release, made)
+    card.write_card(made)  # being made: written
+    record_sums(made)
+    card.write_card(made)  # made, and this code renders the same bytes: nothing to refuse
+    (made / "README.md").write_text("edited by hand\n")
+    with pytest.raises(DataError, match=r"v9 is a made release \(SHA256SUMS records it\)"):
+        card.write_card(made)
+    assert (made / "README.md").read_text() == "edited by hand\n"
