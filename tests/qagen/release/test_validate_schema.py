@@ -49,7 +49,7 @@ def test_a_release_is_held_to_the_columns_its_rules_list():
     import pytest
 
     from qagen.plumbing.releases import release_dirs, release_rules
-    from qagen.plumbing.schema import EVIDENCE_COLUMN, QA_COLUMNS, qa_arrow_schema
+    from qagen.plumbing.schema import EVIDENCE_COLUMN, QA_COLUMNS, qa_arrow_schema, stored_columns
     from qagen.release.validate import row_schema_of
 
     old = [c for c in QA_COLUMNS if c != EVIDENCE_COLUMN]
@@ -59,9 +59,14 @@ def test_a_release_is_held_to_the_columns_its_rules_list():
         row_schema_of(ROW, old + ["nonsense"])
     for rel in release_dirs(Path(__file__).resolve().parents[3] / "releases"):
         m = orjson.loads((rel / "manifest.json").read_bytes())
-        columns = release_rules(rel, m)["columns"]
+        rules = release_rules(rel, m)
+        # from generator 7 the analysis columns are the annotations config's, row for row
+        questions, annotations = stored_columns(rules["columns"], rules.get("annotations", ()))
         shard = rel / m["shards"][0]["path"]
-        assert pq.read_schema(shard).remove_metadata().equals(qa_arrow_schema(columns)), rel.name
+        assert pq.read_schema(shard).remove_metadata().equals(qa_arrow_schema(questions)), rel.name
+        if annotations:
+            paired = rel / m["annotation_shards"][0]["path"]
+            assert pq.read_schema(paired).remove_metadata().equals(qa_arrow_schema(annotations)), rel.name
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
