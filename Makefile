@@ -59,7 +59,7 @@ release: data  ## the only way a release is produced: data → replay → build 
 		--out $(RELEASE).tmp --priors $(RELEASE).tmp/priors.json --seed 0
 	$(VENV)/bin/qagen validate $(RELEASE).tmp --alfred "$(ALFRED_DATA)" --replay $(BUILD)/release-replay
 	cp $(BUILD)/release-replay/report.json $(RELEASE).tmp/fidelity.json
-	$(VENV)/bin/qagen stats $(RELEASE).tmp
+	$(VENV)/bin/qagen stats $(RELEASE).tmp --out $(RELEASE).tmp  # the card's counts.png
 	$(VENV)/bin/qagen holdout $(RELEASE).tmp --seed 0
 	$(PY) -c "from qagen.release.aliases import write_aliases; print('wrote', write_aliases('$(RELEASE).tmp'))"  # Table 2's type words
 	$(VENV)/bin/qagen previous $(RELEASE).tmp --previous $(PREVIOUS) --replay $(BUILD)/release-replay
@@ -73,8 +73,8 @@ release: data  ## the only way a release is produced: data → replay → build 
 	$(PY) scripts/readme_tables.py  # README.md's tables from the release's files
 	$(PY) scripts/readme_tables.py --readme docs/replay-fidelity.md --root .
 
-stats:
-	$(VENV)/bin/qagen stats $(RELEASE)
+stats:  ## the release's counts (the figure into build/stats, never into a made release)
+	$(VENV)/bin/qagen stats $(RELEASE) --out $(BUILD)/stats
 
 audit:
 	$(VENV)/bin/qagen audit $(RELEASE)

@@ -74,7 +74,8 @@ def test_generator_imports_with_the_core_alone(tmp_path):
                          [("audit", "audit", "sklearn"), ("stats", "stats", "matplotlib"),
                           ("show", "stats", "matplotlib")])
 def test_a_command_of_an_extra_names_it_with_the_core_alone(tmp_path, command, extra, module):
-    args = {"show": ["trial_T0", "--release", "releases/v2", "--replay", str(tmp_path / "replay")]}
+    args = {"show": ["trial_T0", "--release", "releases/v2", "--replay", str(tmp_path / "replay")],
+            "stats": ["releases/v2", "--out", str(tmp_path / "figure")]}
     r = _run(tmp_path, "-m", "qagen.cli", command, *args.get(command, ["releases/v2"]))
     assert r.returncode == 1, r.stdout + r.stderr
     assert r.stderr.splitlines() == [

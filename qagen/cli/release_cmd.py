@@ -11,25 +11,30 @@ from qagen.plumbing.cli import need_extra
 from .app import app
 
 
-@app.command(short_help="Rows per split x qtype, and the figure counts.png.")
+@app.command(short_help="Rows per split x qtype, and the figure counts.png with --out.")
 def stats(
     release: Path = typer.Argument(..., help="release folder (shards + manifest.json)"),
-    figure: bool = typer.Option(True, "--figure/--no-figure", help="write <release>/counts.png"),
+    out: Path | None = typer.Option(
+        None, "--out", help="write the figure <out>/counts.png (without it nothing is written)"
+    ),
 ) -> None:
-    """Print rows per split x qtype and write the figure <release>/counts.png.
+    """Print rows per split x qtype; with --out, write the figure <out>/counts.png too.
+
+    A release folder is written only when --out names it (make release: the release being made).
 
     \b
     Example:
       qagen stats releases/v7
+      qagen stats releases/v7/extended --out build/stats
     """
-    if figure:
+    if out is not None:
         need_extra("stats")  # matplotlib draws the figure
     from qagen.release.stats import write_stats
 
-    _, md = write_stats(release, figure=figure)
+    _, md = write_stats(release, out=out)
     typer.echo(md)
-    if figure:
-        typer.echo(f"wrote {release / 'counts.png'}")
+    if out is not None:
+        typer.echo(f"wrote {out / 'counts.png'}")
 
 
 @app.command(short_help="Write holdout.json: held-out object sets for zero-shot summaries.")

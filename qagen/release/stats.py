@@ -228,10 +228,14 @@ def counts_png(table: dict[str, dict[str, int]]) -> bytes:
 
 
 @with_release_types
-def write_stats(release: str | os.PathLike, figure: bool = True) -> tuple[dict[str, dict[str, int]], str]:
-    """Count the release, write ``<release>/counts.png`` (when ``figure``); return counts and table."""
+def write_stats(
+    release: str | os.PathLike, out: str | os.PathLike | None = None
+) -> tuple[dict[str, dict[str, int]], str]:
+    """Count the release; return counts and table, and write ``<out>/counts.png`` when ``out`` is
+    given. Nothing is written otherwise: a made release is data, so its figure is remade only into
+    a folder the caller names (``make release`` names the release being made)."""
     table = counts(release)
-    if figure:
-        write_bytes(Path(release) / "counts.png", counts_png(table))
+    if out is not None:
+        write_bytes(Path(out) / "counts.png", counts_png(table))
     # the paper's totals are of its nine types: an extended folder has none of them
     return table, counts_table(table, paper=config_of(release) is None)

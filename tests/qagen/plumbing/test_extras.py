@@ -16,7 +16,7 @@ from replay.cli import app as replay_app
 
 CASES = [  # (app, command line, the extra it needs); paths need not exist: the check comes first
     ("qagen", ["audit", "{tmp}/release"], "audit"),
-    ("qagen", ["stats", "{tmp}/release"], "stats"),
+    ("qagen", ["stats", "{tmp}/release", "--out", "{tmp}/figure"], "stats"),
     ("qagen", ["show", "trial_T0", "--release", "{tmp}/release", "--replay", "{tmp}/replay"], "stats"),
     ("qagen", ["show", "--sample", "2", "--release", "{tmp}/release", "--replay", "{tmp}/replay"], "stats"),
     ("qagen", ["train", "--release", "{tmp}/release", "--out", "{tmp}/run"], "train"),
@@ -47,7 +47,7 @@ def test_a_command_names_the_extra_it_needs_in_one_line(app, args, extra, tmp_pa
 
 def test_stats_without_the_figure_needs_no_extra(tmp_path, monkeypatch):
     _block(monkeypatch, "stats")
-    r = CliRunner().invoke(qagen_app, ["stats", str(tmp_path / "release"), "--no-figure"])
+    r = CliRunner().invoke(qagen_app, ["stats", str(tmp_path / "release")])
     assert r.exit_code == 1 and "manifest.json: not found" in r.output and "extra" not in r.output
 
 

@@ -23,7 +23,7 @@ from ..release_synth import row, write_release, write_rows
 def release(tmp_path_factory):
     need("stats", "audit")  # the card shows counts.png and audit.json, which they make
     rel = write_release(tmp_path_factory.mktemp("c") / "r")
-    stats.write_stats(rel)
+    stats.write_stats(rel, out=rel)  # as make release does
     holdout.write_holdout(rel)
     write_json(rel / "audit.json", audit(rel))
     card.write_card(rel)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 from collections import Counter
+from pathlib import Path
 
 import pytest
 from PIL import Image
@@ -79,14 +80,47 @@ def test_png_is_a_stable_image_of_the_counts(release):
     assert stats.counts_png(changed) != a
 
 
-def test_stats_command_prints_table_and_writes_png(release):
-    need("stats")
-    (release / "counts.png").unlink(missing_ok=True)
+def _files(folder):
+    """Every file under ``folder`` with its bytes: what a command must leave as it found it."""
+    return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_stats_command_prints_the_table_and_writes_nothing(release):
+    before = _files(release)
+    assert len(before) > 2  # the manifest and the shards
     res = CliRunner().invoke(app, ["stats", str(release)])
     assert res.exit_code == 0, res.output
     assert "| object_either_or |" in res.output and "paper, nine question types" in res.output
-    png = (release / "counts.png").read_bytes()
-    assert png == stats.counts_png(stats.counts(release))
+    assert "wrote" not in res.output
+    assert _files(release) == before
+
+
+def test_stats_command_writes_the_figure_into_out_only(release, tmp_path):
+    need("stats")
+    before = _files(release)
+    res = CliRunner().invoke(app, ["stats", str(release), "--out", str(tmp_path / "fig")])
+    assert res.exit_code == 0, res.output
+    assert res.output.splitlines()[-1] == f"wrote {tmp_path / 'fig' / 'counts.png'}"
+    assert (tmp_path / "fig" / "counts.png").read_bytes() == stats.counts_png(stats.counts(release))
+    assert _files(release) == before
+
+
+def test_stats_command_writes_into_the_release_when_out_names_it(tmp_path):
+    need("stats")
+    rel = write_rows(tmp_path / "r", {"train": [row("train", "e", "object_yes_no", 0, "q", "no")]})
+    res = CliRunner().invoke(app, ["stats", str(rel), "--out", str(rel)])  # as make release does
+    assert res.exit_code == 0, res.output
+    assert (rel / "counts.png").read_bytes() == stats.counts_png({"train": {"object_yes_no": 1}})
+
+
+@pytest.mark.parametrize("name", ["v6", "v7"])
+def test_a_made_releases_figure_is_what_stats_draws(name):
+    """make release draws counts.png with --out into the release: the same bytes as committed."""
+    need("stats")
+    rel = Path(__file__).resolve().parents[3] / "releases" / name
+    if not (rel / "counts.png").is_file():
+        pytest.skip(f"no releases/{name}/counts.png")
+    assert stats.counts_png(stats.counts(rel)) == (rel / "counts.png").read_bytes()
 
 
 def test_missing_release_is_a_clean_error(tmp_path):
