@@ -6,6 +6,7 @@ benchmarks, so a report that changed its arithmetic would disagree with the file
 
 from __future__ import annotations
 
+import re
 import statistics
 from pathlib import Path
 
@@ -18,6 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 RUNS = ROOT / "docs" / "runs"
 YES_NO = ("object_yes_no", "simple_action_yes_no", "complex_action_yes_no")
 PLACE_ARMS = ("blind", "scene")
+ARMS = ("blind", "scene", "symbolic")
 
 
 @pytest.fixture(scope="module")
@@ -141,3 +143,35 @@ def test_the_extended_table_of_train_results_is_the_report():
             assert cells[3 + seed] == " / ".join(pct(sym[q][s][seed]) for s in splits), (q, seed, cells)
         assert cells[5] == " / ".join(signed(x) for x in margins[q]), (q, cells)
 
+
+
+def test_the_trainers_table_of_train_results_is_the_ten_runs():
+    """docs/train-results.md's table of the ten runs (the README's source): each run's row and the
+    mean ± sd row, recomputed from each result.json."""
+    doc = (ROOT / "docs" / "train-results.md").read_text()
+    rows = {ln.split(" | ")[0].lstrip("| "): ln for ln in doc.splitlines()
+            if re.match(r"\| (\d-(avx2|default)|mean ± sd) \|", ln)}
+    files = sorted((RUNS / "train-v4-match").glob("seed-*/result.json"))
+    assert len(files) == 10 and len(rows) == 11
+    splits, cats = ("valid_seen", "valid_unseen"), ("object", "action")
+    acc = lambda r, arm, s, c: 100 * r["runs"][arm]["scores"][s][f"category:{c}"]["accuracy"]  # noqa: E731
+    sym, lead = [], []
+    for f in files:
+        r = read_json(f)
+        cells = [" / ".join(f"{acc(r, arm, s, c):.1f}" for c in cats) for arm in ARMS for s in splits]
+        leads = [" / ".join(f"{_pts(acc(r, 'symbolic', s, c) / 100, acc(r, 'scene', s, c) / 100):+.1f}"
+                            for c in cats) for s in splits]
+        run = f.parent.name.removeprefix("seed-")
+        want = f"| {run} | " + " | ".join(", ".join(cells[i:i + 2]) for i in (0, 2, 4)) + \
+            f" | {', '.join(leads)} |"
+        assert rows[run] == want
+        sym.append({(s, c): acc(r, "symbolic", s, c) for s in splits for c in cats})
+        lead.append({(s, c): acc(r, "symbolic", s, c) - acc(r, "scene", s, c) for s in splits for c in cats})
+
+    def ms(xs: list[dict], k, sign: str = "") -> str:
+        v = [x[k] for x in xs]
+        return f"{statistics.fmean(v):{sign}.1f} ± {statistics.stdev(v):.1f}"
+
+    cell = lambda xs, sign="": ", ".join(" / ".join(ms(xs, (s, c), sign) for c in cats)  # noqa: E731
+                                         for s in splits)
+    assert rows["mean ± sd"] == f"| mean ± sd | | | {cell(sym)} | {cell(lead, '+')} |"
