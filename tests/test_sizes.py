@@ -1,0 +1,80 @@
+"""Modules stay small enough to read in one sitting: no file of qagen/, replay/, benchmarks/ or
+scripts/ over MAX_MODULE_LINES lines, and no function (or method) over MAX_FUNCTION_LINES lines,
+counted from the source with ``ast`` (a decorator line is not counted, a docstring is). ALLOWED
+names each offender that is still waiting to be split, with its size when it was listed; it should
+only shrink, and a name on it that is no longer too big fails too, so that the list stays true."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+FOLDERS = ("qagen", "replay", "benchmarks", "scripts")
+MAX_MODULE_LINES = 400
+MAX_FUNCTION_LINES = 80
+
+# Offenders still to be split: "path" for a module, "path:function" for a function; the number is
+# its size when listed, for the reader (the test checks only that each is still over its limit).
+ALLOWED: dict[str, int] = {
+    "qagen/release/audit.py:audit": 88,
+    "qagen/release/card.py": 443,
+    "qagen/release/score.py": 497,
+    "qagen/release/validate.py": 427,
+    "qagen/release/validate.py:validate": 112,
+    "qagen/show/page.py": 427,
+    "qagen/train/evaluate.py:evaluate": 111,
+    "qagen/train/features.py": 565,
+    "replay/cli.py:replay": 109,
+    "replay/geometry.py:replay_episode": 97,
+    "replay/run.py": 437,
+    "benchmarks/train_symbolic_vs_blind.py": 643,
+    "benchmarks/train_symbolic_vs_blind.py:run_one": 86,
+    "benchmarks/train_symbolic_vs_blind.py:main": 155,
+    "benchmarks/zero_shot.py:main": 103,
+}
+
+
+def offenders(
+    root: Path = ROOT, folders=FOLDERS, max_module=MAX_MODULE_LINES, max_function=MAX_FUNCTION_LINES
+) -> dict[str, int]:
+    """Every module over ``max_module`` lines and every function over ``max_function``, by name."""
+    out: dict[str, int] = {}
+    for folder in folders:
+        for path in sorted((root / folder).rglob("*.py")):
+            rel = path.relative_to(root).as_posix()
+            src = path.read_text()
+            n = len(src.splitlines())
+            if n > max_module:
+                out[rel] = n
+            for node in ast.walk(ast.parse(src)):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    length = node.end_lineno - node.lineno + 1
+                    if length > max_function:
+                        # Two functions of one name in a file (methods of two classes) keep the larger.
+                        key = f"{rel}:{node.name}"
+                        out[key] = max(out.get(key, 0), length)
+    return out
+
+
+def test_no_module_or_function_over_its_limit_unless_allowed():
+    found = offenders()
+    new = {k: v for k, v in found.items() if k not in ALLOWED}
+    assert not new, f"split these (or, for a good reason, list them in ALLOWED): {new}"
+
+
+def test_allowed_lists_only_real_offenders():
+    found = offenders()
+    stale = sorted(k for k in ALLOWED if k not in found)
+    assert not stale, f"no longer over the limit, drop from ALLOWED: {stale}"
+
+
+def test_checker_catches_a_long_module_and_a_long_function(tmp_path):
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    body = "\n".join(f"    x{i} = {i}" for i in range(5))
+    (pkg / "short.py").write_text("def f():\n    return 1\n")
+    (pkg / "long.py").write_text(f"def g():\n{body}\n\n\ndef h():\n    return 2\n")
+    found = offenders(tmp_path, ("pkg",), max_module=8, max_function=5)
+    # g spans 6 lines (def + 5), the file 9: both over; f and h are short.
+    assert found == {"pkg/long.py": 9, "pkg/long.py:g": 6}
