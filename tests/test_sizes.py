@@ -76,5 +76,5 @@ def test_checker_catches_a_long_module_and_a_long_function(tmp_path):
     (pkg / "short.py").write_text("def f():\n    return 1\n")
     (pkg / "long.py").write_text(f"def g():\n{body}\n\n\ndef h():\n    return 2\n")
     found = offenders(tmp_path, ("pkg",), max_module=8, max_function=5)
-    # g spans 6 lines (def + 5), the file 9: both over; f and h are short.
-    assert found == {"pkg/long.py": 9, "pkg/long.py:g": 6}
+    # g spans 6 lines (def + 5), the file 10: both over; f and h are short.
+    assert found == {"pkg/long.py": 10, "pkg/long.py:g": 6}
