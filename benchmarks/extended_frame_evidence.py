@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     from qagen.release.stats import read_split
     from qagen.train.data import read_extended
-    from qagen.train.features import FeatureMissing, SymbolicTokenFeatures
+    from qagen.train.feature_base import FeatureMissing
+    from qagen.train.symbolic_text import SymbolicTokenFeatures
 
     rows = read_extended(a.extended, a.split)  # checks the folder's config
     rows = read_split(a.extended, a.split, ["question_id", "episode_id", "qtype", "question", "answer",

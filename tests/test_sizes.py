@@ -24,13 +24,9 @@ ALLOWED: dict[str, int] = {
     "qagen/release/validate.py:validate": 112,
     "qagen/show/page.py": 427,
     "qagen/train/evaluate.py:evaluate": 111,
-    "qagen/train/features.py": 565,
     "replay/cli.py:replay": 109,
     "replay/geometry.py:replay_episode": 97,
     "replay/run.py": 437,
-    "benchmarks/train_symbolic_vs_blind.py": 643,
-    "benchmarks/train_symbolic_vs_blind.py:run_one": 86,
-    "benchmarks/train_symbolic_vs_blind.py:main": 155,
     "benchmarks/zero_shot.py:main": 103,
 }
 

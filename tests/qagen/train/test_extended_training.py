@@ -16,7 +16,7 @@ from qagen.plumbing.fileio import read_json
 from qagen.train.config import TrainConfig
 from qagen.train.data import Example, epoch_examples, group_by_episode, read_extended
 from qagen.train.evaluate import evaluate
-from qagen.train.features import SymbolicTokenFeatures, episode_words, target_words
+from qagen.train.symbolic_text import SymbolicTokenFeatures, episode_words, target_words
 from qagen.train.targets import state_targets
 from qagen.train.trainer import train
 
