@@ -23,11 +23,9 @@ ALLOWED: dict[str, int] = {
     "qagen/release/validate.py": 427,
     "qagen/release/validate.py:validate": 112,
     "qagen/show/page.py": 427,
-    "qagen/train/evaluate.py:evaluate": 111,
     "replay/cli.py:replay": 109,
     "replay/geometry.py:replay_episode": 97,
     "replay/run.py": 437,
-    "benchmarks/zero_shot.py:main": 103,
 }
 
 

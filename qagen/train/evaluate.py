@@ -151,6 +151,62 @@ def write_and_score(rows: list[dict[str, Any]], out: Path, release, splits) -> d
     )
 
 
+def _pools(cfg, src: FeatureSource, splits, max_episodes, qtypes, held: dict):
+    """The examples scored per key (a split, or ``ood:<valid split>`` for the out-of-distribution
+    questions paired with that split's episodes), and the episodes skipped for want of features;
+    ``held``: per split, the held-out episodes scored besides the sample."""
+    skipped: list[dict[str, str]] = []
+    pools: dict[str, list[Example]] = {}
+    for split in [s for s in splits if s != OOD_SPLIT]:
+        extra = held.get(split, ())
+        exs, bad = _eval_examples(cfg.release, split, src, max_episodes, cfg.seed, qtypes, extra)
+        pools[split], skipped = exs, skipped + bad
+    if OOD_SPLIT in splits:
+        ood = to_examples(read_split(cfg.release, OOD_SPLIT))
+        for vsplit in ("valid_seen", "valid_unseen"):
+            pool = pools.get(vsplit)
+            if pool is None:
+                pool, _ = _eval_examples(cfg.release, vsplit, src, max_episodes, cfg.seed, qtypes)
+            pools[f"{OOD_SPLIT}:{vsplit}"] = _pair_ood(ood, pool, vsplit)
+    return pools, skipped
+
+
+def _prediction_rows(model, tokenizer, src: FeatureSource, cfg, pools: dict,
+                     batch_size: int, progress: bool):
+    """One row per scored question: what it asked, its answer, the model's prediction, correct."""
+    rows: list[dict[str, Any]] = []
+    for key, exs in pools.items():
+        split = OOD_SPLIT if key.startswith(OOD_SPLIT) else key
+        column = COLUMN[key.split(":")[-1]]
+        preds = predict(
+            model,
+            tokenizer=tokenizer,
+            src=src,
+            examples=exs,
+            cfg=cfg,
+            batch_size=batch_size,
+            progress=progress,
+            desc=f"eval {key}",
+        )
+        for ex, p in zip(exs, preds, strict=True):
+            rows.append(
+                {
+                    "question_id": ex.question_id,
+                    "split": split,
+                    "column": column,
+                    "episode_id": ex.episode_id,
+                    "qtype": ex.qtype,
+                    "category": CATEGORY.get(ex.qtype, "?"),
+                    "question": ex.question,
+                    "answer": ex.answer,
+                    "prediction": p,
+                }
+            )
+    for r in rows:
+        r["correct"] = exact_match(r["prediction"], r["answer"])
+    return rows
+
+
 def evaluate(
     checkpoint: str | Path,
     out: str | Path,
@@ -191,49 +247,9 @@ def evaluate(
     src = features_from_description(ck.features, cfg)
     model = ck.model.to(cfg.device)
     out = Path(out)
-    rows: list[dict[str, Any]] = []
-    skipped: list[dict[str, str]] = []
-    pools: dict[str, list[Example]] = {}
-    for split in [s for s in splits if s != OOD_SPLIT]:
-        extra = holdout["episodes"].get(split, ()) if with_held_out else ()
-        exs, bad = _eval_examples(cfg.release, split, src, max_episodes, cfg.seed, qtypes, extra)
-        pools[split], skipped = exs, skipped + bad
-    if OOD_SPLIT in splits:
-        ood = to_examples(read_split(cfg.release, OOD_SPLIT))
-        for vsplit in ("valid_seen", "valid_unseen"):
-            pool = pools.get(vsplit)
-            if pool is None:
-                pool, _ = _eval_examples(cfg.release, vsplit, src, max_episodes, cfg.seed, qtypes)
-            pools[f"{OOD_SPLIT}:{vsplit}"] = _pair_ood(ood, pool, vsplit)
-    for key, exs in pools.items():
-        split = OOD_SPLIT if key.startswith(OOD_SPLIT) else key
-        column = COLUMN[key.split(":")[-1]]
-        preds = predict(
-            model,
-            tokenizer=ck.tokenizer,
-            src=src,
-            examples=exs,
-            cfg=cfg,
-            batch_size=batch_size,
-            progress=progress,
-            desc=f"eval {key}",
-        )
-        for ex, p in zip(exs, preds, strict=True):
-            rows.append(
-                {
-                    "question_id": ex.question_id,
-                    "split": split,
-                    "column": column,
-                    "episode_id": ex.episode_id,
-                    "qtype": ex.qtype,
-                    "category": CATEGORY.get(ex.qtype, "?"),
-                    "question": ex.question,
-                    "answer": ex.answer,
-                    "prediction": p,
-                }
-            )
-    for r in rows:
-        r["correct"] = exact_match(r["prediction"], r["answer"])
+    held = holdout["episodes"] if with_held_out else {}
+    pools, skipped = _pools(cfg, src, splits, max_episodes, qtypes, held)
+    rows = _prediction_rows(model, ck.tokenizer, src, cfg, pools, batch_size, progress)
     # the numbers are `qagen score`'s over these predictions: the answers are joined from the release
     scored = write_and_score(rows, out, cfg.release, splits)
     report: dict[str, Any] = {
