@@ -28,6 +28,55 @@ def _fail(msg: str) -> None:
     raise UsageError(msg)
 
 
+def _checked_source(splits: str, out: Path, source, alfred, backend: str, executor: str, workers,
+                    paths: tuple) -> tuple:
+    """The episode source and its chosen splits, once every option is known good (else one line:
+    an unknown backend or executor, a missing file, an --out that is a file)."""
+    from qagen.sources.registry import one_source, source_path
+
+    spec = one_source(source, alfred)
+    where = source_path(spec)
+    if where is not None and not where.exists():
+        raise DataError(f"{'--alfred' if alfred is not None else '--source'} {where}: no such file or folder")
+    if spec is None or str(spec).startswith("alfred:"):
+        chosen = parse_splits(splits, ALFRED_SPLITS)
+    else:
+        from qagen.sources.registry import open_source
+
+        chosen = parse_splits(splits, open_source(spec).splits())
+    if backend not in NAMES:
+        _fail(f"unknown --backend {backend!r}; expected one of {', '.join(NAMES)}")
+    if executor not in EXECUTORS:
+        _fail(f"unknown --executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
+    if executor == "ray":
+        need_extra("ray")
+    if workers is not None and workers < 0:
+        _fail(f"--workers must be 0 (all cores) or more, got {workers}")
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out}: is a file, not a folder")
+    for flag, p in zip(("--cache", "--local-executable-path"), paths, strict=True):
+        if p is not None and not p.exists():
+            raise DataError(f"{flag} {p}: no such file or folder")
+    return spec, chosen
+
+
+def _echo_run(m: dict, out: Path) -> None:
+    """One line per split of this run, then the summary of its quarantine reasons."""
+    from qagen.sources.replay_tables import scenes_path
+
+    from .quarantine import quarantined, summary
+
+    for split, run in m["this_run"].items():  # the splits of this run, not every one in the folder
+        c = m["splits"][split]
+        typer.echo(
+            f"{split}: {c['ok']} ok, {c['quarantined']} quarantined, {c['states']} states "
+            f"({run['replayed']} replayed, {run['reused']} reused) — backend {m['backend'][split]}"
+        )
+        rest = f"every reason: column reason of {scenes_path(out, split)}"
+        for line in summary(quarantined(out, split), rest_in=rest):
+            typer.echo(f"  {line}")
+
+
 @app.callback()
 def replay(
     ctx: typer.Context,
@@ -81,38 +130,11 @@ def replay(
         return
     if not splits or out is None:
         _fail("give --splits and --out (see replay --help), or a command such as `replay report DIR`")
-    from qagen.sources.registry import one_source, source_path
-
-    spec = one_source(source, alfred)
-    where = source_path(spec)
-    if where is not None and not where.exists():
-        raise DataError(f"{'--alfred' if alfred is not None else '--source'} {where}: no such file or folder")
-    if spec is None or str(spec).startswith("alfred:"):
-        chosen = parse_splits(splits, ALFRED_SPLITS)
-    else:
-        from qagen.sources.registry import open_source
-
-        chosen = parse_splits(splits, open_source(spec).splits())
-    if backend not in NAMES:
-        _fail(f"unknown --backend {backend!r}; expected one of {', '.join(NAMES)}")
-    if executor not in EXECUTORS:
-        _fail(f"unknown --executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
-    if executor == "ray":
-        need_extra("ray")
-    if workers is not None and workers < 0:
-        _fail(f"--workers must be 0 (all cores) or more, got {workers}")
-    if out.exists() and not out.is_dir():
-        _fail(f"--out {out}: is a file, not a folder")
-    for flag, p in (("--cache", cache),
-                    ("--local-executable-path", local_executable_path)):
-        if p is not None and not p.exists():
-            raise DataError(f"{flag} {p}: no such file or folder")
+    spec, chosen = _checked_source(splits, out, source, alfred, backend, executor, workers,
+                                   (cache, local_executable_path))
     from qagen.plumbing import progress
 
     progress.set_quiet(quiet)
-    from qagen.sources.replay_tables import scenes_path
-
-    from .quarantine import quarantined, summary
     from .run import run_replay
 
     opts: dict = {
@@ -128,15 +150,7 @@ def replay(
         opts["timeout"] = timeout
     m = run_replay(chosen, out, source=spec, backend=backend, cache_dir=cache, workers=workers,
                    executor=executor, force=force, backend_opts=opts, progress=not quiet)
-    for split, run in m["this_run"].items():  # the splits of this run, not every one in the folder
-        c = m["splits"][split]
-        typer.echo(
-            f"{split}: {c['ok']} ok, {c['quarantined']} quarantined, {c['states']} states "
-            f"({run['replayed']} replayed, {run['reused']} reused) — backend {m['backend'][split]}"
-        )
-        rest = f"every reason: column reason of {scenes_path(out, split)}"
-        for line in summary(quarantined(out, split), rest_in=rest):
-            typer.echo(f"  {line}")
+    _echo_run(m, out)
     typer.echo(f"wrote {out}/states, {out}/scenes, {out}/manifest.json")
 
 

@@ -88,6 +88,43 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     scene = SceneState(ep, layout, poses)
     instances = scene_instances(scene)
     L = len(ep.low_actions)
+    pairs, objs, carried, (tk, tc, ta) = _epoch_pairs(ep, scene, poses, eye)
+    s_idx, o_idx, d_all, hidden = pairs
+    ids = [o.oid for o in objs]
+    a_obj = np.array([o.axes for o in objs]) if objs else np.zeros((0, 3, 3))
+    # a camera's axes follow from its rotation and horizon alone: each state's camera is named
+    # by the first state turned the same way, so that pairs_in_view sees which ones are alike
+    firsts: dict[tuple[float, float], int] = {}
+    same_cam = np.array([firsts.setdefault(t, k) for k, t in enumerate(map(tuple, poses[:, 3:5].tolist()))])
+    rules = [
+        (camera.VISIBILITY_DISTANCE + NEAR_RANGE_MARGIN, camera.FOV_DEG / 2 + NEAR_ANGLE_MARGIN_DEG),
+        (camera.VISIBILITY_DISTANCE, camera.FOV_DEG / 2),
+    ]
+    in_view = camera.pairs_in_view(d_all, a_obj, cam, rules, same_cam[s_idx], o_idx)
+    near, vis = np.flatnonzero(in_view[0]), np.flatnonzero(in_view[1] & ~hidden)
+    targets, boxes = _target_pixels(tk, tc, ta, eye, cam, L + 1)
+    near_ids = _per_state(s_idx[near], o_idx[near], ids, L + 1)
+    vis_ids = _per_state(s_idx[vis], o_idx[vis], ids, L + 1)
+    type_of = {o.oid: o.type for o in scene.objs.values()}  # object_type of each id
+    rows = _state_rows(ep, poses, type_of, vis_ids, near_ids, carried, targets, boxes)
+    return EpisodeReplay(
+        ep.episode_id,
+        ep.split,
+        ep.scene,
+        scene_inventory(ep, layout),
+        NAME,
+        tuple(rows),
+        object_ids=instances,
+        unplaced_types=tuple(sorted(set(scene_inventory(ep, layout)) - _placed_types(ep))),
+        model_version=REPLAY_MODEL_VERSION,
+    )
+
+
+def _epoch_pairs(ep: Episode, scene: SceneState, poses, eye):
+    """Plays the episode's interactions on ``scene`` and gives every (state, object) pair to test:
+    ``(state, box, camera-to-object vector, hidden)`` arrays, the boxes' objects, what is carried
+    in each state, and each interaction target's ``(state, centre, half-axes)`` lists."""
+    L = len(ep.low_actions)
     tk, tc, ta = [], [], []  # state, box centre and half-axes of each interaction's target
     carried: list[tuple[str, ...]] = [()] * (L + 1)
     # Object positions only change at interactions: the states between two interactions (an
@@ -124,26 +161,17 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
                 ta.append(o.axes)
             scene.apply(k, la.action, la.object_id, la.receptacle_object_id, poses[k])
         start = end
-    s_idx, o_idx, d_all = np.concatenate(st), np.concatenate(obj), np.concatenate(d)
-    ids = [o.oid for o in objs]
-    a_obj = np.array([o.axes for o in objs]) if objs else np.zeros((0, 3, 3))
-    # a camera's axes follow from its rotation and horizon alone: each state's camera is named
-    # by the first state turned the same way, so that pairs_in_view sees which ones are alike
-    firsts: dict[tuple[float, float], int] = {}
-    same_cam = np.array([firsts.setdefault(t, k) for k, t in enumerate(map(tuple, poses[:, 3:5].tolist()))])
-    rules = [
-        (camera.VISIBILITY_DISTANCE + NEAR_RANGE_MARGIN, camera.FOV_DEG / 2 + NEAR_ANGLE_MARGIN_DEG),
-        (camera.VISIBILITY_DISTANCE, camera.FOV_DEG / 2),
-    ]
-    in_view = camera.pairs_in_view(d_all, a_obj, cam, rules, same_cam[s_idx], o_idx)
-    hidden = np.concatenate(hid)
-    near, vis = np.flatnonzero(in_view[0]), np.flatnonzero(in_view[1] & ~hidden)
-    targets, boxes = _target_pixels(tk, tc, ta, eye, cam, L + 1)
-    near_ids = _per_state(s_idx[near], o_idx[near], ids, L + 1)
-    vis_ids = _per_state(s_idx[vis], o_idx[vis], ids, L + 1)
+    pairs = (np.concatenate(st), np.concatenate(obj), np.concatenate(d), np.concatenate(hid))
+    return pairs, objs, carried, (tk, tc, ta)
+
+
+def _state_rows(
+    ep: Episode, poses, type_of: dict, vis_ids, near_ids, carried, targets, boxes
+) -> list[StateRow]:
+    """One StateRow per state (the last one's action "End"); the held object counts as seen."""
+    L = len(ep.low_actions)
     rows = []
     types_of: dict[tuple[str, ...], tuple[str, ...]] = {}  # neighbouring states mostly see the same set
-    type_of = {o.oid: o.type for o in scene.objs.values()}  # object_type of each id
     for k, (x, y, z, rotation, horizon) in enumerate(poses.tolist()):
         la = ep.low_actions[k] if k < L else None
         seen, close = vis_ids[k], near_ids[k]
@@ -168,17 +196,7 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
                 near_object_ids=close,
             )
         )
-    return EpisodeReplay(
-        ep.episode_id,
-        ep.split,
-        ep.scene,
-        scene_inventory(ep, layout),
-        NAME,
-        tuple(rows),
-        object_ids=instances,
-        unplaced_types=tuple(sorted(set(scene_inventory(ep, layout)) - _placed_types(ep))),
-        model_version=REPLAY_MODEL_VERSION,
-    )
+    return rows
 
 
 def _target_pixels(tk, tc, ta, eye, cam, n):

@@ -22,10 +22,6 @@ ALLOWED: dict[str, int] = {
     "qagen/release/score.py": 497,
     "qagen/release/validate.py": 427,
     "qagen/release/validate.py:validate": 112,
-    "qagen/show/page.py": 427,
-    "replay/cli.py:replay": 109,
-    "replay/geometry.py:replay_episode": 97,
-    "replay/run.py": 437,
 }
 
 

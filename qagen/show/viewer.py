@@ -259,7 +259,7 @@ def show_sample(
     """Pages of ``n`` sampled episodes and ``<out>/index.html`` linking to them."""
     from tqdm.auto import tqdm
 
-    from .page import _esc, fill_template, index_rows
+    from .fragments import esc, fill_template, index_rows
 
     src = Sources(release, replay, alfred, source)
     picked = sample_episodes(src, n, seed)
@@ -276,7 +276,7 @@ def show_sample(
                     entries.append(write_page(inputs[eid], out))
                     bar.update()
     page = fill_template(
-        "show_index.html", n=len(entries), seed=seed, release=_esc(release), rows=index_rows(entries)
+        "show_index.html", n=len(entries), seed=seed, release=esc(release), rows=index_rows(entries)
     )
     write_bytes(Path(out) / "index.html", page.encode())
     return Path(out) / "index.html"

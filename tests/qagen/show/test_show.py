@@ -20,6 +20,7 @@ from qagen.cli import app
 from qagen.plumbing.releases import newest_release
 from qagen.show import viewer as show
 from qagen.show.page import RULE_NEAR, RULE_NONE, render, scene_objects
+
 from ..shard_edit import split_table
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -305,7 +306,7 @@ def test_types_registered_at_run_time_get_their_tables_in_registry_order():
     types (registered while its folder is read) follow the nine in their order; a type with no
     record at all is still shown, after them."""
     from qagen.corpus.extended import NAMES, known
-    from qagen.show.page import _question_groups
+    from qagen.show.fragments import question_groups
 
     def row(qtype: str, k: int) -> dict:
         return {"question_id": f"e/{qtype}/{k:02d}", "qtype": qtype, "question": f"q {qtype}?",
@@ -313,7 +314,7 @@ def test_types_registered_at_run_time_get_their_tables_in_registry_order():
 
     rows = [row(q, 0) for q in ("zz_unregistered", *reversed(NAMES), "object_yes_no", "long_summary")]
     with known():
-        html = _question_groups(rows, {}, {}, {})
+        html = question_groups(rows, {}, {}, {})
     shown = re.findall(r'data-qtype="(\w+)"', html)
     assert shown == ["object_yes_no", *NAMES, "zz_unregistered"]  # summaries are shown apart
     assert all(f"q {q}?" in html for q in NAMES)
