@@ -19,9 +19,7 @@ MAX_FUNCTION_LINES = 80
 ALLOWED: dict[str, int] = {
     "qagen/release/audit.py:audit": 88,
     "qagen/release/card.py": 443,
-    "qagen/release/score.py": 497,
-    "qagen/release/validate.py": 427,
-    "qagen/release/validate.py:validate": 112,
+    "qagen/release/validate.py": 450,
 }
 
 

@@ -298,19 +298,8 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
     against ``SHA256SUMS`` to the caller (the release a config folder sits in checks them)."""
     root = Path(path)
     report = Report(str(root))
-    mpath = root / "manifest.json"
-    if not mpath.is_file():
-        report.add(f"{mpath}: missing (an unfinished build, or not a release folder)")
-        return report
-    try:
-        manifest = orjson.loads(mpath.read_bytes())
-    except orjson.JSONDecodeError as e:
-        report.add(f"{mpath}: invalid JSON ({e})")
-        return report
-    checker = jsonschema.Draft202012Validator(load_schema("manifest.schema.json"))
-    for err in sorted(checker.iter_errors(manifest), key=lambda e: [str(p) for p in e.absolute_path]):
-        report.add(f"manifest.json: {'/'.join(map(str, err.absolute_path)) or '<root>'}: {err.message[:200]}")
-    if not report.ok:
+    manifest = _manifest(root, report)
+    if manifest is None:
         return report
     try:
         rules = release_rules(root, manifest)
@@ -325,6 +314,61 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
         return report
     expected = arrow_schema_of(row_schema)
     q_cols, a_cols = stored_columns(rules["columns"], rules.get("annotations", ()))
+    tables, unreadable = _shards(root, manifest, rules, (q_cols, a_cols), row_schema, expected, report)
+    pp = _priors(root, manifest, report)
+
+    table = pa.concat_tables(tables) if tables else pa.Table.from_pylist([], schema=expected)
+    if unreadable:  # the counts of a split with a lost shard would only repeat that it is lost
+        report.add(f"counts not checked: {unreadable} shard(s) unreadable")
+    else:
+        _check_table(table, manifest, rules, report)
+    report.checked.update({"shards": len(manifest["shards"]), "rows": table.num_rows})
+    episodes = read_episode_shards(root, manifest, report, _safe)
+    if episodes is None and EVIDENCE_COLUMN in rules["columns"]:
+        report.add(f"manifest.json: episode_shards: missing (the rows' {EVIDENCE_COLUMN} index them)")
+    elif episodes is not None and report.ok:
+        report.checked["episode_rows"] = episodes.num_rows
+        report.checked["evidence_rows"] = check_evidence(table, episodes, report)
+    sums = sum_problems(root) if check_sums else None  # a committed release: as SHA256SUMS says
+    if sums is not None:
+        report.checked["files_as_recorded"] = sums[0]
+        for problem in sums[1]:
+            report.add(problem)
+    if report.ok and (alfred is not None or replay is not None):
+        from qagen.corpus.priors import Priors
+
+        from .rederive import rederive
+
+        rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp))
+    for name, entry in sorted(named_configs(manifest).items()):
+        _validate_config(root, name, entry, replay, report)
+    return report
+
+
+def _manifest(root: Path, report: Report) -> dict | None:
+    """The release's manifest.json, or None (and why, in ``report``) when it is missing, not JSON or
+    not as its schema says."""
+    mpath = root / "manifest.json"
+    if not mpath.is_file():
+        report.add(f"{mpath}: missing (an unfinished build, or not a release folder)")
+        return None
+    try:
+        manifest = orjson.loads(mpath.read_bytes())
+    except orjson.JSONDecodeError as e:
+        report.add(f"{mpath}: invalid JSON ({e})")
+        return None
+    checker = jsonschema.Draft202012Validator(load_schema("manifest.schema.json"))
+    for err in sorted(checker.iter_errors(manifest), key=lambda e: [str(p) for p in e.absolute_path]):
+        report.add(f"manifest.json: {'/'.join(map(str, err.absolute_path)) or '<root>'}: {err.message[:200]}")
+    return manifest if report.ok else None
+
+
+def _shards(root: Path, manifest: dict, rules: dict, cols: tuple, row_schema: dict, expected: pa.Schema,
+            report: Report) -> tuple[list[pa.Table], int]:
+    """Every listed shard read (joined with its annotation shard when the rules move columns
+    there) and checked row by row; the tables and how many shards could not be read. A shard
+    file the manifest does not list is a problem too."""
+    q_cols, a_cols = cols
     paired = {sh["path"]: sh for sh in manifest.get("annotation_shards", [])}
     if bool(a_cols) != ("annotation_shards" in manifest):
         report.add("manifest.json: annotation_shards: " + ("missing (the release's rules move "
@@ -371,39 +415,18 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
     for stray in sorted([*root.glob("*/part-*.parquet"), *root.glob(f"{ANNOTATIONS_DIR}/*/part-*.parquet")]):
         if stray.resolve() not in listed:
             report.add(f"{stray.relative_to(root)}: a shard the manifest does not list")
+    return tables, unreadable
+
+
+def _priors(root: Path, manifest: dict, report: Report) -> Path | None:
+    """The priors file the manifest names, checked against its sha256."""
     pri = manifest["inputs"]["priors"]
     pp = _safe(root, pri["path"])
     if pp is None or not pp.is_file():
         report.add(f"priors {pri['path']!r}: missing or outside the release")
     elif hashlib.sha256(pp.read_bytes()).hexdigest() != pri["sha256"]:
         report.add(f"{pri['path']}: sha256 differs from the manifest")
-
-    table = pa.concat_tables(tables) if tables else pa.Table.from_pylist([], schema=expected)
-    if unreadable:  # the counts of a split with a lost shard would only repeat that it is lost
-        report.add(f"counts not checked: {unreadable} shard(s) unreadable")
-    else:
-        _check_table(table, manifest, rules, report)
-    report.checked.update({"shards": len(manifest["shards"]), "rows": table.num_rows})
-    episodes = read_episode_shards(root, manifest, report, _safe)
-    if episodes is None and EVIDENCE_COLUMN in rules["columns"]:
-        report.add(f"manifest.json: episode_shards: missing (the rows' {EVIDENCE_COLUMN} index them)")
-    elif episodes is not None and report.ok:
-        report.checked["episode_rows"] = episodes.num_rows
-        report.checked["evidence_rows"] = check_evidence(table, episodes, report)
-    sums = sum_problems(root) if check_sums else None  # a committed release: as SHA256SUMS says
-    if sums is not None:
-        report.checked["files_as_recorded"] = sums[0]
-        for problem in sums[1]:
-            report.add(problem)
-    if report.ok and (alfred is not None or replay is not None):
-        from qagen.corpus.priors import Priors
-
-        from .rederive import rederive
-
-        rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp))
-    for name, entry in sorted(named_configs(manifest).items()):
-        _validate_config(root, name, entry, replay, report)
-    return report
+    return pp
 
 
 def _validate_config(root: Path, name: str, entry: dict[str, str], replay: str | Path | None,
