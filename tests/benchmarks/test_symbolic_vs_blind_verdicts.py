@@ -13,6 +13,7 @@ from ..extras import need
 from ..scripts import load_script
 
 bench = load_script("benchmarks/train_symbolic_vs_blind.py", "symbolic_vs_blind_verdicts")
+from benchmarks.train_report import _lead  # noqa: E402  (the report's leads: benchmarks/train_report.py)
 
 SPLITS = ("valid_seen", "valid_unseen")
 
@@ -60,11 +61,11 @@ def _report(tmp_path, seeds: dict[str, dict], *flags: str) -> tuple[int, dict, s
 def test_lead_is_points_per_category_both_have():
     a = {"category:object": {"accuracy": 0.981}, "category:action": {"accuracy": 0.797}}
     b = {"category:object": {"accuracy": 0.5}, "category:action": {"accuracy": 0.604}}
-    assert bench._lead(a, b) == {"object": 48.1, "action": 19.3}
-    assert bench._lead(a, {"category:object": {"accuracy": 0.6}}) == {"object": 38.1}  # no action in b
-    assert bench._lead(b, a) == {"object": -48.1, "action": -19.3}
+    assert _lead(a, b) == {"object": 48.1, "action": 19.3}
+    assert _lead(a, {"category:object": {"accuracy": 0.6}}) == {"object": 38.1}  # no action in b
+    assert _lead(b, a) == {"object": -48.1, "action": -19.3}
     temporal = {"category:temporal": {"accuracy": 1.0}}
-    assert bench._lead({**a, **temporal}, {**b, **temporal}) == {"object": 48.1, "action": 19.3}
+    assert _lead({**a, **temporal}, {**b, **temporal}) == {"object": 48.1, "action": 19.3}
 
 
 def test_clear_leads_pass_every_verdict(tmp_path):
