@@ -17,7 +17,6 @@ MAX_FUNCTION_LINES = 80
 # Offenders still to be split: "path" for a module, "path:function" for a function; the number is
 # its size when listed, for the reader (the test checks only that each is still over its limit).
 ALLOWED: dict[str, int] = {
-    "qagen/release/audit.py:audit": 88,
     "qagen/release/card.py": 443,
     "qagen/release/validate.py": 450,
 }

@@ -42,8 +42,7 @@ from .audit_context import (
     CONTEXT_TARGETS,
     SCENE_TARGET,
     context_entry,
-    context_markdown,
-    context_summary_markdown,
+    context_section,
     fit_context,
     score_context,
     with_rooms,
@@ -232,53 +231,8 @@ def audit(
 
     missed, context_missed, all_verdicts = [], [], []
     for q in iterate(qtypes, "audit", "question types", enabled=progress):
-        tr = train[train["qtype"] == q]
-        fitted = _fit(q, tr)
-        fitted_panels = panels.fit(q, kind(q), tr)
-        target = (TARGETS | COUNT_TARGET).get(kind(q))
-        entry: dict[str, Any] = {
-            "kind": kind(q),
-            "chance": _chance(q, tr),
-            "target": target,
-            "train_rows": len(tr),
-            "note": KNOWN_LIMITS.get(q),
-            "panel_target": panel_target(kind(q), _chance(q, tr)),
-            "splits": {},
-        }
-        for split, df in evals.items():
-            rows = df[df["qtype"] == q]
-            if rows.empty:
-                continue
-            acc = _score(q, fitted, rows)
-            best_name = max((b for b in BASELINES if acc[b] is not None), key=lambda b: acc[b])
-            ok = None if target is None else acc[best_name] <= target
-            if ok is False:
-                missed.append({"qtype": q, "split": split, "best": acc[best_name], "target": target})
-            c = context_entry(kind(q), split, score_context(fitted["context"], rows, _first, _second))
-            if c["meets_target"] is False:
-                context_missed.append(
-                    {"qtype": q, "split": split, "best": c["room_best"], "target": c["target"]}
-                )
-            extra = panels.score(q, kind(q), fitted_panels, rows, split, fitted["prior"])
-            scene_seen = bool(set(rows["scene"]) & panels.train_scenes)
-            chance = _chance(q, tr, rows)
-            all_verdicts += verdicts(q, kind(q), chance, split, acc, extra, scene_seen)
-            entry["splits"][split] = {
-                "rows": len(rows),
-                "chance": chance,
-                "accuracy": acc,
-                "best": acc[best_name],
-                "best_baseline": best_name,
-                "meets_target": ok,
-                "context": c,
-                **extra,
-            }
-        sub = subset[subset["qtype"] == q] if subset is not None else None
-        if sub is not None and len(sub) and "memory" in fitted_panels:
-            extra = panels.score(q, kind(q), fitted_panels, sub, SUBSET_SPLIT, fitted["prior"])
-            entry[SUBSET_SPLIT] = {"rows": len(sub), "memory": extra["memory"]}
-            all_verdicts += verdicts(q, kind(q), entry["chance"], SUBSET_SPLIT, {}, extra, True)
-        result["qtypes"][q] = entry
+        result["qtypes"][q] = _audit_type(q, train[train["qtype"] == q], evals, panels, subset,
+                                          missed, context_missed, all_verdicts)
     result["missed"] = missed
     result["context_missed"] = context_missed
     # Passed: every text target met or its miss explained (the card then says why), and every
@@ -288,6 +242,59 @@ def audit(
     result["passed"] = (all(m["qtype"] in KNOWN_LIMITS for m in missed) and not context_missed
                         and result["verdicts_passed"])
     return result
+
+
+def _audit_type(q: str, tr: pd.DataFrame, evals: dict[str, pd.DataFrame], panels: Panels,
+                subset: pd.DataFrame | None, missed: list, context_missed: list, all_verdicts: list
+                ) -> dict[str, Any]:
+    """One type's entry of the audit (``tr``: its train rows), its misses and verdicts appended to
+    the lists given."""
+    fitted = _fit(q, tr)
+    fitted_panels = panels.fit(q, kind(q), tr)
+    target = (TARGETS | COUNT_TARGET).get(kind(q))
+    entry: dict[str, Any] = {
+        "kind": kind(q),
+        "chance": _chance(q, tr),
+        "target": target,
+        "train_rows": len(tr),
+        "note": KNOWN_LIMITS.get(q),
+        "panel_target": panel_target(kind(q), _chance(q, tr)),
+        "splits": {},
+    }
+    for split, df in evals.items():
+        rows = df[df["qtype"] == q]
+        if rows.empty:
+            continue
+        acc = _score(q, fitted, rows)
+        best_name = max((b for b in BASELINES if acc[b] is not None), key=lambda b: acc[b])
+        ok = None if target is None else acc[best_name] <= target
+        if ok is False:
+            missed.append({"qtype": q, "split": split, "best": acc[best_name], "target": target})
+        c = context_entry(kind(q), split, score_context(fitted["context"], rows, _first, _second))
+        if c["meets_target"] is False:
+            context_missed.append(
+                {"qtype": q, "split": split, "best": c["room_best"], "target": c["target"]}
+            )
+        extra = panels.score(q, kind(q), fitted_panels, rows, split, fitted["prior"])
+        scene_seen = bool(set(rows["scene"]) & panels.train_scenes)
+        chance = _chance(q, tr, rows)
+        all_verdicts += verdicts(q, kind(q), chance, split, acc, extra, scene_seen)
+        entry["splits"][split] = {
+            "rows": len(rows),
+            "chance": chance,
+            "accuracy": acc,
+            "best": acc[best_name],
+            "best_baseline": best_name,
+            "meets_target": ok,
+            "context": c,
+            **extra,
+        }
+    sub = subset[subset["qtype"] == q] if subset is not None else None
+    if sub is not None and len(sub) and "memory" in fitted_panels:
+        extra = panels.score(q, kind(q), fitted_panels, sub, SUBSET_SPLIT, fitted["prior"])
+        entry[SUBSET_SPLIT] = {"rows": len(sub), "memory": extra["memory"]}
+        all_verdicts += verdicts(q, kind(q), entry["chance"], SUBSET_SPLIT, {}, extra, True)
+    return entry
 
 
 def _subset_rows(release: Path, evals: dict[str, pd.DataFrame]) -> pd.DataFrame | None:
@@ -351,27 +358,6 @@ def audit_markdown(result: dict[str, Any]) -> str:
     if "verdicts" in result:
         out += "\n\n" + panels_markdown(result, qtypes)
     return out
-
-
-def context_section(result: dict[str, Any], qtypes: list[str]) -> str:
-    t = result["context_targets"]
-    text = (
-        "Context baselines, fitted on `train`, know the question and *where* the episode happened (room "
-        "type = scene number // 100, and the scene), never what happened in it: the majority answer per "
-        "(room type, question) and per (scene, question), a BoW logistic regression per room type, and, "
-        f"for either/or, the option prior per room type. Targets: best room baseline ≤ {t['yes_no']:.2f} "
-        f"(yes/no) and ≤ {t['either_or']:.2f} (either/or); the scene baseline on `{t['scene']['split']}` "
-        f"(every such scene is also a train scene) is reported against {t['scene']['target']:.2f}.\n\n"
-        + context_markdown(result, qtypes)
-        + "\n\nBest context baseline per type:\n\n"
-        + context_summary_markdown(result, qtypes)
-    )
-    cm = result.get("context_missed", [])
-    if cm:
-        text += "\n\nRoom baselines over their target: " + ", ".join(
-            f"`{m['qtype']}` on `{m['split']}` ({m['best']:.3f})" for m in cm
-        )
-    return text
 
 
 def write_audit(

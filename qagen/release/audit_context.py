@@ -209,3 +209,24 @@ def context_summary_markdown(result: dict[str, Any], qtypes: list[str]) -> str:
             cells.append("–" if c is None else f"{c['best']:.3f} ({CONTEXT_WORDS[c['best_baseline']]})")
         lines.append(f"| {q} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def context_section(result: dict[str, Any], qtypes: list[str]) -> str:
+    t = result["context_targets"]
+    text = (
+        "Context baselines, fitted on `train`, know the question and *where* the episode happened (room "
+        "type = scene number // 100, and the scene), never what happened in it: the majority answer per "
+        "(room type, question) and per (scene, question), a BoW logistic regression per room type, and, "
+        f"for either/or, the option prior per room type. Targets: best room baseline ≤ {t['yes_no']:.2f} "
+        f"(yes/no) and ≤ {t['either_or']:.2f} (either/or); the scene baseline on `{t['scene']['split']}` "
+        f"(every such scene is also a train scene) is reported against {t['scene']['target']:.2f}.\n\n"
+        + context_markdown(result, qtypes)
+        + "\n\nBest context baseline per type:\n\n"
+        + context_summary_markdown(result, qtypes)
+    )
+    cm = result.get("context_missed", [])
+    if cm:
+        text += "\n\nRoom baselines over their target: " + ", ".join(
+            f"`{m['qtype']}` on `{m['split']}` ({m['best']:.3f})" for m in cm
+        )
+    return text
