@@ -18,7 +18,6 @@ MAX_FUNCTION_LINES = 80
 # its size when listed, for the reader (the test checks only that each is still over its limit).
 ALLOWED: dict[str, int] = {
     "qagen/release/card.py": 443,
-    "qagen/release/validate.py": 450,
 }
 
 

@@ -47,7 +47,15 @@ from .ood import ood_table
 from .priors import Priors
 from .qtypes import DEFAULT_MAX_PER_TYPE, TABLE
 from .rules import build_rules
-from .shards import DICT_COLUMNS, ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file, write_shards, write_split
+from .shards import (
+    DICT_COLUMNS,
+    ROW_GROUP_SIZE,
+    ROWS_PER_SHARD,
+    ZSTD_LEVEL,
+    sha256_file,
+    write_shards,
+    write_split,
+)
 from .visibility import STATES, replay_backends
 
 T = TypeVar("T")

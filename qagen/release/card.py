@@ -320,7 +320,8 @@ def tracks_section(rules: dict[str, Any]) -> list[str]:
         "(the paper's setting) |",
         "",
         "`question_id`, `split` and `episode_id` are keys: they join a question to its episode and carry "
-        "no answer (the audit's metadata panel measures them too). `answer` is the gold. The analysis columns "
+        "no answer (the audit's metadata panel measures them too). `answer` is the gold. "
+        "The analysis columns "
         f"({', '.join(f'`{c}`' for c in analysis)}) are {where}: what the generator knew of the answer and "
         "the plan, for error analysis and the audit only. Beside the question they give most answers "
         "outright (non-empty `evidence_states` is \"yes\"; the task folder names the task's objects), so "
@@ -435,7 +436,7 @@ def write_card(release: str | os.PathLike) -> Path:
         why = ("is a made release (SHA256SUMS records it)" if made else
                f"was made by generator {version}, and this code renders generator {GENERATOR_VERSION}'s card")
         old, new = (old_card or b"").decode().splitlines(), text.decode().splitlines()
-        differ = sum(a != b for a, b in zip(old, new)) + abs(len(old) - len(new))
+        differ = sum(a != b for a, b in zip(old, new, strict=False)) + abs(len(old) - len(new))
         raise DataError(f"{path}: {Path(release).name} {why}; its card stays as it was "
                         f"(this code would write {differ} line(s) otherwise)")
     write_bytes(path, text)

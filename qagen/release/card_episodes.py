@@ -61,8 +61,8 @@ def episodes_section(release: Path, manifest: dict[str, Any]) -> str:
     for f in EPISODE_ARROW_SCHEMA:
         schema.append(f"| `{f.name}` | {READER_TYPES[f.type][0] if f.type in READER_TYPES else f.type} | "
                       f"{_EPISODE_DOCS.get(f.name, '')} |")
-    croissant = (f" `{CROISSANT_FILE}` describes every config in MLCommons Croissant 1.0, one record set each."
-                 if (release / CROISSANT_FILE).is_file() else "")
+    croissant = (f" `{CROISSANT_FILE}` describes every config in MLCommons Croissant 1.0, "
+                 "one record set each." if (release / CROISSANT_FILE).is_file() else "")
     return "\n".join([
         f"The second config, `episodes` (`{EPISODES_DIR}/<split>/part-NNNNN.parquet`: "
         + ", ".join(f"{s} {n:,}" for s, n in rows.items()) + " rows), has one row per replay state of each "

@@ -62,7 +62,8 @@ def reseal(folder: Path) -> None:
     top = folder.parent / "manifest.json"
     if top.is_file() and folder.name in read_json(top).get("configs", {}):
         t = read_json(top)
-        t["configs"][folder.name]["sha256"] = hashlib.sha256((folder / "manifest.json").read_bytes()).hexdigest()
+        sub = (folder / "manifest.json").read_bytes()
+        t["configs"][folder.name]["sha256"] = hashlib.sha256(sub).hexdigest()
         write_json(top, t)
 
 

@@ -19,8 +19,7 @@ from qagen.plumbing.fileio import write_json, write_parquet
 from qagen.release.validate import validate
 
 from ..qa_synth import write_replay
-from ..shard_edit import edit_rows, reseal
-from ..shard_edit import split_table
+from ..shard_edit import edit_rows, reseal, split_table
 
 
 @pytest.fixture(scope="module")

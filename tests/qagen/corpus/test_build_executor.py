@@ -4,7 +4,6 @@ the same bytes, and the same rows as plain ``qagen.generate``."""
 from __future__ import annotations
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
 from qagen.corpus import build as build_module  # the module (qagen.build is the function)

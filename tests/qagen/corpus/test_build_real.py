@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import orjson
 import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
 from qagen.corpus.build import build, load_split
@@ -12,6 +11,7 @@ from qagen.corpus.prior_fit import compute_priors
 from qagen.plumbing.fileio import write_json, write_parquet
 from qagen.release.validate import validate
 from qagen.sources.ingest import ingest, read_episodes
+
 from ..shard_edit import split_table
 
 pytestmark = pytest.mark.alfred

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 
 import pyarrow.parquet as pq
@@ -15,8 +14,8 @@ from qagen.corpus.visibility import load_episode_states, load_visibility
 from qagen.release.validate import validate
 
 from ..qa_synth import write_replay
-from .test_build import _fix_checksum, _tamper_rows
 from ..shard_edit import reseal, split_table, write_rows
+from .test_build import _fix_checksum, _tamper_rows
 
 
 @pytest.fixture(scope="module")

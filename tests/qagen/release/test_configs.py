@@ -12,7 +12,6 @@ import shutil
 from pathlib import Path
 
 import orjson
-import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 

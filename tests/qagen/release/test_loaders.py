@@ -187,8 +187,9 @@ def test_datasets_opens_every_config_of_a_release_and_of_its_config_folder(built
         assert {"annotations", "extended_annotations"} <= names
     # the config folder alone: its README.md declares its configs, so its episode shards stay apart
     ext = built_release / "extended"
-    assert _load_every_config(ext, folder_configs(read_manifest(ext)), hf_offline) == {
-        n.removeprefix("extended_") if n != "extended" else "default" for n in names if n.startswith("extended")}
+    want = {n.removeprefix("extended_") if n != "extended" else "default"
+            for n in names if n.startswith("extended")}
+    assert _load_every_config(ext, folder_configs(read_manifest(ext)), hf_offline) == want
     # the default question rows are the same rows whichever folder they are opened from
     from datasets import load_dataset
 

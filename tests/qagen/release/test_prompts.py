@@ -21,6 +21,7 @@ from qagen.plumbing.text import words_of_type
 from qagen.release.prompts import FORMATS, episode_views, prompt_records, release_fingerprint, write_jsonl
 from qagen.release.readers import answer, parse_episode, read
 from qagen.release.score import score
+
 from ..shard_edit import split_table
 
 SPLITS = ("valid_seen", "valid_unseen")

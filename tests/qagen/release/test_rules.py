@@ -46,7 +46,8 @@ def test_the_table_holds_what_this_code_builds_for_its_generator():
         assert table[GENERATOR_VERSION] == RULES
     for version, rules in table.items():
         # every generator in the table came before the annotations config (7.0): its rows hold every column
-        assert set(rules) == set(RULES) - {"annotations"} and set(rules["objects"]) == set(RULES["objects"]), version
+        assert set(rules) == set(RULES) - {"annotations"}, version
+        assert set(rules["objects"]) == set(RULES["objects"]), version
         # every release before the episodes config: this code's columns but the evidence
         assert rules["columns"] == [c for c in RULES["columns"] if c != "evidence_states"], version
 

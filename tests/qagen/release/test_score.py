@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from qagen.cli import app
 from qagen.plumbing.errors import DataError, UsageError
 from qagen.release.score import baselines, error_overlap, present_objects, read_predictions, score, score_file
+
 from ..shard_edit import split_table
 
 pytest.importorskip("rouge_score")

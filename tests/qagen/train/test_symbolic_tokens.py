@@ -13,8 +13,8 @@ import torch
 
 from qagen.train.checkpoint import load_checkpoint
 from qagen.train.data import Example, collate
-from qagen.train.symbolic_text import SymbolicTokenFeatures, episode_words, state_phrases, target_words
 from qagen.train.model import FrameT5, build_t5
+from qagen.train.symbolic_text import SymbolicTokenFeatures, episode_words, state_phrases, target_words
 from qagen.train.tokenizer import build_word_tokenizer
 from qagen.train.trainer import train
 
