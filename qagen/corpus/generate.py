@@ -100,7 +100,7 @@ def generate_episode(
     for qt, stream in zip(TABLE.values(), streams, strict=True):
         if qtypes is not None and qt.name not in qtypes:
             continue
-        ctx.rng = stream
+        ctx.rng, ctx.qtype = stream, qt.name
         ctx.max_per_type = cap = qt.cap(max_per_type)
         try:
             drawn = qt.generate(ctx)

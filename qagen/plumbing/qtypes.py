@@ -26,6 +26,16 @@ Names = Literal["always", "never", "some"]
 # The categories a question type may have. Types of "summary" are prompts, not questions; types of
 # "ood" live in the ood split, name no episode and are all answered "no".
 CATEGORIES = ("object", "action", "temporal", "summary", "ood")
+# Which states of its episode (the episodes config's rows) support a "yes" or an answer, the rule
+# ``validate`` holds each row's ``evidence_states`` to: ``seen``, the states where the object type
+# the answer names (else the first it names) is surely seen; ``named_step``, the states of the plan
+# step ``high_idx`` names; ``side_step``, the states of one other step, before the named one for a
+# type whose name ends in "before", after it otherwise; ``two_steps``, every state of two plan
+# steps; ``seen_before_step`` / ``seen_in_step``, the states before / of the named step where the
+# first object type named is surely seen; ``every_state``, every state; ``none``, no state (an ood
+# question has no episode). A "no" has no evidence under every rule (a sure absence).
+EvidenceRule = Literal["seen", "named_step", "side_step", "two_steps", "seen_before_step", "seen_in_step",
+                       "every_state", "none"]
 
 
 @dataclass(frozen=True)
@@ -37,12 +47,19 @@ class QTypeSpec:
     step: Names = "never"
     annotation: Names = "never"
     most: int | None = None  # at most this many per episode whatever --max-per-type (None: no own cap)
+    # validate's rule for the rows' evidence_states (None: the type writes none, as the extended
+    # config's types: a release with episode rows cannot hold it)
+    evidence: EvidenceRule | None = None
+    # the reference reader's rule for it (``qagen prompts --rule``): a name of
+    # :data:`qagen.release.readers.RULES` ("": none, and the reader refuses the type's rows)
+    reader: str = ""
 
     def __post_init__(self) -> None:
         for field, value, allowed in (("category", self.category, CATEGORIES),
                                       ("answers", self.answers, get_args(Answers)),
                                       ("step", self.step, get_args(Names)),
-                                      ("annotation", self.annotation, get_args(Names))):
+                                      ("annotation", self.annotation, get_args(Names)),
+                                      ("evidence", self.evidence, (*get_args(EvidenceRule), None))):
             if value not in allowed:
                 raise ValueError(f"question type {self.name}: {field} {value!r} is not one of {allowed}")
         if self.objects < 0 or (self.most is not None and self.most < 1):
@@ -62,6 +79,12 @@ class QTypeSpec:
     def ood(self) -> bool:
         return self.category == "ood"
 
+    @property
+    def rank(self) -> int:
+        """Where the type's kind goes in contract order: the questions, then the summary prompts,
+        then the ood questions (a type registered later joins the end of its kind)."""
+        return 2 if self.ood else 1 if self.category == "summary" else 0
+
 
 # The yes/no types and object either/or (five pairs) keep generator 3's cap of ten whatever
 # --max-per-type: asking more of an episode's few candidates lets the question text tell the
@@ -71,27 +94,46 @@ class QTypeSpec:
 OWN_CAP = 10
 
 _SHIPPED = (
-    # The nine question types of the paper, in generation order (each draws after the ones above
-    # it, and a question an earlier type asked is not asked again)...
-    QTypeSpec("object_yes_no", "object", "yes_no", objects=1, most=OWN_CAP),
-    QTypeSpec("object_either_or", "object", "either_or", objects=2, most=OWN_CAP),
-    QTypeSpec("simple_action_yes_no", "action", "yes_no", step="some", most=OWN_CAP),
-    QTypeSpec("complex_action_yes_no", "action", "yes_no", step="some", annotation="some", most=OWN_CAP),
-    QTypeSpec("simple_action_either_or", "action", "either_or", step="always"),
-    QTypeSpec("simple_just_before", "temporal", "step", step="always"),
-    QTypeSpec("complex_just_before", "temporal", "step", step="always", annotation="always"),
-    QTypeSpec("simple_just_after", "temporal", "step", step="always"),
-    QTypeSpec("complex_just_after", "temporal", "step", step="always", annotation="always"),
+    # The question types of the paper, in generation order (each draws after the ones above it,
+    # and a question an earlier type asked is not asked again)...
+    QTypeSpec("object_yes_no", "object", "yes_no", objects=1, most=OWN_CAP, evidence="seen",
+              reader="seen"),
+    QTypeSpec("object_either_or", "object", "either_or", objects=2, most=OWN_CAP, evidence="seen",
+              reader="seen_option"),
+    QTypeSpec("simple_action_yes_no", "action", "yes_no", step="some", most=OWN_CAP, evidence="named_step",
+              reader="done"),
+    QTypeSpec("complex_action_yes_no", "action", "yes_no", step="some", annotation="some", most=OWN_CAP,
+              evidence="named_step", reader="done_in_words"),
+    QTypeSpec("simple_action_either_or", "action", "either_or", step="always", evidence="named_step",
+              reader="done_option"),
+    QTypeSpec("simple_just_before", "temporal", "step", step="always", evidence="side_step",
+              reader="next_step"),
+    QTypeSpec("complex_just_before", "temporal", "step", step="always", annotation="always",
+              evidence="side_step", reader="next_step_in_words"),
+    QTypeSpec("simple_just_after", "temporal", "step", step="always", evidence="side_step",
+              reader="next_step"),
+    QTypeSpec("complex_just_after", "temporal", "step", step="always", annotation="always",
+              evidence="side_step", reader="next_step_in_words"),
     # ...then the two summary prompts...
-    QTypeSpec("short_summary", "summary", "summary", annotation="always"),
-    QTypeSpec("long_summary", "summary", "summary"),
+    QTypeSpec("short_summary", "summary", "summary", annotation="always", evidence="every_state",
+              reader="last_act"),
+    QTypeSpec("long_summary", "summary", "summary", evidence="every_state", reader="narrate"),
     # ...and the out-of-distribution yes/no questions of split ood (qagen/data/ood.json).
-    QTypeSpec("ood_ordinary", "ood", "yes_no"),
-    QTypeSpec("ood_extraordinary", "ood", "yes_no"),
+    QTypeSpec("ood_ordinary", "ood", "yes_no", evidence="none", reader="no"),
+    QTypeSpec("ood_extraordinary", "ood", "yes_no", evidence="none", reader="no"),
 )
 
-# Every known type, in contract order: the order of the tables, the schemas and generation.
-SPECS: dict[str, QTypeSpec] = {s.name: s for s in _SHIPPED}
+# Every known type, in contract order: the order of the tables, the schemas and generation. The
+# order is the records' kinds (:attr:`QTypeSpec.rank`), then the order they became known in; no
+# list elsewhere repeats it.
+SPECS: dict[str, QTypeSpec] = {}
+
+
+def _reorder() -> None:
+    # in place: modules that imported SPECS hold this very dict
+    ranked = sorted(SPECS.values(), key=lambda s: s.rank)  # stable: the order known within a kind
+    SPECS.clear()
+    SPECS.update((s.name, s) for s in ranked)
 
 
 def spec(qtype: str) -> QTypeSpec:
@@ -123,10 +165,12 @@ def order(qtypes) -> list[str]:
 
 
 def add_spec(s: QTypeSpec) -> None:
-    """Make ``s`` a known type (after the others). A name already known is an error."""
+    """Make ``s`` a known type, after the others of its kind (questions, summary prompts, ood
+    questions: :attr:`QTypeSpec.rank`). A name already known is an error."""
     if s.name in SPECS:
         raise ValueError(f"question type {s.name!r} already has a record")
     SPECS[s.name] = s
+    _reorder()
 
 
 def remove_spec(name: str) -> None:
@@ -137,5 +181,15 @@ def remove_spec(name: str) -> None:
     del SPECS[name]
 
 
-__all__ = ["CATEGORIES", "OWN_CAP", "SPECS", "Answers", "Names", "QTypeSpec", "add_spec", "names", "order",
-           "remove_spec", "spec"]
+def shipped(*, question: bool | None = None) -> tuple[str, ...]:
+    """The types that ship with qagen (``question``: only those that are, or are not, questions
+    proper), in contract order: what the labels count ("the nine question types")."""
+    return tuple(s.name for s in _SHIPPED if question is None or s.question == question)
+
+
+for _s in _SHIPPED:
+    add_spec(_s)
+
+
+__all__ = ["CATEGORIES", "OWN_CAP", "SPECS", "Answers", "EvidenceRule", "Names", "QTypeSpec", "add_spec",
+           "names", "order", "remove_spec", "shipped", "spec"]

@@ -7,6 +7,8 @@ below) and ``manifest.json``. ``schemas/qa_row.schema.json`` and
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
+
 import pyarrow as pa
 
 # the split names are defined once, with the checks that use them
@@ -29,7 +31,26 @@ YES_NO_QTYPES = names(answers="yes_no", ood=False)
 EITHER_OR_QTYPES = names(answers="either_or")
 TEMPORAL_QTYPES = names(category="temporal")
 
-CATEGORY = {q: s.category for q, s in SPECS.items()}
+
+
+class _Categories(Mapping[str, str]):
+    """qtype → category, read from the records each time: a type registered after this module
+    loaded has its category here too (the tuples above are the shipped types')."""
+
+    def __getitem__(self, qtype: str) -> str:
+        return SPECS[qtype].category
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(SPECS)
+
+    def __len__(self) -> int:
+        return len(SPECS)
+
+    def __repr__(self) -> str:
+        return repr(dict(self))
+
+
+CATEGORY: Mapping[str, str] = _Categories()
 
 # Column order and Arrow types of every shard. Low-cardinality strings are dictionary
 # encoded by the writer (Parquet dictionary pages), not by the Arrow type, so every reader

@@ -30,6 +30,8 @@ from .base import (
     EpisodeFacts,
     EvidenceContext,
     NoQuestion,
+    PriorFit,
+    attach,
     balanced_first,
     shuffled,
     weighted_order,
@@ -174,23 +176,23 @@ def _no_pairs(k: int) -> NoQuestion:
 def simple_action_yes_no(ctx: Context) -> list[QA]:
     qas = []
     k = ctx.max_per_type // 2
-    pairs = _pairs(ctx, "simple_action_yes_no", k)  # draws even for k == 0: the order of draws is v1's
+    pairs = _pairs(ctx, ctx.qtype, k)  # draws even for k == 0: the order of draws is v1's
     if not pairs:
         raise _no_pairs(k)
     for (text, hi, _), negative in pairs:
-        qas.append(QA("simple_action_yes_no", f"did you {text}?", "yes", high_idx=hi))
-        qas.append(QA("simple_action_yes_no", f"did you {negative}?", "no"))
+        qas.append(ctx.qa(f"did you {text}?", "yes", high_idx=hi))
+        qas.append(ctx.qa(f"did you {negative}?", "no"))
     return shuffled(ctx.rng, qas)
 
 
 def simple_action_either_or(ctx: Context) -> list[QA]:
-    pairs = _pairs(ctx, "simple_action_either_or", ctx.max_per_type)
+    pairs = _pairs(ctx, ctx.qtype, ctx.max_per_type)
     if not pairs:
         raise _no_pairs(ctx.max_per_type)
     out = []
     for ((text, hi, _), negative), first in zip(pairs, balanced_first(ctx.rng, len(pairs)), strict=True):
         opts = (text, negative) if first else (negative, text)
-        out.append(QA("simple_action_either_or", f"did you {opts[0]} or {opts[1]}?", text, choices=opts,
+        out.append(ctx.qa(f"did you {opts[0]} or {opts[1]}?", text, choices=opts,
                       high_idx=hi))
     return out
 
@@ -252,9 +254,9 @@ def complex_action_yes_no(ctx: Context) -> list[QA]:
         if negative is None:
             continue
         used.update((sent, negative))
-        qas.append(QA("complex_action_yes_no", f"did you {sent}?", "yes", high_idx=step.high_idx,
+        qas.append(ctx.qa(f"did you {sent}?", "yes", high_idx=step.high_idx,
                       annotation_idx=i))
-        qas.append(QA("complex_action_yes_no", f"did you {negative}?", "no"))
+        qas.append(ctx.qa(f"did you {negative}?", "no"))
     if not qas:
         raise NoQuestion("no step with a negative sentence")
     return shuffled(ctx.rng, qas)
@@ -318,3 +320,12 @@ _EITHER = re.compile(r"^did you (.+) or (.+)\?$")
 
 __all__ = ["SentencePool", "evidence_named_step", "names_step", "room_pools", "sentence_negative",
            "step_negative"]
+
+
+# The module's types, in the records' order (:mod:`qagen.corpus.qtypes` collects them).
+RECORDS = (
+    attach(simple_action_yes_no, check_simple_action_yes_no, evidence_named_step, PriorFit("step", 2)),
+    # complex yes/no draws its positives with simple_action_yes_no's step weights
+    attach(complex_action_yes_no, check_complex_action_yes_no, evidence_named_step),
+    attach(simple_action_either_or, check_simple_action_either_or, evidence_named_step, PriorFit("step", 1)),
+)

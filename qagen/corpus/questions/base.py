@@ -11,11 +11,12 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
 from qagen.corpus.visibility import EpisodeStates, Visibility
+from qagen.plumbing.qtypes import QTypeSpec, spec
 from qagen.plumbing.text import VERBS, clean_sentence, long_summary, object_type, step_text, usable_sentence
 from qagen.sources.episode import Episode, EpisodeError
 
@@ -169,6 +170,12 @@ class Context:
     priors: Any  # qagen.corpus.priors.Priors
     pool: Any = None  # qagen.corpus.questions.actions.SentencePool of the episode's split
     extra: dict[str, Any] = field(default_factory=dict)
+    qtype: str = ""  # the type drawing (its record's name, set by the generator's caller)
+
+    def qa(self, question: str, answer: str, choices: tuple[str, ...] = (), objects: tuple[str, ...] = (),
+           high_idx: int = -1, annotation_idx: int = -1) -> QA:
+        """A question of the type drawing: a generator never writes its own type's name."""
+        return QA(self.qtype, question, answer, choices, objects, high_idx, annotation_idx)
 
 
 Generator = Callable[[Context], list[QA]]
@@ -218,6 +225,70 @@ def qa_of_row(r: dict[str, Any]) -> QA:
     """The :class:`QA` a shard row was made from (its question columns)."""
     return QA(r["qtype"], r["question"], r["answer"], tuple(r["choices"]), tuple(r["objects"]), r["high_idx"],
               r["annotation_idx"])
+
+
+# -- a type's record: its release facts, generator, check, evidence and prior fit -------------
+
+
+class PriorFit(NamedTuple):
+    """How :func:`qagen.corpus.prior_fit.fit_priors` weights a type's positives: ``weights`` "object"
+    (per object type) or "step" (per plan step text), fitted for ``cap // per`` positives per
+    episode (``cap``: :meth:`QType.cap` of the type that owns the fit; for objects, at most
+    ``negatives(n, n_in)`` of an episode's n candidate negatives, n_in of them of its scene), so
+    that each type/step is a "yes" (or the answer) as often as not. The generator draws with the
+    same limits."""
+
+    weights: Literal["object", "step"]
+    per: int
+    negatives: Callable[[Any], Any] | None = None
+
+
+@dataclass(frozen=True)
+class QType:
+    spec: QTypeSpec
+    generate: Generator
+    check: Check
+    prior: PriorFit | None = None  # None: positives drawn unweighted (or by another type's fit)
+    # The states that support an answer (``evidence_states``): generated with the row, and
+    # checked against the episode rows by ``validate`` and against the replay by ``validate
+    # --replay``. Every type of the default config has one (a config without episode rows, as the
+    # extended one, writes no evidence).
+    evidence: Evidence | None = None
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def evidence_states(self, q, ev) -> tuple[int, ...]:
+        """``q``'s evidence by the type's rule; a type without one cannot go into a build whose
+        rows carry evidence."""
+        if self.evidence is None:
+            raise ValueError(f"question type {self.name}: no evidence rule (QType.evidence), which every "
+                             "type of a build with episode rows needs")
+        return self.evidence(q, ev)
+
+    @property
+    def category(self) -> str:
+        return self.spec.category
+
+    @property
+    def answers(self) -> str:
+        return self.spec.answers
+
+    @property
+    def most(self) -> int | None:
+        return self.spec.most
+
+    def cap(self, max_per_type: int) -> int:
+        """How many questions of this type an episode may ask in a run of ``max_per_type``."""
+        return self.spec.cap(max_per_type)
+
+
+def attach(generate: Generator, check: Check, evidence: Evidence, prior: PriorFit | None = None) -> QType:
+    """A shipped type's record: the generator's name is the type's, whose release facts are its
+    record in :mod:`qagen.plumbing.qtypes` (a name without one is an error)."""
+    return QType(spec(generate.__name__), generate, check, prior, evidence)
+
 
 
 # -- sampling helpers shared by the families ---------------------------------------------

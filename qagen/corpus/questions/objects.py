@@ -26,7 +26,18 @@ from qagen.corpus.confusable import base_type, confusable, confusable_with
 from qagen.corpus.visibility import SURELY_SEEN, Visibility
 from qagen.plumbing.text import with_article, words_of_type
 
-from .base import QA, CheckContext, Context, EvidenceContext, NoQuestion, balanced_first, pps_sample, shuffled
+from .base import (
+    QA,
+    CheckContext,
+    Context,
+    EvidenceContext,
+    NoQuestion,
+    PriorFit,
+    attach,
+    balanced_first,
+    pps_sample,
+    shuffled,
+)
 
 
 @lru_cache(maxsize=4096)
@@ -167,8 +178,8 @@ def either_or_negatives(n, n_in):
 
 def object_yes_no(ctx: Context) -> list[QA]:
     half = ctx.max_per_type // 2
-    yes, no = _draws(ctx, "object_yes_no", half, yes_no_negatives)
-    qas = [QA("object_yes_no", f"was there {with_article(type_phrase(t))}?", ans, objects=(t,))
+    yes, no = _draws(ctx, ctx.qtype, half, yes_no_negatives)
+    qas = [ctx.qa(f"was there {with_article(type_phrase(t))}?", ans, objects=(t,))
            for ts, ans in ((yes, "yes"), (no, "no")) for t in ts]
     return shuffled(ctx.rng, qas)
 
@@ -178,13 +189,13 @@ def object_either_or(ctx: Context) -> list[QA]:
     # saw, and a type seen in every episode of its room is then the answer whenever offered
     # (the option prior per room type scored .69 on valid_unseen; .45 with five).
     m = ctx.max_per_type // 2
-    seen, absent = _draws(ctx, "object_either_or", m, either_or_negatives)
+    seen, absent = _draws(ctx, ctx.qtype, m, either_or_negatives)
     out = []
     for s, a, first in zip(seen, absent, balanced_first(ctx.rng, len(seen)), strict=True):
         opts = (s, a) if first else (a, s)
         words = tuple(type_phrase(t) for t in opts)
         q = f"was there {with_article(words[0])} or {with_article(words[1])}?"
-        out.append(QA("object_either_or", q, type_phrase(s), choices=words, objects=opts))
+        out.append(ctx.qa(q, type_phrase(s), choices=words, objects=opts))
     return out
 
 
@@ -232,3 +243,12 @@ def evidence_object_yes_no(q: QA, c: EvidenceContext) -> tuple[int, ...]:
 def evidence_object_either_or(q: QA, c: EvidenceContext) -> tuple[int, ...]:
     seen = [t for t in q.objects if type_phrase(t) == q.answer]
     return c.states.seen_at.get(seen[0], ()) if seen else ()
+
+
+# The module's types, in the records' order (:mod:`qagen.corpus.qtypes` collects them).
+RECORDS = (
+    attach(object_yes_no, check_object_yes_no, evidence_object_yes_no,
+           PriorFit("object", 2, yes_no_negatives)),
+    attach(object_either_or, check_object_either_or, evidence_object_either_or,
+           PriorFit("object", 2, either_or_negatives)),
+)

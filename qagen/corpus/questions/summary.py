@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .base import QA, CheckContext, Context, EvidenceContext, NoQuestion
+from .base import QA, CheckContext, Context, EvidenceContext, NoQuestion, attach
 
 SHORT_PROMPT = "summarize what you did."
 LONG_PROMPT = "narrate what you did."
@@ -13,12 +13,12 @@ LONG_PROMPT = "narrate what you did."
 def short_summary(ctx: Context) -> list[QA]:
     if not ctx.facts.summaries:
         raise NoQuestion("no usable task description")
-    return [QA("short_summary", SHORT_PROMPT, desc, annotation_idx=i)
+    return [ctx.qa(SHORT_PROMPT, desc, annotation_idx=i)
             for i, desc in ctx.facts.summaries[: ctx.max_per_type]]
 
 
 def long_summary(ctx: Context) -> list[QA]:
-    return [QA("long_summary", LONG_PROMPT, ctx.facts.long_summary)] if ctx.max_per_type > 0 else []
+    return [ctx.qa(LONG_PROMPT, ctx.facts.long_summary)] if ctx.max_per_type > 0 else []
 
 
 def check_short_summary(r: dict[str, Any], c: CheckContext) -> str | None:
@@ -33,3 +33,7 @@ def check_long_summary(r: dict[str, Any], c: CheckContext) -> str | None:
 def evidence_whole_episode(q: QA, c: EvidenceContext) -> tuple[int, ...]:
     """A summary tells the whole episode: every state supports it."""
     return c.states.every_state
+
+
+RECORDS = (attach(short_summary, check_short_summary, evidence_whole_episode),
+           attach(long_summary, check_long_summary, evidence_whole_episode))

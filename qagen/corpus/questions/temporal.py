@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from .base import QA, CheckContext, Context, EvidenceContext, NoQuestion
+from .base import QA, CheckContext, Context, EvidenceContext, NoQuestion, attach
 
 _PHRASE = {"before": "what did you do just before you {}?", "after": "what did you do just after you {}?"}
 
@@ -20,18 +20,18 @@ def _targets(ctx: Context, offset: int) -> list[int]:
     return [j for j in range(n) if 0 <= j + offset < n and ctx.facts.unique_step(j)]
 
 
-def _simple(ctx: Context, qtype: str, when: str, offset: int) -> list[QA]:
+def _simple(ctx: Context, when: str, offset: int) -> list[QA]:
     steps = ctx.facts.steps
     js = _targets(ctx, offset)
     if not js:
         raise NoQuestion(f"no step named once in the plan with a step {when} it")
     pick = sorted(ctx.rng.permutation(len(js))[: ctx.max_per_type].tolist()) if js else []
     phrase = _PHRASE[when]
-    return [QA(qtype, phrase.format(steps[j].text), steps[j + offset].text, (), (), steps[j].high_idx)
+    return [ctx.qa(phrase.format(steps[j].text), steps[j + offset].text, (), (), steps[j].high_idx)
             for j in (js[p] for p in pick)]
 
 
-def _complex(ctx: Context, qtype: str, when: str, offset: int) -> list[QA]:
+def _complex(ctx: Context, when: str, offset: int) -> list[QA]:
     facts = ctx.facts
     named = facts.named_steps
     taken = ctx.extra.get("taken", set())
@@ -55,24 +55,24 @@ def _complex(ctx: Context, qtype: str, when: str, offset: int) -> list[QA]:
     if not cands:
         raise NoQuestion(f"no sentence naming exactly one step with a step {when} it")
     order = ctx.rng.permutation(len(cands))[: ctx.max_per_type].tolist()
-    return [QA(qtype, q, answer, (), (), facts.steps[j].high_idx, i)
+    return [ctx.qa(q, answer, (), (), facts.steps[j].high_idx, i)
             for j, i, q, answer in (cands[p] for p in order)]
 
 
 def simple_just_before(ctx: Context) -> list[QA]:
-    return _simple(ctx, "simple_just_before", "before", -1)
+    return _simple(ctx, "before", -1)
 
 
 def complex_just_before(ctx: Context) -> list[QA]:
-    return _complex(ctx, "complex_just_before", "before", -1)
+    return _complex(ctx, "before", -1)
 
 
 def simple_just_after(ctx: Context) -> list[QA]:
-    return _simple(ctx, "simple_just_after", "after", +1)
+    return _simple(ctx, "after", +1)
 
 
 def complex_just_after(ctx: Context) -> list[QA]:
-    return _complex(ctx, "complex_just_after", "after", +1)
+    return _complex(ctx, "after", +1)
 
 
 # -- answer checks (``validate --replay``): one rule for the four types -------------------
@@ -107,3 +107,8 @@ def evidence_temporal(q: QA, c: EvidenceContext) -> tuple[int, ...]:
     j = next((i for i, s in enumerate(steps) if s.high_idx == q.high_idx), None)
     k = None if j is None else j - 1 if q.qtype.endswith("before") else j + 1
     return c.states.step_states(steps[k].high_idx) if k is not None and 0 <= k < len(steps) else ()
+
+
+# The module's types, one rule of check and evidence for the four.
+RECORDS = tuple(attach(g, check_temporal, evidence_temporal)
+                for g in (simple_just_before, complex_just_before, simple_just_after, complex_just_after))

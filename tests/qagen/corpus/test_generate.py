@@ -202,7 +202,7 @@ def test_an_episode_with_no_negative_of_its_own_scene_asks_two_object_yes_no_pai
 
     def asked(scene):
         ctx = Context(None, SimpleNamespace(scene=frozenset(scene)), np.random.default_rng(0), 10, priors,
-                      extra={"objects": (pos, neg)})
+                      extra={"objects": (pos, neg)}, qtype="object_yes_no")
         return Counter(q.answer for q in object_yes_no(ctx))
 
     assert asked(pos) == {"yes": OUT_OF_SCENE_PAIRS, "no": OUT_OF_SCENE_PAIRS}

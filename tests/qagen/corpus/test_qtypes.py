@@ -78,7 +78,10 @@ def toy_release(replay, tmp_path):
 def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
     out, m = toy_release
     q = "last_step_yes_no"
-    assert list(TABLE)[-1] == q and list(SPECS)[-1] == q  # asked after the shipped types
+    # asked after the shipped question types, before the summary prompts (its record's kind)
+    questions = list(QUESTION_QTYPES) + [q]
+    assert list(TABLE) == questions + list(SUMMARY_QTYPES)
+    assert list(SPECS) == questions + list(SUMMARY_QTYPES) + list(names(ood=True))
     train = m["splits"]["train"]
     assert train["counts"][q] > 0
     assert train["balance"][q]["yes"] == train["balance"][q]["no"]
@@ -110,7 +113,8 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
 
     # stats: counted from its rows, after the shipped types, among the question types
     table_counts, md = stats.write_stats(out)
-    assert list(table_counts["train"])[-1] == q and table_counts["train"][q] == train["counts"][q]
+    assert list(table_counts["train"]) == questions + list(SUMMARY_QTYPES)
+    assert table_counts["train"][q] == train["counts"][q]
     assert f"| {q} | {train['counts'][q]:,} |" in md
     assert stats.yes_no_balance(out)["valid_seen"][q] == 0.5
     assert stats.question_total(table_counts["train"]) == sum(

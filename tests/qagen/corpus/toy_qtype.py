@@ -21,8 +21,8 @@ def last_step_yes_no(ctx) -> list[QA]:
     if not others:
         raise NoQuestion("no same-verb step the episode did not do")
     no = others[int(ctx.rng.integers(len(others)))]
-    return [QA("last_step_yes_no", f"{PREFIX}{last.text}?", "yes", high_idx=last.high_idx),
-            QA("last_step_yes_no", f"{PREFIX}{no}?", "no")]
+    return [ctx.qa(f"{PREFIX}{last.text}?", "yes", high_idx=last.high_idx),
+            ctx.qa(f"{PREFIX}{no}?", "no")]
 
 
 def check_last_step_yes_no(r, c) -> str | None:
@@ -33,6 +33,6 @@ def check_last_step_yes_no(r, c) -> str | None:
 
 
 RECORD = QType(
-    QTypeSpec("last_step_yes_no", "action", "yes_no", step="some", most=OWN_CAP),
+    QTypeSpec("last_step_yes_no", "action", "yes_no", step="some", most=OWN_CAP, evidence="named_step"),
     last_step_yes_no, check_last_step_yes_no, PriorFit("step", 2), evidence_named_step,
 )
