@@ -4,9 +4,11 @@ The episode shards (``manifest.json``'s ``episode_shards``) are held to their ch
 counts and :data:`~qagen.plumbing.schema.EPISODE_ARROW_SCHEMA`, in (episode_id, state_idx) order with
 each episode's states numbered 0..n-1. Each question row's ``evidence_states`` are then read
 against its episode's rows, with no source but the release: states of the episode; none for a
-sure absence ("no"); for an object answer exactly the states whose ``seen_types`` hold it; for an
-action answer exactly the states of the step it names; for a temporal answer the states of one
-other step, before or after the named one; for a summary every state. ``validate --replay``
+sure absence ("no"); otherwise what the rule its type's record names says
+(:data:`~qagen.plumbing.qtypes.EvidenceRule`: for an object answer exactly the states whose
+``seen_types`` hold it; for an action answer exactly the states of the step it names; for a
+temporal answer the states of one other step, before or after the named one; for a summary every
+state; ...). A type whose record names no rule is a problem, never a row let pass. ``validate --replay``
 checks the same evidence against the replay itself (:func:`qagen.release.rederive.check_evidence`).
 """
 
@@ -20,7 +22,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from qagen.plumbing.schema import CATEGORY, EPISODE_ARROW_SCHEMA, EPISODES_DIR, OOD_SPLIT
+from qagen.plumbing.qtypes import SPECS
+from qagen.plumbing.schema import EPISODE_ARROW_SCHEMA, EPISODES_DIR, OOD_SPLIT
 from qagen.plumbing.text import words_of_type
 
 
@@ -85,29 +88,77 @@ def _episode_index(episodes: pa.Table, report) -> _Index:
     return out
 
 
+def _seen_type(r) -> str:
+    # yes/no names one type; either/or's answer is the phrase of the type seen
+    return next((o for o in r["objects"] if words_of_type(o) == r["answer"]), r["objects"][0])
+
+
+def _seen(r, steps, seen_at) -> list[int]:
+    return sorted(seen_at.get(_seen_type(r), ()))
+
+
+def _step_states(steps: list[int], h: int) -> list[int]:
+    return [k for k in range(len(steps)) if steps[k] == h]
+
+
+def _side_step(r, steps, ev) -> bool:
+    hs = {steps[k] for k in ev}
+    h = hs.pop() if len(hs) == 1 else r["high_idx"]
+    side = h != r["high_idx"] and (h < r["high_idx"]) == r["qtype"].endswith("before")
+    return side and ev == _step_states(steps, h)
+
+
+def _two_steps(steps, ev) -> bool:
+    hs = sorted({steps[k] for k in ev})
+    return len(hs) == 2 and ev == sorted(_step_states(steps, hs[0]) + _step_states(steps, hs[1]))
+
+
+def _seen_before_step(r, steps, seen_at) -> list[int]:
+    k0 = steps.index(r["high_idx"]) if r["high_idx"] in steps else 0
+    return [k for k in sorted(seen_at.get(r["objects"][0], ())) if k < k0]
+
+
+def _seen_in_step(r, steps, seen_at) -> list[int]:
+    seen = seen_at.get(r["objects"][0], set())
+    return [k for k in _step_states(steps, r["high_idx"]) if k in seen]
+
+
+# Each rule of :data:`qagen.plumbing.qtypes.EvidenceRule`: whether a row's evidence (ascending
+# states of its episode, not a "no") is what its rule says, and the problem to report if not.
+_RULES = {
+    "seen": (lambda r, steps, seen_at, ev: ev == _seen(r, steps, seen_at),
+             lambda r: f"evidence_states are not the states where {_seen_type(r)} is surely seen"),
+    "named_step": (lambda r, steps, seen_at, ev: ev == _step_states(steps, r["high_idx"]),
+                   lambda r: f"evidence_states are not the states of plan step {r['high_idx']}"),
+    "side_step": (lambda r, steps, seen_at, ev: _side_step(r, steps, ev),
+                  lambda r: "evidence_states are not one step's states on the answer's side of the "
+                            "named step"),
+    "two_steps": (lambda r, steps, seen_at, ev: _two_steps(steps, ev),
+                  lambda r: "evidence_states are not every state of two plan steps"),
+    "seen_before_step": (lambda r, steps, seen_at, ev: ev == _seen_before_step(r, steps, seen_at),
+                         lambda r: f"evidence_states are not the states before plan step {r['high_idx']} "
+                                   f"where {r['objects'][0]} is surely seen"),
+    "seen_in_step": (lambda r, steps, seen_at, ev: ev == _seen_in_step(r, steps, seen_at),
+                     lambda r: f"evidence_states are not the states of plan step {r['high_idx']} "
+                               f"where {r['objects'][0]} is surely seen"),
+    "every_state": (lambda r, steps, seen_at, ev: ev == list(range(len(steps))),
+                    lambda r: "a summary's evidence is every state of the episode"),
+    "none": (lambda r, steps, seen_at, ev: not ev, lambda r: "its type's rows have no evidence"),
+}
+
+
 def _problem(r: dict[str, Any], steps: list[int], seen_at: dict[str, set[int]]) -> str | None:
-    ev, cat, n = r["evidence_states"], CATEGORY.get(r["qtype"]), len(steps)
+    ev, n = r["evidence_states"], len(steps)
     if ev != sorted(set(ev)) or any(not 0 <= k < n for k in ev):
         return f"evidence_states {ev[:6]}: not ascending states of the episode (it has {n})"
     if r["answer"] == "no":
         return None if not ev else "evidence for a 'no' (a sure absence has none)"
-    if cat == "object":
-        # yes/no names one type; either/or's answer is the phrase of the type seen
-        t = next((o for o in r["objects"] if words_of_type(o) == r["answer"]), r["objects"][0])
-        if ev != sorted(seen_at.get(t, ())):
-            return f"evidence_states are not the states where {t} is surely seen"
-    elif cat == "action":
-        if ev != [k for k in range(n) if steps[k] == r["high_idx"]]:
-            return f"evidence_states are not the states of plan step {r['high_idx']}"
-    elif cat == "temporal":
-        hs = {steps[k] for k in ev}
-        h = hs.pop() if len(hs) == 1 else r["high_idx"]
-        side = h != r["high_idx"] and (h < r["high_idx"]) == r["qtype"].endswith("before")
-        if not side or ev != [k for k in range(n) if steps[k] == h]:
-            return "evidence_states are not one step's states on the answer's side of the named step"
-    elif cat == "summary" and ev != list(range(n)):
-        return "a summary's evidence is every state of the episode"
-    return None
+    # the rule is the type's record's, whichever category it has or whenever it was registered
+    rule = SPECS[r["qtype"]].evidence if r["qtype"] in SPECS else None
+    if rule is None:
+        return f"question type {r['qtype']!r}: its record names no evidence rule to check evidence_states by"
+    holds, why = _RULES[rule]
+    return None if holds(r, steps, seen_at, ev) else why(r)
 
 
 def check_evidence(questions: pa.Table, episodes: pa.Table, report) -> int:

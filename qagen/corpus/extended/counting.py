@@ -66,7 +66,8 @@ def evidence_count(q: QA, c: EvidenceContext) -> tuple[int, ...]:
 
 
 COUNT = ExtendedType(
-    QType(QTypeSpec("count", "object", "count", objects=1, most=OWN_CAP), flat(count_units), check_count,
+    QType(QTypeSpec("count", "object", "count", objects=1, most=OWN_CAP, evidence="seen"),
+          flat(count_units), check_count,
           evidence=evidence_count),
     count_units, ANSWERS)
 RECORDS = (COUNT,)

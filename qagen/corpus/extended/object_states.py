@@ -188,11 +188,14 @@ def evidence_take_out(q: QA, c: EvidenceContext) -> tuple[int, ...]:
 
 
 OBJECT_STATE = ExtendedType(
-    QType(QTypeSpec("object_state_yes_no", "action", "yes_no", step="some", most=OWN_CAP), flat(state_units),
+    QType(QTypeSpec("object_state_yes_no", "action", "yes_no", step="some", most=OWN_CAP,
+                    evidence="named_step"),
+          flat(state_units),
           check_state, evidence=evidence_state),
     state_units, ("yes", "no"))
 TAKE_OUT = ExtendedType(
-    QType(QTypeSpec("take_out", "action", "object", objects=1, step="always", most=OWN_CAP),
+    QType(QTypeSpec("take_out", "action", "object", objects=1, step="always", most=OWN_CAP,
+                    evidence="seen_in_step"),
           flat(take_out_units), check_take_out, evidence=evidence_take_out),
     take_out_units, None)
 RECORDS = (OBJECT_STATE, TAKE_OUT)

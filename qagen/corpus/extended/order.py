@@ -143,11 +143,13 @@ def evidence_order(q: QA, c: EvidenceContext) -> tuple[int, ...]:
 
 
 ORDER_YES_NO = ExtendedType(
-    QType(QTypeSpec("order_yes_no", "temporal", "yes_no", most=OWN_CAP), flat(order_yes_no_units),
+    QType(QTypeSpec("order_yes_no", "temporal", "yes_no", most=OWN_CAP, evidence="two_steps"),
+          flat(order_yes_no_units),
           check_order_yes_no, evidence=evidence_order),
     order_yes_no_units, (FORWARD, BACKWARD))
 ORDER_EITHER_OR = ExtendedType(
-    QType(QTypeSpec("order_either_or", "temporal", "either_or", most=OWN_CAP), flat(order_either_or_units),
+    QType(QTypeSpec("order_either_or", "temporal", "either_or", most=OWN_CAP, evidence="two_steps"),
+          flat(order_either_or_units),
           check_order_either_or, evidence=evidence_order),
     order_either_or_units, (FORWARD, BACKWARD))
 RECORDS = (ORDER_YES_NO, ORDER_EITHER_OR)

@@ -118,7 +118,8 @@ def evidence_seen_by(q: QA, c: EvidenceContext) -> tuple[int, ...]:
 
 
 SEEN_BY = ExtendedType(
-    QType(QTypeSpec("seen_by", "temporal", "yes_no", objects=1, step="always", most=OWN_CAP),
+    QType(QTypeSpec("seen_by", "temporal", "yes_no", objects=1, step="always", most=OWN_CAP,
+                    evidence="seen_before_step"),
           flat(seen_by_units), check_seen_by, evidence=evidence_seen_by),
     seen_by_units, ("yes", "no"))
 RECORDS = (SEEN_BY,)

@@ -1,0 +1,90 @@
+"""validate's evidence check reads each type's rule from its record, whatever its category and
+whenever it was registered: a registered type's wrong evidence fails, a type without a rule too."""
+
+from __future__ import annotations
+
+import pyarrow as pa
+import pytest
+
+from qagen.plumbing import qtypes
+from qagen.plumbing.qtypes import QTypeSpec
+from qagen.plumbing.schema import EPISODE_ARROW_SCHEMA
+from qagen.release.episodes_check import check_evidence
+from qagen.release.validate import Report
+
+# one episode of five states: plan step 0 at states 0-1, step 1 at 2-3, the final state step 1's;
+# a mug surely seen at states 1 and 2
+_STEPS = [0, 0, 1, 1, 1]
+_SEEN = [[], ["Mug"], ["Mug"], [], []]
+
+
+def _episodes() -> pa.Table:
+    n = len(_STEPS)
+    return pa.Table.from_pydict({
+        "split": ["train"] * n, "episode_id": ["e1"] * n, "state_idx": list(range(n)), "high_idx": _STEPS,
+        "action": ["MoveAhead"] * (n - 1) + ["End"], "action_targets": [[]] * n, "x": [0.0] * n,
+        "y": [0.0] * n, "z": [0.0] * n, "rotation": [0.0] * n, "horizon": [0.0] * n, "seen_types": _SEEN,
+        "seen_object_ids": [[]] * n, "uncertain_types": [[]] * n, "frame": [None] * n,
+    }, schema=EPISODE_ARROW_SCHEMA)
+
+
+def _problems(qtype: str, evidence: list[int], *, answer="yes", objects=("Mug",), high_idx=1) -> list[str]:
+    row = {"question_id": f"e1/{qtype}/00", "split": "train", "episode_id": "e1", "qtype": qtype,
+           "answer": answer, "objects": list(objects), "high_idx": high_idx, "evidence_states": evidence}
+    report = Report("r")
+    assert check_evidence(pa.Table.from_pylist([row]), _episodes(), report) == 1
+    return report.problems
+
+
+@pytest.fixture
+def toy():
+    """A registered action type whose category ("object") does not say its rule ("named_step")."""
+    s = QTypeSpec("toy_opened_yes_no", "object", "yes_no", objects=1, evidence="named_step")
+    qtypes.add_spec(s)
+    yield s.name
+    qtypes.remove_spec(s.name)
+
+
+def test_a_registered_type_is_held_to_its_records_rule(toy):
+    assert _problems(toy, [2, 3, 4]) == []  # every state of plan step 1
+    # the states where the mug is seen would pass the rule of its category, not its own
+    (p,) = _problems(toy, [1, 2])
+    assert "not the states of plan step 1" in p
+    (p,) = _problems(toy, [2, 3])  # a state of the step left out
+    assert "not the states of plan step 1" in p
+    assert "sure absence" in _problems(toy, [2], answer="no")[0]
+
+
+def test_a_type_whose_record_names_no_rule_fails_rather_than_passes():
+    s = QTypeSpec("toy_no_rule_yes_no", "action", "yes_no")
+    qtypes.add_spec(s)
+    try:
+        (p,) = _problems(s.name, [2, 3, 4])
+        assert "names no evidence rule" in p
+    finally:
+        qtypes.remove_spec(s.name)
+
+
+@pytest.mark.parametrize(("qtype", "good", "bad"), [
+    ("object_yes_no", [1, 2], [1]),
+    ("simple_action_yes_no", [2, 3, 4], [0, 1]),
+    ("simple_just_before", [0, 1], [2, 3, 4]),  # names step 1; just before it is step 0
+    ("simple_just_after", None, [0, 1]),  # nothing after step 1: any evidence is wrong
+    ("long_summary", [0, 1, 2, 3, 4], [0, 1, 2, 3]),
+])
+def test_the_shipped_rules(qtype, good, bad):
+    if good is not None:
+        assert _problems(qtype, good) == []
+    assert len(_problems(qtype, bad)) == 1
+
+
+def test_the_extended_rules():
+    from qagen.corpus.extended import known
+
+    with known():
+        assert _problems("seen_by", [1]) == []  # seen before step 1 begins (state 2)
+        assert len(_problems("seen_by", [1, 2])) == 1
+        assert _problems("take_out", [2]) == []  # step 1's states where the mug is seen
+        assert len(_problems("take_out", [2, 3])) == 1
+        assert _problems("order_yes_no", [0, 1, 2, 3, 4]) == []  # every state of two steps
+        assert len(_problems("order_yes_no", [0, 1, 2])) == 1
