@@ -53,6 +53,9 @@ class QTypeSpec:
     # the reference reader's rule for it (``qagen prompts --rule``): a name of
     # :data:`qagen.release.readers.RULES` ("": none, and the reader refuses the type's rows)
     reader: str = ""
+    # how the card's list of types words it, a phrase shared by the types it words together
+    # ("": the type's name)
+    family: str = ""
 
     def __post_init__(self) -> None:
         for field, value, allowed in (("category", self.category, CATEGORIES),
@@ -93,34 +96,42 @@ class QTypeSpec:
 # (docs/v4-counts.md).
 OWN_CAP = 10
 
+# The card's words for the shipped families (:func:`type_list`).
+_OBJECT = "object yes/no and either/or"
+_ACTION_YN = "simple and complex action yes/no"
+_TEMPORAL = "simple/complex *just before* and *just after* (temporal order)"
+_SUMMARY = "short and long summaries"
+_OOD = 'in the `ood` split, out-of-distribution yes/no questions whose answer is always "no"'
+
 _SHIPPED = (
     # The question types of the paper, in generation order (each draws after the ones above it,
     # and a question an earlier type asked is not asked again)...
     QTypeSpec("object_yes_no", "object", "yes_no", objects=1, most=OWN_CAP, evidence="seen",
-              reader="seen"),
+              reader="seen", family=_OBJECT),
     QTypeSpec("object_either_or", "object", "either_or", objects=2, most=OWN_CAP, evidence="seen",
-              reader="seen_option"),
+              reader="seen_option", family=_OBJECT),
     QTypeSpec("simple_action_yes_no", "action", "yes_no", step="some", most=OWN_CAP, evidence="named_step",
-              reader="done"),
+              reader="done", family=_ACTION_YN),
     QTypeSpec("complex_action_yes_no", "action", "yes_no", step="some", annotation="some", most=OWN_CAP,
-              evidence="named_step", reader="done_in_words"),
+              evidence="named_step", reader="done_in_words", family=_ACTION_YN),
     QTypeSpec("simple_action_either_or", "action", "either_or", step="always", evidence="named_step",
-              reader="done_option"),
+              reader="done_option", family="simple action either/or"),
     QTypeSpec("simple_just_before", "temporal", "step", step="always", evidence="side_step",
-              reader="next_step"),
+              reader="next_step", family=_TEMPORAL),
     QTypeSpec("complex_just_before", "temporal", "step", step="always", annotation="always",
-              evidence="side_step", reader="next_step_in_words"),
+              evidence="side_step", reader="next_step_in_words", family=_TEMPORAL),
     QTypeSpec("simple_just_after", "temporal", "step", step="always", evidence="side_step",
-              reader="next_step"),
+              reader="next_step", family=_TEMPORAL),
     QTypeSpec("complex_just_after", "temporal", "step", step="always", annotation="always",
-              evidence="side_step", reader="next_step_in_words"),
+              evidence="side_step", reader="next_step_in_words", family=_TEMPORAL),
     # ...then the two summary prompts...
     QTypeSpec("short_summary", "summary", "summary", annotation="always", evidence="every_state",
-              reader="last_act"),
-    QTypeSpec("long_summary", "summary", "summary", evidence="every_state", reader="narrate"),
+              reader="last_act", family=_SUMMARY),
+    QTypeSpec("long_summary", "summary", "summary", evidence="every_state", reader="narrate",
+              family=_SUMMARY),
     # ...and the out-of-distribution yes/no questions of split ood (qagen/data/ood.json).
-    QTypeSpec("ood_ordinary", "ood", "yes_no", evidence="none", reader="no"),
-    QTypeSpec("ood_extraordinary", "ood", "yes_no", evidence="none", reader="no"),
+    QTypeSpec("ood_ordinary", "ood", "yes_no", evidence="none", reader="no", family=_OOD),
+    QTypeSpec("ood_extraordinary", "ood", "yes_no", evidence="none", reader="no", family=_OOD),
 )
 
 # Every known type, in contract order: the order of the tables, the schemas and generation. The
@@ -181,6 +192,26 @@ def remove_spec(name: str) -> None:
     del SPECS[name]
 
 
+_WORDS = ("zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen fifteen "
+          "sixteen seventeen eighteen nineteen twenty").split()
+
+
+def count_word(n: int) -> str:
+    """``n`` as the labels write a count of types ("nine"; digits past twenty)."""
+    return _WORDS[n] if 0 <= n < len(_WORDS) else str(n)
+
+
+def type_list(qtypes) -> str:
+    """The card's list of ``qtypes`` in words, in contract order: each family's phrase once (a
+    type without one by its name), the last after "and,"."""
+    phrases: list[str] = []
+    for q in order(qtypes):
+        p = (SPECS[q].family or f"`{q}`") if q in SPECS else f"`{q}`"
+        if p not in phrases:
+            phrases.append(p)
+    return phrases[0] if len(phrases) == 1 else "; ".join(phrases[:-1]) + "; and, " + phrases[-1]
+
+
 def shipped(*, question: bool | None = None) -> tuple[str, ...]:
     """The types that ship with qagen (``question``: only those that are, or are not, questions
     proper), in contract order: what the labels count ("the nine question types")."""
@@ -192,4 +223,4 @@ for _s in _SHIPPED:
 
 
 __all__ = ["CATEGORIES", "OWN_CAP", "SPECS", "Answers", "EvidenceRule", "Names", "QTypeSpec", "add_spec",
-           "names", "order", "remove_spec", "shipped", "spec"]
+           "count_word", "names", "order", "remove_spec", "shipped", "spec", "type_list"]

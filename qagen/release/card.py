@@ -29,7 +29,7 @@ import pyarrow.parquet as pq
 
 from qagen.plumbing.errors import DataError
 from qagen.plumbing.fileio import read_json, write_bytes
-from qagen.plumbing.qtypes import SPECS
+from qagen.plumbing.qtypes import SPECS, type_list
 from qagen.plumbing.releases import release_rules, sum_problems
 from qagen.plumbing.schema import (
     ANALYSIS,
@@ -268,10 +268,8 @@ def _schema_and_counts(release: Path, manifest: dict[str, Any], rules: dict[str,
         "",
         schema_section(qa_arrow_schema(rules["columns"]), rules.get("annotations", ())),
         "",
-        "Question types (`qtype`): object yes/no and either/or; simple and complex action yes/no; simple "
-        "action either/or; simple/complex *just before* and *just after* (temporal order); short and long "
-        "summaries; and, in the `ood` split, out-of-distribution yes/no questions whose answer is always "
-        '"no". One example row per type, from the data:',
+        f"Question types (`qtype`): {type_list({q for s in table.values() for q in s})}. One example row "
+        "per type, from the data:",
         "",
         examples_section(example_rows(release, manifest, splits)),
         "",

@@ -17,7 +17,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from qagen.plumbing.fileio import read_json, write_bytes
-from qagen.plumbing.qtypes import names, order
+from qagen.plumbing.qtypes import count_word, names, order, shipped
 from qagen.plumbing.schema import OOD_SPLIT, QA_SPLITS
 
 from .configs import config_of, with_release_types
@@ -183,9 +183,12 @@ def counts_table(table: dict[str, dict[str, int]], paper: bool = True) -> str:
     lines.append("| **total** | " + " | ".join(f"**{sum(table[s].values()):,}**" for s in splits) + " |")
     if paper:
         nine = [f"{question_total(table[s]):,}" if s in PAPER_TOTALS else "–" for s in splits]
-        lines.append("| nine question types | " + " | ".join(nine) + " |")
+        # the question types counted (the shipped ones, and any registered since)
+        label = f"{count_word(len(names(question=True)))} question types"
+        lines.append(f"| {label} | " + " | ".join(nine) + " |")
         cells = [f"{PAPER_TOTALS[s]:,}" if s in PAPER_TOTALS else "–" for s in splits]
-        lines.append("| paper, nine question types | " + " | ".join(cells) + " |")
+        lines.append(f"| paper, {count_word(len(shipped(question=True)))} question types | "
+                     + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
