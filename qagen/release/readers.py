@@ -15,6 +15,9 @@ nothing else of the release (no annotation: ``objects``, ``high_idx``, evidence)
 - summaries: the long summary is the rebuilt steps joined; the short one the last step that is not
   a walk; out-of-distribution questions: "no".
 
+Each type's record names its rule (:attr:`~qagen.plumbing.qtypes.QTypeSpec.reader`, one of
+:data:`RULES`); a record of a type the reader has no rule for is an error, never an answer "".
+
 Given a blind record (no episode) the same rule sees no step: every yes/no is "no", an either/or
 its first option, the rest empty — chance, the floor to read the ceiling against.
 """
@@ -22,10 +25,12 @@ its first option, the rest empty — chance, the floor to read the ceiling again
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from qagen.plumbing.errors import DataError
+from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.text import IN_RECEPTACLES
 
 _OBJ_YN = re.compile(r"^was there an? (.+)\?$")
@@ -175,48 +180,101 @@ def _closest(sentence: str, phrases: Iterable[str]) -> tuple[int, float]:
     return best
 
 
-def answer(record: dict[str, Any]) -> str:
-    """The rule's answer to one ``qagen prompts`` record."""
-    q, qtype, text = record["question"], record["qtype"], record.get("episode")
-    choices = list(record.get("choices") or ())
-    if qtype.startswith("ood"):
-        return "no"
-    steps = parse_episode(text or "")  # blind: no step, nothing seen, nothing done
+# A rule: the answer to a record's question given the episode's steps (none for a blind record).
+Rule = Callable[[dict[str, Any], list[Step]], str]
+
+
+def _first(options: list[str], hits: list[str]) -> str:
+    return (hits or options or [""])[0]
+
+
+def _seen(r: dict[str, Any], steps: list[Step]) -> str:
+    m = _OBJ_YN.match(r["question"])
+    return "yes" if m and m.group(1) in {w for s in steps for w in s.saw} else "no"
+
+
+def _seen_option(r: dict[str, Any], steps: list[Step]) -> str:
+    m = _OBJ_EO.match(r["question"])
+    opts = list(r.get("choices") or ()) or ([m.group(1), m.group(2)] if m else [])
     seen = {w for s in steps for w in s.saw}
-    if qtype == "object_yes_no":
-        m = _OBJ_YN.match(q)
-        return "yes" if m and m.group(1) in seen else "no"
-    if qtype == "object_either_or":
-        m = _OBJ_EO.match(q)
-        opts = choices or ([m.group(1), m.group(2)] if m else [])
-        hits = [o for o in opts if o in seen]
-        return (hits or opts or [""])[0]
-    phrases = plan_phrases(steps)
-    if qtype == "simple_action_yes_no":
-        m = _DID.match(q)
-        return "yes" if m and m.group(1) in _done(steps) else "no"
-    if qtype == "simple_action_either_or":
-        done = _done(steps)
-        hits = [o for o in choices if o in done]
-        return (hits or choices or [""])[0]
-    if qtype == "complex_action_yes_no":
-        m = _DID.match(q)
-        return "yes" if m and _closest(m.group(1), phrases)[1] >= 0.5 else "no"
-    m = _TEMPORAL.match(q)
-    if m:
+    return _first(opts, [o for o in opts if o in seen])
+
+
+def _done_yes_no(r: dict[str, Any], steps: list[Step]) -> str:
+    m = _DID.match(r["question"])
+    return "yes" if m and m.group(1) in _done(steps) else "no"
+
+
+def _done_option(r: dict[str, Any], steps: list[Step]) -> str:
+    opts, done = list(r.get("choices") or ()), _done(steps)
+    return _first(opts, [o for o in opts if o in done])
+
+
+def _done_in_words(r: dict[str, Any], steps: list[Step]) -> str:
+    m = _DID.match(r["question"])
+    return "yes" if m and _closest(m.group(1), plan_phrases(steps))[1] >= 0.5 else "no"
+
+
+def _next_step(in_words: bool) -> Rule:
+    def rule(r: dict[str, Any], steps: list[Step]) -> str:
+        m = _TEMPORAL.match(r["question"])
+        if not m:
+            return ""
         when, what = m.groups()
-        if qtype.startswith("simple"):
-            i = phrases.index(what) if what in phrases else -1
-        else:
+        phrases = plan_phrases(steps)
+        if in_words:
             i = _closest(what, phrases)[0]
+        else:
+            i = phrases.index(what) if what in phrases else -1
         j = i - 1 if when == "before" else i + 1
         return phrases[j] if i >= 0 and 0 <= j < len(phrases) else ""
-    if qtype == "long_summary":
-        return ", ".join(phrases)
-    if qtype == "short_summary":
-        acts = [p for p in phrases if not p.startswith("go to ")]
-        return acts[-1] if acts else ""
-    return ""
+    return rule
+
+
+def _narrate(r: dict[str, Any], steps: list[Step]) -> str:
+    return ", ".join(plan_phrases(steps))
+
+
+def _last_act(r: dict[str, Any], steps: list[Step]) -> str:
+    acts = [p for p in plan_phrases(steps) if not p.startswith("go to ")]
+    return acts[-1] if acts else ""
+
+
+# The rules a type's record may name (:attr:`qagen.plumbing.qtypes.QTypeSpec.reader`); a new
+# type's module adds its own with :func:`add_rule`.
+RULES: dict[str, Rule] = {
+    "no": lambda r, steps: "no",
+    "seen": _seen, "seen_option": _seen_option,
+    "done": _done_yes_no, "done_option": _done_option, "done_in_words": _done_in_words,
+    "next_step": _next_step(False), "next_step_in_words": _next_step(True),
+    "narrate": _narrate, "last_act": _last_act,
+}
+
+
+def add_rule(name: str, rule: Rule) -> None:
+    """Make ``rule`` one a type's record may name as its reader. A name already taken is an error."""
+    if name in RULES:
+        raise ValueError(f"reader rule {name!r} already exists")
+    RULES[name] = rule
+
+
+def rule_of(qtype: str) -> Rule:
+    """The rule ``qtype``'s record names; a type without a record, or whose record names no rule
+    the reader has, is an error in one line (the reader never answers "" for a type it does not know)."""
+    s = SPECS.get(qtype)
+    if s is None:
+        raise DataError(f"the reference reader meets question type {qtype!r}, which has no record "
+                        f"(known: {', '.join(SPECS)})")
+    if s.reader not in RULES:
+        raise DataError(f"question type {qtype!r}: its record names reader rule {s.reader!r}, which the "
+                        f"reference reader has not (rules: {', '.join(RULES)})")
+    return RULES[s.reader]
+
+
+def answer(record: dict[str, Any]) -> str:
+    """The rule's answer to one ``qagen prompts`` record (the rule its type's record names)."""
+    rule = rule_of(record["qtype"])
+    return rule(record, parse_episode(record.get("episode") or ""))  # blind: no step, nothing seen
 
 
 def prediction(record: dict[str, Any], text: str) -> dict[str, Any]:
@@ -235,4 +293,5 @@ def read(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     return [prediction(r, answer(r)) for r in records]
 
 
-__all__ = ["Step", "answer", "parse_episode", "plan_phrases", "prediction", "read", "step_phrase"]
+__all__ = ["RULES", "Rule", "Step", "add_rule", "answer", "parse_episode", "plan_phrases", "prediction",
+           "read", "rule_of", "step_phrase"]
