@@ -29,14 +29,14 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from qagen.corpus.questions.actions import DID
+from qagen.corpus.questions.temporal import QUESTION as WHEN
 from qagen.plumbing.errors import DataError
 from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.text import IN_RECEPTACLES
 
 _OBJ_YN = re.compile(r"^was there an? (.+)\?$")
 _OBJ_EO = re.compile(r"^was there an? (.+) or an? (.+)\?$")
-_DID = re.compile(r"^did you (.+)\?$")
-_TEMPORAL = re.compile(r"^what did you do just (before|after) you (.+)\?$")
 _STEP = re.compile(r"^step (\d+): (.*?)(?:; saw (.*))?$")
 _WORD = re.compile(r"[a-z0-9]+")
 _STOP = frozenset("the a an to of and then on in into from with at your you it its".split())
@@ -201,8 +201,8 @@ def _seen_option(r: dict[str, Any], steps: list[Step]) -> str:
 
 
 def _done_yes_no(r: dict[str, Any], steps: list[Step]) -> str:
-    m = _DID.match(r["question"])
-    return "yes" if m and m.group(1) in _done(steps) else "no"
+    m = DID.parse(r["question"])
+    return "yes" if m and m["step"] in _done(steps) else "no"
 
 
 def _done_option(r: dict[str, Any], steps: list[Step]) -> str:
@@ -211,16 +211,16 @@ def _done_option(r: dict[str, Any], steps: list[Step]) -> str:
 
 
 def _done_in_words(r: dict[str, Any], steps: list[Step]) -> str:
-    m = _DID.match(r["question"])
-    return "yes" if m and _closest(m.group(1), plan_phrases(steps))[1] >= 0.5 else "no"
+    m = DID.parse(r["question"])
+    return "yes" if m and _closest(m["step"], plan_phrases(steps))[1] >= 0.5 else "no"
 
 
 def _next_step(in_words: bool) -> Rule:
     def rule(r: dict[str, Any], steps: list[Step]) -> str:
-        m = _TEMPORAL.match(r["question"])
-        if not m:
+        m = WHEN.parse(r["question"])
+        if m is None:
             return ""
-        when, what = m.groups()
+        when, what = m["when"], m["step"]
         phrases = plan_phrases(steps)
         if in_words:
             i = _closest(what, phrases)[0]

@@ -12,7 +12,6 @@ may describe a walk to a stove too, and "pick it up" names nothing.
 
 from __future__ import annotations
 
-import re
 from bisect import bisect_right
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from qagen.corpus.confusable import names_type
+from qagen.plumbing.templates import Template
 
 from .base import (
     QA,
@@ -36,6 +36,10 @@ from .base import (
     shuffled,
     weighted_order,
 )
+
+# The questions of the three types: written by the generators, read back by the checks.
+DID = Template("did you {step}?")  # a plan step's words (simple) or an annotator's sentence (complex)
+EITHER = Template("did you {a} or {b}?")
 
 
 @dataclass
@@ -180,8 +184,8 @@ def simple_action_yes_no(ctx: Context) -> list[QA]:
     if not pairs:
         raise _no_pairs(k)
     for (text, hi, _), negative in pairs:
-        qas.append(ctx.qa(f"did you {text}?", "yes", high_idx=hi))
-        qas.append(ctx.qa(f"did you {negative}?", "no"))
+        qas.append(ctx.qa(DID.text(step=text), "yes", high_idx=hi))
+        qas.append(ctx.qa(DID.text(step=negative), "no"))
     return shuffled(ctx.rng, qas)
 
 
@@ -192,7 +196,7 @@ def simple_action_either_or(ctx: Context) -> list[QA]:
     out = []
     for ((text, hi, _), negative), first in zip(pairs, balanced_first(ctx.rng, len(pairs)), strict=True):
         opts = (text, negative) if first else (negative, text)
-        out.append(ctx.qa(f"did you {opts[0]} or {opts[1]}?", text, choices=opts,
+        out.append(ctx.qa(EITHER.text(a=opts[0], b=opts[1]), text, choices=opts,
                       high_idx=hi))
     return out
 
@@ -206,7 +210,7 @@ def _sentence_for(ctx: Context, pool: SentencePool, text: str, own: frozenset[st
 
     def ok(s: str) -> bool:  # sentence_negative, with own and done at hand
         return (s not in own and s not in used and described[s].isdisjoint(done)
-                and (f"did you {s}?", "no") not in taken)
+                and (DID.text(step=s), "no") not in taken)
 
     integers, n = ctx.rng.integers, len(sents)
     for _ in range(16):  # rejection first: "go to the countertop" has thousands of sentences
@@ -242,7 +246,7 @@ def complex_action_yes_no(ctx: Context) -> list[QA]:
         if len(qas) == 2 * k:
             break
         sent = facts.aligned[i][j]
-        if sent in used or (f"did you {sent}?", "yes") in taken:
+        if sent in used or (DID.text(step=sent), "yes") in taken:
             continue
         step = facts.steps[j]
         negative = None
@@ -254,9 +258,9 @@ def complex_action_yes_no(ctx: Context) -> list[QA]:
         if negative is None:
             continue
         used.update((sent, negative))
-        qas.append(ctx.qa(f"did you {sent}?", "yes", high_idx=step.high_idx,
+        qas.append(ctx.qa(DID.text(step=sent), "yes", high_idx=step.high_idx,
                       annotation_idx=i))
-        qas.append(ctx.qa(f"did you {negative}?", "no"))
+        qas.append(ctx.qa(DID.text(step=negative), "no"))
     if not qas:
         raise NoQuestion("no step with a negative sentence")
     return shuffled(ctx.rng, qas)
@@ -270,20 +274,21 @@ def _plan_step(r: dict[str, Any], c: CheckContext) -> int | None:
 
 
 def check_simple_action_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
-    m = _DID.match(r["question"])
-    if not m:
+    m = DID.parse(r["question"])
+    if m is None:
         return "question is not 'did you …?'"
     if r["answer"] == "yes":
         j = _plan_step(r, c)
-        return None if j is not None and c.facts.steps[j].text == m[1] else "yes, but not the plan step named"
-    return None if step_negative(c.facts, m[1]) else f"'{m[1]}' was done, answered no"
+        named = j is not None and c.facts.steps[j].text == m["step"]
+        return None if named else "yes, but not the plan step named"
+    return None if step_negative(c.facts, m["step"]) else f"'{m['step']}' was done, answered no"
 
 
 def check_complex_action_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
-    m = _DID.match(r["question"])
-    if not m:
+    m = DID.parse(r["question"])
+    if m is None:
         return "question is not 'did you …?'"
-    s = m[1]
+    s = m["step"]
     if r["answer"] == "yes":
         j = _plan_step(r, c)
         ann = c.facts.aligned.get(r["annotation_idx"])
@@ -299,9 +304,8 @@ def check_complex_action_yes_no(r: dict[str, Any], c: CheckContext) -> str | Non
 
 
 def check_simple_action_either_or(r: dict[str, Any], c: CheckContext) -> str | None:
-    m = _EITHER.match(r["question"])
     ch, a = r["choices"], r["answer"]
-    if not m or r["question"] != f"did you {ch[0]} or {ch[1]}?":
+    if len(ch) != 2 or r["question"] != EITHER.text(a=ch[0], b=ch[1]):
         return "question does not match its choices"
     other = ch[1] if a == ch[0] else ch[0]
     if a not in {s.text for s in c.facts.steps} or not step_negative(c.facts, other):
@@ -315,8 +319,6 @@ def evidence_named_step(q: QA, c: EvidenceContext) -> tuple[int, ...]:
     return () if q.answer == "no" else c.states.step_states(q.high_idx)
 
 
-_DID = re.compile(r"^did you (.+)\?$")
-_EITHER = re.compile(r"^did you (.+) or (.+)\?$")
 
 __all__ = ["SentencePool", "evidence_named_step", "names_step", "room_pools", "sentence_negative",
            "step_negative"]

@@ -7,12 +7,14 @@ episode's aligned annotations, it describes that one step. Answers are converted
 
 from __future__ import annotations
 
-import re
 from typing import Any
+
+from qagen.plumbing.templates import Template
 
 from .base import QA, CheckContext, Context, EvidenceContext, NoQuestion, attach
 
-_PHRASE = {"before": "what did you do just before you {}?", "after": "what did you do just after you {}?"}
+# The four types' question: written by the generators, read back by the check and the reference reader.
+QUESTION = Template("what did you do just {when} you {step}?", {"when": ("before", "after")})
 
 
 def _targets(ctx: Context, offset: int) -> list[int]:
@@ -26,16 +28,14 @@ def _simple(ctx: Context, when: str, offset: int) -> list[QA]:
     if not js:
         raise NoQuestion(f"no step named once in the plan with a step {when} it")
     pick = sorted(ctx.rng.permutation(len(js))[: ctx.max_per_type].tolist()) if js else []
-    phrase = _PHRASE[when]
-    return [ctx.qa(phrase.format(steps[j].text), steps[j + offset].text, (), (), steps[j].high_idx)
-            for j in (js[p] for p in pick)]
+    return [ctx.qa(QUESTION.text(when=when, step=steps[j].text), steps[j + offset].text, (), (),
+                   steps[j].high_idx) for j in (js[p] for p in pick)]
 
 
 def _complex(ctx: Context, when: str, offset: int) -> list[QA]:
     facts = ctx.facts
     named = facts.named_steps
     taken = ctx.extra.get("taken", set())
-    phrase = _PHRASE[when]
     anns = sorted(facts.aligned)
     cands = []
     seen: set[str] = set()
@@ -48,7 +48,7 @@ def _complex(ctx: Context, when: str, offset: int) -> list[QA]:
                 continue
             ns = named[s]
             if len(ns) == 1 and j in ns:
-                q = phrase.format(s)
+                q = QUESTION.text(when=when, step=s)
                 if (q, answer) not in taken:
                     seen.add(s)
                     cands.append((j, i, q, answer))
@@ -77,24 +77,21 @@ def complex_just_after(ctx: Context) -> list[QA]:
 
 # -- answer checks (``validate --replay``): one rule for the four types -------------------
 
-_WHEN = re.compile(r"^what did you do just (before|after) you (.+)\?$")
-
-
 def check_temporal(r: dict[str, Any], c: CheckContext) -> str | None:
     f, qt = c.facts, r["qtype"]
-    m = _WHEN.match(r["question"])
+    p = QUESTION.parse(r["question"])
     j = next((i for i, s in enumerate(f.steps) if s.high_idx == r["high_idx"]), None)
-    if not m or j is None or not qt.endswith(m[1]):
+    if p is None or j is None or not qt.endswith(p["when"]):
         return "question does not name a plan step"
     if not f.unique_step(j):
         return "named step's text occurs more than once in the plan"
-    if qt.startswith("simple") and m[2] != f.steps[j].text:
+    if qt.startswith("simple") and p["step"] != f.steps[j].text:
         return "question does not name that step"
     if qt.startswith("complex"):
         ann = f.aligned.get(r["annotation_idx"])
-        if not ann or ann[j] != m[2] or f.named_steps[m[2]] != {j}:
+        if not ann or ann[j] != p["step"] or f.named_steps[p["step"]] != {j}:
             return "sentence does not name exactly that step"
-    k = j - 1 if m[1] == "before" else j + 1
+    k = j - 1 if p["when"] == "before" else j + 1
     if not 0 <= k < len(f.steps):
         return "no such step"
     return None if r["answer"] == f.steps[k].text else f"answer should be {f.steps[k].text!r}"
