@@ -125,6 +125,10 @@ def example_rows(release: Path, manifest: dict, splits: list[str]) -> list[dict[
     out: dict[str, dict] = {}
     for split in order:
         t = read_split(release, split, cols, manifest)
+        unknown = sorted(set(pc.unique(t.column("qtype")).to_pylist()) - set(SPECS))
+        if unknown:  # a section of types the card cannot word: refused, not left out
+            raise DataError(f"{release}: {split} has rows of question type(s) {', '.join(unknown)} without a "
+                            "record (register the type's module before rendering its card)")
         for q in SPECS:
             if q in out:
                 continue

@@ -11,13 +11,16 @@ import orjson
 import pyarrow as pa
 import pyarrow.compute as pc
 import pytest
+from typer.testing import CliRunner
 
+from qagen.cli import app
 from qagen.corpus import buildgen, qtypes
 from qagen.corpus.build import build
 from qagen.corpus.generate import GENERATOR_VERSION
 from qagen.corpus.priors import Priors
 from qagen.corpus.qtypes import TABLE, answers_of, registered
 from qagen.plumbing import qtypes as plumbing_qtypes
+from qagen.plumbing.errors import DataError
 from qagen.plumbing.fileio import write_json
 from qagen.plumbing.qtypes import SPECS, QTypeSpec, names
 from qagen.plumbing.schema import (
@@ -35,7 +38,7 @@ from qagen.release.validate import Report, validate
 
 from ...documented import AUDIT_TARGETS
 from ..qa_synth import write_replay
-from ..shard_edit import split_table
+from ..shard_edit import edit_rows, reseal, split_table
 from . import toy_qtype as toy
 from .toy_qtype import PREFIX
 
@@ -124,6 +127,46 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
     text = card.write_card(out).read_text()
     assert f"| `{q}` | {PREFIX}" in text
     assert text.count(f"| {q} |") >= 4  # counts, yes/no balance, audit (two splits)
+    assert "| ten question types |" in text  # the nine and the toy, as the row sums them
+    assert "short and long summaries" in text and f"`{q}`" in text.split("One example row")[0]
+
+    # prompts --rule: every row of the type answered by the rule its record names ("yes"/"no");
+    # score: the predictions scored, the type's rows among them
+    prompts = out.parent / "valid_seen.jsonl"
+    run = CliRunner().invoke(app, ["prompts", "--release", str(out), "--split", "valid_seen", "--out",
+                                   str(prompts), "--rule", "--no-ood"])
+    assert run.exit_code == 0, run.output
+    preds = [orjson.loads(line) for line in prompts.with_name("valid_seen.predictions.jsonl").read_bytes()
+             .splitlines()]
+    mine = [p for p in preds if f"/{q}/" in p["question_id"]]
+    assert len(mine) == m["splits"]["valid_seen"]["counts"][q] > 0
+    assert {p["prediction"] for p in mine} <= {"yes", "no"} and any(p["prediction"] for p in mine)
+    run = CliRunner().invoke(app, ["score", str(prompts.with_name("valid_seen.predictions.jsonl")),
+                                   "--release", str(out), "--json"])
+    assert run.exit_code == 0, run.output
+    assert q in run.stdout
+
+
+def test_a_new_types_wrong_evidence_fails_validate(toy_release):
+    out, _ = toy_release
+    q = "last_step_yes_no"
+
+    def shift(rows):  # a "yes" of the toy type (the last step): its states moved back by one
+        r = next(r for r in rows if r["qtype"] == q and r["answer"] == "yes")
+        r["evidence_states"] = [k - 1 for k in r["evidence_states"]]
+        return r["question_id"]
+
+    qid = edit_rows(out, shift)
+    reseal(out)
+    report = validate(out)
+    assert not report.ok
+    assert [p for p in report.problems if qid in p] == [
+        f"{qid}: evidence_states are not the states of plan step {_high_idx(out, qid)}"]
+
+
+def _high_idx(out, qid) -> int:
+    t = split_table(out, "valid_seen")
+    return t.filter(pc.equal(t.column("question_id"), qid)).column("high_idx")[0].as_py()
 
 
 def test_rows_of_a_type_without_a_record_are_errors(toy_release):
@@ -137,6 +180,9 @@ def test_rows_of_a_type_without_a_record_are_errors(toy_release):
             audit(out)
         # stats still counts every row, the unknown type listed after the known ones
         assert list(stats.counts(out)["train"])[-1] == "last_step_yes_no"
+        # the card cannot word a type without a record: it refuses, in one line, not leaves it out
+        with pytest.raises(DataError, match=r"rows of question type\(s\) last_step_yes_no without a record"):
+            card.write_card(out)
     finally:
         qtypes.register(toy.RECORD)  # for the fixture's own unregistering
 

@@ -79,34 +79,45 @@ def test_the_release_names_its_config_and_validates_it_as_a_release(v6):
 
 def test_a_corrupted_extended_row_fails_validation(v6, tmp_path):
     """Answers swapped between a yes and a no of one type (the balance the manifest records still
-    holds) and one evidence state dropped: what the release's own files cannot tell, the
-    re-derivation from the replay does, in the config's rows."""
+    holds): what the release's own files cannot tell, the re-derivation from the replay does, in
+    the config's rows. One evidence state dropped the files tell on their own: the type's record
+    names its evidence rule, which validate holds the rows to against the episodes config."""
     replay, release = v6
     bad = _copy(release, tmp_path)
 
-    def corrupt(rows):
+    def swap(rows):
         yes = next(r for r in rows if r["qtype"] == "seen_by" and r["answer"] == "yes")
         no = next(r for r in rows if r["qtype"] == "seen_by" and r["answer"] == "no")
         yes["answer"], no["answer"] = "no", "yes"
         yes["evidence_states"] = []  # as a "no" would have: nothing in the files gives it away
-        dropped = next(r for r in rows if r["qtype"] == "seen_by" and r["answer"] == "yes"
-                       and len(r["evidence_states"]) > 1)
-        dropped["evidence_states"] = dropped["evidence_states"][:-1]
-        return [yes["question_id"], no["question_id"], dropped["question_id"]]
+        return [yes["question_id"], no["question_id"]]
 
-    flipped_yes, flipped_no, dropped = _rewrite(bad, "valid_seen", corrupt)
+    flipped_yes, flipped_no = _rewrite(bad, "valid_seen", swap)
     assert validate(bad).ok, validate(bad).text()  # sealed: the files agree with each other
     report = validate(bad, replay=replay)
     assert not report.ok
     assert any(p.startswith(f"extended: {flipped_yes}: ") for p in report.problems), report.text()
     assert any(p.startswith(f"extended: {flipped_no}: ") for p in report.problems), report.text()
-    assert any(p.startswith(f"extended: {dropped}: evidence_states") for p in report.problems), report.text()
-    assert report.n_problems == 3, report.text()
+    assert report.n_problems == 2, report.text()
     # the folder on its own fails the same way, and so does the command line
     alone = validate(bad / "extended", replay=replay)
-    assert alone.n_problems == 3 and all(not p.startswith("extended: ") for p in alone.problems)
+    assert alone.n_problems == 2 and all(not p.startswith("extended: ") for p in alone.problems)
     r = CliRunner().invoke(app, ["validate", str(bad), "--replay", str(replay)])
     assert r.exit_code == 1 and flipped_yes in r.output
+
+    dropped_copy = _copy(release, tmp_path / "dropped")
+
+    def drop(rows):
+        r = next(r for r in rows if r["qtype"] == "seen_by" and r["answer"] == "yes"
+                 and len(r["evidence_states"]) > 1)
+        r["evidence_states"] = r["evidence_states"][:-1]
+        return [r["question_id"]]
+
+    (dropped,) = _rewrite(dropped_copy, "valid_seen", drop)
+    files = validate(dropped_copy)
+    ext = [p for p in files.problems if p.startswith("extended: ")]
+    assert len(ext) == 1 and ext[0].startswith(f"extended: {dropped}: evidence_states are not the states "
+                                               "before plan step"), files.text()
 
 
 def test_a_changed_config_manifest_fails_validation(v6, tmp_path):
