@@ -230,3 +230,17 @@ def test_manifests_after_v1_carry_the_counts_v1_manifests_did_not(replay, tmp_pa
     assert "skipped" in m["splits"]["valid_seen"]
     m = build(replay, tmp_path / "v1", alfred=False, progress=False, skip_counts=False)
     assert all("skipped" not in s for s in m["splits"].values())
+
+
+def test_a_registered_type_leaves_the_shipped_types_rows_as_they_were(replay, toy_release, tmp_path):
+    out, _ = toy_release
+    qtypes.unregister("last_step_yes_no")
+    try:
+        build(replay, tmp_path / "plain", alfred=False, progress=False)
+    finally:
+        qtypes.register(toy.RECORD)  # for the fixture's own unregistering
+    for split in ("train", "valid_seen", "valid_unseen"):
+        with_toy = split_table(out, split).to_pylist()
+        without = split_table(tmp_path / "plain", split).to_pylist()
+        shipped = [r for r in with_toy if r["qtype"] != "last_step_yes_no"]
+        assert len(shipped) < len(with_toy) and shipped == without, split
