@@ -278,6 +278,13 @@ def test_validate_rejects_the_rows_the_trajectory_contradicts(built, replay_dir,
             out = next(i for i, r in enumerate(rows) if r["qtype"] == payload["qtype"]
                        and per_episode[r["episode_id"]] > 1 and r["episode_id"] != payload["episode_id"])
         rows[out] = {k: payload[k] for k in rows[out]}
+        if payload["qtype"] == "count":
+            # its evidence as this build's episode rows give it (the count's rule: the states where
+            # the type is surely seen), or validate tells the row from the files alone
+            ep = [e for e in pq.read_table(bad / "episodes" / split).to_pylist()
+                  if e["episode_id"] == payload["episode_id"]]
+            seen = [e["state_idx"] for e in ep if payload["objects"][0] in e["seen_types"]]
+            rows[out]["evidence_states"] = seen
         rows.sort(key=lambda r: r["question_id"])
         write_rows(bad, rows, sh["path"])
     reseal(bad)
