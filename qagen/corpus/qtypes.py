@@ -1,16 +1,20 @@
 """How each question type's questions are drawn and checked: per type its generator, the check
-``validate --replay`` applies to each of its rows, and the prior fit that weights its positives.
+``validate --replay`` applies to each of its rows, its evidence and the prior fit that weights its
+positives.
 
-A type's release facts (category, answer kind, what its rows name, its own cap) are its record in
-:mod:`qagen.plumbing.qtypes`; :data:`TABLE` attaches the generator to each record by name, in the
-records' order, and says at import when a record has no generator or a generator no record.
+A type's release facts (category, answer kind, what its rows name, its own cap, its evidence and
+reader rules) are its record in :mod:`qagen.plumbing.qtypes`. Each module of
+:mod:`qagen.corpus.questions` declares its types (``RECORDS``, made with
+:func:`~qagen.corpus.questions.base.attach`: a generator's function name is its type's);
+:data:`TABLE` holds them in the records' order and says at import when a record has no generator
+or a generator no record.
 
-A new type is one generator module (a function ``Context → list[QA]`` that raises
-:class:`~qagen.corpus.questions.NoQuestion` with a reason when it has nothing to ask, and a check
-``(row, CheckContext) → problem | None``) and one :class:`QType` holding its
-:class:`~qagen.plumbing.qtypes.QTypeSpec`: shipped, its spec goes in ``qagen/plumbing/qtypes.py``
-and its entry below; from outside, :func:`register` adds both (and :func:`registered` for as long
-as a ``with`` block runs). The JSON Schemas follow the records (``scripts/schemas.py``).
+A new type is one module (docs/extending.md, and ``tests/qagen/corpus/toy_qtype.py``): a
+generator ``Context → list[QA]`` that makes its rows with ``ctx.qa(...)`` and raises
+:class:`~qagen.corpus.questions.NoQuestion` with a reason when it has nothing to ask, a check
+``(row, CheckContext) → problem | None``, an evidence rule and one :class:`QType` holding its
+:class:`~qagen.plumbing.qtypes.QTypeSpec`; :func:`register` adds it (and :func:`registered` for as
+long as a ``with`` block runs), after the other questions and before the summary prompts.
 """
 
 from __future__ import annotations

@@ -1,14 +1,19 @@
 """What a question type is in a release, one record a type: its name, category, the kind of its
-answers, what its rows name (objects, a plan step, an annotation) and its own cap.
+answers, what its rows name (objects, a plan step, an annotation), its own cap, the rule its
+evidence is held to, the reference reader's rule for it and the card's words for it.
 
 These records are the release contract's part about question types. Everything that reads a
 release by type reads them: :mod:`qagen.plumbing.schema`'s tuples, the JSON Schemas
-(:mod:`qagen.plumbing.jsonschemas` writes the records into ``schemas/*.json``), ``validate``,
-``audit``, ``stats`` and the card. How a type's questions are drawn and re-derived (its generator
-and its check) is the corpus's half of the same type, attached by name in
-:mod:`qagen.corpus.qtypes`, which also registers new types (:func:`qagen.corpus.qtypes.register`).
+(:mod:`qagen.plumbing.jsonschemas` writes the records into ``schemas/*.json``), ``validate`` (its
+evidence check), ``audit``, ``stats``, the card and the reference reader. How a type's questions
+are drawn and re-derived (its generator and its check) is the corpus's half of the same type:
+each module of :mod:`qagen.corpus.questions` declares its types' records, and
+:func:`qagen.corpus.qtypes.register` adds a new type's (docs/extending.md).
 
-A name no record has is an error (:func:`spec` raises), never a type quietly passed over.
+The order of the records (of the tables, the schemas and generation) is derived, never listed:
+the questions, then the summary prompts, then the ood questions (:attr:`QTypeSpec.rank`), each
+kind in the order its types became known. A name no record has is an error (:func:`spec`
+raises), never a type quietly passed over.
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
-"""The question generators, one small module per family; :mod:`qagen.corpus.qtypes` declares the
-types (category, generator, answer check, prior fit) in one table."""
+"""The question generators, one small module per family, each declaring its types' records
+(``RECORDS``: generator, answer check, evidence, prior fit), which :mod:`qagen.corpus.qtypes`
+collects into one table."""
 
 from .actions import SentencePool, sentence_negative, step_negative
 from .base import QA, CheckContext, Context, EpisodeFacts, NoQuestion, Step, episode_facts
