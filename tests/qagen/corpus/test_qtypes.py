@@ -244,3 +244,10 @@ def test_a_registered_type_leaves_the_shipped_types_rows_as_they_were(replay, to
         without = split_table(tmp_path / "plain", split).to_pylist()
         shipped = [r for r in with_toy if r["qtype"] != "last_step_yes_no"]
         assert len(shipped) < len(with_toy) and shipped == without, split
+
+
+def test_category_reads_the_records_a_type_registered_later_included():
+    assert "last_step_yes_no" not in CATEGORY
+    with registered(toy.RECORD):
+        assert CATEGORY["last_step_yes_no"] == "action" and len(CATEGORY) == len(SPECS)
+    assert "last_step_yes_no" not in CATEGORY and dict(CATEGORY) == {q: s.category for q, s in SPECS.items()}
