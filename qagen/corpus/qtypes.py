@@ -60,12 +60,17 @@ _check_table()
 
 
 def register(qtype: QType) -> None:
-    """Make ``qtype`` a known question type, asked after the others: its record joins
-    :mod:`qagen.plumbing.qtypes` (so the schemas, validate, audit, stats and the card know it) and
-    its generator :data:`TABLE` (so build asks it and ``validate --replay`` checks it)."""
+    """Make ``qtype`` a known question type, asked after the others of its kind (the questions
+    before the summary prompts): its record joins :mod:`qagen.plumbing.qtypes` (so the schemas,
+    validate, audit, stats, the card and the reference reader know it) and its generator
+    :data:`TABLE` (so build asks it and ``validate --replay`` checks it)."""
     if qtype.spec.ood:
         raise ValueError(f"question type {qtype.name}: an ood type's questions are data "
                          "(qagen/data/ood.json), not a generator")
+    if qtype.evidence is not None and qtype.spec.evidence is None:
+        # its rows would carry evidence that validate has no rule to hold them to
+        raise ValueError(f"question type {qtype.name}: it writes evidence, but its record names no rule "
+                         "for validate to check it by (QTypeSpec.evidence)")
     add_spec(qtype.spec)
     TABLE[qtype.name] = qtype
     _reorder()

@@ -24,6 +24,7 @@ import numpy as np
 
 from qagen.corpus.confusable import base_type, confusable, confusable_with
 from qagen.corpus.visibility import SURELY_SEEN, Visibility
+from qagen.plumbing.templates import Template
 from qagen.plumbing.text import with_article, words_of_type
 
 from .base import (
@@ -38,6 +39,10 @@ from .base import (
     pps_sample,
     shuffled,
 )
+
+# The questions of the two types, written by the generators and the checks alike.
+THERE = Template("was there {thing}?")  # "a mug", "an apple"
+EITHER = Template("was there {a} or {b}?")
 
 
 @lru_cache(maxsize=4096)
@@ -179,7 +184,7 @@ def either_or_negatives(n, n_in):
 def object_yes_no(ctx: Context) -> list[QA]:
     half = ctx.max_per_type // 2
     yes, no = _draws(ctx, ctx.qtype, half, yes_no_negatives)
-    qas = [ctx.qa(f"was there {with_article(type_phrase(t))}?", ans, objects=(t,))
+    qas = [ctx.qa(THERE.text(thing=with_article(type_phrase(t))), ans, objects=(t,))
            for ts, ans in ((yes, "yes"), (no, "no")) for t in ts]
     return shuffled(ctx.rng, qas)
 
@@ -194,7 +199,7 @@ def object_either_or(ctx: Context) -> list[QA]:
     for s, a, first in zip(seen, absent, balanced_first(ctx.rng, len(seen)), strict=True):
         opts = (s, a) if first else (a, s)
         words = tuple(type_phrase(t) for t in opts)
-        q = f"was there {with_article(words[0])} or {with_article(words[1])}?"
+        q = EITHER.text(a=with_article(words[0]), b=with_article(words[1]))
         out.append(ctx.qa(q, type_phrase(s), choices=words, objects=opts))
     return out
 
@@ -208,7 +213,7 @@ def _is_negative(c: CheckContext, t: str) -> bool:
 
 def check_object_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
     (t,) = r["objects"]
-    if r["question"] != f"was there {with_article(type_phrase(t))}?":
+    if r["question"] != THERE.text(thing=with_article(type_phrase(t))):
         return "question does not name its object"
     if r["answer"] == "yes" and c.visibility.state(t) != SURELY_SEEN:
         return f"{t} answered yes but not surely seen ({c.visibility.state(t)})"
@@ -219,7 +224,7 @@ def check_object_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
 
 def check_object_either_or(r: dict[str, Any], c: CheckContext) -> str | None:
     words = [type_phrase(t) for t in r["objects"]]
-    q = f"was there {with_article(words[0])} or {with_article(words[1])}?"
+    q = EITHER.text(a=with_article(words[0]), b=with_article(words[1]))
     if r["choices"] != words or r["question"] != q:
         return "choices/question do not match the objects"
     seen = [t for t in r["objects"] if t in c.visibility.seen]

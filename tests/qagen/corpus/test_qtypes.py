@@ -4,6 +4,7 @@ says why a type asked nothing."""
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 from collections import Counter
 
@@ -251,3 +252,10 @@ def test_category_reads_the_records_a_type_registered_later_included():
     with registered(toy.RECORD):
         assert CATEGORY["last_step_yes_no"] == "action" and len(CATEGORY) == len(SPECS)
     assert "last_step_yes_no" not in CATEGORY and dict(CATEGORY) == {q: s.category for q, s in SPECS.items()}
+
+
+def test_a_type_that_writes_evidence_without_a_rule_is_refused():
+    no_rule = dataclasses.replace(toy.RECORD, spec=dataclasses.replace(toy.RECORD.spec, evidence=None))
+    with pytest.raises(ValueError, match="names no rule"):
+        qtypes.register(no_rule)
+    assert "last_step_yes_no" not in TABLE and "last_step_yes_no" not in SPECS
