@@ -29,14 +29,14 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from qagen.corpus.questions import objects
 from qagen.corpus.questions.actions import DID
 from qagen.corpus.questions.temporal import QUESTION as WHEN
 from qagen.plumbing.errors import DataError
 from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.text import IN_RECEPTACLES
 
-_OBJ_YN = re.compile(r"^was there an? (.+)\?$")
-_OBJ_EO = re.compile(r"^was there an? (.+) or an? (.+)\?$")
+_ARTICLE = re.compile(r"^an? (.+)$")
 _STEP = re.compile(r"^step (\d+): (.*?)(?:; saw (.*))?$")
 _WORD = re.compile(r"[a-z0-9]+")
 _STOP = frozenset("the a an to of and then on in into from with at your you it its".split())
@@ -188,14 +188,22 @@ def _first(options: list[str], hits: list[str]) -> str:
     return (hits or options or [""])[0]
 
 
+def _type_words(thing: str) -> str | None:
+    """"a mug" → "mug": the type's words of a question's object (None without an article)."""
+    m = _ARTICLE.match(thing)
+    return m.group(1) if m else None
+
+
 def _seen(r: dict[str, Any], steps: list[Step]) -> str:
-    m = _OBJ_YN.match(r["question"])
-    return "yes" if m and m.group(1) in {w for s in steps for w in s.saw} else "no"
+    m = objects.THERE.parse(r["question"])
+    words = _type_words(m["thing"]) if m else None
+    return "yes" if words and words in {w for s in steps for w in s.saw} else "no"
 
 
 def _seen_option(r: dict[str, Any], steps: list[Step]) -> str:
-    m = _OBJ_EO.match(r["question"])
-    opts = list(r.get("choices") or ()) or ([m.group(1), m.group(2)] if m else [])
+    m = objects.EITHER.parse(r["question"])
+    parsed = [_type_words(m["a"]), _type_words(m["b"])] if m else []
+    opts = list(r.get("choices") or ()) or ([str(w) for w in parsed] if parsed and None not in parsed else [])
     seen = {w for s in steps for w in s.saw}
     return _first(opts, [o for o in opts if o in seen])
 
