@@ -59,7 +59,7 @@ def split_rows(replay: Path, split: str, priors: Priors, seed: int, progress: bo
         skipped = {}
         for t, rng in zip(TYPES, streams, strict=True):
             ctx = Context(u.facts, u.visibility, rng, t.record.cap(0), priors.room(u.visibility.room), None,
-                          {"detail": details[ep.episode_id]})
+                          {"detail": details[ep.episode_id]}, qtype=t.name)
             try:
                 units[t.name] += [(e, x) for x in t.units(ctx)]
             except NoQuestion as no:

@@ -42,7 +42,7 @@ def count_units(ctx: Context) -> list[Unit]:
     for t in countable(set(ctx.priors.object_universe) | ctx.visibility.scene, ctx.facts):
         n = d.count_seen(t)
         if n is not None and n <= 3:
-            out.append(Unit((room, t), str(n), (QA("count", question(t), str(n), (), (t,)),)))
+            out.append(Unit((room, t), str(n), (ctx.qa(question(t), str(n), (), (t,)),)))
     if not out:
         raise NoQuestion("no type whose every instance is surely seen or surely unseen")
     return out

@@ -73,7 +73,7 @@ def state_units(ctx: Context) -> list[Unit]:
                 continue
             q = f"did you {verb} the {object_words(obj, known)}?"
             a = "no" if c is False else "yes"
-            qa = QA("object_state_yes_no", q, a, high_idx=-1 if c is False else c)
+            qa = ctx.qa(q, a, high_idx=-1 if c is False else c)
             out.append(Unit((room, q), a, (qa,)))
     if not any(u.answer == "yes" for u in out):
         raise NoQuestion("no heat, cool, clean or slice step")
@@ -152,7 +152,7 @@ def take_out_units(ctx: Context) -> list[Unit]:
         t = _one_answer(got)
         if t is not None:
             q = f"what did you take out of the {words_of_type(ctype)}?"
-            qa = QA("take_out", q, with_article(words_of_type(t)), (), (t,), min(got.steps))
+            qa = ctx.qa(q, with_article(words_of_type(t)), (), (t,), min(got.steps))
             out.append(Unit((room, q), qa.answer, (qa,)))
     if not out:
         raise NoQuestion("nothing surely taken out of a container opened once, or more than one object")

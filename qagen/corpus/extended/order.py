@@ -90,15 +90,15 @@ def order_yes_no_units(ctx: Context) -> list[Unit]:
     for x, y, x_first in _pairs(ctx):
         first, last = (x, y) if x_first else (y, x)
         units.append(Unit((room, x, y), FORWARD if x_first else BACKWARD, (
-            QA("order_yes_no", before(first, last), "yes"),
-            QA("order_yes_no", before(last, first), "no"))))
+            ctx.qa(before(first, last), "yes"),
+            ctx.qa(before(last, first), "no"))))
     return units
 
 
 def order_either_or_units(ctx: Context) -> list[Unit]:
     room = ctx.visibility.room
     return [Unit((room, x, y), FORWARD if x_first else BACKWARD,
-                 (QA("order_either_or", FIRST.format(x, y), x if x_first else y, (x, y)),))
+                 (ctx.qa(FIRST.format(x, y), x if x_first else y, (x, y)),))
             for x, y, x_first in _pairs(ctx)]
 
 

@@ -83,7 +83,7 @@ def seen_by_units(ctx: Context) -> list[Unit]:
             a = answer(d, before, t, k0)
             if a is not None:
                 q = question(t, s.text)
-                by[a].append(Unit((scene, q), a, (QA("seen_by", q, a, (), (t,), s.high_idx),)))
+                by[a].append(Unit((scene, q), a, (ctx.qa(q, a, (), (t,), s.high_idx),)))
     if not by["yes"] or not by["no"]:
         raise NoQuestion("no step named once with a type surely seen and one surely unseen before it")
     out = []
