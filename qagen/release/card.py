@@ -29,7 +29,7 @@ import pyarrow.parquet as pq
 
 from qagen.plumbing.errors import DataError
 from qagen.plumbing.fileio import read_json, write_bytes
-from qagen.plumbing.qtypes import SPECS
+from qagen.plumbing.qtypes import SPECS, type_list
 from qagen.plumbing.releases import release_rules, sum_problems
 from qagen.plumbing.schema import (
     ANALYSIS,
@@ -125,6 +125,10 @@ def example_rows(release: Path, manifest: dict, splits: list[str]) -> list[dict[
     out: dict[str, dict] = {}
     for split in order:
         t = read_split(release, split, cols, manifest)
+        unknown = sorted(set(pc.unique(t.column("qtype")).to_pylist()) - set(SPECS))
+        if unknown:  # a section of types the card cannot word: refused, not left out
+            raise DataError(f"{release}: {split} has rows of question type(s) {', '.join(unknown)} without a "
+                            "record (register the type's module before rendering its card)")
         for q in SPECS:
             if q in out:
                 continue
@@ -268,10 +272,8 @@ def _schema_and_counts(release: Path, manifest: dict[str, Any], rules: dict[str,
         "",
         schema_section(qa_arrow_schema(rules["columns"]), rules.get("annotations", ())),
         "",
-        "Question types (`qtype`): object yes/no and either/or; simple and complex action yes/no; simple "
-        "action either/or; simple/complex *just before* and *just after* (temporal order); short and long "
-        "summaries; and, in the `ood` split, out-of-distribution yes/no questions whose answer is always "
-        '"no". One example row per type, from the data:',
+        f"Question types (`qtype`): {type_list({q for s in table.values() for q in s})}. One example row "
+        "per type, from the data:",
         "",
         examples_section(example_rows(release, manifest, splits)),
         "",

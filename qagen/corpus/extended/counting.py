@@ -42,7 +42,7 @@ def count_units(ctx: Context) -> list[Unit]:
     for t in countable(set(ctx.priors.object_universe) | ctx.visibility.scene, ctx.facts):
         n = d.count_seen(t)
         if n is not None and n <= 3:
-            out.append(Unit((room, t), str(n), (QA("count", question(t), str(n), (), (t,)),)))
+            out.append(Unit((room, t), str(n), (ctx.qa(question(t), str(n), (), (t,)),)))
     if not out:
         raise NoQuestion("no type whose every instance is surely seen or surely unseen")
     return out
@@ -66,7 +66,8 @@ def evidence_count(q: QA, c: EvidenceContext) -> tuple[int, ...]:
 
 
 COUNT = ExtendedType(
-    QType(QTypeSpec("count", "object", "count", objects=1, most=OWN_CAP), flat(count_units), check_count,
+    QType(QTypeSpec("count", "object", "count", objects=1, most=OWN_CAP, evidence="seen"),
+          flat(count_units), check_count,
           evidence=evidence_count),
     count_units, ANSWERS)
 RECORDS = (COUNT,)

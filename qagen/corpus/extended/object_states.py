@@ -73,7 +73,7 @@ def state_units(ctx: Context) -> list[Unit]:
                 continue
             q = f"did you {verb} the {object_words(obj, known)}?"
             a = "no" if c is False else "yes"
-            qa = QA("object_state_yes_no", q, a, high_idx=-1 if c is False else c)
+            qa = ctx.qa(q, a, high_idx=-1 if c is False else c)
             out.append(Unit((room, q), a, (qa,)))
     if not any(u.answer == "yes" for u in out):
         raise NoQuestion("no heat, cool, clean or slice step")
@@ -152,7 +152,7 @@ def take_out_units(ctx: Context) -> list[Unit]:
         t = _one_answer(got)
         if t is not None:
             q = f"what did you take out of the {words_of_type(ctype)}?"
-            qa = QA("take_out", q, with_article(words_of_type(t)), (), (t,), min(got.steps))
+            qa = ctx.qa(q, with_article(words_of_type(t)), (), (t,), min(got.steps))
             out.append(Unit((room, q), qa.answer, (qa,)))
     if not out:
         raise NoQuestion("nothing surely taken out of a container opened once, or more than one object")
@@ -188,11 +188,14 @@ def evidence_take_out(q: QA, c: EvidenceContext) -> tuple[int, ...]:
 
 
 OBJECT_STATE = ExtendedType(
-    QType(QTypeSpec("object_state_yes_no", "action", "yes_no", step="some", most=OWN_CAP), flat(state_units),
+    QType(QTypeSpec("object_state_yes_no", "action", "yes_no", step="some", most=OWN_CAP,
+                    evidence="named_step"),
+          flat(state_units),
           check_state, evidence=evidence_state),
     state_units, ("yes", "no"))
 TAKE_OUT = ExtendedType(
-    QType(QTypeSpec("take_out", "action", "object", objects=1, step="always", most=OWN_CAP),
+    QType(QTypeSpec("take_out", "action", "object", objects=1, step="always", most=OWN_CAP,
+                    evidence="seen_in_step"),
           flat(take_out_units), check_take_out, evidence=evidence_take_out),
     take_out_units, None)
 RECORDS = (OBJECT_STATE, TAKE_OUT)

@@ -24,9 +24,25 @@ import numpy as np
 
 from qagen.corpus.confusable import base_type, confusable, confusable_with
 from qagen.corpus.visibility import SURELY_SEEN, Visibility
+from qagen.plumbing.templates import Template
 from qagen.plumbing.text import with_article, words_of_type
 
-from .base import QA, CheckContext, Context, EvidenceContext, NoQuestion, balanced_first, pps_sample, shuffled
+from .base import (
+    QA,
+    CheckContext,
+    Context,
+    EvidenceContext,
+    NoQuestion,
+    PriorFit,
+    attach,
+    balanced_first,
+    pps_sample,
+    shuffled,
+)
+
+# The questions of the two types, written by the generators and the checks alike.
+THERE = Template("was there {thing}?")  # "a mug", "an apple"
+EITHER = Template("was there {a} or {b}?")
 
 
 @lru_cache(maxsize=4096)
@@ -167,8 +183,8 @@ def either_or_negatives(n, n_in):
 
 def object_yes_no(ctx: Context) -> list[QA]:
     half = ctx.max_per_type // 2
-    yes, no = _draws(ctx, "object_yes_no", half, yes_no_negatives)
-    qas = [QA("object_yes_no", f"was there {with_article(type_phrase(t))}?", ans, objects=(t,))
+    yes, no = _draws(ctx, ctx.qtype, half, yes_no_negatives)
+    qas = [ctx.qa(THERE.text(thing=with_article(type_phrase(t))), ans, objects=(t,))
            for ts, ans in ((yes, "yes"), (no, "no")) for t in ts]
     return shuffled(ctx.rng, qas)
 
@@ -178,13 +194,13 @@ def object_either_or(ctx: Context) -> list[QA]:
     # saw, and a type seen in every episode of its room is then the answer whenever offered
     # (the option prior per room type scored .69 on valid_unseen; .45 with five).
     m = ctx.max_per_type // 2
-    seen, absent = _draws(ctx, "object_either_or", m, either_or_negatives)
+    seen, absent = _draws(ctx, ctx.qtype, m, either_or_negatives)
     out = []
     for s, a, first in zip(seen, absent, balanced_first(ctx.rng, len(seen)), strict=True):
         opts = (s, a) if first else (a, s)
         words = tuple(type_phrase(t) for t in opts)
-        q = f"was there {with_article(words[0])} or {with_article(words[1])}?"
-        out.append(QA("object_either_or", q, type_phrase(s), choices=words, objects=opts))
+        q = EITHER.text(a=with_article(words[0]), b=with_article(words[1]))
+        out.append(ctx.qa(q, type_phrase(s), choices=words, objects=opts))
     return out
 
 
@@ -197,7 +213,7 @@ def _is_negative(c: CheckContext, t: str) -> bool:
 
 def check_object_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
     (t,) = r["objects"]
-    if r["question"] != f"was there {with_article(type_phrase(t))}?":
+    if r["question"] != THERE.text(thing=with_article(type_phrase(t))):
         return "question does not name its object"
     if r["answer"] == "yes" and c.visibility.state(t) != SURELY_SEEN:
         return f"{t} answered yes but not surely seen ({c.visibility.state(t)})"
@@ -208,7 +224,7 @@ def check_object_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
 
 def check_object_either_or(r: dict[str, Any], c: CheckContext) -> str | None:
     words = [type_phrase(t) for t in r["objects"]]
-    q = f"was there {with_article(words[0])} or {with_article(words[1])}?"
+    q = EITHER.text(a=with_article(words[0]), b=with_article(words[1]))
     if r["choices"] != words or r["question"] != q:
         return "choices/question do not match the objects"
     seen = [t for t in r["objects"] if t in c.visibility.seen]
@@ -232,3 +248,12 @@ def evidence_object_yes_no(q: QA, c: EvidenceContext) -> tuple[int, ...]:
 def evidence_object_either_or(q: QA, c: EvidenceContext) -> tuple[int, ...]:
     seen = [t for t in q.objects if type_phrase(t) == q.answer]
     return c.states.seen_at.get(seen[0], ()) if seen else ()
+
+
+# The module's types, in the records' order (:mod:`qagen.corpus.qtypes` collects them).
+RECORDS = (
+    attach(object_yes_no, check_object_yes_no, evidence_object_yes_no,
+           PriorFit("object", 2, yes_no_negatives)),
+    attach(object_either_or, check_object_either_or, evidence_object_either_or,
+           PriorFit("object", 2, either_or_negatives)),
+)

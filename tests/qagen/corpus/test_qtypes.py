@@ -4,6 +4,7 @@ says why a type asked nothing."""
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 from collections import Counter
 
@@ -11,13 +12,16 @@ import orjson
 import pyarrow as pa
 import pyarrow.compute as pc
 import pytest
+from typer.testing import CliRunner
 
+from qagen.cli import app
 from qagen.corpus import buildgen, qtypes
 from qagen.corpus.build import build
 from qagen.corpus.generate import GENERATOR_VERSION
 from qagen.corpus.priors import Priors
 from qagen.corpus.qtypes import TABLE, answers_of, registered
 from qagen.plumbing import qtypes as plumbing_qtypes
+from qagen.plumbing.errors import DataError
 from qagen.plumbing.fileio import write_json
 from qagen.plumbing.qtypes import SPECS, QTypeSpec, names
 from qagen.plumbing.schema import (
@@ -35,7 +39,7 @@ from qagen.release.validate import Report, validate
 
 from ...documented import AUDIT_TARGETS
 from ..qa_synth import write_replay
-from ..shard_edit import split_table
+from ..shard_edit import edit_rows, reseal, split_table
 from . import toy_qtype as toy
 from .toy_qtype import PREFIX
 
@@ -78,7 +82,10 @@ def toy_release(replay, tmp_path):
 def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
     out, m = toy_release
     q = "last_step_yes_no"
-    assert list(TABLE)[-1] == q and list(SPECS)[-1] == q  # asked after the shipped types
+    # asked after the shipped question types, before the summary prompts (its record's kind)
+    questions = list(QUESTION_QTYPES) + [q]
+    assert list(TABLE) == questions + list(SUMMARY_QTYPES)
+    assert list(SPECS) == questions + list(SUMMARY_QTYPES) + list(names(ood=True))
     train = m["splits"]["train"]
     assert train["counts"][q] > 0
     assert train["balance"][q]["yes"] == train["balance"][q]["no"]
@@ -110,7 +117,8 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
 
     # stats: counted from its rows, after the shipped types, among the question types
     table_counts, md = stats.write_stats(out)
-    assert list(table_counts["train"])[-1] == q and table_counts["train"][q] == train["counts"][q]
+    assert list(table_counts["train"]) == questions + list(SUMMARY_QTYPES)
+    assert table_counts["train"][q] == train["counts"][q]
     assert f"| {q} | {train['counts'][q]:,} |" in md
     assert stats.yes_no_balance(out)["valid_seen"][q] == 0.5
     assert stats.question_total(table_counts["train"]) == sum(
@@ -120,6 +128,46 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
     text = card.write_card(out).read_text()
     assert f"| `{q}` | {PREFIX}" in text
     assert text.count(f"| {q} |") >= 4  # counts, yes/no balance, audit (two splits)
+    assert "| ten question types |" in text  # the nine and the toy, as the row sums them
+    assert "short and long summaries" in text and f"`{q}`" in text.split("One example row")[0]
+
+    # prompts --rule: every row of the type answered by the rule its record names ("yes"/"no");
+    # score: the predictions scored, the type's rows among them
+    prompts = out.parent / "valid_seen.jsonl"
+    run = CliRunner().invoke(app, ["prompts", "--release", str(out), "--split", "valid_seen", "--out",
+                                   str(prompts), "--rule", "--no-ood"])
+    assert run.exit_code == 0, run.output
+    preds = [orjson.loads(line) for line in prompts.with_name("valid_seen.predictions.jsonl").read_bytes()
+             .splitlines()]
+    mine = [p for p in preds if f"/{q}/" in p["question_id"]]
+    assert len(mine) == m["splits"]["valid_seen"]["counts"][q] > 0
+    assert {p["prediction"] for p in mine} <= {"yes", "no"} and any(p["prediction"] for p in mine)
+    run = CliRunner().invoke(app, ["score", str(prompts.with_name("valid_seen.predictions.jsonl")),
+                                   "--release", str(out), "--json"])
+    assert run.exit_code == 0, run.output
+    assert q in run.stdout
+
+
+def test_a_new_types_wrong_evidence_fails_validate(toy_release):
+    out, _ = toy_release
+    q = "last_step_yes_no"
+
+    def shift(rows):  # a "yes" of the toy type (the last step): its states moved back by one
+        r = next(r for r in rows if r["qtype"] == q and r["answer"] == "yes")
+        r["evidence_states"] = [k - 1 for k in r["evidence_states"]]
+        return r["question_id"]
+
+    qid = edit_rows(out, shift)
+    reseal(out)
+    report = validate(out)
+    assert not report.ok
+    assert [p for p in report.problems if qid in p] == [
+        f"{qid}: evidence_states are not the states of plan step {_high_idx(out, qid)}"]
+
+
+def _high_idx(out, qid) -> int:
+    t = split_table(out, "valid_seen")
+    return t.filter(pc.equal(t.column("question_id"), qid)).column("high_idx")[0].as_py()
 
 
 def test_rows_of_a_type_without_a_record_are_errors(toy_release):
@@ -133,6 +181,9 @@ def test_rows_of_a_type_without_a_record_are_errors(toy_release):
             audit(out)
         # stats still counts every row, the unknown type listed after the known ones
         assert list(stats.counts(out)["train"])[-1] == "last_step_yes_no"
+        # the card cannot word a type without a record: it refuses, in one line, not leaves it out
+        with pytest.raises(DataError, match=r"rows of question type\(s\) last_step_yes_no without a record"):
+            card.write_card(out)
     finally:
         qtypes.register(toy.RECORD)  # for the fixture's own unregistering
 
@@ -180,3 +231,31 @@ def test_manifests_after_v1_carry_the_counts_v1_manifests_did_not(replay, tmp_pa
     assert "skipped" in m["splits"]["valid_seen"]
     m = build(replay, tmp_path / "v1", alfred=False, progress=False, skip_counts=False)
     assert all("skipped" not in s for s in m["splits"].values())
+
+
+def test_a_registered_type_leaves_the_shipped_types_rows_as_they_were(replay, toy_release, tmp_path):
+    out, _ = toy_release
+    qtypes.unregister("last_step_yes_no")
+    try:
+        build(replay, tmp_path / "plain", alfred=False, progress=False)
+    finally:
+        qtypes.register(toy.RECORD)  # for the fixture's own unregistering
+    for split in ("train", "valid_seen", "valid_unseen"):
+        with_toy = split_table(out, split).to_pylist()
+        without = split_table(tmp_path / "plain", split).to_pylist()
+        shipped = [r for r in with_toy if r["qtype"] != "last_step_yes_no"]
+        assert len(shipped) < len(with_toy) and shipped == without, split
+
+
+def test_category_reads_the_records_a_type_registered_later_included():
+    assert "last_step_yes_no" not in CATEGORY
+    with registered(toy.RECORD):
+        assert CATEGORY["last_step_yes_no"] == "action" and len(CATEGORY) == len(SPECS)
+    assert "last_step_yes_no" not in CATEGORY and dict(CATEGORY) == {q: s.category for q, s in SPECS.items()}
+
+
+def test_a_type_that_writes_evidence_without_a_rule_is_refused():
+    no_rule = dataclasses.replace(toy.RECORD, spec=dataclasses.replace(toy.RECORD.spec, evidence=None))
+    with pytest.raises(ValueError, match="names no rule"):
+        qtypes.register(no_rule)
+    assert "last_step_yes_no" not in TABLE and "last_step_yes_no" not in SPECS
