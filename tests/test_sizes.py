@@ -16,9 +16,7 @@ MAX_FUNCTION_LINES = 80
 
 # Offenders still to be split: "path" for a module, "path:function" for a function; the number is
 # its size when listed, for the reader (the test checks only that each is still over its limit).
-ALLOWED: dict[str, int] = {
-    "qagen/release/card.py": 443,
-}
+ALLOWED: dict[str, int] = {}
 
 
 def offenders(

@@ -48,6 +48,7 @@ from .card_rules import caps_phrase, rules_section
 from .card_sections import (
     ALFRED_BIBTEX,
     PAPER_BIBTEX,
+    audit_section,
     balance_section,
     examples_section,
     find_backends,
@@ -137,67 +138,6 @@ def example_rows(release: Path, manifest: dict, splits: list[str]) -> list[dict[
                 i = pc.index(sub.column("question_id"), pc.min(sub.column("question_id"))).as_py()
                 out[q] = {c: sub.column(c)[i].as_py() for c in cols}
     return [out[q] for q in SPECS if q in out]
-
-
-def _audit_section(audit: dict[str, Any] | None) -> str:
-    from .audit import audit_markdown
-
-    if audit is None:
-        return "_`audit.json` is not in this release yet (`qagen audit RELEASE --write-card` adds it)._"
-    verdict = (
-        "Every yes/no type stays at or under 0.55 and every either/or type at or under 0.60 on both "
-        "validation splits."
-        if not audit["missed"]
-        else "Some types miss their target; the notes under the table say why."
-    )
-    return (
-        "How far can a model get without the episode: from the question text alone, or from the question "
-        "and *where* the episode happened? Four text-only baselines are fitted on `train` and scored on the "
-        "validation splits: the answer prior of the type, the majority answer of the exact question string, "
-        "a TF-IDF word 1-2-gram logistic regression (yes/no: to the answer; either/or: to the answer's "
-        "position), and, for either/or, the option more often an answer in train. Four context baselines, "
-        "fitted on the same train rows, also know the room type and the scene (the second table). The "
-        "paper's "
-        "corpus let a model without vision reach about 0.63 on object yes/no and about 0.5 on action *just "
-        "before*. " + verdict + " " + _context_verdict(audit) + _panels_verdict(audit) + "\n\n"
-        + audit_markdown(audit)
-    )
-
-
-def _panels_verdict(audit: dict[str, Any]) -> str:
-    """The metadata and memory panels' verdict (an audit made before them has none)."""
-    if "verdicts" not in audit:
-        return ""
-    over = [v for v in audit["verdicts"] if v["must_hold"] and not v["ok"]]
-    if not over:
-        return (" Every baseline a model's inputs allow (text, the columns beside the question a model may "
-                "read, room memory and, where it must hold, scene memory) meets its target.")
-    return (f" {len(over)} baselines a model's inputs allow miss their target (listed under the memory "
-            "panel); the audit fails on them.")
-
-
-def _context_verdict(audit: dict[str, Any]) -> str:
-    t = audit["context_targets"]
-    missed = audit.get("context_missed", [])
-    room = (
-        f"Every room-type baseline stays at or under {t['yes_no']:.2f} (yes/no) and {t['either_or']:.2f} "
-        "(either/or) on both validation splits"
-        if not missed
-        else "Room-type baselines over their target: "
-        + ", ".join(f"`{m['qtype']}` on `{m['split']}` ({m['best']:.3f})" for m in missed)
-    )
-    split, target = t["scene"]["split"], t["scene"]["target"]
-    over = [
-        f"`{q}` ({e['splits'][split]['context']['accuracy']['scene_majority']:.3f})"
-        for q, e in sorted(audit["qtypes"].items())
-        if e["splits"].get(split, {}).get("context", {}).get("scene_meets_target") is False
-    ]
-    scene = (
-        f"the scene baseline on `{split}` stays at or under {target:.2f} on every type"
-        if not over
-        else f"the scene baseline on `{split}` is over {target:.2f} on " + ", ".join(over)
-    )
-    return f"{room}; {scene}."
 
 
 def _optional(release: Path, name: str) -> dict[str, Any] | None:
@@ -416,7 +356,7 @@ def render_card(release: str | os.PathLike) -> str:
         "",
         "## Leakage audit",
         "",
-        _audit_section(_optional(release, "audit.json")),
+        audit_section(_optional(release, "audit.json")),
         "",
         *_closing(manifest, rules),
     ]
