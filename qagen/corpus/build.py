@@ -11,17 +11,16 @@ output is a pure function of the inputs and the seed, so a rebuild is byte-ident
 
 from __future__ import annotations
 
-import functools
-import gc
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 from msgspec import UNSET
 
 from qagen.plumbing.errors import UsageError
 from qagen.plumbing.executor import EXECUTORS
 from qagen.plumbing.fileio import read_json, write_json
+from qagen.plumbing.nogc import without_cyclic_gc
 from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE
 from qagen.plumbing.schema import OOD_QTYPES, OOD_SPLIT, SCHEMA_VERSION
@@ -58,29 +57,7 @@ from .shards import (
 )
 from .visibility import STATES, replay_backends
 
-T = TypeVar("T")
 PRIORS_FILE = "priors.json"
-
-
-def _without_cyclic_gc(fn: Callable[..., T]) -> Callable[..., T]:
-    """Run ``fn`` with the cyclic garbage collector off, and on again once its frame (and the
-    episodes it loaded, freed by reference counting) is gone. A build holds millions of small
-    long-lived objects and makes few reference cycles: measured, with the collector on the same
-    build took 1.9x as long (it rescans them over and over, and in a forked worker its scans
-    copy every inherited page), and switched on while they are alive its first pass alone takes
-    seconds."""
-
-    @functools.wraps(fn)
-    def run(*args: Any, **kwargs: Any) -> T:
-        was = gc.isenabled()
-        gc.disable()
-        try:
-            return fn(*args, **kwargs)
-        finally:
-            if was:
-                gc.enable()
-
-    return run
 
 
 class BuildError(RuntimeError):
@@ -88,7 +65,7 @@ class BuildError(RuntimeError):
     message says what happened."""
 
 
-@_without_cyclic_gc
+@without_cyclic_gc
 def build(
     replay: str | Path,
     out: str | Path,

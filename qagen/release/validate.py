@@ -30,6 +30,7 @@ import pyarrow.parquet as pq
 
 from qagen.plumbing.errors import CorruptFile, DataError
 from qagen.plumbing.jsonschemas import load_schema
+from qagen.plumbing.nogc import without_cyclic_gc
 from qagen.plumbing.qtypes import names
 from qagen.plumbing.releases import cap_of, named_configs, release_rules, sum_problems
 from qagen.plumbing.schema import ANNOTATIONS_DIR, EVIDENCE_COLUMN, OOD_SPLIT, stored_columns
@@ -165,6 +166,7 @@ def _check_table(t: pa.Table, manifest: dict, rules: dict[str, Any], report: Rep
 
 
 @with_release_types
+@without_cyclic_gc
 def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = None, *,
              check_sums: bool = True) -> Report:
     """Check the release folder ``path`` (see the module doc). ``check_sums`` False: leave its files

@@ -31,6 +31,7 @@ from qagen.corpus.rows import row_dict, sort_by_question_id
 from qagen.corpus.rules import build_rules
 from qagen.corpus.shards import write_split
 from qagen.plumbing.fileio import write_json
+from qagen.plumbing.nogc import without_cyclic_gc
 from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE, record_config
 from qagen.plumbing.schema import QA_ARROW_SCHEMA, SCHEMA_VERSION
@@ -84,6 +85,7 @@ def split_rows(replay: Path, split: str, priors: Priors, seed: int, progress: bo
     return table, se, skip_counts(why)
 
 
+@without_cyclic_gc
 def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, splits=SPLITS, seed: int = 0,
                    progress: bool = False, force: bool = False, source: Any = False) -> dict[str, Any]:
     """Write ``<out>/extended/`` from the replay folder and a release's ``priors.json`` (the room

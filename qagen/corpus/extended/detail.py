@@ -55,16 +55,26 @@ class EpisodeDetail:
         """Every instance of type ``t`` the replay knows of, sorted."""
         return self._by_type.get(t, [])
 
+    @cached_property
+    def _type_firsts(self) -> tuple[dict[str, int], dict[str, int]]:
+        """Per type its first state seen and first state near, every type at once: the types'
+        questions ask them of every plan step."""
+        seen, near = {}, {}
+        for t, ids in self._by_type.items():
+            seen[t] = min((self.first_seen[i] for i in ids if i in self.first_seen), default=NEVER)
+            if t in self.unplaced or any(i not in self.placed and i not in self.first_near for i in ids):
+                near[t] = 0
+            else:
+                near[t] = min((self.first_near[i] for i in ids if i in self.first_near), default=NEVER)
+        return seen, near
+
     def type_first_seen(self, t: str) -> int:
-        return min((self.first_seen[i] for i in self.instances(t) if i in self.first_seen), default=NEVER)
+        return self._type_firsts[0].get(t, NEVER)
 
     def type_first_near(self, t: str) -> int:
         """The first state an instance of ``t`` is near or in the view; 0 where some instance has
         no known position (it may have been in view from the start)."""
-        ids = self.instances(t)
-        if t in self.unplaced or any(i not in self.placed and i not in self.first_near for i in ids):
-            return 0
-        return min((self.first_near[i] for i in ids if i in self.first_near), default=NEVER)
+        return self._type_firsts[1].get(t, 0 if t in self.unplaced else NEVER)
 
     def count_seen(self, t: str) -> int | None:
         """How many instances of ``t`` were surely seen, where every instance is sure (seen, or

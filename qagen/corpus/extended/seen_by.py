@@ -71,25 +71,27 @@ def seen_by_units(ctx: Context) -> list[Unit]:
     types = sorted(t for t in set(ctx.priors.object_universe) | ctx.visibility.scene
                    if not t.endswith(_STATE_SUFFIXES))
     everything = set(types) | ctx.visibility.scene | ctx.visibility.seen  # what may confuse a "no"
-    by: dict[str, list[Unit]] = {"yes": [], "no": []}
+    firsts = {t: d.type_first_seen(t) for t in everything}
+    by: dict[str, list[tuple[str, Any]]] = {"yes": [], "no": []}  # (type, step): a unit, made once kept
     for j, s in enumerate(f.steps):
         k0 = d.step_start(s.high_idx)
         if j == 0 or not f.unique_step(j) or not 0 < k0 < len(d.high_idx):
             continue
-        before = seen_before(d, everything, k0)
+        before = frozenset(t for t in everything if firsts[t] < k0)
         for t in types:
             if _named(t, s.text):
                 continue
             a = answer(d, before, t, k0)
             if a is not None:
-                q = question(t, s.text)
-                by[a].append(Unit((scene, q), a, (ctx.qa(q, a, (), (t,), s.high_idx),)))
+                by[a].append((t, s))
     if not by["yes"] or not by["no"]:
         raise NoQuestion("no step named once with a type surely seen and one surely unseen before it")
     out = []
     for a in ("yes", "no"):
-        us = by[a]
-        out += [us[i] for i in sorted(ctx.rng.permutation(len(us))[:PER_EPISODE].tolist())]
+        for i in sorted(ctx.rng.permutation(len(by[a]))[:PER_EPISODE].tolist()):
+            t, s = by[a][i]
+            q = question(t, s.text)
+            out.append(Unit((scene, q), a, (ctx.qa(q, a, (), (t,), s.high_idx),)))
     return out
 
 
