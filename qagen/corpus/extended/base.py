@@ -23,6 +23,7 @@ import numpy as np
 
 from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, Context
+from qagen.plumbing.templates import Template
 
 
 class Unit(NamedTuple):
@@ -38,6 +39,9 @@ class ExtendedType:
     record: QType  # the type's record, generator (every sure candidate, unbalanced) and check
     units: Callable[[Context], list[Unit]]
     classes: tuple[str, ...] | None  # the answer classes balanced per key; None: open answers, each key's own
+    # the words of its questions: its generator writes each question with one of them, and its
+    # check reads the question back with the same one
+    templates: tuple[Template, ...]
 
     @property
     def name(self) -> str:

@@ -18,16 +18,19 @@ from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, CheckContext, Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.plumbing.qtypes import OWN_CAP, QTypeSpec
+from qagen.plumbing.templates import Template
 from qagen.plumbing.text import plural_words
 
 from .base import ExtendedType, Unit, flat
 
 ANSWERS = ("0", "1", "2", "3")
 _STATE_SUFFIXES = ("Sliced", "Cracked")
+# The type's question, the object type's plural in ``things``.
+QUESTION = Template("how many {things} did you see?")
 
 
 def question(t: str) -> str:
-    return f"how many {plural_words(t)} did you see?"
+    return QUESTION.text(things=plural_words(t))
 
 
 def countable(ctx_types, facts) -> list[str]:
@@ -69,5 +72,5 @@ COUNT = ExtendedType(
     QType(QTypeSpec("count", "object", "count", objects=1, most=OWN_CAP, evidence="seen"),
           flat(count_units), check_count,
           evidence=evidence_count),
-    count_units, ANSWERS)
+    count_units, ANSWERS, (QUESTION,))
 RECORDS = (COUNT,)

@@ -17,13 +17,13 @@ showed it). The answer is that object's type with its article.
 
 from __future__ import annotations
 
-import re
 from typing import Any, NamedTuple
 
 from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, CheckContext, Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.plumbing.qtypes import OWN_CAP, QTypeSpec
+from qagen.plumbing.templates import Template
 from qagen.plumbing.text import object_type, object_words, step_text, with_article, words_of_type
 
 from .base import ExtendedType, Unit, flat
@@ -35,8 +35,9 @@ CHANGES = {
     "clean": ("CleanObject", ("sinkbasin", "sink", "bathtubbasin", "bathtub")),
     "slice": ("SliceObject", ()),
 }
-_STATE = re.compile(r"^did you (heat|cool|clean|slice) the (.+)\?$")
-_TAKE = re.compile(r"^what did you take out of the (.+)\?$")
+# The two types' questions: written by the generators, read back by the checks.
+STATE = Template("did you {verb} the {object}?", {"verb": tuple(CHANGES)})
+TAKE = Template("what did you take out of the {container}?")
 
 
 def handled(facts) -> list[str]:
@@ -71,7 +72,7 @@ def state_units(ctx: Context) -> list[Unit]:
             c = changed(f, verb, obj, known)
             if c is None:
                 continue
-            q = f"did you {verb} the {object_words(obj, known)}?"
+            q = STATE.text(verb=verb, object=object_words(obj, known))
             a = "no" if c is False else "yes"
             qa = ctx.qa(q, a, high_idx=-1 if c is False else c)
             out.append(Unit((room, q), a, (qa,)))
@@ -81,14 +82,14 @@ def state_units(ctx: Context) -> list[Unit]:
 
 
 def check_state(r: dict[str, Any], c: CheckContext) -> str | None:
-    m = _STATE.match(r["question"])
-    if not m:
+    p = STATE.parse(r["question"])
+    if p is None:
         return "question is not 'did you <verb> the <object>?'"
     known = c.visibility.known_types
-    objs = [o for o in handled(c.facts) if object_words(o, known) == m[2]]
+    objs = [o for o in handled(c.facts) if object_words(o, known) == p["object"]]
     if len(objs) != 1:
         return "the object is not one the robot picked up"
-    got = changed(c.facts, m[1], objs[0], known)
+    got = changed(c.facts, p["verb"], objs[0], known)
     if got is None:
         return "whether the object changed is not sure"
     want = "no" if got is False else "yes"
@@ -151,7 +152,7 @@ def take_out_units(ctx: Context) -> list[Unit]:
     for ctype, got in sorted(found.items()):
         t = _one_answer(got)
         if t is not None:
-            q = f"what did you take out of the {words_of_type(ctype)}?"
+            q = TAKE.text(container=words_of_type(ctype))
             qa = ctx.qa(q, with_article(words_of_type(t)), (), (t,), min(got.steps))
             out.append(Unit((room, q), qa.answer, (qa,)))
     if not out:
@@ -160,12 +161,12 @@ def take_out_units(ctx: Context) -> list[Unit]:
 
 
 def check_take_out(r: dict[str, Any], c: CheckContext) -> str | None:
-    m = _TAKE.match(r["question"])
-    if not m:
+    p = TAKE.parse(r["question"])
+    if p is None:
         return "question is not 'what did you take out of the <container>?'"
-    hits = [v for ct, v in taken_out(c.facts.episode, c.detail).items() if words_of_type(ct) == m[1]]
+    hits = [v for ct, v in taken_out(c.facts.episode, c.detail).items() if words_of_type(ct) == p["container"]]
     if len(hits) == 1 and len(hits[0].objects) > 1:
-        return (f"{len(hits[0].objects)} objects came out of the {m[1]}: "
+        return (f"{len(hits[0].objects)} objects came out of the {p['container']}: "
                 f"{', '.join(sorted(hits[0].objects))}; the question has no one answer")
     t = _one_answer(hits[0]) if len(hits) == 1 else None
     if t is None:
@@ -192,10 +193,10 @@ OBJECT_STATE = ExtendedType(
                     evidence="named_step"),
           flat(state_units),
           check_state, evidence=evidence_state),
-    state_units, ("yes", "no"))
+    state_units, ("yes", "no"), (STATE,))
 TAKE_OUT = ExtendedType(
     QType(QTypeSpec("take_out", "action", "object", objects=1, step="always", most=OWN_CAP,
                     evidence="seen_in_step"),
           flat(take_out_units), check_take_out, evidence=evidence_take_out),
-    take_out_units, None)
+    take_out_units, None, (TAKE,))
 RECORDS = (OBJECT_STATE, TAKE_OUT)

@@ -20,30 +20,34 @@ from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, CheckContext, Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.plumbing.qtypes import OWN_CAP, QTypeSpec
+from qagen.plumbing.templates import Template
 from qagen.plumbing.text import past_step, step_of_past
 
 from .base import ExtendedType, Unit, flat
 
-BEFORE = "did you {} before you {}?"
-FIRST = "which did you do first, {} or {}?"
-_BEFORE = re.compile(r"^did you (.+) before you (.+)\?$")
-_FIRST = re.compile(r"^which did you do first, (.+) or (.+)\?$")
+# The two types' questions: written by the generators, read back by the checks and the evidence.
+BEFORE = Template("did you {first} before you {last}?")  # ``last`` in the past tense ("went to")
+FIRST = Template("which did you do first, {a} or {b}?")
 FORWARD, BACKWARD = "forward", "backward"  # the alphabetically first text was done first, or last
 
 
 def before(first: str, last: str) -> str:
     """"did you <first> before you <last>?", the second step in the past tense."""
-    return BEFORE.format(first, past_step(last))
+    return BEFORE.text(first=first, last=past_step(last))
+
+
+def before_steps(question: str) -> tuple[str, str] | None:
+    """The two step texts a "did you A before you B?" names, B in the present again (None for
+    another question)."""
+    p = BEFORE.parse(question)
+    last = step_of_past(p["last"]) if p is not None else None
+    return (p["first"], last) if p is not None and last is not None else None
 
 
 def _steps(question: str) -> tuple[str, str] | None:
     """The two step texts an order question names (None for another question)."""
-    m = _BEFORE.match(question)
-    if m is not None:
-        last = step_of_past(m[2])
-        return (m[1], last) if last is not None else None
-    m = _FIRST.match(question)
-    return (m[1], m[2]) if m is not None else None
+    p = FIRST.parse(question)
+    return before_steps(question) if p is None else (p["a"], p["b"])
 
 
 def _pairs(ctx: Context) -> list[tuple[str, str, bool]]:
@@ -98,7 +102,7 @@ def order_yes_no_units(ctx: Context) -> list[Unit]:
 def order_either_or_units(ctx: Context) -> list[Unit]:
     room = ctx.visibility.room
     return [Unit((room, x, y), FORWARD if x_first else BACKWARD,
-                 (ctx.qa(FIRST.format(x, y), x if x_first else y, (x, y)),))
+                 (ctx.qa(FIRST.text(a=x, b=y), x if x_first else y, (x, y)),))
             for x, y, x_first in _pairs(ctx)]
 
 
@@ -109,7 +113,7 @@ def _position(c: CheckContext, text: str) -> int | None:
 
 
 def check_order_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
-    texts = _steps(r["question"]) if _BEFORE.match(r["question"]) else None
+    texts = before_steps(r["question"])
     if texts is None or r["question"] != before(*texts):
         return "question is not 'did you A before you B?'"
     a, b = _position(c, texts[0]), _position(c, texts[1])
@@ -120,13 +124,13 @@ def check_order_yes_no(r: dict[str, Any], c: CheckContext) -> str | None:
 
 
 def check_order_either_or(r: dict[str, Any], c: CheckContext) -> str | None:
-    m = _FIRST.match(r["question"])
-    if not m or list(r["choices"]) != [m[1], m[2]]:
+    p = FIRST.parse(r["question"])
+    if p is None or list(r["choices"]) != [p["a"], p["b"]]:
         return "question is not 'which did you do first, A or B?' over its choices"
-    a, b = _position(c, m[1]), _position(c, m[2])
+    a, b = _position(c, p["a"]), _position(c, p["b"])
     if a is None or b is None:
         return "a step the question names is not named once in the plan"
-    want = m[1] if a < b else m[2]
+    want = p["a"] if a < b else p["b"]
     return None if r["answer"] == want else f"answer should be {want!r}"
 
 
@@ -146,10 +150,10 @@ ORDER_YES_NO = ExtendedType(
     QType(QTypeSpec("order_yes_no", "temporal", "yes_no", most=OWN_CAP, evidence="two_steps"),
           flat(order_yes_no_units),
           check_order_yes_no, evidence=evidence_order),
-    order_yes_no_units, (FORWARD, BACKWARD))
+    order_yes_no_units, (FORWARD, BACKWARD), (BEFORE,))
 ORDER_EITHER_OR = ExtendedType(
     QType(QTypeSpec("order_either_or", "temporal", "either_or", most=OWN_CAP, evidence="two_steps"),
           flat(order_either_or_units),
           check_order_either_or, evidence=evidence_order),
-    order_either_or_units, (FORWARD, BACKWARD))
+    order_either_or_units, (FORWARD, BACKWARD), (FIRST,))
 RECORDS = (ORDER_YES_NO, ORDER_EITHER_OR)

@@ -15,7 +15,6 @@ scene has it" right on 0.68 of valid_seen).
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 from qagen.corpus.confusable import base_type, confusable_with
@@ -23,11 +22,13 @@ from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, CheckContext, Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.plumbing.qtypes import OWN_CAP, QTypeSpec
+from qagen.plumbing.templates import Template
 from qagen.plumbing.text import past_step, with_article, words_of_type
 
 from .base import ExtendedType, Unit, flat
 
-_SEEN = re.compile(r"^had you seen (?:a|an) (.+) before you (.+)\?$")
+# The type's question: ``thing`` with its article, ``step`` in the past tense ("went to the sink").
+QUESTION = Template("had you seen {thing} before you {step}?")
 _STATE_SUFFIXES = ("Sliced", "Cracked")
 # Candidates an episode offers before the split is balanced, at most, per answer: an episode has
 # some 50 types times 8 steps, and the balance keeps only questions other episodes answer the
@@ -36,7 +37,7 @@ PER_EPISODE = 200
 
 
 def question(t: str, step: str) -> str:
-    return f"had you seen {with_article(words_of_type(t))} before you {past_step(step)}?"
+    return QUESTION.text(thing=with_article(words_of_type(t)), step=past_step(step))
 
 
 def _named(t: str, step: str) -> bool:
@@ -121,5 +122,5 @@ SEEN_BY = ExtendedType(
     QType(QTypeSpec("seen_by", "temporal", "yes_no", objects=1, step="always", most=OWN_CAP,
                     evidence="seen_before_step"),
           flat(seen_by_units), check_seen_by, evidence=evidence_seen_by),
-    seen_by_units, ("yes", "no"))
+    seen_by_units, ("yes", "no"), (QUESTION,))
 RECORDS = (SEEN_BY,)
