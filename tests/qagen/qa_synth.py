@@ -2,10 +2,11 @@
 
 ``write_replay(dir)`` writes ``episodes/``, ``states/`` and ``scenes/`` tables for three
 splits of small kitchen, bathroom and bedroom episodes (scenes numbered by room as AI2-THOR's
-are), in the layouts ``qagen.sources.ingest`` and the replay stage write, so ``qagen.build`` runs on
-them as on the real thing. As in a calibrated replay, each episode has types that came near
-the view without being visible (``near_objects``) and types without a known position
-(``unplaced_types``); the rest of its scene was surely never seen.
+are; with ``opens`` the robot opens and shuts the fridges, cabinets, drawers and microwaves it
+takes from or puts into), in the layouts ``qagen.sources.ingest`` and the replay stage write, so
+``qagen.build`` runs on them as on the real thing. As in a calibrated replay, each episode has
+types that came near the view without being visible (``near_objects``) and types without a
+known position (``unplaced_types``); the rest of its scene was surely never seen.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ RECEPS = {
     "bathroom": ["CounterTop", "Toilet", "BathtubBasin", "SinkBasin", "TowelHolder"],
     "bedroom": ["Desk", "Dresser", "Shelf", "SideTable", "Bed", "TVStand"],
 }
+# The receptacles with a door: with ``opens``, the robot opens one before it reaches in and shuts it after.
+DOORS = {"Fridge", "Cabinet", "Drawer", "Microwave"}
 FLOOR = {"kitchen": 1, "bathroom": 401, "bedroom": 301}  # two scenes per room type
 # Statics the fallback replay lists without a position: never a negative in their own scene.
 UNPLACED = {"Cabinet", "Sink", "Mirror", "Shelf"}
@@ -57,21 +60,33 @@ def _step(idx, action, args, planner=None):
     return {"discrete_action": {"action": action, "args": args}, "high_idx": idx, "planner_action": pa_}
 
 
-def make_traj(i: int, split: str, rng: np.random.Generator) -> dict:
+def _behind_door(rec: str, i: int, h: int, acts: list, opens: bool) -> list:
+    """``acts`` at receptacle ``rec``, opened before them and closed after where it has a door
+    (and ``opens``: the expert's OpenObject and CloseObject, as ALFRED records them)."""
+    if not opens or rec not in DOORS:
+        return acts
+    return [("OpenObject", _oid(rec, i), None, h), *acts, ("CloseObject", _oid(rec, i), None, h)]
+
+
+def make_traj(i: int, split: str, rng: np.random.Generator, opens: bool = False) -> dict:
     room = ["kitchen", "bathroom", "bedroom"][i % 3]
     obj = str(rng.choice(MOVABLE[room]))
     src, dst = (str(x) for x in rng.choice(RECEPS[room], size=2, replace=False))
     heatable = ("Apple", "Bread", "Egg", "Potato", "Tomato", "Mug", "Cup")
     heat = room == "kitchen" and i % 2 == 0 and obj in heatable
     steps = [("GotoLocation", [src.lower()]), ("PickupObject", [obj.lower()])]
-    lows = [("MoveAhead", None, None, 0), ("PickupObject", _oid(obj, i), None, 1)]
+    lows = [("MoveAhead", None, None, 0), *_behind_door(src, i, 1, [("PickupObject", _oid(obj, i), None, 1)],
+                                                         opens)]
     if heat:
         steps += [("GotoLocation", ["microwave"]), ("HeatObject", [obj.lower()])]
-        lows += [("MoveAhead", None, None, 2), ("PutObject", _oid(obj, i), _oid("Microwave", i), 3),
-                 ("ToggleObjectOn", _oid("Microwave", i), None, 3), ("PickupObject", _oid(obj, i), None, 3)]
+        oven = _oid("Microwave", i)
+        lows += [("MoveAhead", None, None, 2), *_behind_door("Microwave", i, 3, [
+            ("PutObject", _oid(obj, i), oven, 3), ("ToggleObjectOn", oven, None, 3),
+            ("PickupObject", _oid(obj, i), None, 3)], opens)]
     steps += [("GotoLocation", [dst.lower()]), ("PutObject", [obj.lower(), dst.lower()])]
     n = len(steps)
-    lows += [("MoveAhead", None, None, n - 2), ("PutObject", _oid(obj, i), _oid(dst, i), n - 1)]
+    lows += [("MoveAhead", None, None, n - 2),
+             *_behind_door(dst, i, n - 1, [("PutObject", _oid(obj, i), _oid(dst, i), n - 1)], opens)]
     high = [_step(k, a, args) for k, (a, args) in enumerate(steps)] + [_step(n, "NoOp", [])]
     low = []
     for a, oid, rid, h in lows:
@@ -112,7 +127,7 @@ def make_traj(i: int, split: str, rng: np.random.Generator) -> dict:
     }, room, (obj, src, dst)
 
 
-def write_replay(root: Path, sizes: dict[str, int] | None = None, seed: int = 0) -> Path:
+def write_replay(root: Path, sizes: dict[str, int] | None = None, seed: int = 0, opens: bool = False) -> Path:
     sizes = sizes or {"train": 60, "valid_seen": 15, "valid_unseen": 15}
     root.mkdir(parents=True, exist_ok=True)
     for split, n in sizes.items():
@@ -120,7 +135,7 @@ def write_replay(root: Path, sizes: dict[str, int] | None = None, seed: int = 0)
         near_rng = np.random.default_rng([seed, len(split), n, 1])  # the draws above stay as they were
         rows, states, scenes = [], [], []
         for i in range(n):
-            traj, room, used = make_traj(i, split, rng)
+            traj, room, used = make_traj(i, split, rng, opens)
             tp = f"task-{i:03d}/{traj['task_id']}"
             ep = parse_episode(orjson.dumps(traj), split, tp, f"synthetic:{tp}")
             rows.append(IngestRow(ep.episode_id, split, tp, ep.scene, "ok", "", ep.source, ep.to_json()))

@@ -164,7 +164,8 @@ def check_take_out(r: dict[str, Any], c: CheckContext) -> str | None:
     p = TAKE.parse(r["question"])
     if p is None:
         return "question is not 'what did you take out of the <container>?'"
-    hits = [v for ct, v in taken_out(c.facts.episode, c.detail).items() if words_of_type(ct) == p["container"]]
+    out_of = taken_out(c.facts.episode, c.detail)
+    hits = [v for ct, v in out_of.items() if words_of_type(ct) == p["container"]]
     if len(hits) == 1 and len(hits[0].objects) > 1:
         return (f"{len(hits[0].objects)} objects came out of the {p['container']}: "
                 f"{', '.join(sorted(hits[0].objects))}; the question has no one answer")

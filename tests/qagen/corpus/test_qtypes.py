@@ -43,10 +43,13 @@ from ..shard_edit import edit_rows, reseal, split_table
 from . import toy_qtype as toy
 from .toy_qtype import PREFIX
 
+TOY = toy.RECORD.name  # the toy type's name, as its record writes it
+
 
 @pytest.fixture(scope="module")
 def replay(tmp_path_factory):
-    return write_replay(tmp_path_factory.mktemp("replay"))
+    # episodes that open fridges, cabinets, drawers and microwaves, for the toy type to ask about
+    return write_replay(tmp_path_factory.mktemp("replay"), opens=True)
 
 
 def test_table_attaches_a_generator_to_every_record():
@@ -76,21 +79,20 @@ def toy_release(replay, tmp_path):
     with registered(toy.RECORD):
         m = build(replay, tmp_path / "r", alfred=False, progress=False)
         yield tmp_path / "r", m
-    assert "last_step_yes_no" not in TABLE and "last_step_yes_no" not in SPECS
+    assert TOY not in TABLE and TOY not in SPECS
 
 
 def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
     out, m = toy_release
-    q = "last_step_yes_no"
+    q = TOY
     # asked after the shipped question types, before the summary prompts (its record's kind)
     questions = list(QUESTION_QTYPES) + [q]
     assert list(TABLE) == questions + list(SUMMARY_QTYPES)
     assert list(SPECS) == questions + list(SUMMARY_QTYPES) + list(names(ood=True))
     train = m["splits"]["train"]
     assert train["counts"][q] > 0
-    assert train["balance"][q]["yes"] == train["balance"][q]["no"]
-    priors = Priors.load(out / "priors.json")
-    assert all(q in r.step_weights for r in priors.rooms.values())  # its prior fit ran, per room type
+    assert train["balance"][q]["yes"] == train["balance"][q]["no"] > 0
+    assert train["skipped"][q]["nothing opened"] > 0  # the episodes that opened nothing say so
 
     # validate: its rows held to its record's rules (category, yes/no, its own cap) and their
     # answers re-derived by its own check
@@ -100,12 +102,15 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
     rows = table.filter(pc.equal(table.column("qtype"), q))
     assert set(rows.column("category").to_pylist()) == {"action"}
     assert report.checked["rederived_rows"] >= table.num_rows
-    i = rows.column("answer").to_pylist().index("no")
-    qid = rows.column("question_id")[i].as_py()
-    flipped = [r | {"answer": "yes"} if r["question_id"] == qid else r for r in table.to_pylist()]
+    answers, ids = rows.column("answer").to_pylist(), rows.column("question_id").to_pylist()
+    flip = {ids[answers.index(a)]: b for a, b in (("no", "yes"), ("yes", "no"))}  # one row each way
+    flipped = [r | {"answer": flip.get(r["question_id"], r["answer"])} for r in table.to_pylist()]
     bad = Report(str(out))
-    rederive(pa.Table.from_pylist(flipped, schema=table.schema), m, bad, replay=replay, priors=priors)
-    assert not bad.ok and any(qid in p and "last step" in p for p in bad.problems)
+    rederive(pa.Table.from_pylist(flipped, schema=table.schema), m, bad, replay=replay,
+             priors=Priors.load(out / "priors.json"))
+    for qid, wrong in flip.items():
+        right = "no" if wrong == "yes" else "yes"
+        assert any(qid in p and f"answer should be {right!r}" in p for p in bad.problems), bad.problems
 
     # audit: its baselines and target are those of a yes/no type
     result = audit(out)
@@ -131,8 +136,9 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
     assert "| ten question types |" in text  # the nine and the toy, as the row sums them
     assert "short and long summaries" in text and f"`{q}`" in text.split("One example row")[0]
 
-    # prompts --rule: every row of the type answered by the rule its record names ("yes"/"no");
-    # score: the predictions scored, the type's rows among them
+    # prompts --rule: every row of the type answered by the rule its record names, which reads the
+    # episode text's "open <type>" actions and so answers each right; score: the predictions
+    # scored, the type's rows among them
     prompts = out.parent / "valid_seen.jsonl"
     run = CliRunner().invoke(app, ["prompts", "--release", str(out), "--split", "valid_seen", "--out",
                                    str(prompts), "--rule", "--no-ood"])
@@ -141,7 +147,9 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
              .splitlines()]
     mine = [p for p in preds if f"/{q}/" in p["question_id"]]
     assert len(mine) == m["splits"]["valid_seen"]["counts"][q] > 0
-    assert {p["prediction"] for p in mine} <= {"yes", "no"} and any(p["prediction"] for p in mine)
+    valid = split_table(out, "valid_seen").to_pylist()
+    gold = {r["question_id"]: r["answer"] for r in valid if r["qtype"] == q}
+    assert {p["question_id"]: p["prediction"] for p in mine} == gold and set(gold.values()) == {"yes", "no"}
     run = CliRunner().invoke(app, ["score", str(prompts.with_name("valid_seen.predictions.jsonl")),
                                    "--release", str(out), "--json"])
     assert run.exit_code == 0, run.output
@@ -150,9 +158,9 @@ def test_a_new_type_is_one_module_and_one_record(replay, toy_release):
 
 def test_a_new_types_wrong_evidence_fails_validate(toy_release):
     out, _ = toy_release
-    q = "last_step_yes_no"
+    q = TOY
 
-    def shift(rows):  # a "yes" of the toy type (the last step): its states moved back by one
+    def shift(rows):  # a "yes" of the toy type (the step that opened it): its states moved back by one
         r = next(r for r in rows if r["qtype"] == q and r["answer"] == "yes")
         r["evidence_states"] = [k - 1 for k in r["evidence_states"]]
         return r["question_id"]
@@ -172,17 +180,17 @@ def _high_idx(out, qid) -> int:
 
 def test_rows_of_a_type_without_a_record_are_errors(toy_release):
     out, _ = toy_release
-    qtypes.unregister("last_step_yes_no")  # the release stays, its type's record goes
+    qtypes.unregister(TOY)  # the release stays, its type's record goes
     try:
         report = validate(out)
         assert not report.ok
-        assert any("counts: 'last_step_yes_no' is not one of" in p for p in report.problems)
-        with pytest.raises(AuditError, match="'last_step_yes_no' has no record"):
+        assert any(f"counts: '{TOY}' is not one of" in p for p in report.problems)
+        with pytest.raises(AuditError, match=f"'{TOY}' has no record"):
             audit(out)
         # stats still counts every row, the unknown type listed after the known ones
-        assert list(stats.counts(out)["train"])[-1] == "last_step_yes_no"
+        assert list(stats.counts(out)["train"])[-1] == TOY
         # the card cannot word a type without a record: it refuses, in one line, not leaves it out
-        with pytest.raises(DataError, match=r"rows of question type\(s\) last_step_yes_no without a record"):
+        with pytest.raises(DataError, match=rf"rows of question type\(s\) {TOY} without a record"):
             card.write_card(out)
     finally:
         qtypes.register(toy.RECORD)  # for the fixture's own unregistering
@@ -191,14 +199,14 @@ def test_rows_of_a_type_without_a_record_are_errors(toy_release):
 def test_a_worker_that_did_not_fork_registers_the_parents_types():
     with registered(toy.RECORD):
         work = pickle.loads(pickle.dumps({"qtypes": tuple(TABLE.values())}))  # as a spawned worker gets it
-    assert "last_step_yes_no" not in TABLE  # that worker imported qagen afresh: no toy type
+    assert TOY not in TABLE  # that worker imported qagen afresh: no toy type
     try:
         buildgen._init(work)
-        assert TABLE["last_step_yes_no"] == toy.RECORD and SPECS["last_step_yes_no"] == toy.RECORD.spec
+        assert TABLE[TOY] == toy.RECORD and SPECS[TOY] == toy.RECORD.spec
         assert list(TABLE)[:-1] == list(names(ood=False))[:-1]  # the shipped ones as they were
     finally:
         buildgen._init({})
-        qtypes.unregister("last_step_yes_no")
+        qtypes.unregister(TOY)
 
 
 # -- why a type asked nothing ---------------------------------------------------------------
@@ -235,7 +243,7 @@ def test_manifests_after_v1_carry_the_counts_v1_manifests_did_not(replay, tmp_pa
 
 def test_a_registered_type_leaves_the_shipped_types_rows_as_they_were(replay, toy_release, tmp_path):
     out, _ = toy_release
-    qtypes.unregister("last_step_yes_no")
+    qtypes.unregister(TOY)
     try:
         build(replay, tmp_path / "plain", alfred=False, progress=False)
     finally:
@@ -243,19 +251,19 @@ def test_a_registered_type_leaves_the_shipped_types_rows_as_they_were(replay, to
     for split in ("train", "valid_seen", "valid_unseen"):
         with_toy = split_table(out, split).to_pylist()
         without = split_table(tmp_path / "plain", split).to_pylist()
-        shipped = [r for r in with_toy if r["qtype"] != "last_step_yes_no"]
+        shipped = [r for r in with_toy if r["qtype"] != TOY]
         assert len(shipped) < len(with_toy) and shipped == without, split
 
 
 def test_category_reads_the_records_a_type_registered_later_included():
-    assert "last_step_yes_no" not in CATEGORY
+    assert TOY not in CATEGORY
     with registered(toy.RECORD):
-        assert CATEGORY["last_step_yes_no"] == "action" and len(CATEGORY) == len(SPECS)
-    assert "last_step_yes_no" not in CATEGORY and dict(CATEGORY) == {q: s.category for q, s in SPECS.items()}
+        assert CATEGORY[TOY] == "action" and len(CATEGORY) == len(SPECS)
+    assert TOY not in CATEGORY and dict(CATEGORY) == {q: s.category for q, s in SPECS.items()}
 
 
 def test_a_type_that_writes_evidence_without_a_rule_is_refused():
     no_rule = dataclasses.replace(toy.RECORD, spec=dataclasses.replace(toy.RECORD.spec, evidence=None))
     with pytest.raises(ValueError, match="names no rule"):
         qtypes.register(no_rule)
-    assert "last_step_yes_no" not in TABLE and "last_step_yes_no" not in SPECS
+    assert TOY not in TABLE and TOY not in SPECS
