@@ -19,6 +19,7 @@ def validate(
                                            "as --source alfred:PATH"),
     replay: Path = typer.Option(None, help="replay folder the release was built from, to re-derive answers"),
     as_json: bool = typer.Option(False, "--json", help="print the report as JSON"),
+    workers: int = typer.Option(None, min=1, help="processes re-deriving answers (default: one per core)"),
 ) -> None:
     """Check the manifest, every shard and every row; with the sources, re-derive every answer.
 
@@ -46,7 +47,7 @@ def validate(
     where = source_path(chosen)
     if where is not None and not where.exists():
         raise DataError(f"{'--alfred' if alfred is not None else '--source'} {where}: no such file or folder")
-    report = run_validate(path, alfred=chosen, replay=replay)
+    report = run_validate(path, alfred=chosen, replay=replay, workers=workers)
     typer.echo(json.dumps(report.to_json(), indent=2) if as_json else report.text())
     if not report.ok:
         raise typer.Exit(1)

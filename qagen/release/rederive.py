@@ -9,18 +9,23 @@ its sampling: each row is checked on its own by its qtype's check in
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable, Iterator
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from qagen.corpus.load import SplitEpisodes, load_split
 from qagen.corpus.priors import Priors
-from qagen.corpus.qtypes import TABLE
+from qagen.corpus.qtypes import TABLE, register
 from qagen.corpus.questions import CheckContext, type_phrase
 from qagen.corpus.questions.actions import names_step
 from qagen.corpus.questions.base import EvidenceContext, qa_of_row
 from qagen.corpus.visibility import EpisodeStates
+from qagen.plumbing.executor import map_items
 from qagen.plumbing.schema import OOD_SPLIT
 from qagen.sources.ingest import ingest
 from qagen.sources.registry import open_source
@@ -47,15 +52,41 @@ def split_sentences(se: SplitEpisodes) -> dict[int, dict[str, tuple[set[str], se
     return out
 
 
-def _details(replay: Path, split: str, rows: list[dict[str, Any]]):
+def _details(replay: Path, split: str, table: pa.Table):
     """The split's per-state replay record where one of its rows is of an extended type (whose
     checks read it), else None."""
     from qagen.corpus.extended import NAMES
     from qagen.corpus.extended.detail import load_details
 
-    if not any(r["split"] == split and r["qtype"] in NAMES for r in rows):
+    mine = pc.equal(table.column("split"), split)
+    if not pc.any(pc.and_(mine, pc.is_in(table.column("qtype"), pa.array(sorted(NAMES))))).as_py():
         return None
-    return load_details(replay, split)
+    return _loaded(("details", replay, split), lambda: load_details(replay, split))
+
+
+# What one validate run has loaded, per replay folder and split: the release's configs re-derive
+# from the same replay, and loading a split is most of a config's check.
+_LOADED: ContextVar[dict | None] = ContextVar("qagen_rederive_loaded", default=None)
+
+
+@contextlib.contextmanager
+def shared_loads() -> Iterator[None]:
+    """Within the block, a split loaded once for every re-derivation (the outermost block owns it)."""
+    token = _LOADED.set({}) if _LOADED.get() is None else None
+    try:
+        yield
+    finally:
+        if token is not None:
+            _LOADED.reset(token)
+
+
+def _loaded(key: tuple, load: Callable[[], Any]) -> Any:
+    cache = _LOADED.get()
+    if cache is None:
+        return load()
+    if key not in cache:
+        cache[key] = load()
+    return cache[key]
 
 
 def check_row(r: dict[str, Any], c: CheckContext) -> str | None:
@@ -88,18 +119,60 @@ def check_evidence(r: dict[str, Any], facts, states: EpisodeStates) -> str | Non
     return None
 
 
+_work: dict[str, Any] = {}  # in a worker: the table and each split's loaded episodes (set by _init)
+CHUNK = 16384  # rows per task: ~40 tasks for the full nine types, enough to balance two workers
+
+
+def _init(work: dict[str, Any]) -> None:
+    global _work
+    _work = work
+    for qt in work.get("qtypes", ()):  # known to a worker that did not fork from the parent (Ray's)
+        if qt.name not in TABLE:
+            register(qt)
+
+
+def check_chunk(item: tuple[str, int, int]) -> tuple[list[str], set[str], int]:
+    """The problems of the split's rows ``lo:hi`` (in row order), the episodes they ask of and
+    how many rows there were."""
+    split, lo, hi = item
+    w, sp = _work, _work["splits"][split]
+    usable, details, priors = sp["usable"], sp["details"], w["priors"]
+    rows = w["table"].take(sp["rows"][lo:hi]).to_pylist()
+    problems, with_rows = [], set()
+    for r in rows:
+        u = usable.get(r["episode_id"])
+        if u is None:
+            problems.append(f"{r['question_id']}: episode not usable in the sources")
+            continue
+        with_rows.add(r["episode_id"])
+        if r["task_path"] != u.episode.task_path:
+            problems.append(f"{r['question_id']}: task_path differs from the episode's")
+        room = u.visibility.room
+        c = CheckContext(u.facts, u.visibility, priors.room(room), sp["sentences"].get(room, {}),
+                         details.get(r["episode_id"]) if details is not None else None)
+        why = check_row(r, c)
+        if why is None and w["with_evidence"]:
+            why = check_evidence(r, u.facts, sp["states"][r["episode_id"]])
+        if why:
+            problems.append(f"{r['question_id']}: {why}")
+    return problems, with_rows, len(rows)
+
+
 def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
-             replay: str | Path | None = None, priors: Priors | None = None) -> None:
+             replay: str | Path | None = None, priors: Priors | None = None, workers: int | None = None,
+             executor: str = "local") -> None:
     """Check every row of ``table`` against its episode. ``priors``: the release's
     ``priors.json`` (per room type, the object types negatives may come from). ``alfred``: the
     episode source the release was built from (``qagen.sources.registry.open_source``), to
-    ingest again first; None: the replay folder's episodes as they are."""
+    ingest again first; None: the replay folder's episodes as they are. The rows are checked in
+    chunks on the executor's ``workers``; the report is the same for any number of them."""
     if replay is None:
         report.add("re-deriving answers needs --replay (the replay folder the release was built from)")
         return
     if priors is None:
         report.add("re-deriving answers needs the release's priors")
         return
+    replay = Path(replay)
     splits = sorted(set(table.column("split").to_pylist()) - {OOD_SPLIT})
     if alfred is not None:
         src = open_source(alfred)
@@ -109,40 +182,41 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
             if k in sums and sums[k] != v:
                 report.add(f"{src.name} input {k} differs from the one the release was built from")
     with_evidence = "evidence_states" in table.column_names
-    rows = table.select(COLUMNS + (["evidence_states"] if with_evidence else [])).to_pylist()
     excluded = {(e["split"], e["task_path"]) for e in manifest["excluded"]}
+    work: dict[str, Any] = {"table": table.select(COLUMNS + (["evidence_states"] if with_evidence else [])),
+                            "priors": priors, "with_evidence": with_evidence, "splits": {},
+                            "qtypes": tuple(TABLE.values())}
+    items = []
+    for split in splits:
+        se = _loaded(("split", replay, split), lambda split=split: load_split(replay, split))
+        rows = pc.indices_nonzero(pc.equal(table.column("split"), split))
+        work["splits"][split] = {
+            "usable": {u.episode.episode_id: u for u in se.usable}, "states": se.states, "rows": rows,
+            "sentences": _loaded(("sentences", replay, split), lambda se=se: split_sentences(se)),
+            "details": _details(replay, split, table), "se": se}
+        items += [(split, lo, min(lo + CHUNK, len(rows))) for lo in range(0, len(rows), CHUNK)]
+    try:
+        done = map_items(check_chunk, items, workers=workers, executor=executor, desc="re-derive",
+                         progress=False, chunksize=1, count=lambda it: it[2] - it[1], unit="rows",
+                         initializer=_init, initargs=(work,))
+    finally:
+        _init({})  # an in-process run leaves nothing behind
     n = 0
     for split in splits:
-        se = load_split(Path(replay), split)
-        usable = {u.episode.episode_id: u for u in se.usable}
-        sentences = split_sentences(se)
-        details = _details(Path(replay), split, rows)
-        for miss in sorted({(e["split"], e["task_path"]) for e in se.excluded} - excluded)[:5]:
+        sp = work["splits"][split]
+        for miss in sorted({(e["split"], e["task_path"]) for e in sp["se"].excluded} - excluded)[:5]:
             report.add(f"{split}: {miss[1]} is unusable but the manifest does not list it")
         with_rows = set()
-        for r in rows:
-            if r["split"] != split:
-                continue
-            n += 1
-            u = usable.get(r["episode_id"])
-            if u is None:
-                report.add(f"{r['question_id']}: episode not usable in the sources")
-                continue
-            with_rows.add(r["episode_id"])
-            if r["task_path"] != u.episode.task_path:
-                report.add(f"{r['question_id']}: task_path differs from the episode's")
-            room = u.visibility.room
-            c = CheckContext(u.facts, u.visibility, priors.room(room), sentences.get(room, {}),
-                             details.get(r["episode_id"]) if details is not None else None)
-            why = check_row(r, c)
-            if why is None and with_evidence:
-                why = check_evidence(r, u.facts, se.states[r["episode_id"]])
-            if why:
-                report.add(f"{r['question_id']}: {why}")
+        for (s, _, _), (problems, eps, rows) in zip(items, done, strict=True):
+            if s == split:
+                for p in problems:
+                    report.add(p)
+                with_rows |= eps
+                n += rows
         # the extended config asks only where the evidence makes an answer sure: not every episode
-        for eid in sorted(set(usable) - with_rows)[:5] if manifest.get("config") is None else ():
+        for eid in sorted(set(sp["usable"]) - with_rows)[:5] if manifest.get("config") is None else ():
             report.add(f"{split}: usable episode {eid} has no questions and is not listed as excluded")
     report.checked["rederived_rows"] = n
 
 
-__all__ = ["check_evidence", "check_row", "rederive", "split_sentences"]
+__all__ = ["check_chunk", "check_evidence", "check_row", "rederive", "shared_loads", "split_sentences"]

@@ -168,10 +168,18 @@ def _check_table(t: pa.Table, manifest: dict, rules: dict[str, Any], report: Rep
 @with_release_types
 @without_cyclic_gc
 def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = None, *,
-             check_sums: bool = True) -> Report:
+             check_sums: bool = True, workers: int | None = None) -> Report:
     """Check the release folder ``path`` (see the module doc). ``check_sums`` False: leave its files
-    against ``SHA256SUMS`` to the caller (the release a config folder sits in checks them)."""
-    root = Path(path)
+    against ``SHA256SUMS`` to the caller (the release a config folder sits in checks them).
+    ``workers``: the processes re-deriving the answers (None: one per core)."""
+    from .rederive import shared_loads
+
+    with shared_loads():  # the configs re-derive from the same replay: each split loaded once
+        return _validate(Path(path), alfred, replay, check_sums, workers)
+
+
+def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bool,
+              workers: int | None) -> Report:
     report = Report(str(root))
     manifest = _manifest(root, report)
     if manifest is None:
@@ -214,9 +222,10 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
 
         from .rederive import rederive
 
-        rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp))
+        rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp),
+                 workers=workers)
     for name, entry in sorted(named_configs(manifest).items()):
-        _validate_config(root, name, entry, replay, report)
+        _validate_config(root, name, entry, replay, report, workers)
     return report
 
 
@@ -307,7 +316,7 @@ def _priors(root: Path, manifest: dict, report: Report) -> Path | None:
 
 
 def _validate_config(root: Path, name: str, entry: dict[str, str], replay: str | Path | None,
-                     report: Report) -> None:
+                     report: Report, workers: int | None = None) -> None:
     """A config the release carries: its manifest as named, then the folder as a release (re-derived
     from ``replay`` where given: the release's own re-derivation has ingested the sources already)."""
     p = _safe(root, entry["path"])
@@ -316,7 +325,8 @@ def _validate_config(root: Path, name: str, entry: dict[str, str], replay: str |
         return
     if hashlib.sha256(p.read_bytes()).hexdigest() != entry["sha256"]:
         report.add(f"{entry['path']}: sha256 differs from the one manifest.json names (configs/{name})")
-    sub = validate(p.parent, replay=replay, check_sums=False)  # the release's own check covers its files
+    # the release's own check covers its files
+    sub = validate(p.parent, replay=replay, check_sums=False, workers=workers)
     for problem in sub.problems:
         report.add(f"{name}: {problem}")
     report.n_problems += sub.n_problems - len(sub.problems)
