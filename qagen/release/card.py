@@ -1,15 +1,17 @@
 """The dataset card ``<release>/README.md``: Hugging Face front matter, then what a researcher
-asks before using or citing the corpus. Built from the release's own files (manifest, rules,
-shards, ``holdout.json``, ``audit.json``, ``fidelity.json``, ``previous.json``, ``counts.png``),
-so the same release always gives the same bytes.
+asks before using or citing the corpus. Its words are the template ``qagen/templates/card.md``;
+this module gathers the figures from the release's own files (manifest, rules, shards,
+``holdout.json``, ``audit.json``, ``fidelity.json``, ``previous.json``, ``counts.png``) and fills
+the template in, the tables coming from :mod:`qagen.release.card_tables`, so the same release
+always gives the same bytes.
 
 A release, once made, is data: its card is written once, when the release is made, and stays as
 it was (``releases/SHA256SUMS`` records every file of every committed release, card included, and
 ``qagen validate`` checks them). This module therefore knows only the current generator: no
 section per generator version, no figure of an older release typed into prose. How the questions
-are drawn comes from the release's rules record (:mod:`qagen.release.card_rules`); what changed
-since the previous release is computed from the two releases' files
-(:mod:`qagen.release.card_previous`); why each generator changed what it did is CHANGELOG.md's.
+are drawn comes from the release's rules record; what changed since the previous release is
+computed from the two releases' files (``previous.json``, :mod:`qagen.release.previous`); why each
+generator changed what it did is CHANGELOG.md's.
 
 The rules record: a build writes ``rules.json`` beside the manifest rather than into it, so that
 the newest release, whose manifest predates the record, still rebuilds byte for byte, manifest
@@ -19,44 +21,34 @@ included; releases made before that take theirs from the frozen table
 
 from __future__ import annotations
 
+import functools
 import os
+import re
+from importlib import resources
 from pathlib import Path
+from string import Template
 from typing import Any
 
-import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from qagen.plumbing.errors import DataError
 from qagen.plumbing.fileio import read_json, write_bytes
-from qagen.plumbing.qtypes import SPECS, type_list
-from qagen.plumbing.releases import release_rules, sum_problems
+from qagen.plumbing.qtypes import type_list
+from qagen.plumbing.releases import RULES_FILE, release_rules, sum_problems
 from qagen.plumbing.schema import (
     ANALYSIS,
     COLUMN_ROLES,
     EPISODE_COLUMNS,
+    EPISODES_DIR,
     OOD_SPLIT,
-    QA_ARROW_SCHEMA,
     SCHEMA_VERSION,
     qa_arrow_schema,
 )
 
-from .card_configs import config_folders, configs_front_matter, configs_section, write_config_cards
-from .card_episodes import episodes_section, has_episodes
-from .card_previous import changes_section
-from .card_rules import caps_phrase, rules_section
-from .card_sections import (
-    ALFRED_BIBTEX,
-    PAPER_BIBTEX,
-    audit_section,
-    balance_section,
-    examples_section,
-    find_backends,
-    holdout_section,
-    schema_section,
-    visibility_section,
-)
-from .configs import with_release_types
+from . import card_tables as tables
+from .configs import config_folders, folder_configs, hf_configs, with_release_types
+from .croissant import CROISSANT_FILE, EPISODE_DOCS
+from .previous import PREVIOUS_FILE, previous_summary, release_summary
 from .stats import (
     PAPER_TOTALS,
     counts,
@@ -64,250 +56,251 @@ from .stats import (
     option_balance,
     question_total,
     read_manifest,
-    read_split,
     release_splits,
     yes_no_balance,
 )
+from .subset import SUBSET_FILE
 
 
-def _yaml_str(s: str) -> str:
-    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+@functools.cache
+def _sections() -> dict[str, str]:
+    """The template's sections by name (its format: the note at the top of the file)."""
+    text = (resources.files("qagen") / "templates" / "card.md").read_text(encoding="utf-8")
+    parts = re.split(r"^@@ (\S+)\n", text, flags=re.M)[1:]
+    return {name: body.strip("\n") for name, body in zip(parts[::2], parts[1::2], strict=True)}
 
 
-def _hf_dtype(t: pa.DataType) -> str:
-    if t == pa.list_(pa.string()):
-        return "    list: string"
-    if t == pa.list_(pa.int32()):
-        return "    list: int32"
-    return f"    dtype: {'string' if t == pa.string() else str(t)}"
+def fill(section: str, /, **fields: Any) -> str:
+    """A section of the template with its fields filled in (a missing one is an error)."""
+    return Template(_sections()[section]).substitute(fields)
 
 
-def front_matter(splits: list[str], total_rows: int, schema: pa.Schema = QA_ARROW_SCHEMA,
-                 more_configs: list[str] = ()) -> str:
-    """The Hugging Face front matter: the questions config (the columns of ``schema``, the
-    release's own), then ``more_configs`` (YAML lines: the episodes config)."""
-    size = "1M<n<10M" if total_rows >= 1_000_000 else "100K<n<1M" if total_rows >= 100_000 else "n<100K"
-    lines = [
-        "---",
-        "license: mit",
-        "language:",
-        "- en",
-        f"pretty_name: {_yaml_str('ALFRED robot-action questions and summaries (qagen)')}",
-        "task_categories:",
-        "- question-answering",
-        "- summarization",
-        "size_categories:",
-        f"- {size}",
-        "tags:",
-        "- robotics",
-        "- embodied-ai",
-        "- alfred",
-        "- video-question-answering",
-        "configs:",
-        "- config_name: default",
-        "  data_files:",
-    ]
-    for s in splits:
-        lines += [f"  - split: {s}", f"    path: {s}/*.parquet"]
-    lines += [*more_configs, "dataset_info:", "  features:"]
-    for f in schema:
-        lines += [f"  - name: {f.name}", _hf_dtype(f.type)]
-    lines.append("---")
-    return "\n".join(lines)
+def entries(name: str) -> dict[str, str]:
+    """A section of ``key: text`` lines as a dict."""
+    return dict(line.split(": ", 1) for line in _sections()[name].splitlines())
 
 
-def example_rows(release: Path, manifest: dict, splits: list[str]) -> list[dict[str, Any]]:
-    """One row per qtype: the smallest question_id of that type, from the first split that has it.
-
-    valid_seen is looked at first: small, and the same in every rebuild.
-    """
-    order = [s for s in ("valid_seen", "valid_unseen", "train", OOD_SPLIT) if s in splits]
-    cols = ["question_id", "qtype", "question", "answer", "choices", "objects"]
-    out: dict[str, dict] = {}
-    for split in order:
-        t = read_split(release, split, cols, manifest)
-        unknown = sorted(set(pc.unique(t.column("qtype")).to_pylist()) - set(SPECS))
-        if unknown:  # a section of types the card cannot word: refused, not left out
-            raise DataError(f"{release}: {split} has rows of question type(s) {', '.join(unknown)} without a "
-                            "record (register the type's module before rendering its card)")
-        for q in SPECS:
-            if q in out:
-                continue
-            sub = t.filter(pc.equal(t.column("qtype"), q))
-            if len(sub):
-                i = pc.index(sub.column("question_id"), pc.min(sub.column("question_id"))).as_py()
-                out[q] = {c: sub.column(c)[i].as_py() for c in cols}
-    return [out[q] for q in SPECS if q in out]
+def blocks(*parts: str) -> str:
+    """Blocks of the card, one blank line between them; an empty one is left out."""
+    return "\n\n".join(p for p in parts if p)
 
 
 def _optional(release: Path, name: str) -> dict[str, Any] | None:
     return read_json(release / name) if (release / name).is_file() else None
 
 
-def _facts(release: Path, manifest: dict[str, Any], rules: dict[str, Any], splits: list[str],
-           total: int) -> list[str]:
-    """The title, what the corpus is, and its bullet facts."""
-    backends = find_backends(manifest)
-    backend_names = ", ".join(sorted({b for v in backends.values() for b in v})) or "unknown"
+def _names(items) -> str:
+    return ", ".join(f"`{c}`" for c in items)
+
+
+def front_matter(release: Path, manifest: dict[str, Any], splits: list[str], total: int) -> str:
+    """The Hugging Face front matter: every config ``load_dataset`` opens, and the default
+    config's features (its shards' own columns: from generator 7 without the analysis columns)."""
+    size = "1M<n<10M" if total >= 1_000_000 else "100K<n<1M" if total >= 100_000 else "n<100K"
+    configs = [("default", {s: f"{s}/*.parquet" for s in splits}),
+               *(c for c in hf_configs(release, manifest) if c[0] != "default")]
+    schema = qa_arrow_schema(pq.read_schema(release / manifest["shards"][0]["path"]).names)
+    return fill("front_matter", size=size, configs=tables.configs_yaml(configs),
+                features=tables.features_yaml(schema))
+
+
+def facts(manifest: dict[str, Any], rules: dict[str, Any], splits: list[str], total: int) -> str:
+    backends = tables.find_backends(manifest)
     episodes = {s: manifest["splits"][s].get("episodes", 0) for s in splits if s != OOD_SPLIT}
-    return [
-        "# ALFRED robot-action questions and summaries",
-        "",
-        "A question-answering and summarization corpus about a virtual robot's past actions, generated "
-        "from every train, valid_seen and valid_unseen episode of ALFRED (Shridhar et al., CVPR 2020) "
-        "with the method of DeChant, Akinola & Bauer, *Learning to Summarize and Answer Questions about a "
-        "Virtual Robot's Past Actions* (Autonomous Robots, 2023; arXiv:2306.09922). Each row is one "
-        "question (or summary prompt) about one episode, with its answer: questions about the objects the "
-        "robot saw, the actions it took and their order, and short and long summaries of the episode. "
-        "Pair a row with the episode's ego-centric frames (ALFRED, by `task_path`) to train a model that "
-        "answers from what it saw.",
-        "",
-        f"- generator: qagen {manifest.get('generator_version', '?')}, schema "
-        f"{manifest.get('schema_version', SCHEMA_VERSION)}, seed {manifest.get('seed')}, "
-        f"at most {caps_phrase(manifest, rules)} per type and episode",
-        "- episodes: " + ", ".join(f"{s} {n:,}" for s, n in episodes.items())
-        + f"; excluded {len(manifest.get('excluded', [])):,} (listed with their reasons in `manifest.json`)",
-        f"- replay backend: `{backend_names}`",
-        f"- rows: {total:,} in {len(manifest.get('shards', []))} Parquet shards; `manifest.json` lists each "
-        "shard with its row count and sha256",
-    ]
+    return fill("facts", generator=manifest.get("generator_version", "?"),
+                schema=manifest.get("schema_version", SCHEMA_VERSION), seed=manifest.get("seed"),
+                caps=tables.caps_phrase(manifest, rules),
+                episodes=", ".join(f"{s} {n:,}" for s, n in episodes.items()),
+                excluded=f"{len(manifest.get('excluded', [])):,}",
+                backends=", ".join(sorted({b for v in backends.values() for b in v})) or "unknown",
+                rows=f"{total:,}", shards=len(manifest.get("shards", [])))
 
 
-LOADING = [
-    "## Loading",
-    "",
-    "Any Parquet reader works; nothing from this project is needed.",
-    "",
-    "```python",
-    "import pandas as pd",
-    'df = pd.read_parquet("valid_seen")                       # one split',
-    "import pyarrow.dataset as ds",
-    'table = ds.dataset("train", format="parquet").to_table()',
-    "import duckdb",
-    "duckdb.sql(\"SELECT qtype, count(*) FROM 'train/*.parquet' GROUP BY qtype\")",
-    "import polars as pl",
-    'lf = pl.scan_parquet("valid_unseen/*.parquet")',
-    "from datasets import load_dataset",
-    'dsd = load_dataset("path/to/this/folder")               # splits from the configs above',
-    "```",
-]
+def _containment(release: Path) -> str:
+    c = (_optional(release, "fidelity.json") or {}).get("containment")
+    if not c:
+        return fill("rules.containment.none")
+    from replay.report import containment_markdown  # the table `replay report` prints
+
+    return containment_markdown(c)
 
 
-def _schema_and_counts(release: Path, manifest: dict[str, Any], rules: dict[str, Any], splits: list[str],
-                       table: dict[str, dict[str, int]]) -> list[str]:
-    """The Schema (with one example row per type), Counts and balance sections."""
-    has_figure = (release / "counts.png").is_file()
-    figure = "![Rows per question type and split](counts.png)\n\n" if has_figure else ""
-    paper_cmp = ", ".join(
-        f"{s}: {question_total(table[s]):,} (paper {PAPER_TOTALS[s]:,}, "
-        f"{question_total(table[s]) / PAPER_TOTALS[s] - 1:+.1%})"
-        for s in splits if s in PAPER_TOTALS
-    )
-    return [
-        "## Schema",
-        "",
-        "One row per question; the same columns in every split, each with its role (above) and the config "
-        "that holds it. Types as each reader reports them (pandas 3; pandas 2 shows the string columns as "
-        "`object`):",
-        "",
-        schema_section(qa_arrow_schema(rules["columns"]), rules.get("annotations", ())),
-        "",
-        f"Question types (`qtype`): {type_list({q for s in table.values() for q in s})}. One example row "
-        "per type, from the data:",
-        "",
-        examples_section(example_rows(release, manifest, splits)),
-        "",
-        "## Counts",
-        "",
-        f"{figure}Rows per split and question type, beside the paper's totals of the nine question "
-        f"types ({paper_cmp}). This release keeps at most {caps_phrase(manifest, rules)} per type and "
-        "episode "
-        "and leaves out the excluded episodes; both bear on how its counts compare with the paper's.",
-        "",
-        counts_table(table),
-        "",
-        "### Yes/no balance",
-        "",
-        'Share of "yes" answers per yes/no type (0.5 = balanced):',
-        "",
-        balance_section(yes_no_balance(release)),
-        "",
-        "Either/or questions: share of answers that are the first option (0.5 = the order tells nothing):",
-        "",
-        balance_section(option_balance(release)),
-    ]
+def _limits(o: dict[str, Any]) -> str:
+    parts = []
+    if o["yes_no_negative_share_pct"] is not None:
+        pairs = o["out_of_scene_pairs"]
+        parts.append(fill("rules.limits.yes_no", share=o["yes_no_negative_share_pct"])
+                     + (fill("rules.limits.pairs", pairs=pairs) if pairs is not None else ""))
+    if o["either_or_negative_share_pct"] is not None:
+        parts.append(fill("rules.limits.either_or", share=o["either_or_negative_share_pct"]))
+    text = "; ".join(parts)
+    return fill("rules.limits", limits=text[0].upper() + text[1:]) if parts else ""
 
 
-def tracks_section(rules: dict[str, Any]) -> list[str]:
+def rules_section(release: Path, manifest: dict[str, Any], rules: dict[str, Any], splits: list[str]) -> str:
+    """"How the questions are drawn", from the release's rules record and what its rows measured;
+    a rule the release does not have (null in its record) has no bullet."""
+    o = rules["objects"]
+    states = ""
+    if o["near_margin_m"] is not None:
+        trusted = o["trusted_containers"]
+        hide = fill("rules.hide.closed") if trusted is None else fill(
+            "rules.hide.trusted", trusted=", ".join(trusted), precision=f"{o['trusted_precision']:g}")
+        states = fill("rules.states", metres=f"{o['near_margin_m']:g}", degrees=f"{o['near_margin_deg']:g}",
+                      hide=hide, states=tables.states_table(manifest), containment=_containment(release))
+    negatives = tables.object_negatives(release, manifest, splits)
+    total = sum(by["object_yes_no"]["negatives"] for by in negatives.values())
+    inside = sum(by["object_yes_no"]["in_scene"] for by in negatives.values())
+    pairs = read_json(Path(__file__).parents[1] / "data" / "confusable.json")["pairs"]
+    own = (release / RULES_FILE).is_file()
+    whose = fill("rules.own.file") if own else fill("rules.own.table", file=RULES_FILE)
+    return blocks(
+        fill("rules", caps=tables.caps_phrase(manifest, rules),
+             scene=fill("rules.scene.own" if o["in_scene_negatives"] else "rules.scene.absent")),
+        states, _limits(o),
+        fill("rules.negatives", inside=f"{inside:,}", total=f"{total:,}",
+             share=f"{inside / max(total, 1):.1%}", table=tables.negatives_table(negatives), pairs=len(pairs),
+             names=", ".join(f"{a}–{b}" for a, b in pairs), whose=whose))
+
+
+def _value(v: Any) -> str:
+    if v is None:
+        return "none"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, list):
+        return ", ".join(map(str, v)) or "none"
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def rule_changes(before: dict[str, Any], after: dict[str, Any]) -> list[str]:
+    """One line per rule whose value differs between two summaries (caps, columns, object rules)."""
+    labels = entries("rule_labels")
+    b, a = before["rules"], after["rules"]
+    changed = [(labels["max_per_type"], before["max_per_type"], after["max_per_type"])]
+    changed += [(Template(labels["own_cap"]).substitute(qtype=q), b["own_caps"].get(q), a["own_caps"].get(q))
+                for q in sorted(set(b["own_caps"]) | set(a["own_caps"]))]
+    changed.append((labels["columns"], b["columns"], a["columns"]))
+    keys = set(b["objects"]) | set(a["objects"])
+    changed += [(labels.get(k, k), b["objects"].get(k), a["objects"].get(k))
+                for k in [k for k in labels if k in keys] + sorted(keys - set(labels))]
+    return [f"{label}: {_value(old)} → {_value(new)}" for label, old, new in changed if old != new]
+
+
+def changes_section(release: Path) -> str:
+    """"Changes since the previous release", from ``previous.json`` and this release's files."""
+    before = previous_summary(release)
+    if before is None:
+        return fill("changes.none", file=PREVIOUS_FILE)
+    after = release_summary(release)
+    name = f"`{before['release']}`"
+    changed = rule_changes(before, after)
+    prev = read_json(release / PREVIOUS_FILE)
+    rows = prev.get("splits") and fill("changes.rows", name=name, table=tables.no_longer_asked_table(prev))
+    return blocks(
+        fill("changes", name=name, generator=before["generator_version"],
+             changes="\n".join(f"- {c}" for c in changed) if changed else fill("changes.same"),
+             splits=tables.splits_table(before, after), baselines=tables.baselines_table(before, after)),
+        rows)
+
+
+def tracks_section(rules: dict[str, Any]) -> str:
     """What a model may read, per track, from the columns' declared roles (``COLUMN_ROLES``); for a
     release whose question rows hold every column (before generator 7), the columns it must not read."""
-    annotations = rules.get("annotations", [])
     analysis = [c for c in rules["columns"] if COLUMN_ROLES.get(c) == ANALYSIS]
-    where = ("in the `annotations` config (`annotations/<split>/part-*.parquet`, the question rows' "
-             "`question_id` row for row)" if annotations else "beside the question in the same rows")
-    episodes = ", ".join(f"`{c}`" for c in EPISODE_COLUMNS)
-    return [
-        "## What a model may read",
-        "",
-        "A track is exactly what a model receives; the answer and the analysis columns are never among it. "
-        "A question is posed alone: a model reads no other question row (how many rows of a type an episode "
-        "has follows the plan's length, and the audit reports what it would tell).",
-        "",
-        "| track | inputs |",
-        "|---|---|",
-        "| blind | the question row's `question`, `choices` and `qtype` |",
-        f"| symbolic | the blind inputs, and that episode's rows of the `episodes` config (joined by "
-        f"`episode_id`, in `state_idx` order): {episodes} |",
-        "| frames | the blind inputs, and ALFRED's ego-centric images the episode rows' `frame` names "
-        "(the paper's setting) |",
-        "",
-        "`question_id`, `split` and `episode_id` are keys: they join a question to its episode and carry "
-        "no answer (the audit's metadata panel measures them too). `answer` is the gold. "
-        "The analysis columns "
-        f"({', '.join(f'`{c}`' for c in analysis)}) are {where}: what the generator knew of the answer and "
-        "the plan, for error analysis and the audit only. Beside the question they give most answers "
-        "outright (non-empty `evidence_states` is \"yes\"; the task folder names the task's objects), so "
-        "a model that reads them is not evaluated on this benchmark.",
-        "",
-        "The episodes config holds what the robot did and saw, state by state. Its `high_idx` is the "
-        "index of the plan step the robot was executing (its own step counter: a number, no text): it "
-        "tells where one step of the robot's program ends, never what the step was; no step text or "
-        "human annotation is in any input.",
-    ]
+    return fill("tracks", episode_columns=_names(EPISODE_COLUMNS), analysis=_names(analysis),
+                where=fill("tracks.where.annotations" if rules.get("annotations") else "tracks.where.beside"))
 
 
-def _closing(manifest: dict[str, Any], rules: dict[str, Any]) -> list[str]:
-    """Citation, licence and limits."""
-    return [
-        "## Citation",
-        "",
-        "Cite the paper whose method this corpus implements, and ALFRED, whose episodes it is built from:",
-        "",
-        "```bibtex",
-        PAPER_BIBTEX,
-        "",
-        ALFRED_BIBTEX,
-        "```",
-        "",
-        "## Licence",
-        "",
-        "MIT, as qagen. ALFRED's data, from which the episodes, plans and human annotations here are "
-        "derived, is itself released under the MIT licence (github.com/askforalfred/alfred).",
-        "",
-        "## Limits",
-        "",
-        "- Questions are generated from templates over ALFRED's plans and recorded states; their English is "
-        "regular and narrow.",
-        "- Short summaries are the annotators' task descriptions (ALFRED's crowd annotations, lower-cased, "
-        "typos kept); long summaries narrate the episode's plan in simple English, as in the paper.",
-        "- Object answers are only as good as the replay's visibility (above).",
-        f"- At most {caps_phrase(manifest, rules)} per type and episode are kept (a seeded "
-        "sample), so the counts differ from the paper's.",
-        "- ALFRED's test splits have no plans, so there are no test rows; `valid_unseen` is the "
-        "unseen-scene evaluation split.",
-        "- Episodes the generator could not use are excluded, each with its reason in `manifest.json`.",
-        "",
-    ]
+def schema_section(release: Path, manifest: dict[str, Any], rules: dict[str, Any], splits: list[str],
+                   table: dict[str, dict[str, int]]) -> str:
+    """The Schema (with one example row per type), Counts and balance sections."""
+    ours = {s: question_total(table[s]) for s in splits if s in PAPER_TOTALS}
+    paper = ", ".join(fill("schema.paper", split=s, rows=f"{n:,}", paper=f"{PAPER_TOTALS[s]:,}",
+                           change=f"{n / PAPER_TOTALS[s] - 1:+.1%}") for s, n in ours.items())
+    figure = fill("schema.figure") + "\n\n" if (release / "counts.png").is_file() else ""
+    columns = tables.columns_table(qa_arrow_schema(rules["columns"]), rules.get("annotations", ()),
+                                   entries("column_docs"))
+    return fill("schema", columns=columns,
+                qtypes=type_list({q for s in table.values() for q in s}),
+                examples=tables.examples_table(tables.example_rows(release, manifest, splits)),
+                figure=figure, paper=paper, caps=tables.caps_phrase(manifest, rules),
+                counts=counts_table(table),
+                yes_no=tables.balance_table(yes_no_balance(release)),
+                either_or=tables.balance_table(option_balance(release)))
+
+
+def episodes_section(release: Path, manifest: dict[str, Any]) -> str:
+    """The episodes config, the evidence of each answer, the scene-balanced subset and a five-line
+    evaluation: only for a release that has episode rows."""
+    if not manifest.get("episode_shards"):
+        return ""
+    rows = {e["split"]: 0 for e in manifest["episode_shards"]}
+    for e in manifest["episode_shards"]:
+        rows[e["split"]] += e["rows"]
+    croissant = ""
+    if (release / CROISSANT_FILE).is_file():
+        croissant = " " + fill("episodes.croissant", file=CROISSANT_FILE)
+    subset = ""
+    if (release / SUBSET_FILE).is_file():
+        s = read_json(release / SUBSET_FILE)
+        subset = fill("episodes.subset", file=SUBSET_FILE, rows=f"{s['rows']:,}", split=s["split"],
+                      seed=s["seed"], table=tables.subset_table(s))
+    columns = tables.episode_columns_table(EPISODE_DOCS | entries("episode_docs"))
+    return blocks(fill("episodes", folder=EPISODES_DIR, rows=", ".join(f"{s} {n:,}" for s, n in rows.items()),
+                       croissant=croissant, columns=columns),
+                  subset, fill("episodes.evaluate"))
+
+
+def configs_section(release: Path, manifest: dict[str, Any]) -> str:
+    """The configs beyond the nine types, from each config folder's own files ("" for none)."""
+    folders = config_folders(release, manifest)
+    return blocks(*([fill("configs")] if folders else []), *(
+        fill("configs.folder", name=name, rel=folder.relative_to(release).as_posix(),
+             total=f"{sum(s.get('rows', 0) for s in read_manifest(folder)['splits'].values()):,}",
+             table=tables.config_table(folder))
+        for name, folder in folders.items()))
+
+
+def visibility_section(backends: dict[str, list[str]]) -> str:
+    names = sorted({b for v in backends.values() for b in v})
+    if not names:
+        return fill("visibility.none")
+    docs = entries("backends")
+    return fill("visibility", per_split="; ".join(f"{s}: `{', '.join(v)}`" for s, v in backends.items()),
+                backends="\n".join(f"- `{b}`: " + docs.get(b, docs["unknown"]) for b in names))
+
+
+def holdout_section(holdout: dict[str, Any] | None) -> str:
+    if holdout is None:
+        return fill("holdout.none")
+    return fill("holdout", seed=holdout["seed"], candidates=len(holdout.get("candidates", [])),
+                top=len(holdout.get("top_excluded", [])), counted=", ".join(holdout.get("counted_on", [])),
+                table=tables.holdout_table(holdout), excluded=", ".join(holdout.get("top_excluded", [])))
+
+
+def audit_section(audit: dict[str, Any] | None) -> str:
+    """"Leakage audit" from ``audit.json`` (None: not audited yet)."""
+    from .audit import audit_markdown
+
+    if audit is None:
+        return fill("audit.none")
+    t, missed = audit["context_targets"], audit.get("context_missed", [])
+    room = (fill("audit.room.missed", over=", ".join(f"`{m['qtype']}` on `{m['split']}` ({m['best']:.3f})"
+                                                      for m in missed)) if missed else
+            fill("audit.room.met", yes_no=f"{t['yes_no']:.2f}", either_or=f"{t['either_or']:.2f}"))
+    split, target = t["scene"]["split"], t["scene"]["target"]
+    over = [f"`{q}` ({e['splits'][split]['context']['accuracy']['scene_majority']:.3f})"
+            for q, e in sorted(audit["qtypes"].items())
+            if e["splits"].get(split, {}).get("context", {}).get("scene_meets_target") is False]
+    scene = fill("audit.scene.missed" if over else "audit.scene.met", split=split, target=f"{target:.2f}",
+                 over=", ".join(over))
+    panels = ""  # the metadata and memory panels' verdict (an audit made before them has none)
+    if "verdicts" in audit:
+        n = sum(v["must_hold"] and not v["ok"] for v in audit["verdicts"])
+        panels = " " + (fill("audit.panels.missed", over=n) if n else fill("audit.panels.met"))
+    return fill("audit", text=fill("audit.text.missed" if audit["missed"] else "audit.text.met"), room=room,
+                scene=scene, panels=panels, tables=audit_markdown(audit))
 
 
 @with_release_types
@@ -319,48 +312,40 @@ def render_card(release: str | os.PathLike) -> str:
     splits = release_splits(release, manifest)
     table = counts(release)
     total = sum(sum(v.values()) for v in table.values())
-    # the default config's features: its shards' own columns (from generator 7 without the
-    # analysis columns, which the annotations config holds)
-    question_columns = pq.read_schema(release / manifest["shards"][0]["path"]).names
-    parts = [
-        front_matter(splits, total, qa_arrow_schema(question_columns),
-                     configs_front_matter(release, manifest)),
-        "",
-        *_facts(release, manifest, rules, splits, total),
-        "",
-        "## How the questions are drawn",
-        "",
+    return blocks(
+        front_matter(release, manifest, splits, total),
+        facts(manifest, rules, splits, total),
         rules_section(release, manifest, rules, splits),
-        "",
-        "## Changes since the previous release",
-        "",
         changes_section(release),
-        "",
-        *LOADING,
-        "",
-        *tracks_section(rules),
-        "",
-        *_schema_and_counts(release, manifest, rules, splits, table),
-        "",
-        *(["## Episodes, evidence and evaluation", "", episodes_section(release, manifest), ""]
-          if has_episodes(manifest) else []),
-        *(["## More configs: question types beyond the paper's", "", configs_section(release, manifest), ""]
-          if config_folders(release, manifest) else []),
-        "## How visibility was obtained",
-        "",
-        visibility_section(find_backends(manifest)),
-        "",
-        "## Held-out objects (zero-shot)",
-        "",
+        fill("loading"),
+        tracks_section(rules),
+        schema_section(release, manifest, rules, splits, table),
+        episodes_section(release, manifest),
+        configs_section(release, manifest),
+        visibility_section(tables.find_backends(manifest)),
         holdout_section(_optional(release, "holdout.json")),
-        "",
-        "## Leakage audit",
-        "",
         audit_section(_optional(release, "audit.json")),
-        "",
-        *_closing(manifest, rules),
-    ]
-    return "\n".join(parts)
+        fill("closing", caps=tables.caps_phrase(manifest, rules)),
+    ) + "\n"
+
+
+def config_card(folder: Path) -> str:
+    """``<config folder>/README.md``: front matter declaring the folder's own configs, so that
+    ``load_dataset(folder)`` reads its question rows and ``load_dataset(folder, "episodes")`` its
+    states (without it, datasets takes every parquet file below the folder as one table), and a
+    pointer to the release's card, which documents them."""
+    manifest = read_manifest(folder)
+    return fill("config_card", configs=tables.configs_yaml(folder_configs(manifest)),
+                name=manifest.get("config", folder.name)) + "\n"
+
+
+def write_config_cards(release: Path) -> list[Path]:
+    """Write ``README.md`` into every config folder the release's manifest names."""
+    paths = []
+    for folder in config_folders(release, read_manifest(release)).values():
+        write_bytes(folder / "README.md", config_card(folder).encode())
+        paths.append(folder / "README.md")
+    return paths
 
 
 def write_card(release: str | os.PathLike) -> Path:

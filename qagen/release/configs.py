@@ -1,6 +1,10 @@
 """A release folder's config: the nine types' (no ``config`` in the manifest) or ``extended``
 (``qagen.corpus.extended``), whose types' records are known only while something reads such a
-folder. :func:`with_release_types` wraps each reader that takes a release path first."""
+folder. :func:`with_release_types` wraps each reader that takes a release path first.
+
+And the configs a release declares to ``load_dataset`` (:func:`hf_configs`: the card's front
+matter and ``croissant.json`` name the same ones): each folder's question rows, their annotations
+and the episodes, the release folder's and each config folder's."""
 
 from __future__ import annotations
 
@@ -12,6 +16,8 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import orjson
+
+from qagen.plumbing.schema import ANNOTATIONS_DIR, EPISODES_DIR, QA_SPLITS
 
 T = TypeVar("T")
 
@@ -38,12 +44,13 @@ def release_types(release: str | os.PathLike) -> Iterator[None]:
         yield
 
 
-def config_folders(release: str | os.PathLike) -> dict[str, Path]:
-    """name → folder of every config the release's manifest names (``configs``; {} for none)."""
+def config_folders(release: str | os.PathLike, manifest: dict[str, Any] | None = None) -> dict[str, Path]:
+    """name → folder of every config the release's manifest (``manifest``, else its file) names
+    (``configs``; {} for none)."""
     from qagen.plumbing.releases import named_configs
 
     try:
-        m = orjson.loads((Path(release) / "manifest.json").read_bytes())
+        m = orjson.loads((Path(release) / "manifest.json").read_bytes()) if manifest is None else manifest
     except (OSError, orjson.JSONDecodeError):
         return {}
     return {n: Path(release) / Path(e["path"]).parent for n, e in sorted(named_configs(m).items())}
@@ -68,4 +75,49 @@ def with_release_types(fn: Callable[..., T]) -> Callable[..., T]:
     return run
 
 
-__all__ = ["carried_types", "config_folders", "config_of", "release_types", "with_release_types"]
+# A release folder's own data configs, by the manifest key that lists their shards: the question
+# rows (``default``, what ``load_dataset(folder)`` returns), their analysis columns (from generator 7)
+# and the episodes' replay states (from generator 5).
+DATA_CONFIGS = (("default", "shards"), (ANNOTATIONS_DIR, "annotation_shards"),
+                (EPISODES_DIR, "episode_shards"))
+
+
+def data_files(manifest: dict[str, Any], key: str) -> dict[str, str]:
+    """split → the glob of its shards of one manifest list (``shards``, ...), the splits in the
+    corpus's order; {} where the manifest has no such shards."""
+    dirs = {e["split"]: Path(e["path"]).parent.as_posix() for e in manifest.get(key, [])}
+    order = [s for s in QA_SPLITS if s in dirs] + sorted(set(dirs) - set(QA_SPLITS))
+    return {s: f"{dirs[s]}/*.parquet" for s in order}
+
+
+def config_name(kind: str, tag: str = "") -> str:
+    """The name of a folder's config of ``kind`` (``DATA_CONFIGS``), ``tag`` the folder's config
+    name ("" for the release folder itself): ``extended``, ``extended_annotations``, ..."""
+    return (tag if kind == "default" else f"{tag}_{kind}") if tag else kind
+
+
+def folder_configs(manifest: dict[str, Any], prefix: str = "",
+                   tag: str = "") -> list[tuple[str, dict[str, str]]]:
+    """(config name, split → data files) of one release folder's configs; ``prefix``: the folder's
+    path in the release, ``tag``: its config's name."""
+    out = []
+    for name, key in DATA_CONFIGS:
+        files = data_files(manifest, key)
+        if files:
+            out.append((config_name(name, tag), {s: prefix + f for s, f in files.items()}))
+    return out
+
+
+def hf_configs(release: Path, manifest: dict[str, Any]) -> list[tuple[str, dict[str, str]]]:
+    """Every config ``load_dataset(release, name)`` opens: the folder's own, then those of each
+    config folder its manifest names, each with its own data files (one shape of row per config)."""
+    from .stats import read_manifest  # stats reads releases through this module's config types
+
+    out = folder_configs(manifest)
+    for name, folder in config_folders(release, manifest).items():
+        out += folder_configs(read_manifest(folder), folder.relative_to(release).as_posix() + "/", name)
+    return out
+
+
+__all__ = ["DATA_CONFIGS", "carried_types", "config_folders", "config_name", "config_of", "data_files",
+           "folder_configs", "hf_configs", "release_types", "with_release_types"]
