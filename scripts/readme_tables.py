@@ -209,7 +209,7 @@ def containment(release: Path, name: str) -> str:
 
 
 def states(release: Path, name: str) -> str:
-    from qagen.release.card_rules import states_table
+    from qagen.release.card_tables import states_table
 
     m = read_json(release / "manifest.json")
     if not any("object_states" in m["splits"].get(s, {}) for s in QA_SPLITS):

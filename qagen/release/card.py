@@ -46,7 +46,7 @@ from qagen.plumbing.schema import (
 )
 
 from . import card_tables as tables
-from .configs import config_folders, folder_configs, hf_configs, with_release_types
+from .configs import config_folders, folder_configs, with_release_types
 from .croissant import CROISSANT_FILE, EPISODE_DOCS
 from .previous import PREVIOUS_FILE, previous_summary, release_summary
 from .stats import (
@@ -98,7 +98,7 @@ def front_matter(release: Path, manifest: dict[str, Any], splits: list[str], tot
     config's features (its shards' own columns: from generator 7 without the analysis columns)."""
     size = "1M<n<10M" if total >= 1_000_000 else "100K<n<1M" if total >= 100_000 else "n<100K"
     configs = [("default", {s: f"{s}/*.parquet" for s in splits}),
-               *(c for c in hf_configs(release, manifest) if c[0] != "default")]
+               *(c for c in tables.hf_configs(release, manifest) if c[0] != "default")]
     schema = qa_arrow_schema(pq.read_schema(release / manifest["shards"][0]["path"]).names)
     return fill("front_matter", size=size, configs=tables.configs_yaml(configs),
                 features=tables.features_yaml(schema))

@@ -22,7 +22,7 @@ from qagen.plumbing.qtypes import SPECS, order, spec
 from qagen.plumbing.releases import cap_of
 from qagen.plumbing.schema import COLUMN_ROLES, EPISODE_ARROW_SCHEMA, OOD_SPLIT, QA_SPLITS, QTYPES
 
-from .configs import release_types
+from .configs import config_folders, folder_configs, release_types
 from .previous import OBJECT_QTYPES
 from .stats import ALL_SPLITS, PAPER_TOTALS, counts, read_manifest, read_split
 
@@ -94,6 +94,15 @@ def _hf_dtype(t: pa.DataType) -> str:
 def features_yaml(schema: pa.Schema) -> str:
     """The front matter's ``dataset_info.features`` entries of ``schema``'s columns."""
     return "\n".join(f"  - name: {f.name}\n{_hf_dtype(f.type)}" for f in schema)
+
+
+def hf_configs(release: Path, manifest: dict[str, Any]) -> list[tuple[str, dict[str, str]]]:
+    """Every config ``load_dataset(release, name)`` opens: the folder's own, then those of each
+    config folder its manifest names, each with its own data files (one shape of row per config)."""
+    out = folder_configs(manifest)
+    for name, folder in config_folders(release, manifest).items():
+        out += folder_configs(read_manifest(folder), folder.relative_to(release).as_posix() + "/", name)
+    return out
 
 
 def configs_yaml(configs: list[tuple[str, dict[str, str]]]) -> str:

@@ -2,9 +2,9 @@
 (``qagen.corpus.extended``), whose types' records are known only while something reads such a
 folder. :func:`with_release_types` wraps each reader that takes a release path first.
 
-And the configs a release declares to ``load_dataset`` (:func:`hf_configs`: the card's front
-matter and ``croissant.json`` name the same ones): each folder's question rows, their annotations
-and the episodes, the release folder's and each config folder's."""
+And the configs a release folder declares to ``load_dataset`` (:func:`folder_configs`; the card's
+front matter and ``croissant.json`` name the same ones): its question rows, their annotations and
+the episodes."""
 
 from __future__ import annotations
 
@@ -108,16 +108,5 @@ def folder_configs(manifest: dict[str, Any], prefix: str = "",
     return out
 
 
-def hf_configs(release: Path, manifest: dict[str, Any]) -> list[tuple[str, dict[str, str]]]:
-    """Every config ``load_dataset(release, name)`` opens: the folder's own, then those of each
-    config folder its manifest names, each with its own data files (one shape of row per config)."""
-    from .stats import read_manifest  # stats reads releases through this module's config types
-
-    out = folder_configs(manifest)
-    for name, folder in config_folders(release, manifest).items():
-        out += folder_configs(read_manifest(folder), folder.relative_to(release).as_posix() + "/", name)
-    return out
-
-
 __all__ = ["DATA_CONFIGS", "carried_types", "config_folders", "config_name", "config_of", "data_files",
-           "folder_configs", "hf_configs", "release_types", "with_release_types"]
+           "folder_configs", "release_types", "with_release_types"]

@@ -1,6 +1,6 @@
 """``croissant.json``: the release described in MLCommons Croissant 1.0 (JSON-LD), as the dataset
 tracks ask for: its files (each shard with its sha256), and one record set per config the card
-declares to ``load_dataset`` (:func:`qagen.release.configs.hf_configs`): the questions (one
+declares to ``load_dataset`` (:func:`qagen.release.card_tables.hf_configs`): the questions (one
 row per question, every split), their annotations (from generator 7: the analysis columns, keyed
 by ``question_id``), the episodes (one row per replay state), and the same for every config folder
 the release carries (``extended``, ``extended_annotations``, ``extended_episodes``), each field

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from qagen.cli import app
 from qagen.plumbing.fileio import read_json, write_json
 from qagen.plumbing.schema import QA_COLUMNS
-from qagen.release import card, card_rules, card_sections, holdout, stats
+from qagen.release import card, card_tables, holdout, stats
 from qagen.release.audit import audit
 
 from ...extras import need
@@ -98,10 +98,10 @@ def test_counts_balance_backend_holdout_audit_citation(release):
 
 def test_backends_per_split_from_the_manifest():
     m = {"inputs": {"replay": {"train": {"backend": "cache,geometry"}, "valid_seen": {"backend": "thor"}}}}
-    assert card.find_backends(m) == {"train": ["cache", "geometry"], "valid_seen": ["thor"]}
-    text = card_sections.visibility_section(card.find_backends(m))
+    assert card_tables.find_backends(m) == {"train": ["cache", "geometry"], "valid_seen": ["thor"]}
+    text = card.visibility_section(card_tables.find_backends(m))
     assert "- `cache`:" in text and "- `geometry`:" in text and "- `thor`:" in text
-    assert "unknown" in card_sections.visibility_section({})
+    assert "unknown" in card.visibility_section({})
 
 
 def test_card_is_deterministic(release):
@@ -140,7 +140,7 @@ def test_in_scene_negatives_are_counted_from_the_rows(tmp_path):
                        _yn("valid_seen", "s0", "FloorPlan1", 1, "Kettle", "no")],
     })
     m = read_json(rel / "manifest.json")
-    got = card_rules.object_negatives(rel, m, ["train", "valid_seen"])
+    got = card_tables.object_negatives(rel, m, ["train", "valid_seen"])
     assert got == {
         "train": {"object_yes_no": {"negatives": 1, "in_scene": 1},
                   "object_either_or": {"negatives": 1, "in_scene": 1}},

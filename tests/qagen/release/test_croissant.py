@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from qagen.plumbing.fileio import read_json
-from qagen.release.card_configs import hf_configs
+from qagen.release.card_tables import hf_configs
 from qagen.release.croissant import CROISSANT_FILE, croissant, write_croissant
 from qagen.release.stats import read_manifest
 

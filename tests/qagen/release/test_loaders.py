@@ -12,7 +12,7 @@ import pytest
 from qagen.plumbing.fileio import read_json
 from qagen.plumbing.schema import QA_ARROW_SCHEMA
 from qagen.release.card import render_card
-from qagen.release.card_sections import READER_TYPES
+from qagen.release.card_tables import READER_TYPES
 
 from ...extras import need
 from ..release_synth import RELEASE_V1, write_release
@@ -177,7 +177,8 @@ def _load_every_config(folder: Path, configs, cache: Path) -> set[str]:
 
 
 def test_datasets_opens_every_config_of_a_release_and_of_its_config_folder(built_release, hf_offline):
-    from qagen.release.card_configs import folder_configs, hf_configs
+    from qagen.release.card_tables import hf_configs
+    from qagen.release.configs import folder_configs
     from qagen.release.stats import read_manifest
 
     manifest = read_manifest(built_release)

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from qagen.cli import app
 from qagen.corpus.visibility import load_visibility
 from qagen.plumbing.fileio import read_json, write_json
-from qagen.release import card_previous, previous
+from qagen.release import card, previous
 from qagen.release.audit import audit
 from qagen.release.stats import PAPER_TOTALS
 
@@ -59,7 +59,7 @@ def test_cli_writes_previous_json_into_the_new_release(built, tmp_path):
     data = orjson.loads((new / previous.PREVIOUS_FILE).read_bytes())
     assert data["release"] == release.name and set(data["splits"]) == {"train", "valid_seen", "valid_unseen"}
     assert data["summary"] == previous.release_summary(release)
-    assert f"Rows of `{release.name}` that this release's object states" in card_previous.changes_section(new)
+    assert f"Rows of `{release.name}` that this release's object states" in card.changes_section(new)
 
 
 @pytest.fixture(scope="module")
@@ -80,8 +80,8 @@ def test_the_changes_are_computed_from_the_two_releases_files(two, tmp_path):
     rules = read_json(new / "rules.json")
     write_json(new / "rules.json", rules | {"own_caps": rules["own_caps"] | {"object_yes_no": 4}})
     write_json(new / previous.PREVIOUS_FILE, {"release": "old", "summary": previous.release_summary(old)})
-    text = card_previous.changes_section(new)
-    assert text.startswith("Since `old` (generator test)")
+    text = card.changes_section(new)
+    assert text.startswith("## Changes since the previous release\n\nSince `old` (generator test)")
     was = read_json(old / "rules.json")["own_caps"]["object_yes_no"]
     assert f"- own cap of `object_yes_no`: {was} → 4" in text
     assert text.count("\n- ") == 1  # every other rule is the same
@@ -107,7 +107,7 @@ def test_an_older_previous_json_reads_the_release_beside_it(two):
     assert previous.previous_summary(new) == previous.release_summary(old)
     write_json(new / previous.PREVIOUS_FILE, {"release": "gone", "splits": {}})
     assert previous.previous_summary(new) is None
-    assert "`qagen previous` writes it" in card_previous.changes_section(new)
+    assert "`qagen previous` writes it" in card.changes_section(new)
 
 
 def test_a_release_made_before_rules_json_compares_by_the_table(two, tmp_path):
@@ -119,6 +119,6 @@ def test_a_release_made_before_rules_json_compares_by_the_table(two, tmp_path):
     s = previous.release_summary(v)
     assert s["rules"]["objects"]["yes_no_negative_share_pct"] == 45 and s["rules"]["own_caps"] == {}
     write_json(new / previous.PREVIOUS_FILE, {"release": "v", "summary": s})
-    text = card_previous.changes_section(new)
+    text = card.changes_section(new)
     assert "- object yes/no: most of an episode's candidate negatives asked (%): 45 → 35" in text
     assert "- object either/or: most of an episode's candidate negatives asked (%): none → 40" in text
