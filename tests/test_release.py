@@ -113,6 +113,19 @@ def full_replay(newest, alfred, tmp_path_factory) -> Path:
 
 
 @needs_release
+def test_the_newest_releases_card_renders_from_this_code_as_made(newest):
+    """The card's words are the template and its figures the release's files: the newest release,
+    which this code made, gets its committed card back byte for byte, and so does every config
+    folder it carries (``qagen card`` would otherwise refuse to touch a made release)."""
+    from qagen.release.card import config_card, render_card
+
+    assert render_card(newest).encode() == (newest / "README.md").read_bytes()
+    for entry in named_configs(read_json(newest / "manifest.json")).values():
+        folder = newest / Path(entry["path"]).parent
+        assert config_card(folder).encode() == (folder / "README.md").read_bytes(), folder.name
+
+
+@needs_release
 @pytest.mark.alfred
 @pytest.mark.slow
 def test_rebuild_from_alfred_reproduces_every_shard(newest, full_replay, alfred, tmp_path):

@@ -96,6 +96,18 @@ def test_counts_balance_backend_holdout_audit_citation(release):
     assert "MIT" in _section(text, "Licence")
 
 
+def test_every_section_of_the_template_is_filled_by_the_code():
+    """The card's words are its template: a section no code fills is dead prose, and a field the
+    code leaves out is an error, never a "$name" in a card."""
+    import inspect
+
+    src = inspect.getsource(card)
+    assert [n for n in card._sections() if f'"{n}"' not in src] == []
+    with pytest.raises(KeyError, match="schema"):
+        card.fill("facts", generator="7.0")
+    assert card.entries("backends")["thor"].startswith("AI2-THOR 2.1.0")
+
+
 def test_backends_per_split_from_the_manifest():
     m = {"inputs": {"replay": {"train": {"backend": "cache,geometry"}, "valid_seen": {"backend": "thor"}}}}
     assert card_tables.find_backends(m) == {"train": ["cache", "geometry"], "valid_seen": ["thor"]}
