@@ -63,7 +63,10 @@ def episode_table(replay: str | Path, split: str, usable: list[UsableEpisode],
                      columns=[*_COPIED, "visible_types", "visible_object_ids", "near_objects"])
     t = t.filter(pc.is_in(t.column("episode_id"), value_set=pa.array(sorted(want), pa.string())))
     t = t.take(pc.sort_indices(t, [("episode_id", "ascending"), ("state_idx", "ascending")]))
-    cols: dict[str, Any] = {c: t.column(c).to_pylist() for c in t.column_names}
+    # only what the loop reads becomes Python objects; the copied columns stay Arrow
+    cols: dict[str, Any] = {c: t.column(c).to_pylist()
+                            for c in ("episode_id", "state_idx", "visible_types", "near_objects")
+                            if c in t.column_names}
     with_near = "near_objects" in cols
     n_states = Counter(cols["episode_id"])
     targets: dict[str, dict[int, list[str]]] = {}
@@ -84,17 +87,23 @@ def episode_table(replay: str | Path, split: str, usable: list[UsableEpisode],
             # disagree) name none of them
             frame.append(fs[k] if len(fs) == n_states[eid] else None)
     rows = {
-        "split": [split] * t.num_rows,
-        **{c: cols[c] for c in _COPIED},
+        "split": pa.array([split] * t.num_rows, pa.string()),
+        **{c: t.column(c) for c in _COPIED},
         "action_targets": [targets[e].get(k, []) for e, k in zip(cols["episode_id"], cols["state_idx"],
                                                                  strict=True)],
-        "seen_types": cols["visible_types"],
-        "seen_object_ids": cols["visible_object_ids"],
+        "seen_types": t.column("visible_types"),
+        "seen_object_ids": t.column("visible_object_ids"),
         "uncertain_types": uncertain,
         "frame": frame,
     }
-    return pa.table({f.name: pa.array(rows[f.name], f.type) for f in EPISODE_ARROW_SCHEMA},
+    return pa.table({f.name: _as(rows[f.name], f.type) for f in EPISODE_ARROW_SCHEMA},
                     schema=EPISODE_ARROW_SCHEMA)
+
+
+def _as(values: Any, kind: pa.DataType) -> pa.Array | pa.ChunkedArray:
+    if isinstance(values, (pa.Array, pa.ChunkedArray)):
+        return values if values.type == kind else values.cast(kind)
+    return pa.array(values, kind)
 
 
 def write_episode_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]:

@@ -254,6 +254,7 @@ def long_summary(step_texts: Sequence[str]) -> str:
     return ", ".join(step_texts)
 
 
+@lru_cache(maxsize=1 << 16)  # a split's stages ask it of the same few thousand ids millions of times
 def object_type(object_id: str) -> str:
     """AI2-THOR objectType of an objectId: "Apple|+00.10|...|AppleSliced_1" → "AppleSliced"."""
     parts = object_id.split("|")
