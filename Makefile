@@ -61,7 +61,7 @@ release: data  ## the only way a release is produced: data → replay → build 
 	cp $(BUILD)/release-replay/report.json $(RELEASE).tmp/fidelity.json
 	$(VENV)/bin/qagen stats $(RELEASE).tmp --out $(RELEASE).tmp  # the card's counts.png
 	$(VENV)/bin/qagen holdout $(RELEASE).tmp --seed 0
-	$(PY) -c "from qagen.release.aliases import write_aliases; print('wrote', write_aliases('$(RELEASE).tmp'))"  # Table 2's type words
+	$(PY) -c "from qagen.evaluate.aliases import write_aliases; print('wrote', write_aliases('$(RELEASE).tmp'))"  # Table 2's type words
 	$(VENV)/bin/qagen previous $(RELEASE).tmp --previous $(PREVIOUS) --replay $(BUILD)/release-replay
 	$(VENV)/bin/qagen subset $(RELEASE).tmp --seed 0
 	$(VENV)/bin/qagen croissant $(RELEASE).tmp

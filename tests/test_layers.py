@@ -13,17 +13,19 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 # Lowest first. A module may import its own stage and any stage of a lower rank; the stages of
-# one rank (the viewer and the trainer) do not import each other.
+# one rank (the viewer and the trainer) do not import each other. Scoring reads the release and
+# the trainer scores with it, so evaluate sits between them.
 STAGES = [
     ("qagen.plumbing", 0),
     ("qagen.sources", 1),
     ("replay", 2),
     ("qagen.corpus", 3),
     ("qagen.release", 4),
-    ("qagen.show", 5),
-    ("qagen.train", 5),
-    ("qagen.cli", 6),
-    ("qagen", 6),  # the package's lazy entry points (qagen.build, ...)
+    ("qagen.evaluate", 5),
+    ("qagen.show", 6),
+    ("qagen.train", 6),
+    ("qagen.cli", 7),
+    ("qagen", 7),  # the package's lazy entry points (qagen.build, ...)
 ]
 TOP_LEVEL_MAX = 15
 

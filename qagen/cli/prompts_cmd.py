@@ -47,8 +47,8 @@ def prompts(
           --out build/prompts/valid_seen.jsonl --rule
       qagen score build/prompts/valid_seen.predictions.jsonl --release releases/v7
     """
+    from qagen.evaluate.prompts import prompt_records, write_jsonl
     from qagen.plumbing.errors import UsageError
-    from qagen.release.prompts import prompt_records, write_jsonl
 
     if rule and model is not None:
         raise UsageError("--rule and --model: choose one reader")
@@ -62,11 +62,11 @@ def prompts(
     if not (rule or model is not None):
         return
     if rule:
-        from qagen.release.readers import read
+        from qagen.evaluate.readers import read
 
         preds = read(records)
     else:
-        from qagen.release.readers import prediction
+        from qagen.evaluate.readers import prediction
         from qagen.train.hf_reader import model_answers
 
         answers = model_answers(model, [r["prompt"] for r in records], batch_size=batch_size,

@@ -42,11 +42,11 @@ def score(
       qagen score preds.jsonl --release releases/v7 --out build/score
       qagen score ext.jsonl --release releases/v7/extended
     """
+    from qagen.evaluate.score import problem_lines, score_file
+    from qagen.evaluate.score_report import render_markdown
     from qagen.plumbing.errors import parse_splits
     from qagen.plumbing.fileio import write_bytes, write_json
     from qagen.plumbing.schema import OOD_SPLIT, QA_SPLITS
-    from qagen.release.score import problem_lines, score_file
-    from qagen.release.score_report import render_markdown
 
     chosen = parse_splits(splits, (*QA_SPLITS, OOD_SPLIT)) if splits else None
     report = score_file(predictions, release, splits=chosen, subset=subset)

@@ -56,7 +56,7 @@ class QTypeSpec:
     # config's types: a release with episode rows cannot hold it)
     evidence: EvidenceRule | None = None
     # the reference reader's rule for it (``qagen prompts --rule``): a name of
-    # :data:`qagen.release.readers.RULES` ("": none, and the reader refuses the type's rows)
+    # :data:`qagen.evaluate.readers.RULES` ("": none, and the reader refuses the type's rows)
     reader: str = ""
     # how the card's list of types words it, a phrase shared by the types it words together
     # ("": the type's name)

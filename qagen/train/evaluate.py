@@ -1,6 +1,6 @@
 """``qagen eval``: predictions for valid_seen / valid_unseen / ood, scored as the paper's Table 1.
 
-The scores are ``qagen score``'s over the predictions written (:func:`qagen.release.score.score`):
+The scores are ``qagen score``'s over the predictions written (:func:`qagen.evaluate.score.score`):
 a run's ``predictions/*.parquet`` given to ``qagen score`` give the same numbers.
 
 Columns: ``seen`` = valid_seen, ``unseen`` = valid_unseen, ``train`` = train. Out-of-distribution
@@ -27,12 +27,12 @@ from typing import Any
 import pyarrow as pa
 import torch
 
+from qagen.evaluate.score import score as score_release
+from qagen.evaluate.score_report import tables_markdown
 from qagen.plumbing import progress as prog
 from qagen.plumbing.fileio import write_bytes, write_json, write_parquet
 from qagen.plumbing.schema import CATEGORY, OOD_SPLIT, SUMMARY_QTYPES
 from qagen.plumbing.text import type_words
-from qagen.release.score import score as score_release
-from qagen.release.score_report import tables_markdown
 
 from .checkpoint import load_checkpoint
 from .data import (

@@ -1,9 +1,9 @@
 """The paper's metrics, as the trainer's evaluation uses them: one definition, in
-:mod:`qagen.release.metrics` (``qagen score`` needs no torch), re-exported here."""
+:mod:`qagen.evaluate.metrics` (``qagen score`` needs no torch), re-exported here."""
 
 from __future__ import annotations
 
-from qagen.release.metrics import (
+from qagen.evaluate.metrics import (
     bleu,
     exact_match,
     markdown_table,

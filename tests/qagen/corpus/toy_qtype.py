@@ -12,9 +12,9 @@ from __future__ import annotations
 from qagen.corpus.qtypes import PriorFit, QType
 from qagen.corpus.questions import QA, NoQuestion, step_negative
 from qagen.corpus.questions.actions import evidence_named_step
+from qagen.evaluate import readers
 from qagen.plumbing.qtypes import OWN_CAP, QTypeSpec
 from qagen.plumbing.templates import Template
-from qagen.release import readers
 
 QUESTION = Template("was your last step to {step}?")
 PREFIX = "was your last step to "  # what the tests look for in a card's example row

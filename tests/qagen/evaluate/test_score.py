@@ -11,8 +11,15 @@ import pytest
 from typer.testing import CliRunner
 
 from qagen.cli import app
+from qagen.evaluate.score import (
+    baselines,
+    error_overlap,
+    present_objects,
+    read_predictions,
+    score,
+    score_file,
+)
 from qagen.plumbing.errors import DataError, UsageError
-from qagen.release.score import baselines, error_overlap, present_objects, read_predictions, score, score_file
 
 from ..shard_edit import split_table
 

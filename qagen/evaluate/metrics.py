@@ -26,8 +26,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from qagen.plumbing.qtypes import SPECS, order
-
-from .holdout import summary_mentions
+from qagen.release.holdout import summary_mentions
 
 _PUNCT = re.compile(r"[^\w\s]")
 
@@ -127,7 +126,7 @@ def score_group(preds: Sequence[str], refs: Sequence[str], qtype: str) -> dict[s
 
 def score_predictions(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
     """rows with column, qtype, answer, prediction → column → qtype (and "category:<c>") → metrics.
-    A row with a ``config`` (a carried config's, :func:`qagen.release.score.score`) counts in
+    A row with a ``config`` (a carried config's, :func:`qagen.evaluate.score.score`) counts in
     ``category:<config>:<c>``: a config's rows never move another's category means."""
     groups: dict[tuple[str, str], tuple[list[str], list[str]]] = {}
     for r in rows:

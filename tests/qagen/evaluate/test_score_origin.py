@@ -18,12 +18,12 @@ from typer.testing import CliRunner
 from qagen.cli import app
 from qagen.corpus.build import build
 from qagen.corpus.extended.build import build_extended
+from qagen.evaluate.aliases import ALIASES_FILE, aliases_table, read_aliases, write_aliases
+from qagen.evaluate.prompts import prompt_records, release_fingerprint, write_jsonl
+from qagen.evaluate.readers import read
+from qagen.evaluate.score import ForeignPredictions, read_predictions, score
 from qagen.plumbing.errors import DataError
 from qagen.plumbing.text import type_words
-from qagen.release.aliases import ALIASES_FILE, aliases_table, read_aliases, write_aliases
-from qagen.release.prompts import prompt_records, release_fingerprint, write_jsonl
-from qagen.release.readers import read
-from qagen.release.score import ForeignPredictions, read_predictions, score
 
 from ..qa_synth import write_replay
 from ..shard_edit import split_table

@@ -2,7 +2,7 @@
 text, and the same rule given only the question (``blind``: what a reader knowing no episode gets).
 
 The rule reads what a model may read: the record's ``qtype``, ``question``, ``choices`` and
-``episode`` text (:meth:`qagen.release.prompts.EpisodeView.text`, made from the episodes config),
+``episode`` text (:meth:`qagen.evaluate.prompts.EpisodeView.text`, made from the episodes config),
 nothing else of the release (no annotation: ``objects``, ``high_idx``, evidence) or the replay:
 
 - object questions: "yes" when the type was seen at some step (either/or: the option seen);

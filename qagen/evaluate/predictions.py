@@ -1,6 +1,6 @@
 """What ``qagen score`` is given: a predictions file read into rows (:func:`read_predictions`), and
 the check that they were made for this release (:func:`check_origin`, :class:`ForeignPredictions`;
-see :mod:`qagen.release.score`)."""
+see :mod:`qagen.evaluate.score`)."""
 
 from __future__ import annotations
 
@@ -15,10 +15,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from qagen.plumbing.errors import DataError, UsageError
+from qagen.release.configs import config_folders
+from qagen.release.stats import read_manifest, read_split, release_splits
 
-from .configs import config_folders
 from .prompts import release_fingerprint
-from .stats import read_manifest, read_split, release_splits
 
 COLUMN = {"valid_seen": "seen", "valid_unseen": "unseen", "train": "train"}
 

@@ -51,11 +51,10 @@ from qagen.plumbing.fileio import write_bytes
 from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.schema import OOD_SPLIT
 from qagen.plumbing.text import ACTION_WORDS, object_type, words_of_type
+from qagen.release.configs import with_release_types
+from qagen.release.stats import read_manifest, read_split, release_splits
 from qagen.sources.episode import NAV_ACTIONS
 from qagen.sources.replay_tables import episodes_path, require_tables, states_path
-
-from .configs import with_release_types
-from .stats import read_manifest, read_split, release_splits
 
 COLUMN = {"valid_seen": "seen", "valid_unseen": "unseen", "train": "train"}
 INSTRUCTION = "You are a household robot. Below is what you did and saw, plan step by plan step."

@@ -11,7 +11,7 @@ Predictions for another release are refused before anything is scored
 prompts`` writes both into every prompt, and its readers into every prediction):
 
 - ``release``: the fingerprint of the release the prompts came from
-  (:func:`qagen.release.prompts.release_fingerprint`); it must be this release's or that of a
+  (:func:`qagen.evaluate.prompts.release_fingerprint`); it must be this release's or that of a
   config it carries;
 - ``question``: the question asked; under the same id the release must ask the same question
   (white space aside). Ids are reused across releases for other questions.
@@ -36,12 +36,12 @@ Each config's rows keep their own categories: the rows of a carried config are g
 nine's rows and categories as they were.
 
 Each kind of problem is one line in ``problems`` (:func:`problem_lines`); the CLI exits 3 when
-there is any (``qagen score --help``). The metrics are :mod:`qagen.release.metrics`'s, the one
+there is any (``qagen score --help``). The metrics are :mod:`qagen.evaluate.metrics`'s, the one
 definition ``qagen eval`` uses too (``qagen eval`` scores its predictions through :func:`score`).
 
 Tables: ``scores`` (Table 1: exact match per type and category, unigram precision, ROUGE, BLEU,
 column → qtype → metrics), ``ood`` (Table 4), ``error_overlap`` (Table 2, :func:`error_overlap`,
-with the release's alias table, :mod:`qagen.release.aliases`), ``baselines`` (the release's
+with the release's alias table, :mod:`qagen.evaluate.aliases`), ``baselines`` (the release's
 ``audit.json``: best text-only, room and scene baseline per type and split) and ``subsets``
 (each named subset of the release, scored alone: :mod:`qagen.release.subsets`).
 """
@@ -58,14 +58,14 @@ from qagen.plumbing.fileio import read_json
 from qagen.plumbing.qtypes import SPECS, order
 from qagen.plumbing.schema import OOD_SPLIT
 from qagen.plumbing.text import type_words, words_of_type
+from qagen.release.configs import carried_types, config_folders
+from qagen.release.holdout import summary_mentions
+from qagen.release.stats import read_manifest, read_split, release_splits
+from qagen.release.subsets import read_subset, subset_names
 
 from .aliases import ALIASES_FILE, read_aliases
-from .configs import carried_types, config_folders
-from .holdout import summary_mentions
 from .metrics import exact_match, missing_metrics, normalize, score_predictions
 from .predictions import COLUMN, ForeignPredictions, check_origin, plural, read_predictions
-from .stats import read_manifest, read_split, release_splits
-from .subsets import read_subset, subset_names
 
 OOD_COLUMNS = ("seen", "unseen")
 SPLIT_ORDER = ("train", "valid_seen", "valid_unseen", OOD_SPLIT)

@@ -1,5 +1,5 @@
 """``<release>/aliases.json``: the words that count as naming each object type in a summary, the
-table Table 2 of ``qagen score`` (:func:`qagen.release.score.error_overlap`) reads, shipped with
+table Table 2 of ``qagen score`` (:func:`qagen.evaluate.score.error_overlap`) reads, shipped with
 the release so that Table 2 can be reproduced from the release alone.
 
 The words are :func:`qagen.plumbing.text.type_words` of every AI2-THOR type the code knows and of
@@ -17,9 +17,8 @@ from pathlib import Path
 from qagen.plumbing.errors import DataError
 from qagen.plumbing.fileio import read_json, write_json
 from qagen.plumbing.text import THOR_TYPES, type_words
-
-from .configs import config_folders, config_of
-from .stats import read_manifest, read_split, release_splits
+from qagen.release.configs import config_folders, config_of
+from qagen.release.stats import read_manifest, read_split, release_splits
 
 ALIASES_FILE = "aliases.json"
 RULE = ("a summary names an object type when one of its words occurs in it as whole words "
@@ -61,7 +60,7 @@ def read_aliases(release: str | os.PathLike) -> dict[str, list[str]] | None:
                 types = read_json(path)["types"]
             except (ValueError, KeyError, TypeError) as e:
                 raise DataError(f"{path}: not an aliases table ({e}); remake it with "
-                                "qagen.release.aliases.write_aliases") from e
+                                "qagen.evaluate.aliases.write_aliases") from e
             if not isinstance(types, dict) or not all(isinstance(w, list) for w in types.values()):
                 raise DataError(f"{path}: types: expected an object of word lists")
             return {t: [str(x) for x in w] for t, w in types.items()}

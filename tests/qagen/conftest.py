@@ -1,4 +1,4 @@
-"""Fixtures shared by the release tests."""
+"""Fixtures shared by the release and scoring tests."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import pytest
 
 from qagen.corpus.build import build
 
-from ..qa_synth import write_replay
+from .qa_synth import write_replay
 
 
 @pytest.fixture(scope="module")

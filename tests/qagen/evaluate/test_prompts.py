@@ -16,11 +16,11 @@ from typer.testing import CliRunner
 
 from qagen.cli import app
 from qagen.corpus.visibility import load_visibility
+from qagen.evaluate.prompts import FORMATS, episode_views, prompt_records, release_fingerprint, write_jsonl
+from qagen.evaluate.readers import answer, parse_episode, read
+from qagen.evaluate.score import score
 from qagen.plumbing.errors import UsageError
 from qagen.plumbing.text import words_of_type
-from qagen.release.prompts import FORMATS, episode_views, prompt_records, release_fingerprint, write_jsonl
-from qagen.release.readers import answer, parse_episode, read
-from qagen.release.score import score
 
 from ..shard_edit import split_table
 

@@ -1,4 +1,4 @@
-"""A :func:`qagen.release.score.score` report as Markdown: coverage, Tables 1, 4 and 2, subsets."""
+"""A :func:`qagen.evaluate.score.score` report as Markdown: coverage, Tables 1, 4 and 2, subsets."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def coverage_line(coverage: Mapping[str, Mapping[str, Any]]) -> str:
 
 
 def overlap_table(overlap: Mapping[str, Mapping[str, Any]]) -> str:
-    """Table 2 (see :func:`qagen.release.score.error_overlap`)."""
+    """Table 2 (see :func:`qagen.evaluate.score.error_overlap`)."""
     lines = [
         "| Question type | column | objects missed | long summary misses them too % | objects answered "
         "| long summary misses them % |",
