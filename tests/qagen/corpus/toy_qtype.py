@@ -14,10 +14,10 @@ from __future__ import annotations
 from qagen.corpus.qtypes import QType
 from qagen.corpus.questions import QA, NoQuestion
 from qagen.corpus.questions.actions import evidence_named_step
+from qagen.evaluate import readers
 from qagen.plumbing.qtypes import OWN_CAP, QTypeSpec
 from qagen.plumbing.templates import Template
 from qagen.plumbing.text import object_type, words_of_type
-from qagen.release import readers
 
 QUESTION = Template("did you open the {thing}?")  # ``thing``: the type's words ("fridge")
 PREFIX = "did you open the "  # what the tests look for in a card's example row
