@@ -62,3 +62,29 @@ def test_checker_catches_a_long_module_and_a_long_function(tmp_path):
     found = offenders(tmp_path, ("pkg",), max_module=8, max_function=5)
     # g spans 6 lines (def + 5), the file 10: both over; f and h are short.
     assert found == {"pkg/long.py": 10, "pkg/long.py:g": 6}
+
+
+def lines_of(folder: Path) -> int:
+    """The lines of every module under ``folder``."""
+    return sum(len(p.read_text().splitlines()) for p in folder.rglob("*.py"))
+
+
+def test_the_release_checks_weigh_no_more_than_the_corpus_they_check():
+    # qagen/release/ validates, audits, describes (the card) and counts a release; the corpus
+    # code makes it. Scoring a model (qagen/evaluate/) reads a release and is its own stage.
+    release, corpus = lines_of(ROOT / "qagen" / "release"), lines_of(ROOT / "qagen" / "corpus")
+    assert 0 < release <= corpus, f"qagen/release/ {release} lines against qagen/corpus/ {corpus}"
+
+
+def test_the_card_is_two_modules_and_its_words_are_a_template():
+    card = sorted(p.name for p in (ROOT / "qagen" / "release").glob("card*.py"))
+    assert 1 <= len(card) <= 2, card
+    assert (ROOT / "qagen" / "templates" / "card.md").is_file()
+
+
+def test_lines_of_counts_every_module_below(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "x.py").write_text("1\n2\n")
+    (tmp_path / "y.py").write_text("3\n")
+    (tmp_path / "notes.md").write_text("4\n5\n6\n")
+    assert lines_of(tmp_path) == 3
