@@ -63,8 +63,10 @@ def prompts(
         return
     if rule:
         from qagen.evaluate.readers import read
+        from qagen.release.configs import release_types
 
-        preds = read(records)
+        with release_types(release):  # the types of the release's config (its extended types)
+            preds = read(records)
     else:
         from qagen.evaluate.readers import prediction
         from qagen.train.hf_reader import model_answers

@@ -273,6 +273,9 @@ def rule_of(qtype: str) -> Rule:
     if s is None:
         raise DataError(f"the reference reader meets question type {qtype!r}, which has no record "
                         f"(known: {', '.join(SPECS)})")
+    if not s.reader:
+        raise DataError(f"question type {qtype!r} has no reader rule: the reference reader cannot answer it "
+                        "(answer with a model, --model)")
     if s.reader not in RULES:
         raise DataError(f"question type {qtype!r}: its record names reader rule {s.reader!r}, which the "
                         f"reference reader has not (rules: {', '.join(RULES)})")

@@ -199,3 +199,17 @@ def test_on_the_newest_release_the_rule_reads_every_object_answer():
     rep = score(release, read(prompt_records(release, None, "valid_seen")))
     assert rep["scores"]["seen"]["category:object"]["accuracy"] == 1.0
     assert rep["scores"]["seen"]["category:action"]["accuracy"] > 0.75
+
+
+def test_the_rule_on_the_extended_config_says_in_one_line_that_it_has_no_rule(tmp_path):
+    """The extended config's types are known to the reader (their records), and none names a
+    rule: --rule refuses in one line instead of calling a known type unknown."""
+    from ..release_synth import RELEASE_V1
+
+    newest = max(RELEASE_V1.parent.glob("v*/extended/manifest.json"), key=lambda p: int(p.parent.parent.name[1:]))
+    args = ["prompts", "--release", str(newest.parent), "--split", "valid_unseen",
+            "--out", str(tmp_path / "e.jsonl")]
+    r = CliRunner().invoke(app, [*args, "--rule"])
+    assert r.exit_code == 1
+    assert "has no reader rule" in r.output and "has no record" not in r.output
+    assert not (tmp_path / "e.predictions.jsonl").exists()
