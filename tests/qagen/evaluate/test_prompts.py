@@ -206,7 +206,8 @@ def test_the_rule_on_the_extended_config_says_in_one_line_that_it_has_no_rule(tm
     rule: --rule refuses in one line instead of calling a known type unknown."""
     from ..release_synth import RELEASE_V1
 
-    newest = max(RELEASE_V1.parent.glob("v*/extended/manifest.json"), key=lambda p: int(p.parent.parent.name[1:]))
+    made = RELEASE_V1.parent.glob("v*/extended/manifest.json")
+    newest = max(made, key=lambda p: int(p.parent.parent.name[1:]))
     args = ["prompts", "--release", str(newest.parent), "--split", "valid_unseen",
             "--out", str(tmp_path / "e.jsonl")]
     r = CliRunner().invoke(app, [*args, "--rule"])
