@@ -56,7 +56,7 @@ def build(
 
         named = one_source(source, alfred)  # the frames' source only where one is named
         _build_extended(replay, out, priors, splits, seed, force, quiet,
-                        named if named is not None else False)
+                        named if named is not None else False, workers or None, executor)
         return
     if config != "default":
         raise typer.BadParameter(f"unknown config {config!r}; expected default or extended",
@@ -92,7 +92,7 @@ def build(
 
 
 def _build_extended(replay: Path, out: Path, priors: Path | None, splits: str | None, seed: int, force: bool,
-                    quiet: bool, source) -> None:
+                    quiet: bool, source, workers: int | None, executor: str) -> None:
     if priors is None:
         raise typer.BadParameter("the extended config draws from a release's priors.json: pass --priors",
                                  param_hint="--priors")
@@ -100,7 +100,7 @@ def _build_extended(replay: Path, out: Path, priors: Path | None, splits: str | 
 
     t0 = time.perf_counter()
     m = build_extended(replay, out, priors=priors, splits=splits.split(",") if splits else SPLITS, seed=seed,
-                       force=force, progress=not quiet, source=source)
+                       force=force, progress=not quiet, source=source, workers=workers, executor=executor)
     for split, s in m["splits"].items():
         typer.echo(f"{split}: {s['rows']:,} extended questions from {s['episodes']:,} episodes")
     typer.echo(f"wrote {out / 'extended' / 'manifest.json'} in {time.perf_counter() - t0:.1f} s")

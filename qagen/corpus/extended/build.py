@@ -13,34 +13,33 @@ rebuild of this folder gives the same bytes here.
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from qagen.corpus.build import PRIORS_FILE, _inputs, _open_source, _source_inputs
 from qagen.corpus.counts import skip_counts, split_summary
-from qagen.corpus.episode_rows import episode_table, write_episode_shards
-from qagen.corpus.generate import GENERATOR_VERSION, episode_rng
+from qagen.corpus.episode_rows import write_episode_shards
+from qagen.corpus.generate import GENERATOR_VERSION
 from qagen.corpus.load import load_split
 from qagen.corpus.priors import Priors
-from qagen.corpus.questions import Context, NoQuestion
-from qagen.corpus.questions.base import EvidenceContext
-from qagen.corpus.rows import row_dict, sort_by_question_id
+from qagen.corpus.rows import sort_by_question_id
 from qagen.corpus.rules import build_rules
 from qagen.corpus.shards import write_split
+from qagen.plumbing.executor import map_items
 from qagen.plumbing.fileio import write_json
 from qagen.plumbing.nogc import without_cyclic_gc
 from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE, record_config
-from qagen.plumbing.schema import QA_ARROW_SCHEMA, SCHEMA_VERSION
+from qagen.plumbing.schema import SCHEMA_VERSION
 from qagen.sources.frames import source_frames
 from qagen.sources.replay_tables import require_tables
 
 from . import CONFIG, NAMES, TYPES, known
-from .base import select
 from .detail import load_details
+from .split_gen import init_work, split_task
 
 # The extended types' rules; 1.1: take_out only where exactly one object came out of the container type
 EXTENDED_VERSION = "1.1"
@@ -49,49 +48,59 @@ SPLITS = ("train", "valid_seen", "valid_unseen")
 
 def split_rows(replay: Path, split: str, priors: Priors, seed: int, progress: bool = False):
     """One split's rows (a table in question_id order), its loaded episodes and per type why
-    episodes offered nothing."""
-    se = load_split(replay, split, progress)
-    details = load_details(replay, split)
-    units: dict[str, list] = {t.name: [] for t in TYPES}
-    why: list[dict[str, str]] = []
-    for e, u in enumerate(se.usable):
-        ep = u.episode
-        streams = episode_rng(seed, f"{CONFIG}/{ep.episode_id}").spawn(len(TYPES))
-        skipped = {}
-        for t, rng in zip(TYPES, streams, strict=True):
-            ctx = Context(u.facts, u.visibility, rng, t.record.cap(0), priors.room(u.visibility.room), None,
-                          {"detail": details[ep.episode_id]}, qtype=t.name)
-            try:
-                units[t.name] += [(e, x) for x in t.units(ctx)]
-            except NoQuestion as no:
-                skipped[t.name] = no.reason
-        why.append(skipped)
-    rows = []
-    for t in TYPES:
-        rng = episode_rng(seed, f"{CONFIG}/{split}/{t.name}")
-        kept = select(units[t.name], t.classes, t.record.spec.most or 10, rng)
-        per_episode: dict[int, list] = {}
-        for e, q in kept:
-            per_episode.setdefault(e, []).append(q)
-        for e, qs in sorted(per_episode.items()):
-            ep = se.usable[e].episode
-            # numbered in a seeded order that knows nothing of the answer: sorted by (question,
-            # answer), k told the answer of a type with few rows per episode (object states: k of n
-            # gave 0.62 on valid_seen)
-            qs.sort(key=lambda q: hashlib.sha256(f"{seed}:{ep.episode_id}:{q.question}".encode()).digest())
-            ev = EvidenceContext(se.usable[e].facts, se.states[ep.episode_id])
-            rows += [row_dict(ep, q, k, t.record.evidence_states(q, ev)) for k, q in enumerate(qs)]
-    table = sort_by_question_id(pa.Table.from_pylist(rows, schema=QA_ARROW_SCHEMA))
-    return table, se, skip_counts(why)
+    episodes offered nothing, drawn in this process."""
+    table, se, skipped, _ = generate_splits(replay, [split], priors, seed, progress=progress, workers=1,
+                                            episodes=False)[split]
+    return table, se, skipped
+
+
+def generate_splits(replay: Path, splits: list[str], priors: Priors, seed: int, *, progress: bool = False,
+                    workers: int | None = None, executor: str = "local", frames: dict | None = None,
+                    episodes: bool = True) -> dict[str, tuple[pa.Table, Any, dict, pa.Table | None]]:
+    """Per split: its rows (in question_id order), its loaded episodes, per type why episodes offered
+    nothing and (with ``episodes``) the episodes config rows of the episodes it asks. The types'
+    draws and the episodes rows are tasks on the executor (:mod:`.split_gen`); the bytes are the
+    same for any number of workers."""
+    loaded = {s: load_split(replay, s, progress) for s in splits}
+    work = {"splits": loaded, "details": {s: load_details(replay, s) for s in splits}, "priors": priors,
+            "seed": seed, "replay": replay, "frames": frames or {}}
+    # the costliest first (seen_by draws most candidates; train is most of the episodes), so that
+    # the workers finish together
+    slow = [i for i, t in enumerate(TYPES) if t.name == "seen_by"]
+    items = [(kind, s, i) for s in sorted(splits, key=lambda s: -len(loaded[s].usable))
+             for kind, i in [*(("type", i) for i in slow), *([("episodes", 0)] if episodes else []),
+                             *(("type", i) for i in range(len(TYPES)) if i not in slow)]]
+    try:
+        done = dict(zip(items, map_items(split_task, items, workers=workers, executor=executor,
+                                         desc="extended", progress=progress, chunksize=1, unit="tasks",
+                                         initializer=init_work, initargs=(work,)), strict=True))
+    finally:
+        init_work({})  # an in-process run leaves nothing behind
+    out = {}
+    for s in splits:
+        parts = [done["type", s, i] for i in range(len(TYPES))]
+        table = sort_by_question_id(pa.concat_tables([p[0] for p in parts]))
+        why: list[dict[str, str]] = [{} for _ in loaded[s].usable]
+        for t, (_, reasons) in zip(TYPES, parts, strict=True):
+            for e, reason in reasons:
+                why[e][t.name] = reason
+        ep_rows = done.get(("episodes", s, 0))
+        if ep_rows is not None:  # an episode's states only where it asks
+            ep_rows = ep_rows.filter(pc.is_in(ep_rows.column("episode_id"),
+                                              value_set=pc.unique(table.column("episode_id"))))
+        out[s] = (table, loaded[s], skip_counts(why), ep_rows)
+    return out
 
 
 @without_cyclic_gc
 def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, splits=SPLITS, seed: int = 0,
-                   progress: bool = False, force: bool = False, source: Any = False) -> dict[str, Any]:
+                   progress: bool = False, force: bool = False, source: Any = False,
+                   workers: int | None = None, executor: str = "local") -> dict[str, Any]:
     """Write ``<out>/extended/`` from the replay folder and a release's ``priors.json`` (the room
     types' object universes); return its manifest. ``source``: the episode source whose frames the
     episodes config names, as ``build``'s (None: ALFRED at its default location if it is there;
-    False: none, the frames are null)."""
+    False: none, the frames are null). ``workers``/``executor``: where the types are drawn (the same
+    bytes for any)."""
     replay, folder = Path(replay), Path(out) / CONFIG
     splits = list(splits)
     for s in splits:
@@ -104,15 +113,15 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
         pri.save(stage / PRIORS_FILE)
         write_json(stage / RULES_FILE, build_rules())  # the extended types' own caps among them
         shards, annotation_shards, summaries, excluded, episode_shards = [], [], {}, [], []
+        frames = {s: source_frames(src, s) for s in splits} if src is not None else None
+        generated = generate_splits(replay, splits, pri, seed, progress=progress, workers=workers,
+                                    executor=executor, frames=frames)
         for s in splits:
-            table, se, skipped = split_rows(replay, s, pri, seed, progress)
+            table, se, skipped, ep_rows = generated[s]
             q, a = write_split(stage, s, table)
             shards, annotation_shards = shards + q, annotation_shards + a
             # the episodes config the rows' evidence_states index, as the nine types' build writes it
-            asked = set(table.column("episode_id").to_pylist())  # an episode's states only where it asks
-            episode_shards += write_episode_shards(
-                stage, s, episode_table(replay, s, [u for u in se.usable if u.episode.episode_id in asked],
-                                        source_frames(src, s) if src is not None else None))
+            episode_shards += write_episode_shards(stage, s, ep_rows)
             summaries[s] = split_summary(table, NAMES) | {"excluded": len(se.excluded), "skipped": skipped}
             excluded += se.excluded
         manifest = {
@@ -137,4 +146,4 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
     return manifest
 
 
-__all__ = ["EXTENDED_VERSION", "SPLITS", "build_extended", "split_rows"]
+__all__ = ["EXTENDED_VERSION", "SPLITS", "build_extended", "generate_splits", "split_rows"]
