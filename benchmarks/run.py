@@ -1,17 +1,23 @@
-"""``make bench``: wall seconds, CPU seconds and peak RSS of every stage on the full train+valid data.
+"""``make bench``: wall seconds, CPU seconds and peak RSS of every stage of the data path, on the
+full train+valid data, as multiples of the same round's ``json.load`` floor; with ``--baseline
+REF``, an A/B of that ref's code against this checkout's, in the same run.
 
-Each stage runs in its own process from this checkout (``python -m``/``-c``; its CPU and peak RSS
-include its worker processes, read from ``wait4``: the RSS is the largest single process's),
-in pipeline order, on a scratch folder. The floor is plain ``json.load`` of the same
-traj_data.json files in one process. A round runs the floor, ingest (``force``: it parses
-again), replay (``--force``), the build (into an empty folder), the extended config's build into it
-(as ``make build``) and ``validate`` (of both configs) in turn, so
-every stage of a round sees the same state of the machine as that round's floor; ``--repeat``
-rounds (default 3) give each stage's median, and the pipeline's ratio (ingest + replay + build
-over the floor) is taken per round, then its median. A shared 2-core machine's speed drifts by
-±15 % (more under other agents' load, printed) from one run to the next: read the spread.
+Each stage runs in its own process (``python -m``/``-c`` from its checkout's root, so that
+checkout's code is imported; its CPU and peak RSS include its worker processes, read from
+``wait4``: the RSS is the largest single process's), in pipeline order, on a scratch folder of its
+checkout's own: ingest (``force``: it parses again), replay (``--force``), the build of the nine
+(into an empty folder), the extended config's build into it (as ``make build``), ``validate`` and
+``validate --alfred --replay`` (of both configs), ``audit`` and the reference rule's predictions
+(``prompts --rule``) graded by ``score``. The floor is plain ``json.load`` of the same
+traj_data.json files in one process, once a round. With a baseline, every stage of a round runs
+for both checkouts back to back (the baseline first in odd rounds, this checkout first in even
+ones), so both see the same minute of the machine and the same floor. ``--repeat`` rounds
+(default 3) give each stage's median; the pipeline's multiples are taken per round, then their
+median. A shared 2-core machine's speed drifts by ±15 % (more under other agents' load, printed)
+from one run to the next: read the spread, and compare code only within one A/B run.
 
     python benchmarks/run.py --alfred ../shared/alfred [--splits train,valid_seen,valid_unseen]
+        [--baseline main]
 """
 
 from __future__ import annotations
@@ -19,129 +25,125 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import statistics
 import subprocess
 import sys
-import tarfile
 import tempfile
-import time
 from pathlib import Path
-
-import zstandard
+from typing import NamedTuple
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
 
-INGEST = """
-import sys
-from qagen.sources.ingest import ingest
-ingest(sys.argv[1], sys.argv[2].split(","), sys.argv[3], progress=False, force=True, workers=int(sys.argv[4]))
-"""
-
-FLOOR = """
-import json, sys
-from pathlib import Path
-n = 0
-for f in sorted(Path(sys.argv[1]).rglob("traj_data.json")):
-    with open(f) as fh:
-        json.load(fh)
-    n += 1
-print(n, "files")
-"""
+from benchmarks.bench_report import Run, failed, path_lines, rss_line, stage_table  # noqa: E402
+from benchmarks.bench_stages import (  # noqa: E402
+    TOLERATED,
+    export_ref,
+    floor_command,
+    stage_commands,
+    timed,
+    unpack,
+    warm,
+)
 
 
-def unpack(alfred: Path, splits: list[str], dest: Path) -> None:
-    """Unpack the archives once (not timed): the floor reads plain files."""
-    for split in splits:
-        archive = alfred / f"json_2.1.0_{split}.tar.zst"
-        dctx = zstandard.ZstdDecompressor(max_window_size=2**27)
-        with open(archive, "rb") as fh, dctx.stream_reader(fh) as r, tarfile.open(fileobj=r, mode="r|") as t:
-            t.extractall(dest, filter="data")
+class Checkout(NamedTuple):
+    root: Path  # the code: this checkout's root, or the baseline's files exported into the scratch
+    scratch: Path  # its own replay, corpus and prompts
+    said: str  # how the report names it
 
 
-def warm(raw: Path) -> None:
-    """Read every traj_data.json once (untimed): the floor reads files from the page cache."""
-    for f in raw.rglob("traj_data.json"):
-        f.read_bytes()
-
-
-def timed(cmd: list[str]) -> tuple[float, float, float, int]:
-    """Run cmd; return (wall seconds, CPU seconds, peak RSS MiB, exit code)."""
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
-    code = os.waitstatus_to_exitcode(status)
-    if code != 0:
-        print(f"  ! {' '.join(cmd)} exited {code}\n{err[-2000:]}", file=sys.stderr)
-    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, code  # maxrss: KiB on Linux
-
-
-def main() -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--alfred", default=os.environ.get("ALFRED_DATA", str(ROOT.parent / "shared" / "alfred")))
     ap.add_argument("--splits", default="train,valid_seen,valid_unseen")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--max-per-type", type=int, default=14, help="the build's cap (the release's: 14)")
+    ap.add_argument("--priors", default=str(ROOT / "releases" / "v7" / "priors.json"),
+                    help="priors.json the nine's build reuses when --splits has no train")
+    ap.add_argument("--baseline", metavar="REF",
+                    help="git ref whose code runs every stage beside this checkout's (an A/B); default none")
     ap.add_argument("--keep", help="scratch folder to use and keep (default: a temp folder, removed)")
-    ap.add_argument("--repeat", type=int, default=3, help="rounds of floor, ingest, replay, build, validate")
-    args = ap.parse_args()
+    ap.add_argument("--repeat", type=int, default=3, help="rounds of every stage")
+    return ap.parse_args(argv)
+
+
+def describe_head() -> str:
+    """This checkout's commit, and whether it has changes not committed (they are what runs)."""
+    git = ["git", "-C", str(ROOT)]
+    head = subprocess.run(git + ["rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    head = head.stdout.strip()
+    dirty = subprocess.run(git + ["status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True).stdout.strip()
+    return f"{head or 'unknown'}{' + uncommitted changes' if dirty else ''}"
+
+
+def prepare(stage: str, scratch: Path) -> None:
+    """What a stage needs before it is timed: the build writes into an empty folder."""
+    if stage == "build":
+        shutil.rmtree(scratch / "corpus", ignore_errors=True)
+    if stage == "prompts --rule":
+        (scratch / "prompts").mkdir(parents=True, exist_ok=True)
+
+
+def one_round(r: int, checkouts: dict[str, Checkout], cmds: dict, raw: Path,
+              runs: dict[str, dict[str, list[Run]]], floor: list[Run]) -> None:
+    """Round r: the floor, then each stage for every checkout back to back (order swapped each round)."""
+    print(f"round {r + 1}: json.load floor ...", file=sys.stderr)
+    warm(raw)  # the floor is json.load of files in the page cache
+    floor.append(timed(floor_command(raw), ROOT))
+    order = list(checkouts) if r % 2 == 0 else list(reversed(checkouts))
+    for stage in next(iter(cmds.values())):
+        for label in order:
+            print(f"round {r + 1}: {stage} ({label}) ...", file=sys.stderr)
+            prepare(stage, checkouts[label].scratch)
+            runs[label][stage].append(timed(cmds[label][stage], checkouts[label].root))
+
+
+def checkouts_for(args: argparse.Namespace, scratch: Path) -> dict[str, Checkout]:
+    """"after" (this checkout) alone, or "before" (the baseline, exported into the scratch) and "after"."""
+    this = Checkout(ROOT, scratch / "after", f"this checkout ({describe_head()})")
+    if not args.baseline:
+        return {"after": this}
+    src = scratch / "baseline-src"
+    shutil.rmtree(src, ignore_errors=True)
+    commit = export_ref(ROOT, args.baseline, src)
+    return {"before": Checkout(src, scratch / "before", f"{args.baseline} ({commit[:7]})"), "after": this}
+
+
+def report(args: argparse.Namespace, checkouts: dict[str, Checkout], runs: dict, floor: list[Run],
+           load: tuple[float, float]) -> None:
+    who = "; ".join(f"{label} = {c.said}" for label, c in checkouts.items())
+    print(f"\nqagen benchmark — splits {args.splits}, {os.cpu_count()} cores, workers {args.workers}, "
+          f"{args.repeat} rounds, load average {load[0]:.1f} before / {load[1]:.1f} after; {who}\n")
+    print("\n".join(stage_table(runs, floor, TOLERATED)))
+    print()
+    print("\n".join(path_lines(runs, floor)))
+    for label, column in runs.items():
+        print(f"{label}: {rss_line(column, floor)}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
     alfred = Path(args.alfred).resolve()
     splits = args.splits.split(",")
-    scratch = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="qagen-bench-"))
+    scratch = Path(args.keep).resolve() if args.keep else Path(tempfile.mkdtemp(prefix="qagen-bench-"))
     scratch.mkdir(parents=True, exist_ok=True)
-    replay_dir, corpus = scratch / "replay", scratch / "corpus"
-    py, w = sys.executable, str(args.workers)
-    stages = {
-        "json.load floor": [py, "-c", FLOOR, str(scratch / "raw")],
-        "ingest (archives → episodes)": [py, "-c", INGEST, str(alfred), args.splits, str(replay_dir), w],
-        # replay.cli has no __main__: call its main() as the `replay` script does
-        "replay geometry": [py, "-c", "from replay.cli import main; main()", "--splits", args.splits,
-                            "--out", str(replay_dir), "--alfred", str(alfred), "--backend", "geometry",
-                            "--workers", w, "--force"],
-        "build": [py, "-m", "qagen.cli", "build", "--alfred", str(alfred), "--replay", str(replay_dir),
-                  "--out", str(corpus), "--max-per-type", "10", "--seed", "0"],
-        # as `make build`: the extended config into the corpus, named in its manifest (validate checks both)
-        "build --config extended": [py, "-m", "qagen.cli", "build", "--config", "extended", "--replay",
-                                    str(replay_dir), "--out", str(corpus), "--force",
-                                    "--priors", str(corpus / "priors.json"), "--seed", "0"],
-        "validate": [py, "-m", "qagen.cli", "validate", str(corpus)],
-        "validate --alfred --replay": [py, "-m", "qagen.cli", "validate", str(corpus),
-                                       "--alfred", str(alfred), "--replay", str(replay_dir)],
-    }
-    names = list(stages)
-    floor, pipeline = names[0], names[1:4]
     try:
+        checkouts = checkouts_for(args, scratch)
+        cmds = {label: stage_commands(c.scratch, alfred, splits, args.workers, args.max_per_type,
+                                      Path(args.priors).resolve()) for label, c in checkouts.items()}
         print(f"unpacking {args.splits} for the floor (not timed) ...", file=sys.stderr)
         unpack(alfred, splits, scratch / "raw")
         load = os.getloadavg()[0]
-        runs: dict[str, list] = {n: [] for n in names}
+        runs = {label: {stage: [] for stage in cmds[label]} for label in checkouts}
+        floor: list[Run] = []
         for r in range(args.repeat):
-            for name in names[:-1]:
-                print(f"round {r + 1}: {name} ...", file=sys.stderr)
-                if name == floor:
-                    warm(scratch / "raw")  # the floor is json.load of files in the page cache
-                if name == "build":
-                    shutil.rmtree(corpus, ignore_errors=True)
-                runs[name].append(timed(stages[name]))
-        runs[names[-1]].append(timed(stages[names[-1]]))  # the slowest, once
-        med = {n: statistics.median(x[0] for x in runs[n]) for n in names}
-        print(f"\nqagen benchmark — splits {args.splits}, {os.cpu_count()} cores, workers {args.workers}, "
-              f"{args.repeat} rounds, load average {load:.1f} before / {os.getloadavg()[0]:.1f} after\n")
-        print("| stage | wall s (median) | runs | CPU s (median) | peak RSS MiB | × floor | status |")
-        print("| --- | ---: | --- | ---: | ---: | ---: | --- |")
-        for n in names:
-            walls = " ".join(f"{x[0]:.1f}" for x in runs[n])
-            cpu = statistics.median(x[1] for x in runs[n])
-            rss = max(x[2] for x in runs[n])
-            code = max((x[3] for x in runs[n]), key=abs)
-            status = "ok" if code == 0 else f"exit {code}"
-            ratio = med[n] / med[floor]
-            print(f"| {n} | {med[n]:.1f} | {walls} | {cpu:.1f} | {rss:.0f} | {ratio:.2f} | {status} |")
-        ratios = sorted(sum(runs[n][r][0] for n in pipeline) / runs[floor][r][0] for r in range(args.repeat))
-        print(f"\ningest + replay + build: {statistics.median(ratios):.2f}× the floor (median of the rounds' "
-              f"ratios; rounds {' '.join(f'{x:.2f}' for x in ratios)}); build alone "
-              f"{med['build'] / med[floor]:.2f}×")
-        return 0 if all(x[3] == 0 for n in names for x in runs[n]) else 1
+            one_round(r, checkouts, cmds, scratch / "raw", runs, floor)
+        report(args, checkouts, runs, floor, (load, os.getloadavg()[0]))
+        bad = failed(runs, TOLERATED)
+        if bad:
+            print(f"failed: {', '.join(bad)}", file=sys.stderr)
+        return 1 if bad else 0
     finally:
         if not args.keep:
             shutil.rmtree(scratch, ignore_errors=True)
