@@ -16,13 +16,24 @@ MAX_PER_TYPE ?= 14
 # ALFRED: $ALFRED_DATA if set, else ../shared/alfred when present (see `make data`).
 ALFRED_DATA ?= $(shell [ -d ../shared/alfred ] && echo ../shared/alfred || echo data/alfred)
 export ALFRED_DATA
+# `make bench BASELINE=<git ref>`: that ref's code runs every stage beside this checkout's (an A/B).
+BASELINE ?=
+# make all's clock: each step notes when it starts in $(BUILD)/timings (under this run's id: make's
+# pid and the second it started), and `all` prints each step's wall seconds at the end. Other goals
+# note nothing.
+MAKE_RUN := $(shell echo $$PPID-$$(date +%s))
+CLOCK_CMD := python3 scripts/make_clock.py --file $(BUILD)/timings --run $(MAKE_RUN)
+CLOCK := $(if $(filter all,$(or $(MAKECMDGOALS),all)),$(CLOCK_CMD),:)
 
 .PHONY: all install data replay build validate release stats audit show train-smoke test test-all bench lint clean
 
-all: install data replay build validate  ## install → replay → build → validate, end to end
+all: install data replay build validate  ## install → replay → build → validate, end to end; then each step's time
+	@$(CLOCK) report
 
 $(VENV)/.installed: pyproject.toml
+	@$(CLOCK) mark venv
 	python3 -m venv $(VENV)
+	@$(CLOCK) mark install
 	$(PY) -m pip install -q --upgrade pip
 	# torch==2.13.0 (pinned in the train extra) is the CPU build this machine keeps on disk.
 	$(PY) -m pip install -q -e ".[$(EXTRAS)]"
@@ -31,19 +42,23 @@ $(VENV)/.installed: pyproject.toml
 install: $(VENV)/.installed
 
 data: install  ## locate ALFRED json_2.1.0 (or fetch it when online)
+	@$(CLOCK) mark data
 	$(PY) -m qagen.sources.data_fetch "$(ALFRED_DATA)"
 
 replay: data
+	@$(CLOCK) mark replay
 	$(VENV)/bin/replay --splits $(SPLITS) --out $(BUILD)/replay --alfred "$(ALFRED_DATA)"
 	$(VENV)/bin/replay report $(BUILD)/replay
 
 build: replay  ## the nine types, then the extended config into <corpus>/extended (named in its manifest)
+	@$(CLOCK) mark build
 	$(VENV)/bin/qagen build --alfred "$(ALFRED_DATA)" --replay $(BUILD)/replay --out $(BUILD)/corpus --force \
 		--max-per-type $(MAX_PER_TYPE) --seed $(SEED)
 	$(VENV)/bin/qagen build --config extended --replay $(BUILD)/replay --out $(BUILD)/corpus --force \
 		--priors $(BUILD)/corpus/priors.json --seed $(SEED)
 
 validate:
+	@$(CLOCK) mark validate
 	$(VENV)/bin/qagen validate $(BUILD)/corpus --alfred "$(ALFRED_DATA)" --replay $(BUILD)/replay
 
 release: data  ## the only way a release is produced: data → replay → build (nine types + extended) → validate (+ fidelity, stats, holdout, previous, audit, card, checksums, README tables)
@@ -91,8 +106,8 @@ train-smoke: replay  ## one short epoch of the tiny model on symbolic features (
 test: install  ## the suite CI runs (real ALFRED data from ../shared/alfred for data tests)
 	$(PY) -m pytest -q
 
-bench: install  ## wall seconds and peak RSS of each stage vs the json.load floor (full train+valid)
-	$(PY) benchmarks/run.py --alfred "$(ALFRED_DATA)"
+bench: install  ## wall, CPU s and peak RSS per stage vs the json.load floor (train+valid); BASELINE=<ref>: A/B
+	$(PY) benchmarks/run.py --alfred "$(ALFRED_DATA)" $(if $(BASELINE),--baseline "$(BASELINE)")
 
 lint: install
 	$(VENV)/bin/ruff check qagen replay tests benchmarks scripts
