@@ -176,14 +176,36 @@ def test_validate_rederives_every_row_and_catches_a_corrupted_one(built, replay_
              and r["question_id"] not in bad_ids.values())
     r["evidence_states"] = r["evidence_states"][:-1]  # one state that supports the answer left out
     bad_evidence = r["question_id"]
-    bad = Report(str(folder))
-    with known():
-        rederive(pa.Table.from_pylist(rows, schema=table.schema), m, bad, replay=replay_dir,
-                 priors=Priors.load(folder / "priors.json"))
+    from qagen.release import rederive as rederive_module
+
+    reports = []
+    for workers, chunk in ((1, rederive_module.CHUNK), (2, rederive_module.CHUNK), (3, 7)):
+        bad = Report(str(folder))
+        with known(), pytest.MonkeyPatch.context() as mp:
+            mp.setattr(rederive_module, "CHUNK", chunk)  # borders inside every episode's rows
+            rederive(pa.Table.from_pylist(rows, schema=table.schema), m, bad, replay=replay_dir,
+                     priors=Priors.load(folder / "priors.json"), workers=workers)
+        reports.append(bad.to_json())
+    # the same problems in the same order for any number of workers and any chunking
+    assert reports[0] == reports[1] == reports[2]
     for q, qid in bad_ids.items():
         assert any(p.startswith(qid) and "answer should be" in p for p in bad.problems), q
     assert any(p.startswith(bad_evidence) and "evidence_states" in p for p in bad.problems)
     assert len(bad.problems) == len(NAMES) + 1
+
+
+@pytest.mark.parametrize("workers", [1, 3])
+def test_workers_do_not_change_a_byte(built, replay_dir, alfred, tmp_path, workers):
+    from qagen.corpus.extended.build import build_extended
+
+    build_extended(replay_dir, tmp_path, priors=RELEASES[-1] / "priors.json", splits=SPLITS, source=alfred,
+                   workers=workers)
+
+    def files(root):
+        return {p.relative_to(root).as_posix(): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+    assert len(files(built[0])) > 5
+    assert files(tmp_path / "extended") == files(built[0])
 
 
 def test_rebuilding_a_split_gives_the_same_rows(built, replay_dir):
