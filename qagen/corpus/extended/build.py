@@ -34,7 +34,6 @@ from qagen.plumbing.nogc import without_cyclic_gc
 from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE, record_config
 from qagen.plumbing.schema import SCHEMA_VERSION
-from qagen.sources.frames import source_frames
 from qagen.sources.replay_tables import require_tables
 
 from . import CONFIG, NAMES, TYPES, known
@@ -55,15 +54,16 @@ def split_rows(replay: Path, split: str, priors: Priors, seed: int, progress: bo
 
 
 def generate_splits(replay: Path, splits: list[str], priors: Priors, seed: int, *, progress: bool = False,
-                    workers: int | None = None, executor: str = "local", frames: dict | None = None,
+                    workers: int | None = None, executor: str = "local", source: Any = None,
                     episodes: bool = True) -> dict[str, tuple[pa.Table, Any, dict, pa.Table | None]]:
     """Per split: its rows (in question_id order), its loaded episodes, per type why episodes offered
     nothing and (with ``episodes``) the episodes config rows of the episodes it asks. The types'
     draws and the episodes rows are tasks on the executor (:mod:`.split_gen`); the bytes are the
-    same for any number of workers."""
+    same for any number of workers. ``source``: the episode source whose frames the episodes rows
+    name (None: no frames)."""
     loaded = {s: load_split(replay, s, progress) for s in splits}
     work = {"splits": loaded, "details": {s: load_details(replay, s) for s in splits}, "priors": priors,
-            "seed": seed, "replay": replay, "frames": frames or {}}
+            "seed": seed, "replay": replay, "source": source}
     # the costliest first (seen_by draws most candidates; train is most of the episodes), so that
     # the workers finish together
     slow = [i for i, t in enumerate(TYPES) if t.name == "seen_by"]
@@ -113,9 +113,8 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
         pri.save(stage / PRIORS_FILE)
         write_json(stage / RULES_FILE, build_rules())  # the extended types' own caps among them
         shards, annotation_shards, summaries, excluded, episode_shards = [], [], {}, [], []
-        frames = {s: source_frames(src, s) for s in splits} if src is not None else None
         generated = generate_splits(replay, splits, pri, seed, progress=progress, workers=workers,
-                                    executor=executor, frames=frames)
+                                    executor=executor, source=src)
         for s in splits:
             table, se, skipped, ep_rows = generated[s]
             q, a = write_split(stage, s, table)
