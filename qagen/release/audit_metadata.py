@@ -23,8 +23,11 @@ Two kinds of column:
 
 from __future__ import annotations
 
+import math
 import re
+from collections import Counter
 from collections.abc import Callable
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -49,9 +52,14 @@ _STOP = frozenset("a an the did you do of to in on or and which what how many ha
 _WORD = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
 
 
+@lru_cache(maxsize=1 << 18)  # a panel asks it of the same questions and choices over and over
+def _words(text: str) -> frozenset[str]:
+    return frozenset(w.lower() for w in _WORD.findall(text)) - _STOP
+
+
 def words(text: str) -> frozenset[str]:
     """Lower-case words of any text, CamelCase and snake_case split ("BathtubBasin" → bathtub, basin)."""
-    return frozenset(w.lower() for w in _WORD.findall(str(text))) - _STOP
+    return _words(str(text))
 
 
 def _match(col_words: list[frozenset[str]], df: pd.DataFrame, kind: str) -> list:
@@ -105,12 +113,20 @@ def _labels(df: pd.DataFrame, kind: str) -> np.ndarray:
 
 
 def _majority(keys: list, labels: np.ndarray, support: int = 1) -> dict:
-    """Key → its majority train label, for keys with at least ``support`` train rows."""
-    n = pd.DataFrame({"k": keys, "a": labels}).groupby(["k", "a"], sort=False).size().reset_index(name="n")
-    n = n[n.groupby("k", sort=False)["n"].transform("sum") >= support]
-    n["s"] = n["a"].astype(str)
-    n = n.sort_values(["n", "s"], ascending=[False, True], kind="stable").drop_duplicates("k")
-    return dict(zip(n["k"], n["a"], strict=True))
+    """Key → its majority train label (ties: the label first in string order), for keys with at
+    least ``support`` train rows; a missing key (None, NaN) has none."""
+    n: Counter = Counter(zip(keys, labels.tolist(), strict=True))
+    total: Counter = Counter()
+    for (k, _), c in n.items():
+        total[k] += c
+    best: dict = {}
+    for (k, a), c in n.items():
+        if total[k] < support or k is None or (isinstance(k, float) and math.isnan(k)):
+            continue
+        had = best.get(k)
+        if had is None or c > had[0] or (c == had[0] and str(a) < str(had[1])):
+            best[k] = (c, a)
+    return {k: a for k, (_, a) in best.items()}
 
 
 def _hashable(keys: list) -> list:
