@@ -144,6 +144,7 @@ def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: st
     fallback = prior if kind != "either_or" else _majority([0] * len(train), train_labels)[0]
     out: dict[str, dict[str, Any]] = {}
     sw = state_words or {}
+    train_q, rows_q = train["question"].tolist(), rows["question"].tolist()  # read once, not per rule
     for column in METADATA_COLUMNS:
         fit_rules = _rules(column, train, kind, sw.get("train"))
         ev_rules = _rules(column, rows, kind, sw.get("eval"))
@@ -153,9 +154,9 @@ def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: st
             keys, ev_keys = _hashable(keys), _hashable(ev_rules[name])
             alone = _majority(keys, train_labels, support)
             pred = np.array([alone.get(k, fallback) for k in ev_keys], dtype=object)
-            with_q = _majority(list(zip(keys, train["question"], strict=True)), train_labels, support)
-            pred_q = np.array([with_q.get((k, q), p) for k, q, p in zip(ev_keys, rows["question"], pred,
-                                                                            strict=True)], dtype=object)
+            with_q = _majority(list(zip(keys, train_q, strict=True)), train_labels, support)
+            pred_q = np.array([with_q.get((k, q), p) for k, q, p in zip(ev_keys, rows_q, pred, strict=True)],
+                              dtype=object)
             for label, p in ((name, pred), (f"{name} + question", pred_q)):
                 if kind == "either_or":
                     p = np.where(p == "first", first, second)
