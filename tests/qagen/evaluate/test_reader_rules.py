@@ -33,7 +33,7 @@ def test_a_type_without_a_rule_is_refused_in_one_line(toy):
         readers.answer(rec)
     code, message = one_line(e.value)
     assert code == 1 and "\n" not in message
-    assert "toy_opened_yes_no" in message and "reader rule ''" in message
+    assert "toy_opened_yes_no" in message and "has no reader rule" in message
     with pytest.raises(DataError, match="'nobody_yes_no', which has no record"):
         readers.answer(rec | {"qtype": "nobody_yes_no"})
 
