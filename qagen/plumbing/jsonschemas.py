@@ -13,6 +13,8 @@ new type to its own record.
 
 from __future__ import annotations
 
+import re
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -84,6 +86,29 @@ def load_schema(name: str) -> dict[str, Any]:
     return with_qtypes(name, schema) if name in GENERATED else schema
 
 
+def checker(schema: dict[str, Any]) -> Any:
+    """A JSON-Schema 2020-12 validator of ``schema`` whose patterns read as the standard says.
+
+    JSON Schema's patterns are ECMA-262 regular expressions, in which ``$`` is the end of the text;
+    in Python's ``re`` (which ``jsonschema`` uses) it also matches before a final newline, so a
+    question ending in a newline passed the question's pattern, which the vectorised row check
+    (RE2, as ECMA) rejects. Here a pattern's final ``$`` is Python's end of text."""
+    import jsonschema
+
+    def pattern(validator, patrn, instance, schema):
+        if validator.is_type(instance, "string") and not _python_pattern(patrn).search(instance):
+            yield jsonschema.ValidationError(f"{instance!r} does not match {patrn!r}")
+
+    cls = jsonschema.validators.extend(jsonschema.Draft202012Validator, {"pattern": pattern})
+    return cls(schema)
+
+
+@lru_cache(maxsize=256)
+def _python_pattern(ecma: str) -> re.Pattern:
+    ends = ecma.endswith("$") and not ecma.endswith("\\$")
+    return re.compile(ecma[:-1] + r"\Z" if ends else ecma)
+
+
 def schema_bytes(schema: dict[str, Any]) -> bytes:
     """A schema file's bytes: two-space indent, keys in the order written, a final newline."""
     return orjson.dumps(schema, option=orjson.OPT_INDENT_2) + b"\n"
@@ -100,4 +125,5 @@ def stale(folder: Path) -> list[str]:
     return out
 
 
-__all__ = ["GENERATED", "committed", "load_schema", "row_rule", "schema_bytes", "stale", "with_qtypes"]
+__all__ = ["GENERATED", "checker", "committed", "load_schema", "row_rule", "schema_bytes", "stale",
+           "with_qtypes"]

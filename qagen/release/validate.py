@@ -22,13 +22,13 @@ import re
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import orjson
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from qagen.plumbing.errors import CorruptFile, DataError
+from qagen.plumbing.jsonschemas import checker as schema_checker
 from qagen.plumbing.jsonschemas import load_schema
 from qagen.plumbing.nogc import without_cyclic_gc
 from qagen.plumbing.qtypes import names
@@ -241,7 +241,7 @@ def _manifest(root: Path, report: Report) -> dict | None:
     except orjson.JSONDecodeError as e:
         report.add(f"{mpath}: invalid JSON ({e})")
         return None
-    checker = jsonschema.Draft202012Validator(load_schema("manifest.schema.json"))
+    checker = schema_checker(load_schema("manifest.schema.json"))
     for err in sorted(checker.iter_errors(manifest), key=lambda e: [str(p) for p in e.absolute_path]):
         report.add(f"manifest.json: {'/'.join(map(str, err.absolute_path)) or '<root>'}: {err.message[:200]}")
     return manifest if report.ok else None

@@ -6,12 +6,19 @@ from __future__ import annotations
 import shutil
 from dataclasses import replace
 
-import jsonschema
 import orjson
 import pytest
 
 from qagen.plumbing import qtypes
-from qagen.plumbing.jsonschemas import GENERATED, committed, load_schema, row_rule, schema_bytes, stale
+from qagen.plumbing.jsonschemas import (
+    GENERATED,
+    checker,
+    committed,
+    load_schema,
+    row_rule,
+    schema_bytes,
+    stale,
+)
 from qagen.plumbing.qtypes import SPECS, QTypeSpec
 
 from ...scripts import ROOT, load_script
@@ -69,7 +76,7 @@ def _ok_row(**kw):
     {"scene": ""},
 ])
 def test_a_record_rule_rejects_what_breaks_it(broken):
-    check = jsonschema.Draft202012Validator(load_schema("qa_row.schema.json"))
+    check = checker(load_schema("qa_row.schema.json"))
     assert check.is_valid(_ok_row())
     assert not check.is_valid(_ok_row(**broken))
 

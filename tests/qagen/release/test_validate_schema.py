@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
-import jsonschema
 import orjson
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from qagen.corpus.build import write_shards
+from qagen.plumbing.jsonschemas import checker
 from qagen.plumbing.schema import QA_ARROW_SCHEMA, QTYPES
 from qagen.release.validate import Report, arrow_schema_of, check_rows, load_schema
 
 ROW = load_schema("qa_row.schema.json")
-CHECK = jsonschema.Draft202012Validator(ROW)
+CHECK = checker(ROW)  # patterns as ECMA-262 reads them, as the vectorised check does
 text = st.text(alphabet=st.characters(blacklist_categories=("Cs",)), max_size=30)
 rows = st.fixed_dictionaries({
     "question_id": st.one_of(text, st.from_regex(r"\Atrial_T[0-9]{3}/[a-z_]{3,20}/[0-9]{2}\Z")),
@@ -183,8 +183,18 @@ def _agrees_on(check, mutation) -> None:
 
 @settings(max_examples=300, deadline=None)
 @given(mutations)
+@example((0, ("question", "did you go?\n")))  # a final newline: "$" is the end of the text (ECMA-262)
+@example((0, ("episode_id", "trial_T123\n")))
 def test_vectorised_row_check_agrees_with_jsonschema(mutation):
     _agrees_on(check_rows, mutation)
+
+
+def test_a_final_newline_breaks_a_pattern_for_both_checks():
+    import jsonschema
+
+    ends_in_newline = {**VALID_ROWS[0], "question": VALID_ROWS[0]["question"] + "\n"}
+    assert not CHECK.is_valid(ends_in_newline) and not _accepts(check_rows, ends_in_newline)
+    assert jsonschema.Draft202012Validator(ROW).is_valid(ends_in_newline)  # Python's "$": why checker exists
 
 
 def test_the_valid_rows_cover_every_type_and_the_mutations_reach_both_verdicts():

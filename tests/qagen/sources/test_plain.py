@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import gzip
 
-import jsonschema
 import msgspec
 import orjson
 import pytest
@@ -14,6 +13,7 @@ from typer.testing import CliRunner
 
 from qagen.cli import app
 from qagen.plumbing.errors import DataError, UsageError
+from qagen.plumbing.jsonschemas import checker
 from qagen.release.validate import load_schema
 from qagen.sources.alfred import AlfredSource
 from qagen.sources.base import EpisodeSource, Unreadable
@@ -37,7 +37,7 @@ def _write(path, records) -> None:
 
 
 def test_every_handmade_line_follows_the_schema():
-    check = jsonschema.Draft202012Validator(load_schema("episode.schema.json"))
+    check = checker(load_schema("episode.schema.json"))
     assert len(_lines()) >= 2
     for i, rec in enumerate(_lines(), 1):
         assert not list(check.iter_errors(rec)), (i, [e.message for e in check.iter_errors(rec)])
