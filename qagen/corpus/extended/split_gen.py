@@ -6,7 +6,7 @@ episode's seeded generator, and the split is balanced per type with its own seed
 type's rows do not depend on which process drew them or on the other types. A task gets the
 split's loaded episodes and replay detail through the executor's initializer (a forked worker
 shares the parent's), and sends back only the rows it keeps: an Arrow table, small beside the
-candidates it drew from (the seen_by type offers some 900,000 on train and keeps a few thousand).
+candidates it drew from (the seen_by type offers some 900,000 on train and keeps 49,818).
 """
 
 from __future__ import annotations

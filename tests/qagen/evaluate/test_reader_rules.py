@@ -11,14 +11,6 @@ from qagen.plumbing.errors import DataError, one_line
 from qagen.plumbing.qtypes import QTypeSpec
 
 
-@pytest.fixture
-def toy():
-    s = QTypeSpec("toy_opened_yes_no", "action", "yes_no", evidence="named_step")
-    qtypes.add_spec(s)
-    yield s.name
-    qtypes.remove_spec(s.name)
-
-
 def test_each_type_is_read_by_the_rule_its_record_names():
     rec = {"qtype": "object_yes_no", "question": "was there a mug?", "choices": [],
            "episode": "step 1: walk ahead; saw mug, table"}

@@ -11,28 +11,15 @@ import pytest
 from typer.testing import CliRunner
 
 from qagen.cli import app
-from qagen.corpus.build import build
-from qagen.corpus.extended.build import build_extended
 from qagen.evaluate.score import score
 from qagen.plumbing.fileio import read_json
 from qagen.plumbing.releases import named_configs, release_dirs
 
-from ..qa_synth import write_replay
 from ..shard_edit import split_table
 
 ROOT = Path(__file__).parents[3]
 RELEASES = release_dirs(ROOT / "releases")
 NEWEST_CARRIES = bool(RELEASES) and "extended" in named_configs(read_json(RELEASES[-1] / "manifest.json"))
-
-
-@pytest.fixture(scope="module")
-def v6(tmp_path_factory):
-    """(replay, release): the nine types, then the extended config into the same folder."""
-    replay = write_replay(tmp_path_factory.mktemp("replay"))
-    out = tmp_path_factory.mktemp("v6") / "r"
-    build(replay, out, alfred=False, progress=False)
-    build_extended(replay, out, priors=out / "priors.json")
-    return replay, out
 
 
 WRONG = {"yes": "no", "no": "yes", "0": "1", "1": "2", "2": "3", "3": "0"}

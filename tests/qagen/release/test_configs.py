@@ -15,13 +15,10 @@ import pytest
 from typer.testing import CliRunner
 
 from qagen.cli import app
-from qagen.corpus.build import build
-from qagen.corpus.extended.build import build_extended
 from qagen.plumbing.fileio import read_json, write_json
 from qagen.plumbing.releases import named_configs, record_sums, release_dirs
 from qagen.release.validate import validate
 
-from ..qa_synth import write_replay
 from ..shard_edit import edit_rows, reseal
 
 ROOT = Path(__file__).parents[3]
@@ -31,16 +28,6 @@ NEWEST_CARRIES = bool(RELEASES) and "extended" in named_configs(read_json(RELEAS
 
 def _sha(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()
-
-
-@pytest.fixture(scope="module")
-def v6(tmp_path_factory):
-    """(replay, release): the nine types, then the extended config into the same folder."""
-    replay = write_replay(tmp_path_factory.mktemp("replay"))
-    out = tmp_path_factory.mktemp("v6") / "r"
-    build(replay, out, alfred=False, progress=False)
-    build_extended(replay, out, priors=out / "priors.json")
-    return replay, out
 
 
 def _copy(release: Path, tmp_path: Path) -> Path:

@@ -3,21 +3,11 @@ table and the card's list of types (the reader's rule per type: tests/qagen/eval
 
 from __future__ import annotations
 
-import pytest
-
 from qagen.plumbing import qtypes
-from qagen.plumbing.qtypes import QTypeSpec, type_list
+from qagen.plumbing.qtypes import type_list
 from qagen.release.stats import counts_table
 
 _COUNTS = {"valid_seen": {"object_yes_no": 5, "short_summary": 2}}
-
-
-@pytest.fixture
-def toy():
-    s = QTypeSpec("toy_opened_yes_no", "action", "yes_no", evidence="named_step")
-    qtypes.add_spec(s)
-    yield s.name
-    qtypes.remove_spec(s.name)
 
 
 def test_the_question_types_row_counts_the_types_it_sums(toy):
