@@ -18,10 +18,10 @@ what is surely seen there. Rows are in (episode_id, state_idx) order, so a quest
 
 from __future__ import annotations
 
-from collections import Counter
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
@@ -35,6 +35,7 @@ from .shards import ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, chunked_by, sha2
 
 EPISODE_DICT_COLUMNS = ["split", "episode_id", "action", "action_targets", "seen_types", "uncertain_types"]
 # Replay state columns copied as they are.
+_BLOCK = 1 << 16  # states per block of the uncertain types' boolean matrix
 _COPIED = ("episode_id", "state_idx", "high_idx", "action", "x", "y", "z", "rotation", "horizon")
 
 
@@ -57,47 +58,102 @@ def episode_table(replay: str | Path, split: str, usable: list[UsableEpisode],
     """The episode rows of a split's usable episodes, in (episode_id, state_idx) order.
     ``frames``: episode_id → the frame of each state (:func:`qagen.sources.frames.split_frames`);
     None: no frame names (a build without ALFRED); an episode whose frames are not one per state
-    gets none."""
+    gets none. The per-state lists are computed on integer codes in numpy: a train split's million
+    states as Python lists took 830 MiB and 3 s."""
     want = {u.episode.episode_id: u for u in usable}
     t = read_parquet(states_path(replay, split),
                      columns=[*_COPIED, "visible_types", "visible_object_ids", "near_objects"])
-    t = t.filter(pc.is_in(t.column("episode_id"), value_set=pa.array(sorted(want), pa.string())))
-    t = t.take(pc.sort_indices(t, [("episode_id", "ascending"), ("state_idx", "ascending")]))
-    # only what the loop reads becomes Python objects; the copied columns stay Arrow
-    cols: dict[str, Any] = {c: t.column(c).to_pylist()
-                            for c in ("episode_id", "state_idx", "visible_types", "near_objects")
-                            if c in t.column_names}
-    with_near = "near_objects" in cols
-    n_states = Counter(cols["episode_id"])
-    targets: dict[str, dict[int, list[str]]] = {}
-    uncertain, frame = [], []
-    for eid, k, vis, near in zip(cols["episode_id"], cols["state_idx"], cols["visible_types"],
-                                 cols["near_objects"] if with_near else [None] * t.num_rows, strict=True):
-        u = want[eid]
-        if eid not in targets:
-            targets[eid] = _targets(u)
-        # A replay without near_objects knows no type of the scene to be surely unseen.
-        maybe = {object_type(i) for i in near} | u.visibility.unplaced if with_near else u.visibility.scene
-        uncertain.append(sorted(maybe - set(vis)))
-        if frames is None:
-            frame.append(None)
-        else:
-            fs = frames.get(eid, ())
-            # frames that do not match the states (the source's record and the replayed one
-            # disagree) name none of them
-            frame.append(fs[k] if len(fs) == n_states[eid] else None)
+    keep = pc.is_in(t.column("episode_id"), value_set=pa.array(sorted(want), pa.string()))
+    if not pc.all(keep).as_py():  # each copy of a train split's states is some 200 MiB
+        t = t.filter(keep)
+    order = pc.sort_indices(t, [("episode_id", "ascending"), ("state_idx", "ascending")])
+    if not np.array_equal(order.to_numpy(), np.arange(t.num_rows)):  # the replay writes them in order
+        t = t.take(order)
+    eps = pc.dictionary_encode(t.column("episode_id")).combine_chunks()  # sorted: codes ascend
+    names = eps.dictionary.to_pylist()
+    starts = np.searchsorted(eps.indices.to_numpy(zero_copy_only=False), np.arange(len(names) + 1))
+    episodes = [(want[e], int(lo), int(hi)) for e, lo, hi in zip(names, starts[:-1], starts[1:], strict=True)]
     rows = {
-        "split": pa.array([split] * t.num_rows, pa.string()),
+        "split": pa.repeat(pa.scalar(split, pa.string()), t.num_rows),
         **{c: t.column(c) for c in _COPIED},
-        "action_targets": [targets[e].get(k, []) for e, k in zip(cols["episode_id"], cols["state_idx"],
-                                                                 strict=True)],
+        "action_targets": _action_targets(episodes, t.num_rows),
         "seen_types": t.column("visible_types"),
         "seen_object_ids": t.column("visible_object_ids"),
-        "uncertain_types": uncertain,
-        "frame": frame,
+        "uncertain_types": _uncertain_types(t, episodes),
+        "frame": _frames(episodes, frames),
     }
     return pa.table({f.name: _as(rows[f.name], f.type) for f in EPISODE_ARROW_SCHEMA},
                     schema=EPISODE_ARROW_SCHEMA)
+
+
+def _action_targets(episodes: list[tuple[UsableEpisode, int, int]], n: int) -> pa.Array:
+    """Per state, its low action's target types (the episode's interactions; most states none)."""
+    counts = np.zeros(n, np.int32)
+    values: list[str] = []
+    for u, lo, hi in episodes:
+        for k, types in sorted(_targets(u).items()):
+            if k < hi - lo:
+                counts[lo + k] = len(types)
+                values += types
+    offsets = np.concatenate([[0], np.cumsum(counts, dtype=np.int32)]).astype(np.int32)
+    return pa.ListArray.from_arrays(pa.array(offsets), pa.array(values, pa.string()))
+
+
+def _uncertain_types(t: pa.Table, episodes: list[tuple[UsableEpisode, int, int]]) -> pa.Array:
+    """Per state, sorted: the types that may be in view and are not surely seen there, the types
+    of its ``near_objects`` and its episode's unplaced types (a replay without ``near_objects``:
+    every type of the scene) less its ``visible_types``. As (state, type code) pairs, with codes in
+    the order of the sorted names, so that sorting the pairs sorts each state's names."""
+    with_near = "near_objects" in t.column_names
+    extra = [sorted(u.visibility.unplaced if with_near else u.visibility.scene) for u, _, _ in episodes]
+    vis = t.column("visible_types").combine_chunks()
+    vis_values = vis.flatten()
+    if with_near:
+        near = t.column("near_objects").combine_chunks()
+        ids = pc.dictionary_encode(near.flatten())
+        id_types = [object_type(i) for i in ids.dictionary.to_pylist()]
+    else:
+        near, id_types = None, []
+    vocab = sorted(set(id_types) | {x for xs in extra for x in xs} | set(pc.unique(vis_values).to_pylist()))
+    code = {x: k for k, x in enumerate(vocab)}
+    width = max(1, len(vocab))
+    pairs = []  # (state rows, type codes), each in ascending row order
+    if near is not None:
+        id_code = np.array([code[x] for x in id_types] or [0], np.int64)
+        pairs.append((pc.list_parent_indices(near).to_numpy(),
+                      id_code[ids.indices.to_numpy(zero_copy_only=False)]))
+    spans = [(lo, hi, np.array([code[x] for x in xs], np.int64))
+             for (_, lo, hi), xs in zip(episodes, extra, strict=True) if xs]
+    if spans:  # each state of an episode × each of its extra types
+        pairs.append((np.concatenate([np.repeat(np.arange(lo, hi), len(c)) for lo, hi, c in spans]),
+                      np.concatenate([np.tile(c, hi - lo) for lo, hi, c in spans])))
+    vis_enc = pc.dictionary_encode(vis_values)
+    vis_code = np.array([code[x] for x in vis_enc.dictionary.to_pylist()] or [0], np.int64)
+    seen = (pc.list_parent_indices(vis).to_numpy(), vis_code[vis_enc.indices.to_numpy(zero_copy_only=False)])
+    counts, codes = [], []
+    for a in range(0, t.num_rows, _BLOCK):  # a block of states × every type, as booleans
+        b = min(a + _BLOCK, t.num_rows)
+        hit = np.zeros((b - a, width), bool)
+        for (r, c), on in [*((p, True) for p in pairs), (seen, False)]:
+            i, j = np.searchsorted(r, [a, b])
+            hit[r[i:j] - a, c[i:j]] = on
+        counts.append(hit.sum(axis=1))
+        codes.append(np.nonzero(hit)[1])  # row-major: by state, then by name
+    counts_all = np.concatenate(counts) if counts else np.zeros(0, np.int64)
+    offsets = np.concatenate([[0], np.cumsum(counts_all)]).astype(np.int32)
+    taken = np.concatenate(codes) if codes else np.zeros(0, np.int64)
+    return pa.ListArray.from_arrays(pa.array(offsets), pa.array(vocab, pa.string()).take(pa.array(taken)))
+
+
+def _frames(episodes: list[tuple[UsableEpisode, int, int]],
+            frames: dict[str, tuple[str | None, ...]] | None) -> pa.Array:
+    """Per state, its frame's name: None without frames, or where an episode's frames are not one
+    per state (the source's record and the replayed one disagree)."""
+    out: list[str | None] = []
+    for u, lo, hi in episodes:
+        fs = () if frames is None else frames.get(u.episode.episode_id, ())
+        out += fs if len(fs) == hi - lo else [None] * (hi - lo)
+    return pa.array(out, pa.string())
 
 
 def _as(values: Any, kind: pa.DataType) -> pa.Array | pa.ChunkedArray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -68,6 +69,41 @@ def test_the_rows_hold_the_visibility_the_answers_use(release, replay, split):
                 assert r["action"] == a.action and r["action_targets"][0] == a.object_id.split("|")[0]
         assert rows[-1]["action"] == "End" and rows[-1]["action_targets"] == []
     assert with_uncertain, "the synthetic replay has uncertain types"
+
+
+@pytest.mark.parametrize("near", [True, False])
+def test_each_states_uncertain_types_as_the_replay_tells_them(replay, tmp_path, near):
+    """State by state (the table computes them on integer codes): the types of the objects near
+    the view and the episode's unplaced types, less those seen there; a replay without
+    ``near_objects``: every type of the scene less those seen. Episodes left out of ``usable``
+    have no rows, and the rows follow the states in (episode_id, state_idx) order."""
+    import shutil
+
+    import pyarrow.compute as pc
+
+    from qagen.plumbing.text import object_type
+
+    split, root = "train", tmp_path / "replay"
+    shutil.copytree(replay, root)
+    states = pq.read_table(root / "states" / f"{split}.parquet")
+    if not near:
+        states = states.drop_columns(["near_objects"])
+    # the rows in reverse: the table sorts them itself
+    backwards = states.take(pa.array(range(states.num_rows - 1, -1, -1)))
+    pq.write_table(backwards, root / "states" / f"{split}.parquet")
+    usable = load_split(root, split).usable[::2]
+    want = {u.episode.episode_id: u for u in usable}
+    t = episode_table(root, split, usable).to_pylist()
+    ref = states.filter(pc.is_in(states.column("episode_id"), value_set=pa.array(sorted(want)))).to_pylist()
+    ref.sort(key=lambda r: (r["episode_id"], r["state_idx"]))
+    assert [(r["episode_id"], r["state_idx"]) for r in t] == [(r["episode_id"], r["state_idx"]) for r in ref]
+    assert len(t) > 100
+    for row, st in zip(t, ref, strict=True):
+        vis = want[st["episode_id"]].visibility
+        maybe = {object_type(i) for i in st["near_objects"]} | vis.unplaced if near else vis.scene
+        assert row["uncertain_types"] == sorted(maybe - set(st["visible_types"]))
+        assert row["seen_types"] == st["visible_types"] and row["frame"] is None
+    assert any(r["uncertain_types"] for r in t) and any(r["action_targets"] for r in t)
 
 
 def test_no_plan_or_annotation_text_in_the_rows(release, replay):
