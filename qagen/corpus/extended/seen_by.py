@@ -15,6 +15,7 @@ scene has it" right on 0.68 of valid_seen).
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 from qagen.corpus.confusable import base_type, confusable_with
@@ -36,10 +37,13 @@ _STATE_SUFFIXES = ("Sliced", "Cracked")
 PER_EPISODE = 200
 
 
+# A train build asks both of some 20,000 (type, step) pairs over a million times.
+@lru_cache(maxsize=1 << 16)
 def question(t: str, step: str) -> str:
     return QUESTION.text(thing=with_article(words_of_type(t)), step=past_step(step))
 
 
+@lru_cache(maxsize=1 << 16)
 def _named(t: str, step: str) -> bool:
     w = words_of_type(t)
     return f" {w} " in f" {step} " or any(f" {x} " in f" {w} " for x in step.split()[2:] if len(x) > 3)
@@ -55,12 +59,14 @@ def answer(d, seen_before: frozenset[str], t: str, k0: int) -> str | None:
     return None
 
 
-def _confused(t: str, seen: frozenset[str]) -> bool:
+def _confused(t: str, seen: frozenset[str], seen_base: frozenset[str] | None = None) -> bool:
     """Whether a type of ``seen`` is confusable with ``t`` (qagen.corpus.confusable.confusable,
-    by set: it is asked of every candidate "no")."""
+    by set: it is asked of every candidate "no"); ``seen_base``: their base types, if known."""
     if confusable_with(t) & seen:
         return True
-    return bool(confusable_with(base_type(t)) & {base_type(u) for u in seen})
+    if seen_base is None:
+        seen_base = frozenset(base_type(u) for u in seen)
+    return bool(confusable_with(base_type(t)) & seen_base)
 
 
 def seen_before(d, types, k0: int) -> frozenset[str]:
@@ -73,18 +79,21 @@ def seen_by_units(ctx: Context) -> list[Unit]:
                    if not t.endswith(_STATE_SUFFIXES))
     everything = set(types) | ctx.visibility.scene | ctx.visibility.seen  # what may confuse a "no"
     firsts = {t: d.type_first_seen(t) for t in everything}
+    nears = {t: d.type_first_near(t) for t in types}
     by: dict[str, list[tuple[str, Any]]] = {"yes": [], "no": []}  # (type, step): a unit, made once kept
     for j, s in enumerate(f.steps):
         k0 = d.step_start(s.high_idx)
         if j == 0 or not f.unique_step(j) or not 0 < k0 < len(d.high_idx):
             continue
         before = frozenset(t for t in everything if firsts[t] < k0)
-        for t in types:
+        before_base = frozenset(base_type(u) for u in before)
+        for t in types:  # answer(d, before, t, k0), with the episode's firsts read once
             if _named(t, s.text):
                 continue
-            a = answer(d, before, t, k0)
-            if a is not None:
-                by[a].append((t, s))
+            if firsts[t] < k0:
+                by["yes"].append((t, s))
+            elif nears[t] >= k0 and not _confused(t, before, before_base):
+                by["no"].append((t, s))
     if not by["yes"] or not by["no"]:
         raise NoQuestion("no step named once with a type surely seen and one surely unseen before it")
     out = []
