@@ -25,7 +25,7 @@ from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE
 from qagen.plumbing.schema import OOD_QTYPES, OOD_SPLIT, SCHEMA_VERSION
 from qagen.sources.base import EpisodeSource, SourceNotFound
-from qagen.sources.ingest import ingest, ingest_stamp
+from qagen.sources.ingest import ingest, ingest_stamp, read_frames
 from qagen.sources.registry import open_source
 from qagen.sources.replay_tables import (
     ReplayTablesMissing,
@@ -140,9 +140,9 @@ def _build(
     loaded = {s: load_split(replay, s, progress) for s in splits}
     if priors is None and not loaded["train"].usable:
         raise BuildError("no usable train episodes to compute priors from")
-    pri, pools, frames = fit_and_pools({s: loaded[s].usable for s in splits}, max_per_type,
-                                       Priors.load(priors) if priors is not None else None, executor=executor,
-                                       workers=workers, progress=progress, source=src)
+    pri, pools = fit_and_pools({s: loaded[s].usable for s in splits}, max_per_type,
+                               Priors.load(priors) if priors is not None else None, executor=executor,
+                               workers=workers, progress=progress)
     pri.save(out / PRIORS_FILE)
     params = GenParams(pri, seed, max_per_type, hold)
     rows = generate_rows({s: loaded[s].usable for s in splits}, pools, params,
@@ -153,7 +153,7 @@ def _build(
     episode_shards = []
     for s in splits:  # the second config: one row per replay state of the split's usable episodes
         episode_shards += write_episode_shards(out, s, episode_table(replay, s, loaded[s].usable,
-                                                                     frames.get(s)))
+                                                                     read_frames(replay, s)))
     for sp in splits:
         summaries[sp]["object_states"] = object_states(loaded[sp].usable, pri)
     manifest = {

@@ -25,7 +25,6 @@ import pyarrow as pa
 from qagen.corpus.questions.actions import room_pools
 from qagen.plumbing.executor import map_items
 from qagen.plumbing.schema import QA_ARROW_SCHEMA
-from qagen.sources.frames import source_frames
 
 from .counts import skip_counts
 from .generate import episode_rng, generate_episode
@@ -73,12 +72,8 @@ def _init(work: dict[str, Any]) -> None:
 
 def prepare_task(item: tuple[str, Any]) -> Any:
     """``("fit", room)``: the room type's priors fitted on its usable train episodes;
-    ``("pools", split)``: the split's sentence pools per room type; ``("frames", split)``: the
-    episode source's frame of each state of the split's episodes (it reads the source's files
-    again, as long as a fit)."""
+    ``("pools", split)``: the split's sentence pools per room type."""
     kind, key = item
-    if kind == "frames":
-        return source_frames(_work["source"], key)
     usable = _work["usable"]
     if kind == "fit":
         train = [u for u in usable["train"] if u.visibility.room == key]
@@ -88,30 +83,25 @@ def prepare_task(item: tuple[str, Any]) -> Any:
 
 
 def fit_and_pools(usable: dict[str, list[UsableEpisode]], max_per_type: int, priors: Priors | None,
-                  *, executor: str = "local", workers: int | None = None, progress: bool = False,
-                  source: Any = None) -> tuple[Priors, dict[str, dict[int, SentencePool]], dict[str, Any]]:
-    """The priors (fitted on ``usable["train"]`` per room type unless given), per split its
-    sentence pools per room type and (with an episode ``source``) the frames of its states
-    (:func:`qagen.sources.frames.source_frames`, None for a source without them), as one map of
-    independent tasks, one at a time and the largest first (train's pools, train's kitchens), so
-    that two workers finish together."""
+                  *, executor: str = "local", workers: int | None = None,
+                  progress: bool = False) -> tuple[Priors, dict[str, dict[int, SentencePool]]]:
+    """The priors (fitted on ``usable["train"]`` per room type unless given) and per split its
+    sentence pools per room type, as one map of independent tasks, one at a time and the largest
+    first (train's pools, train's kitchens), so that two workers finish together."""
     rooms = Counter(u.visibility.room for u in usable["train"]) if priors is None else Counter()
     size = {("fit", r): n for r, n in rooms.items()} | {("pools", s): len(eps) for s, eps in usable.items()}
-    if source is not None:
-        size |= {("frames", s): len(eps) for s, eps in usable.items()}
     items = sorted(size, key=lambda it: (-size[it], it))  # by episodes read, a task's cost
     try:
         done = map_items(prepare_task, items, workers=workers, executor=executor, desc="priors and pools",
                          progress=progress, chunksize=1, unit="tasks", initializer=_init,
-                         initargs=({"usable": usable, "max_per_type": max_per_type, "source": source,
+                         initargs=({"usable": usable, "max_per_type": max_per_type,
                                     "qtypes": tuple(TABLE.values())},))
     finally:
         _init({})
     result = dict(zip(items, done, strict=True))
     if priors is None:
         priors = Priors(max_per_type, {r: result["fit", r] for r in sorted(rooms)})
-    frames = {s: result["frames", s] for s in usable} if source is not None else {}
-    return priors, {s: result["pools", s] for s in usable}, frames
+    return priors, {s: result["pools", s] for s in usable}
 
 
 def generate_chunk(item: tuple[str, int, int]) -> tuple[pa.RecordBatch, dict[str, dict[str, int]]]:

@@ -133,6 +133,6 @@ EPISODE_ARROW_SCHEMA = pa.schema([
     ("seen_types", pa.list_(pa.string())),  # surely seen at this state, sorted
     ("seen_object_ids", pa.list_(pa.string())),  # their AI2-THOR objectIds, sorted
     ("uncertain_types", pa.list_(pa.string())),  # may be in view here, not surely seen; sorted
-    ("frame", pa.string()),  # ALFRED's image_name of the state's frame; null without ALFRED at build
+    ("frame", pa.string()),  # ALFRED's image_name of the state's frame; null where ingest got none
 ])
 EPISODE_COLUMNS = tuple(EPISODE_ARROW_SCHEMA.names)

@@ -97,11 +97,16 @@ class AlfredSource:
 
     def episodes(self, split: str, part: int = 0, parts: int = 1) -> Iterator[Episode | Unreadable]:
         for raw in self.iter_split(split, part, parts):
-            try:
-                yield parse_episode(raw.data, raw.split, raw.task_path, raw.source)
-            except EpisodeError as e:
-                yield Unreadable(raw.task_path.rsplit("/", 1)[-1], raw.split, raw.task_path, raw.source,
-                                 e.reason)
+            yield self.parse(raw)
+
+    @staticmethod
+    def parse(raw: RawTrajectory) -> Episode | Unreadable:
+        """One trajectory's Episode, or why it cannot be one."""
+        try:
+            return parse_episode(raw.data, raw.split, raw.task_path, raw.source)
+        except EpisodeError as e:
+            return Unreadable(raw.task_path.rsplit("/", 1)[-1], raw.split, raw.task_path, raw.source,
+                              e.reason)
 
     def scene_layout(self, scene: str) -> Layout:
         return Layout(tuple(self.scene_objects(scene)), self.scene_openable(scene))

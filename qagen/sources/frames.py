@@ -13,11 +13,14 @@ state L the final one. Names are ALFRED's own (``000000042.png``; the full datas
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import msgspec
 
 from .alfred import AlfredSource
+from .base import Unreadable
+from .episode import Episode
 
 
 class _Image(msgspec.Struct):
@@ -48,18 +51,40 @@ def state_frames(images: list[tuple[int, str]], n_low: int) -> tuple[str | None,
     return tuple(first.get(k) for k in range(n_low)) + (last,)
 
 
+def trajectory_frames(data: bytes) -> tuple[str, tuple[str | None, ...]] | None:
+    """A traj_data.json's task_id and the frame of each of its states (the ``images`` list and the
+    count of low actions are all that is decoded); None for a file that does not decode (ingest
+    quarantines it, so it has no episode rows)."""
+    try:
+        d = _DECODER.decode(data)
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return None
+    return d.task_id, state_frames([(i.low_idx, i.image_name) for i in d.images], len(d.plan.low_actions))
+
+
 def split_frames(src: AlfredSource, split: str) -> dict[str, tuple[str | None, ...]]:
-    """episode_id (ALFRED task_id) → the frame of each of its states, for a whole split (the
-    ``images`` list and the count of low actions are all that is decoded of each file). A file
-    that does not decode is left out: ingest quarantines it, so it has no episode rows."""
-    out: dict[str, tuple[str | None, ...]] = {}
-    for raw in src.iter_split(split):
-        try:
-            d = _DECODER.decode(raw.data)
-        except (msgspec.DecodeError, msgspec.ValidationError):
-            continue
-        out[d.task_id] = state_frames([(i.low_idx, i.image_name) for i in d.images], len(d.plan.low_actions))
-    return out
+    """episode_id (ALFRED task_id) → the frame of each of its states, for a whole split."""
+    return dict(f for raw in src.iter_split(split) if (f := trajectory_frames(raw.data)) is not None)
+
+
+Frames = tuple[str | None, ...]
+
+
+def episodes_with_frames(src: Any, split: str, part: int = 0,
+                         parts: int = 1) -> Iterator[tuple[Episode | Unreadable, Frames | None]]:
+    """``src.episodes(split, part, parts)``, each with the frame of each of its states where the
+    source has them (None where not): ALFRED's from the same file as the episode, so that ingest
+    reads the archives once; another source's from its ``state_frames(split)``."""
+    if isinstance(src, AlfredSource):
+        for raw in src.iter_split(split, part, parts):
+            ep, f = src.parse(raw), trajectory_frames(raw.data)
+            ok = f is not None and not isinstance(ep, Unreadable) and f[0] == ep.episode_id
+            yield ep, f[1] if ok else None
+        return
+    own = getattr(src, "state_frames", None)
+    frames = (own(split) if own is not None else None) or {}
+    for ep in src.episodes(split, part, parts):
+        yield ep, None if isinstance(ep, Unreadable) else frames.get(ep.episode_id)
 
 
 def source_frames(src: Any, split: str) -> dict[str, tuple[str | None, ...]] | None:
@@ -71,4 +96,4 @@ def source_frames(src: Any, split: str) -> dict[str, tuple[str | None, ...]] | N
     return own(split) if own is not None else None
 
 
-__all__ = ["source_frames", "split_frames", "state_frames"]
+__all__ = ["episodes_with_frames", "source_frames", "split_frames", "state_frames", "trajectory_frames"]

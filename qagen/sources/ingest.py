@@ -5,7 +5,8 @@ source (ALFRED: 1.4 GB of JSON); the source is any :class:`~qagen.sources.base.E
 Each row holds the trimmed, checked :class:`~qagen.sources.episode.Episode` as
 JSON, or, for a trajectory that failed its checks, status ``quarantined`` and the reason.
 Beside it, ``qa_view`` holds :meth:`Episode.qa_view` (no poses, no navigation): a quarter
-of the bytes, and all that ``qagen build`` decodes.
+of the bytes, and all that ``qagen build`` decodes; ``frames`` the frame of each state, where the
+source has them (the builds name them from here, never reading the source again).
 """
 
 from __future__ import annotations
@@ -15,12 +16,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 from qagen.plumbing.executor import default_workers, map_items
 from qagen.plumbing.fileio import read_json, read_parquet, write_json, write_parquet
 
 from .base import EpisodeSource, Unreadable
 from .episode import Episode
+from .frames import episodes_with_frames
 from .registry import open_source
 from .replay_tables import episodes_path
 
@@ -35,9 +38,12 @@ EPISODES_SCHEMA = pa.schema(
         ("source", pa.string()),
         ("episode", pa.binary()),  # Episode.to_json(), null when quarantined
         ("qa_view", pa.binary()),  # Episode.qa_view().to_json(), null when quarantined
+        # the source's frame of each state (ALFRED's image names; qagen.sources.frames), null where
+        # it has none: the build's episodes config names them without reading the source again
+        ("frames", pa.list_(pa.string())),
     ]
 )
-INGEST_VERSION = "2"
+INGEST_VERSION = "3"  # 3: frames
 
 
 @dataclass(frozen=True)
@@ -51,6 +57,7 @@ class IngestRow:
     source: str
     episode: bytes | None  # None when quarantined, or not read (read_episodes(qa_view=True))
     qa_view: bytes | None = None  # None when quarantined, or not read (read_episodes())
+    frames: tuple[str | None, ...] | None = None  # None where the source has none, or not read
 
     def load(self) -> Episode:
         assert self.episode is not None, "quarantined rows carry no episode"
@@ -63,21 +70,21 @@ class IngestRow:
         return Episode.from_json(data)
 
 
-def _row(item: Episode | Unreadable) -> IngestRow:
+def _row(item: Episode | Unreadable, frames: tuple[str | None, ...] | None = None) -> IngestRow:
     if isinstance(item, Unreadable):
         return IngestRow(item.episode_id, item.split, item.task_path, "", "quarantined", item.reason,
                          item.source, None)
     ep = item
     return IngestRow(ep.episode_id, ep.split, ep.task_path, ep.scene, "ok", "", ep.source, ep.to_json(),
-                     ep.qa_view().to_json())
+                     ep.qa_view().to_json(), frames)
 
 
 def _ingest_part(job: tuple[str, str, int, int]) -> list[IngestRow]:
     """The rows of one part of a split: every ``parts``-th episode of the source. Each worker
     reads the whole source (ALFRED: zstd and the tar headers, ~0.3 ms an episode) and parses
-    only its own part (~0.7 ms an episode)."""
+    only its own part (~0.7 ms an episode), with its frames from the same file."""
     spec, split, part, parts = job
-    return [_row(e) for e in open_source(spec).episodes(split, part, parts)]
+    return [_row(e, f) for e, f in episodes_with_frames(open_source(spec), split, part, parts)]
 
 
 def _ingest_splits(source: EpisodeSource, splits: list[str], progress: bool,
@@ -111,6 +118,7 @@ def _mark_duplicates(rows: list[IngestRow]) -> None:
                 "quarantined",
                 f"task_id: duplicate of {rows[seen[r.episode_id]].task_path}",
                 r.source,
+                None,
                 None,
                 None,
             )
@@ -157,16 +165,30 @@ def ingest(
 
 def read_episodes(work_dir: str | Path, split: str, qa_view: bool = False) -> list[IngestRow]:
     """The split's rows with one of the two episode records read, the other left None: the full
-    ``episode`` (what replay needs), or with ``qa_view`` that view (what question generation needs)."""
+    ``episode`` (what replay needs), or with ``qa_view`` that view (what question generation needs);
+    their frames are not read (:func:`read_frames`)."""
     path = episodes_path(work_dir, split)
-    skip = "episode" if qa_view else "qa_view"
-    names = [n for n in EPISODES_SCHEMA.names if n != skip]
+    skip = {"episode" if qa_view else "qa_view", "frames"}
+    names = [n for n in EPISODES_SCHEMA.names if n not in skip]
     t = read_parquet(path, columns=names)
     missing = [n for n in names if n not in t.column_names]
     if missing:
         raise ValueError(f"{path}: columns {missing} missing (ingested by an older qagen: ingest again)")
-    d = t.to_pydict() | {skip: [None] * t.num_rows}
+    d = t.to_pydict() | {n: [None] * t.num_rows for n in skip}
     return [IngestRow(*(d[n][i] for n in EPISODES_SCHEMA.names)) for i in range(t.num_rows)]
+
+
+def read_frames(work_dir: str | Path, split: str) -> dict[str, tuple[str | None, ...]] | None:
+    """episode_id → the frame of each of its states, for the ingested episodes whose source named
+    them; None where none did (or the table was ingested before frames were)."""
+    path = episodes_path(work_dir, split)
+    if "frames" not in pq.read_schema(path).names:
+        return None
+    t = read_parquet(path, columns=["episode_id", "status", "frames"])
+    cols = (t.column(c).to_pylist() for c in ("episode_id", "status", "frames"))
+    out = {e: tuple(f) for e, st, f in zip(*cols, strict=True) if st == "ok" and f is not None}
+    return out or None
+
 
 
 def iter_ok_episodes(work_dir: str | Path, split: str) -> Iterator[Episode]:
@@ -188,4 +210,5 @@ __all__ = [
     "ingest_stamp",
     "iter_ok_episodes",
     "read_episodes",
+    "read_frames",
 ]

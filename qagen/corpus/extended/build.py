@@ -54,16 +54,15 @@ def split_rows(replay: Path, split: str, priors: Priors, seed: int, progress: bo
 
 
 def generate_splits(replay: Path, splits: list[str], priors: Priors, seed: int, *, progress: bool = False,
-                    workers: int | None = None, executor: str = "local", source: Any = None,
+                    workers: int | None = None, executor: str = "local",
                     episodes: bool = True) -> dict[str, tuple[pa.Table, Any, dict, pa.Table | None]]:
     """Per split: its rows (in question_id order), its loaded episodes, per type why episodes offered
     nothing and (with ``episodes``) the episodes config rows of the episodes it asks. The types'
     draws and the episodes rows are tasks on the executor (:mod:`.split_gen`); the bytes are the
-    same for any number of workers. ``source``: the episode source whose frames the episodes rows
-    name (None: no frames)."""
+    same for any number of workers."""
     loaded = {s: load_split(replay, s, progress) for s in splits}
     work = {"splits": loaded, "details": {s: load_details(replay, s) for s in splits}, "priors": priors,
-            "seed": seed, "replay": replay, "source": source}
+            "seed": seed, "replay": replay}
     # the costliest first (seen_by draws most candidates; train is most of the episodes), so that
     # the workers finish together
     slow = [i for i, t in enumerate(TYPES) if t.name == "seen_by"]
@@ -97,9 +96,10 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
                    progress: bool = False, force: bool = False, source: Any = False,
                    workers: int | None = None, executor: str = "local") -> dict[str, Any]:
     """Write ``<out>/extended/`` from the replay folder and a release's ``priors.json`` (the room
-    types' object universes); return its manifest. ``source``: the episode source whose frames the
-    episodes config names, as ``build``'s (None: ALFRED at its default location if it is there;
-    False: none, the frames are null). ``workers``/``executor``: where the types are drawn (the same
+    types' object universes); return its manifest. ``source``: as ``build``'s, the episode source
+    the replay folder's episodes are re-ingested from when its files changed (None: ALFRED at its
+    default location if it is there; False: the ingested episodes as they are); the episodes config
+    names the frames ingest recorded. ``workers``/``executor``: where the types are drawn (the same
     bytes for any)."""
     replay, folder = Path(replay), Path(out) / CONFIG
     splits = list(splits)
@@ -109,12 +109,12 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
     src = _open_source(source)
     with known(), staged_output(folder, force=force) as stage:
         stage.mkdir(parents=True, exist_ok=True)
-        inputs = _source_inputs(replay, splits, None, progress)
+        inputs = _source_inputs(replay, splits, src, progress)
         pri.save(stage / PRIORS_FILE)
         write_json(stage / RULES_FILE, build_rules())  # the extended types' own caps among them
         shards, annotation_shards, summaries, excluded, episode_shards = [], [], {}, [], []
         generated = generate_splits(replay, splits, pri, seed, progress=progress, workers=workers,
-                                    executor=executor, source=src)
+                                    executor=executor)
         for s in splits:
             table, se, skipped, ep_rows = generated[s]
             q, a = write_split(stage, s, table)

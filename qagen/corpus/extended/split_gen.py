@@ -22,7 +22,7 @@ from qagen.corpus.questions import Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.corpus.rows import row_dict
 from qagen.plumbing.schema import QA_ARROW_SCHEMA
-from qagen.sources.frames import source_frames
+from qagen.sources.ingest import read_frames
 
 from . import CONFIG, TYPES
 from .base import select
@@ -72,9 +72,8 @@ def split_task(item: tuple[str, str, int]) -> Any:
     kind, split, ti = item
     if kind == "type":
         return type_rows(split, ti)
-    src = _work["source"]  # its frames read its files again: here, beside the types' draws
-    frames = source_frames(src, split) if src is not None else None
-    return episode_table(_work["replay"], split, _work["splits"][split].usable, frames)
+    return episode_table(_work["replay"], split, _work["splits"][split].usable,
+                         read_frames(_work["replay"], split))
 
 
 __all__ = ["init_work", "split_task", "type_rows"]

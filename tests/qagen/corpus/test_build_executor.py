@@ -99,7 +99,7 @@ def test_fit_and_pools_on_workers_are_the_plain_fit_and_pools(replay):
     from qagen.corpus.questions.actions import names_step
 
     usable = {s: load_split(replay, s).usable for s in ("train", "valid_seen", "valid_unseen")}
-    pri, pools, _ = buildgen.fit_and_pools(usable, 10, None, workers=2)
+    pri, pools = buildgen.fit_and_pools(usable, 10, None, workers=2)
     train = usable["train"]
     assert pri.to_json() == compute_priors([f for _, _, f in train], {e.episode_id: v for e, v, _ in train},
                                            10).to_json()
@@ -112,7 +112,7 @@ def test_fit_and_pools_on_workers_are_the_plain_fit_and_pools(replay):
                     assert pools[s][vis.room].names(sent, step) == names_step(sent, step)
                     asked += 1
     assert asked
-    given, _, _ = buildgen.fit_and_pools(usable, 10, pri, workers=2)  # given priors are not refitted
+    given, _ = buildgen.fit_and_pools(usable, 10, pri, workers=2)  # given priors are not refitted
     assert given is pri
 
 

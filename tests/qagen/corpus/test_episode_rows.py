@@ -13,6 +13,7 @@ from qagen.corpus.visibility import SURELY_SEEN, UNCERTAIN
 from qagen.plumbing.fileio import read_json
 from qagen.plumbing.schema import EPISODE_ARROW_SCHEMA
 from qagen.sources.frames import split_frames, state_frames
+from qagen.sources.ingest import read_frames
 
 from ..qa_synth import write_replay
 from ..shard_edit import split_table
@@ -141,6 +142,7 @@ def test_every_state_of_the_valid_splits_has_its_alfred_frame(alfred, tmp_path):
 
     run_replay(["valid_seen"], tmp_path, alfred=alfred, backend="geometry", progress=False)
     frames = split_frames(alfred, "valid_seen")
+    assert read_frames(tmp_path, "valid_seen") == frames  # ingest kept them: the build reads no source
     se = load_split(tmp_path, "valid_seen")
     t = episode_table(tmp_path, "valid_seen", se.usable, frames).to_pylist()
     by = _episodes(t)
