@@ -161,28 +161,59 @@ def _problem(r: dict[str, Any], steps: list[int], seen_at: dict[str, set[int]]) 
     return None if holds(r, steps, seen_at, ev) else why(r)
 
 
-def check_evidence(questions: pa.Table, episodes: pa.Table, report) -> int:
-    """Every question row's evidence against the episodes config; the rows checked."""
-    index = _episode_index(episodes, report)
-    if not index and episodes.num_rows:
-        return 0
-    cols = ["question_id", "split", "episode_id", "qtype", "answer", "objects", "high_idx", "evidence_states"]
-    asked = set()
-    n = 0
-    for r in questions.select(cols).to_pylist():
+CHUNK = 32768  # question rows per task of the evidence check
+_work: dict[str, Any] = {}  # in a worker: the episode index and the rows (set by _init)
+
+
+def _init(work: dict[str, Any]) -> None:
+    global _work
+    _work = work
+
+
+def _check_chunk(item: tuple[int, int]) -> tuple[list[str], set[tuple[str, str]], int]:
+    """The problems of question rows ``lo:hi`` in row order, the episodes they ask, rows checked."""
+    lo, hi = item
+    index, problems, asked, n = _work["index"], [], set(), 0
+    for r in _work["table"].slice(lo, hi - lo).to_pylist():
         if r["split"] == OOD_SPLIT:
             if r["evidence_states"]:
-                report.add(f"{r['question_id']}: an ood question has no episode to hold evidence")
+                problems.append(f"{r['question_id']}: an ood question has no episode to hold evidence")
             continue
         key = (r["split"], r["episode_id"])
         asked.add(key)
         if key not in index:
-            report.add(f"{r['question_id']}: its episode has no rows in episodes/{r['split']}")
+            problems.append(f"{r['question_id']}: its episode has no rows in episodes/{r['split']}")
             continue
         n += 1
         why = _problem(r, *index[key])
         if why:
-            report.add(f"{r['question_id']}: {why}")
+            problems.append(f"{r['question_id']}: {why}")
+    return problems, asked, n
+
+
+def check_evidence(questions: pa.Table, episodes: pa.Table, report, workers: int | None = None) -> int:
+    """Every question row's evidence against the episodes config, in chunks of rows on
+    ``workers`` processes (None: one per core; the report is the same for any); the rows checked."""
+    from qagen.plumbing.executor import map_items
+
+    index = _episode_index(episodes, report)
+    if not index and episodes.num_rows:
+        return 0
+    cols = ["question_id", "split", "episode_id", "qtype", "answer", "objects", "high_idx", "evidence_states"]
+    items = [(lo, min(lo + CHUNK, questions.num_rows)) for lo in range(0, questions.num_rows, CHUNK)]
+    try:
+        done = map_items(_check_chunk, items, workers=workers, desc="evidence", progress=False, chunksize=1,
+                         unit="rows", count=lambda it: it[1] - it[0], initializer=_init,
+                         initargs=({"index": index, "table": questions.select(cols)},))
+    finally:
+        _init({})  # an in-process run leaves nothing behind
+    asked: set[tuple[str, str]] = set()
+    n = 0
+    for problems, eps, rows in done:
+        for p in problems:
+            report.add(p)
+        asked |= eps
+        n += rows
     for split, eid in sorted(set(index) - asked)[:5]:
         report.add(f"episodes/{split}: episode {eid} has rows but no question")
     return n

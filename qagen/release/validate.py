@@ -211,7 +211,7 @@ def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bo
         report.add(f"manifest.json: episode_shards: missing (the rows' {EVIDENCE_COLUMN} index them)")
     elif episodes is not None and report.ok:
         report.checked["episode_rows"] = episodes.num_rows
-        report.checked["evidence_rows"] = check_evidence(table, episodes, report)
+        report.checked["evidence_rows"] = check_evidence(table, episodes, report, workers)
     sums = sum_problems(root) if check_sums else None  # a committed release: as SHA256SUMS says
     if sums is not None:
         report.checked["files_as_recorded"] = sums[0]

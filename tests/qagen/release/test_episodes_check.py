@@ -88,3 +88,34 @@ def test_the_extended_rules():
         assert len(_problems("take_out", [2, 3])) == 1
         assert _problems("order_yes_no", [0, 1, 2, 3, 4]) == []  # every state of two steps
         assert len(_problems("order_yes_no", [0, 1, 2])) == 1
+
+
+def test_the_report_is_the_same_on_any_number_of_workers(built, monkeypatch):
+    """The rows are checked in chunks on the workers; their problems come back in row order."""
+    import pyarrow.parquet as pq
+
+    from qagen.plumbing.fileio import read_json
+    from qagen.release import episodes_check
+
+    from ..shard_edit import split_table
+
+    _, release = built
+    m = read_json(release / "manifest.json")
+    episodes = pa.concat_tables([pq.read_table(release / e["path"]) for e in m["episode_shards"]])
+    splits = ("train", "valid_seen", "valid_unseen")
+    rows = pa.concat_tables([split_table(release, s) for s in splits]).to_pylist()
+    for r in rows[3::300]:  # a wrong evidence every 300 rows, a missing episode once
+        r["evidence_states"] = [*r["evidence_states"], 10_000]
+    rows[5]["episode_id"] = "nowhere"
+    table = pa.Table.from_pylist(rows)
+    got = []
+    for workers, chunk in ((1, episodes_check.CHUNK), (2, 7), (3, 50)):
+        monkeypatch.setattr(episodes_check, "CHUNK", chunk)
+        report = Report("r")
+        n = check_evidence(table, episodes, report, workers=workers)
+        got.append((n, report.problems))
+    assert got[0] == got[1] == got[2]
+    n, problems = got[0]
+    assert n == len(rows) - 1 and len(problems) == len(rows[3::300]) + 1 > 5
+    assert any("nowhere" not in p and "not ascending states" in p for p in problems)
+    assert any(p.startswith(f"{rows[5]['question_id']}: its episode has no rows") for p in problems)
