@@ -54,7 +54,9 @@ def build(
     if config == "extended":
         from qagen.corpus.buildcheck import one_source
 
-        named = one_source(source, alfred)  # the frames' source only where one is named
+        # a named source is ingested again when it changed (as the nine's build); none: the
+        # replay folder's episodes (and the frames ingest recorded) as they are
+        named = one_source(source, alfred)
         _build_extended(replay, out, priors, splits, seed, force, quiet,
                         named if named is not None else False, workers or None, executor)
         return
