@@ -7,6 +7,7 @@ Reads ``<replay>/states/<split>.parquet`` (one row a state, ``visible_types`` pe
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import NamedTuple
 
@@ -156,11 +157,19 @@ class EpisodeStates(NamedTuple):
     def step_states(self, high_idx: int) -> tuple[int, ...]:
         """The states of plan step ``high_idx``: those low actions of the step are executed from,
         and the final state for the last step (the replay tables' indexing)."""
-        return tuple(k for k, h in enumerate(self.high_idx) if h == high_idx)
+        return _states_by_step(self.high_idx).get(high_idx, ())
 
     @property
     def every_state(self) -> tuple[int, ...]:
         return tuple(range(len(self.high_idx)))
+
+
+@lru_cache(maxsize=1 << 12)  # an episode's rows ask it of the same plan steps over and over
+def _states_by_step(high_idx: tuple[int, ...]) -> dict[int, tuple[int, ...]]:
+    out: dict[int, list[int]] = {}
+    for k, h in enumerate(high_idx):
+        out.setdefault(h, []).append(k)
+    return {h: tuple(ks) for h, ks in out.items()}
 
 
 def load_episode_states(replay: str | Path, split: str) -> dict[str, EpisodeStates]:

@@ -10,11 +10,13 @@ much of the corpus it answers.
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 
 ROOM_NAMES = {0: "kitchen", 2: "living room", 3: "bedroom", 4: "bathroom"}
 _SCENE = re.compile(r"FloorPlan(\d+)(?:_physics)?")
 
 
+@lru_cache(maxsize=1024)  # a split's rows ask it of a few hundred scenes
 def scene_num(scene: str) -> int:
     """``"FloorPlan202"`` → 202; a ValueError naming the value for anything else."""
     m = _SCENE.fullmatch(scene or "")

@@ -101,12 +101,13 @@ def check_evidence(r: dict[str, Any], facts, states: EpisodeStates) -> str | Non
     it names, and the list every such state in order (its qtype's evidence rule)."""
     got = r["evidence_states"]
     n = len(states.high_idx)
-    if any(not 0 <= k < n for k in got):
+    if got and (min(got) < 0 or max(got) >= n):
         return f"evidence_states {got[:5]}: not states of the episode (it has {n})"
     qt = TABLE[r["qtype"]]
     if qt.category == "object" and r["answer"] != "no":
         t = next((o for o in r["objects"] if type_phrase(o) == r["answer"]), r["objects"][0])
-        unseen = [k for k in got if k not in set(states.seen_at.get(t, ()))]
+        seen = set(states.seen_at.get(t, ()))
+        unseen = [k for k in got if k not in seen]
         if unseen:
             return f"evidence state {unseen[0]}: {t} is not surely seen there"
     if qt.category == "action" and r["answer"] != "no":

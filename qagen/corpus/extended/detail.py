@@ -71,6 +71,12 @@ class EpisodeDetail:
     def type_first_seen(self, t: str) -> int:
         return self._type_firsts[0].get(t, NEVER)
 
+    @property
+    def first_seen_by_type(self) -> dict[str, int]:
+        """type → :meth:`type_first_seen`, for the types the replay knows an instance of (NEVER
+        for any other)."""
+        return self._type_firsts[0]
+
     def type_first_near(self, t: str) -> int:
         """The first state an instance of ``t`` is near or in the view; 0 where some instance has
         no known position (it may have been in view from the start)."""

@@ -27,6 +27,7 @@ from qagen.plumbing.templates import Template
 from qagen.plumbing.text import past_step, with_article, words_of_type
 
 from .base import ExtendedType, Unit, flat
+from .detail import NEVER
 
 # The type's question: ``thing`` with its article, ``step`` in the past tense ("went to the sink").
 QUESTION = Template("had you seen {thing} before you {step}?")
@@ -70,7 +71,8 @@ def _confused(t: str, seen: frozenset[str], seen_base: frozenset[str] | None = N
 
 
 def seen_before(d, types, k0: int) -> frozenset[str]:
-    return frozenset(t for t in types if d.type_first_seen(t) < k0)
+    firsts = d.first_seen_by_type  # d.type_first_seen(t), without a call per type
+    return frozenset(t for t in types if firsts.get(t, NEVER) < k0)
 
 
 def seen_by_units(ctx: Context) -> list[Unit]:
