@@ -18,6 +18,7 @@ import hashlib
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
@@ -65,26 +66,69 @@ def read_episode_shards(root: Path, manifest: dict[str, Any], report, safe) -> p
 
 # (split, episode_id) → (plan step per state, type → states where surely seen)
 _Index = dict[tuple[str, str], tuple[list[int], dict[str, set[int]]]]
+# (split, episode_id) → its runs of rows in the episodes table, in order
+_Spans = dict[tuple[str, str], list[tuple[int, int]]]
 
 
-def _episode_index(episodes: pa.Table, report) -> _Index:
-    cols = episodes.select(["split", "episode_id", "state_idx", "high_idx", "seen_types"]).to_pydict()
+def _episode_spans(episodes: pa.Table, report) -> _Spans:
+    """Where each episode's states are, the rows checked for order: each split's rows in
+    (episode_id, state_idx) order (the splits themselves come in the manifest's order) and each
+    episode's states numbered 0, 1, ... in turn; {} (and the first row out of place, in
+    ``report``) where not. On integer arrays and one Python step per episode, not per state."""
+    n = episodes.num_rows
+    if not n:
+        return {}
+    split, eid = (episodes.column(c).combine_chunks() for c in ("split", "episode_id"))
+    k = episodes.column("state_idx").to_numpy()
+    new = np.ones(n, bool)  # a row that starts a run: the first, or another split or episode than the last
+    new[1:] = pc.or_(pc.not_equal(split[1:], split[:-1]), pc.not_equal(eid[1:], eid[:-1])).to_numpy(
+        zero_copy_only=False)
+    starts = np.flatnonzero(new)
+    ends = np.append(starts[1:], n)
+    runs = list(zip(split.take(starts).to_pylist(), eid.take(starts).to_pylist(), strict=True))
+    spans: _Spans = {}
+    base = np.zeros(len(starts), np.int64)  # states before the run (0 unless its split recurs)
+    problem = None
+    for j, key in enumerate(runs):
+        had = spans.setdefault(key, [])
+        base[j] = sum(hi - lo for lo, hi in had)
+        had.append((int(starts[j]), int(ends[j])))
+        lo = int(starts[j])
+        if problem is None and j and runs[j - 1][0] == key[0] and key[1] < runs[j - 1][1]:
+            problem = (lo, "order")
+        elif problem is None and k[lo] != base[j]:
+            problem = (lo, int(base[j]))
+    want = np.repeat(base - starts, ends - starts) + np.arange(n)  # base + the row's place in its run
+    off = np.flatnonzero((k != want) & ~new)
+    if off.size and (problem is None or off[0] < problem[0]):
+        i = int(off[0])
+        problem = (i, "order" if k[i] < want[i] else int(want[i]))
+    if problem is None:
+        return spans
+    i, due = problem
+    sp, e = split[i].as_py(), eid[i].as_py()
+    if due == "order":
+        report.add(f"episodes/{sp}: rows not in (episode_id, state_idx) order at {e} state {k[i]}")
+    else:
+        report.add(f"episodes/{sp}: episode {e}: state {k[i]} where state {due} was due")
+    return {}
+
+
+def _episode_index(episodes: pa.Table, spans: _Spans, keys) -> _Index:
+    """The plan step of each state and the states where each type is surely seen, of the
+    episodes ``keys`` (those in ``spans``)."""
     out: _Index = {}
-    prev = None
-    for split, eid, k, h, seen in zip(*cols.values(), strict=True):
-        key = (split, eid)
-        # each split's rows are in order; the splits themselves come in the manifest's order
-        if prev is not None and prev[0] == split and (eid, k) <= prev[1:]:
-            report.add(f"episodes/{split}: rows not in (episode_id, state_idx) order at {eid} state {k}")
-            return {}
-        prev = (split, eid, k)
-        steps, seen_at = out.setdefault(key, ([], {}))
-        if k != len(steps):
-            report.add(f"episodes/{split}: episode {eid}: state {k} where state {len(steps)} was due")
-            return {}
-        steps.append(h)
-        for t in seen:
-            seen_at.setdefault(t, set()).add(k)
+    for key in keys:
+        steps: list[int] = []
+        seen_at: dict[str, set[int]] = {}
+        for lo, hi in spans.get(key, ()):
+            part = episodes.slice(lo, hi - lo)
+            for h, seen in zip(part.column("high_idx").to_pylist(), part.column("seen_types").to_pylist(),
+                               strict=True):
+                for t in seen:
+                    seen_at.setdefault(t, set()).add(len(steps))
+                steps.append(h)
+        out[key] = (steps, seen_at)
     return out
 
 
@@ -173,15 +217,19 @@ def _init(work: dict[str, Any]) -> None:
 def _check_chunk(item: tuple[int, int]) -> tuple[list[str], set[tuple[str, str]], int]:
     """The problems of question rows ``lo:hi`` in row order, the episodes they ask, rows checked."""
     lo, hi = item
-    index, problems, asked, n = _work["index"], [], set(), 0
-    for r in _work["table"].slice(lo, hi - lo).to_pylist():
+    rows = _work["table"].slice(lo, hi - lo).to_pylist()
+    spans = _work["spans"]
+    keys = {(r["split"], r["episode_id"]) for r in rows} & spans.keys()
+    index = _episode_index(_work["episodes"], spans, sorted(keys))
+    problems, asked, n = [], set(), 0
+    for r in rows:
         if r["split"] == OOD_SPLIT:
             if r["evidence_states"]:
                 problems.append(f"{r['question_id']}: an ood question has no episode to hold evidence")
             continue
         key = (r["split"], r["episode_id"])
         asked.add(key)
-        if key not in index:
+        if key not in spans:
             problems.append(f"{r['question_id']}: its episode has no rows in episodes/{r['split']}")
             continue
         n += 1
@@ -196,15 +244,16 @@ def check_evidence(questions: pa.Table, episodes: pa.Table, report, workers: int
     ``workers`` processes (None: one per core; the report is the same for any); the rows checked."""
     from qagen.plumbing.executor import map_items
 
-    index = _episode_index(episodes, report)
-    if not index and episodes.num_rows:
+    spans = _episode_spans(episodes, report)
+    if not spans and episodes.num_rows:
         return 0
     cols = ["question_id", "split", "episode_id", "qtype", "answer", "objects", "high_idx", "evidence_states"]
     items = [(lo, min(lo + CHUNK, questions.num_rows)) for lo in range(0, questions.num_rows, CHUNK)]
     try:
         done = map_items(_check_chunk, items, workers=workers, desc="evidence", progress=False, chunksize=1,
                          unit="rows", count=lambda it: it[1] - it[0], initializer=_init,
-                         initargs=({"index": index, "table": questions.select(cols)},))
+                         initargs=({"spans": spans, "episodes": episodes.select(["high_idx", "seen_types"]),
+                                    "table": questions.select(cols)},))
     finally:
         _init({})  # an in-process run leaves nothing behind
     asked: set[tuple[str, str]] = set()
@@ -214,7 +263,7 @@ def check_evidence(questions: pa.Table, episodes: pa.Table, report, workers: int
             report.add(p)
         asked |= eps
         n += rows
-    for split, eid in sorted(set(index) - asked)[:5]:
+    for split, eid in sorted(set(spans) - asked)[:5]:
         report.add(f"episodes/{split}: episode {eid} has rows but no question")
     return n
 

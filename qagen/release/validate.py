@@ -106,7 +106,9 @@ def _check_table(t: pa.Table, manifest: dict, rules: dict[str, Any], report: Rep
         report.add(f"question_id is not {{episode_id}}/{{qtype}}/NN: {pc.filter(qid, bad)[0].as_py()}")
 
     yes_no, either_or, ood = names(answers="yes_no", ood=False), names(answers="either_or"), names(ood=True)
-    eo = t.filter(pc.is_in(t.column("qtype"), value_set=pa.array(either_or, pa.string())))
+    # only the columns each rule reads are filtered (a copy of the whole table is some 200 MiB)
+    eo = t.select(["question_id", "split", "qtype", "answer", "choices"]).filter(
+        pc.is_in(t.column("qtype"), value_set=pa.array(either_or, pa.string())))
     if eo.num_rows:
         c0 = pc.list_element(eo.column("choices"), 0)
         c1 = pc.list_element(eo.column("choices"), 1)
@@ -116,7 +118,8 @@ def _check_table(t: pa.Table, manifest: dict, rules: dict[str, Any], report: Rep
             report.add(f"either/or answer not one of two distinct choices: "
                        f"{pc.filter(eo.column('question_id'), bad)[0].as_py()}")
 
-    qa = t.filter(pc.not_equal(t.column("split"), OOD_SPLIT))
+    qa = t.select(["question_id", "episode_id", "qtype", "question", "answer"]).filter(
+        pc.not_equal(t.column("split"), OOD_SPLIT))
     if qa.num_rows:
         per = qa.group_by(["episode_id", "qtype"]).aggregate([("question_id", "count")])
         over = pc.greater(per.column("question_id_count"), _caps(per.column("qtype"), manifest, rules))
@@ -224,6 +227,7 @@ def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bo
 
         rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp),
                  workers=workers)
+    del table, tables, episodes  # a config's check loads its own: not both at once
     for name, entry in sorted(named_configs(manifest).items()):
         _validate_config(root, name, entry, replay, report, workers)
     return report

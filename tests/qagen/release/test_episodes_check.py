@@ -119,3 +119,85 @@ def test_the_report_is_the_same_on_any_number_of_workers(built, monkeypatch):
     assert n == len(rows) - 1 and len(problems) == len(rows[3::300]) + 1 > 5
     assert any("nowhere" not in p and "not ascending states" in p for p in problems)
     assert any(p.startswith(f"{rows[5]['question_id']}: its episode has no rows") for p in problems)
+
+
+def _row_by_row(episodes: pa.Table) -> tuple[list[str], dict]:
+    """What reading the rows one by one says: the first row out of place, else each episode's
+    plan steps and the states where each type is seen."""
+    report, out, prev = Report("r"), {}, None
+    cols = episodes.select(["split", "episode_id", "state_idx", "high_idx", "seen_types"]).to_pydict()
+    for split, eid, k, h, seen in zip(*cols.values(), strict=True):
+        if prev is not None and prev[0] == split and (eid, k) <= prev[1:]:
+            report.add(f"episodes/{split}: rows not in (episode_id, state_idx) order at {eid} state {k}")
+            return report.problems, {}
+        prev = (split, eid, k)
+        steps, seen_at = out.setdefault((split, eid), ([], {}))
+        if k != len(steps):
+            report.add(f"episodes/{split}: episode {eid}: state {k} where state {len(steps)} was due")
+            return report.problems, {}
+        steps.append(h)
+        for t in seen:
+            seen_at.setdefault(t, set()).add(k)
+    return report.problems, out
+
+
+def _tampered(rows: list[dict], how: str, rng) -> list[dict]:
+    rows = [dict(r) for r in rows]
+    i = int(rng.integers(1, len(rows) - 1))
+    if how == "swap":
+        rows[i], rows[i + 1] = rows[i + 1], rows[i]
+    elif how == "drop":
+        del rows[i]
+    elif how == "repeat":
+        rows.insert(i, dict(rows[i]))
+    elif how == "renumber":
+        rows[i]["state_idx"] += int(rng.choice([-2, -1, 1, 3]))
+    elif how == "episode moved":  # one episode's rows before the episode before it
+        eids = sorted({r["episode_id"] for r in rows if r["split"] == rows[i]["split"]})
+        if len(eids) > 1:
+            e = eids[int(rng.integers(1, len(eids)))]
+            mine = [r for r in rows if r["episode_id"] == e]
+            rest = [r for r in rows if r["episode_id"] != e]
+            at = next(j for j, r in enumerate(rest) if r["split"] == mine[0]["split"])
+            rows = rest[:at] + mine + rest[at:]
+    elif how == "split recurs":  # a split's last episode after the next split's rows, as it is or renumbered
+        first = rows[0]["split"]
+        last_e = [r for r in rows if r["split"] == first][-1]["episode_id"]
+        mine = [r for r in rows if r["episode_id"] == last_e]
+        rest = [r for r in rows if r["episode_id"] != last_e]
+        half = len(mine) // 2
+        rows = ([r for r in rest if r["split"] == first] + mine[:half]
+                + [r for r in rest if r["split"] != first] + mine[half:])
+    return rows
+
+
+TAMPERINGS = ["none", "swap", "drop", "repeat", "renumber", "episode moved", "split recurs"]
+
+
+@pytest.mark.parametrize("how", TAMPERINGS)
+def test_the_episode_spans_say_what_reading_row_by_row_says(built, how):
+    """The order check on integer arrays reports the first row out of place as a row-by-row
+    reading does, and the index it gives each chunk's rows is the same, on many tamperings."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from qagen.plumbing.fileio import read_json
+    from qagen.release.episodes_check import _episode_index, _episode_spans
+
+    _, release = built
+    m = read_json(release / "manifest.json")
+    rows = pa.concat_tables([pq.read_table(release / e["path"]) for e in m["episode_shards"]]).to_pylist()
+    rng = np.random.default_rng(len(how))
+    for _ in range(25 if how != "none" else 1):
+        edited = _tampered(rows, how, rng) if how != "none" else rows
+        t = pa.Table.from_pylist(edited, schema=EPISODE_ARROW_SCHEMA)
+        want_problems, want_index = _row_by_row(t)
+        report = Report("r")
+        spans = _episode_spans(t, report)
+        assert report.problems == want_problems
+        assert bool(spans) == bool(want_index)
+        assert _episode_index(t, spans, sorted(spans)) == want_index
+    if how in ("none", "split recurs"):
+        assert want_index and not want_problems  # a split that recurs goes on counting its episode's states
+    elif how in ("swap", "repeat", "renumber", "episode moved"):
+        assert want_problems
