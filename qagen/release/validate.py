@@ -208,6 +208,7 @@ def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bo
         report.add(f"counts not checked: {unreadable} shard(s) unreadable")
     else:
         _check_table(table, manifest, rules, report)
+        pa.default_memory_pool().release_unused()  # the rules' temporaries: before the episodes load
     report.checked.update({"shards": len(manifest["shards"]), "rows": table.num_rows})
     episodes = read_episode_shards(root, manifest, report, _safe)
     if episodes is None and EVIDENCE_COLUMN in rules["columns"]:
