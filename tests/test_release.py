@@ -234,3 +234,32 @@ def test_v6_asks_v5s_nine_types_row_for_row():
         assert old.equals(new), split
     shards = [[(s["path"], s["sha256"]) for s in m["shards"]] for m in (v5, v6)]
     assert shards[0] == shards[1]  # the very files: the nine types' shards are v5's, byte for byte
+
+
+_FIT = """
+import hashlib, sys
+from qagen.corpus.buildgen import fit_and_pools
+from qagen.corpus.load import load_split
+pri, _ = fit_and_pools({{"train": load_split({replay!r}, "train").usable}}, 14, None, workers=1)
+print(hashlib.sha256(repr([(r, p.step_weights, p.step_neg_weights, p.object_weights, p.object_neg_weights)
+                           for r, p in sorted(pri.rooms.items())]).encode()).hexdigest())
+"""
+
+
+@needs_release
+@pytest.mark.alfred
+@pytest.mark.slow
+def test_the_priors_fit_is_the_same_floats_under_any_string_hash_seed(full_replay):
+    """An episode's done steps are a set, whose order follows the process's string hash seed, and
+    the fit's sums over them round by their order: read unsorted, PYTHONHASHSEED=37 moved a weight
+    of the full train fit in its sixth digit (priors.json, and so the rebuild, differed from the
+    release's one run in twelve). The fit is the same to the last bit in every process."""
+    import os
+    import subprocess
+    import sys
+
+    code = _FIT.format(replay=str(full_replay))
+    got = {seed: subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                                env=os.environ | {"PYTHONHASHSEED": seed}).stdout.strip()
+           for seed in ("0", "37")}
+    assert len(set(got.values())) == 1, got

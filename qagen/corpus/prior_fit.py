@@ -168,7 +168,10 @@ def _step_problem(eps: Sequence[TrainEpisode], counts: dict[str, int], verbs: di
         M[e, : len(p)] = True
     done_e, done_s = [], []  # the steps each episode did (never its negatives)
     for e, ep in enumerate(eps):
-        for t in ep.done:
+        # sorted: a set's order follows the process's string hash seed, and the sums over these
+        # pairs (np.subtract.at, np.bincount) round by their order (PYTHONHASHSEED=37 moved a
+        # weight in its sixth digit)
+        for t in sorted(ep.done):
             if t in idx:
                 done_e.append(e)
                 done_s.append(idx[t])
