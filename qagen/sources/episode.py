@@ -276,9 +276,37 @@ def decode_checked(data: bytes | dict, decoder: msgspec.json.Decoder, typ: type,
         raise EpisodeError(source, "<file>", f"invalid JSON ({e})") from None
 
 
+class _Image(msgspec.Struct):
+    low_idx: int
+    image_name: str
+
+
+class _TrajImages(_Traj):
+    images: list[_Image] = []  # ALFRED's frames (qagen.sources.frames), beside what the episode reads
+
+
+_IMAGES_DECODER = msgspec.json.Decoder(_TrajImages)
+
+
+def parse_episode_and_images(data: bytes, split: str, task_path: str,
+                             source: str) -> tuple[Episode, list[tuple[int, str]] | None]:
+    """:func:`parse_episode` of a traj_data.json and its ``images`` as (low_idx, image_name), in
+    one decode of the file; None for images that do not decode (the episode is parsed alone then,
+    its own errors as they are)."""
+    try:
+        bytes(data).decode("utf-8")
+        d = _IMAGES_DECODER.decode(data)
+    except (UnicodeDecodeError, msgspec.DecodeError, msgspec.ValidationError):
+        return parse_episode(data, split, task_path, source), None
+    return _episode_of(d, split, task_path, source), [(i.low_idx, i.image_name) for i in d.images]
+
+
 def parse_episode(data: bytes | dict, split: str, task_path: str, source: str) -> Episode:
     """Parse and check one traj_data.json (bytes or already-loaded dict)."""
-    d = _checked(data, source)
+    return _episode_of(_checked(data, source), split, task_path, source)
+
+
+def _episode_of(d: _Traj, split: str, task_path: str, source: str) -> Episode:
     if d.plan is None:
         raise EpisodeError(source, "plan", "missing (test splits have no plan; nothing to replay)")
     for name in ("task_type", "pddl_params", "turk_annotations"):

@@ -20,7 +20,7 @@ import msgspec
 
 from .alfred import AlfredSource
 from .base import Unreadable
-from .episode import Episode
+from .episode import Episode, EpisodeError, parse_episode_and_images
 
 
 class _Image(msgspec.Struct):
@@ -77,9 +77,12 @@ def episodes_with_frames(src: Any, split: str, part: int = 0,
     reads the archives once; another source's from its ``state_frames(split)``."""
     if isinstance(src, AlfredSource):
         for raw in src.iter_split(split, part, parts):
-            ep, f = src.parse(raw), trajectory_frames(raw.data)
-            ok = f is not None and not isinstance(ep, Unreadable) and f[0] == ep.episode_id
-            yield ep, f[1] if ok else None
+            try:  # one decode of the file for both (a second one took a fifth of ingest)
+                ep, images = parse_episode_and_images(raw.data, raw.split, raw.task_path, raw.source)
+            except EpisodeError:
+                yield src.parse(raw), None  # its reason, as the source gives it
+                continue
+            yield ep, None if images is None else state_frames(images, len(ep.low_actions))
         return
     own = getattr(src, "state_frames", None)
     frames = (own(split) if own is not None else None) or {}

@@ -165,3 +165,27 @@ def test_any_damage_is_an_episode_error_or_an_episode(data):
         assert e.field and e.message
     else:
         assert Episode.from_json(ep.to_json()) == ep
+
+
+
+@pytest.mark.parametrize(("images", "want"), [
+    (None, []),  # no images: none to name
+    ([], []),
+    ([{"low_idx": 0, "image_name": "000000000.png"}], [(0, "000000000.png")]),
+    ("oops", None),  # images that do not decode: the episode as it is, no frames
+    ([{"low_idx": "zero"}], None),
+])
+def test_the_episode_and_its_images_in_one_decode(images, want):
+    """Ingest decodes a file once for the episode and its frames: the same Episode as
+    parse_episode, its images where they decode."""
+    from qagen.sources.episode import parse_episode_and_images
+
+    d = small_traj()
+    d.pop("images", None)
+    if images is not None:
+        d["images"] = images
+    data = orjson.dumps(d)
+    ep, got = parse_episode_and_images(data, "train", "t/x", "src")
+    assert ep == parse_episode(data, "train", "t/x", "src") and got == want
+    with pytest.raises(EpisodeError):  # the episode's own errors as they are
+        parse_episode_and_images(orjson.dumps(dict(d, plan=None)), "train", "t/x", "src")
