@@ -58,7 +58,7 @@ def episode_table(replay: str | Path, split: str, usable: list[UsableEpisode],
     """The episode rows of a split's usable episodes, in (episode_id, state_idx) order.
     ``frames``: episode_id → the frame of each state (:func:`qagen.sources.frames.split_frames`);
     None: no frame names (a build without ALFRED); an episode whose frames are not one per state
-    gets none. The per-state lists are computed on integer codes in numpy: a train split's million
+    gets none. The per-state lists are computed on integer codes in numpy: a train split's 333,844
     states as Python lists took 830 MiB and 3 s."""
     want = {u.episode.episode_id: u for u in usable}
     t = read_parquet(states_path(replay, split),
@@ -102,8 +102,9 @@ def _action_targets(episodes: list[tuple[UsableEpisode, int, int]], n: int) -> p
 def _uncertain_types(t: pa.Table, episodes: list[tuple[UsableEpisode, int, int]]) -> pa.Array:
     """Per state, sorted: the types that may be in view and are not surely seen there, the types
     of its ``near_objects`` and its episode's unplaced types (a replay without ``near_objects``:
-    every type of the scene) less its ``visible_types``. As (state, type code) pairs, with codes in
-    the order of the sorted names, so that sorting the pairs sorts each state's names."""
+    every type of the scene) less its ``visible_types``. Types are codes in the order of their
+    sorted names; a block of states × codes is a boolean matrix, read back state by state, so each
+    state's names come out sorted."""
     with_near = "near_objects" in t.column_names
     extra = [sorted(u.visibility.unplaced if with_near else u.visibility.scene) for u, _, _ in episodes]
     vis = t.column("visible_types").combine_chunks()
