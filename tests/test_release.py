@@ -238,9 +238,10 @@ def test_v6_asks_v5s_nine_types_row_for_row():
 
 _FIT = """
 import hashlib, sys
-from qagen.corpus.buildgen import fit_and_pools
-from qagen.corpus.load import load_split
-pri, _ = fit_and_pools({{"train": load_split({replay!r}, "train").usable}}, 14, None, workers=1)
+from qagen.corpus.buildgen import fit_and_pools, scan_splits
+from qagen.corpus.load import SplitTables
+scans = scan_splits({{"train": SplitTables.read({replay!r}, "train")}}, fit=True, workers=1)
+pri, _ = fit_and_pools(scans, 14, None, workers=1)
 print(hashlib.sha256(repr([(r, p.step_weights, p.step_neg_weights, p.object_weights, p.object_neg_weights)
                            for r, p in sorted(pri.rooms.items())]).encode()).hexdigest())
 """

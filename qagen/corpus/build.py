@@ -15,6 +15,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
 from msgspec import UNSET
 
 from qagen.plumbing.errors import UsageError
@@ -25,7 +26,7 @@ from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE
 from qagen.plumbing.schema import OOD_QTYPES, OOD_SPLIT, SCHEMA_VERSION
 from qagen.sources.base import EpisodeSource, SourceNotFound
-from qagen.sources.ingest import ingest, ingest_stamp, read_frames
+from qagen.sources.ingest import ingest, ingest_stamp
 from qagen.sources.registry import open_source
 from qagen.sources.replay_tables import (
     ReplayTablesMissing,
@@ -36,11 +37,11 @@ from qagen.sources.replay_tables import (
 )
 
 from .buildcheck import check_build_inputs, one_source
-from .buildgen import GenParams, SplitRows, fit_and_pools, generate_rows
+from .buildgen import GenParams, SplitRows, SplitScan, fit_and_pools, generate_rows, scan_splits
 from .counts import split_summary
-from .episode_rows import episode_table, write_episode_shards
+from .episode_rows import EPISODE_STATE_COLUMNS, EpisodeShards
 from .generate import GENERATOR_VERSION
-from .load import SplitEpisodes, load_split
+from .load import LOAD_STATE_COLUMNS, SplitTables, load_split
 from .ood import ood_table
 from .priors import Priors
 from .qtypes import DEFAULT_MAX_PER_TYPE, TABLE
@@ -54,9 +55,11 @@ from .shards import (
     write_shards,
     write_split,
 )
-from .visibility import STATES, replay_backends
+from .visibility import replay_backends
 
 PRIORS_FILE = "priors.json"
+# What the build reads of the states: what loading an episode reads, and the episodes config's columns.
+TABLE_STATE_COLUMNS = list(dict.fromkeys([*LOAD_STATE_COLUMNS, *EPISODE_STATE_COLUMNS]))
 
 
 class BuildError(RuntimeError):
@@ -137,25 +140,31 @@ def _build(
     for s in splits:  # before any work: a missing table is the user's error
         require_tables(replay, s)
     hold, hold_info = _holdout_episodes(Path(holdout) if holdout else None, holdout_set)
-    loaded = {s: load_split(replay, s, progress) for s in splits}
-    if priors is None and not loaded["train"].usable:
+    # Each split's tables, read once as Arrow; the workers load their chunks' episodes from them.
+    tables = {s: SplitTables.read(replay, s, frames=True, state_columns=TABLE_STATE_COLUMNS) for s in splits}
+    pa.default_memory_pool().release_unused()  # the reads' buffers: the workers would fork with them
+    scans = scan_splits(tables, fit=priors is None, executor=executor, workers=workers, progress=progress)
+    if priors is None and not scans["train"].usable:
         raise BuildError("no usable train episodes to compute priors from")
-    pri, pools = fit_and_pools({s: loaded[s].usable for s in splits}, max_per_type,
-                               Priors.load(priors) if priors is not None else None, executor=executor,
-                               workers=workers, progress=progress)
+    pri, pools = fit_and_pools(scans, max_per_type, Priors.load(priors) if priors is not None else None,
+                               executor=executor, workers=workers, progress=progress)
+    for sc in scans.values():  # what generation's workers need not inherit
+        sc.fit.clear()
+        sc.named.clear()
     pri.save(out / PRIORS_FILE)
     params = GenParams(pri, seed, max_per_type, hold)
-    rows = generate_rows({s: loaded[s].usable for s in splits}, pools, params,
-                         {s: loaded[s].states for s in splits}, executor=executor,
-                         workers=workers, progress=progress)
+    episodes = {s: EpisodeShards(out, s) for s in splits}  # the second config, written as it comes
+    rows = generate_rows(tables, pools, params, episodes=episodes, executor=executor, workers=workers,
+                         progress=progress)
+    del tables, pools
     write_json(out / RULES_FILE, build_rules())
-    shards, annotation_shards, summaries = _write_splits(out, rows, loaded, include_ood, skip_counts)
+    shards, annotation_shards, summaries = _write_splits(out, rows, scans, include_ood, skip_counts)
     episode_shards = []
     for s in splits:  # the second config: one row per replay state of the split's usable episodes
-        episode_shards += write_episode_shards(out, s, episode_table(replay, s, loaded[s].usable,
-                                                                     read_frames(replay, s)))
-    for sp in splits:
-        summaries[sp]["object_states"] = object_states(loaded[sp].usable, pri)
+        episode_shards += episodes[s].close()
+        n = max(scans[s].usable, 1)
+        summaries[s]["object_states"] = {k: round(v / n, 2) for k, v in rows[s].object_states.items()}
+        del rows[s]
     manifest = {
         "schema_version": SCHEMA_VERSION,
         "generator_version": GENERATOR_VERSION,
@@ -167,9 +176,9 @@ def _build(
         "shards": shards,
         "annotation_shards": annotation_shards,
         "episode_shards": episode_shards,
-        "excluded": [x for s in splits for x in loaded[s].excluded],
+        "excluded": [x for s in splits for x in scans[s].excluded],
     }
-    rooms = named_rooms([u.episode for s in splits for u in loaded[s].usable])
+    rooms = named_rooms([r for s in splits for r in scans[s].rooms])
     if rooms:  # scenes whose names do not tell their room type (ALFRED's FloorPlanN all do)
         manifest["rooms"] = rooms
     write_json(out / "manifest.json", manifest)
@@ -208,14 +217,14 @@ def _replay_input(replay: Path, split: str) -> dict[str, str]:
     return entry | ({"replay_model_version": version} if version else {})
 
 
-def _write_splits(out: Path, rows: dict[str, SplitRows], loaded: dict[str, SplitEpisodes], include_ood: bool,
+def _write_splits(out: Path, rows: dict[str, SplitRows], scans: dict[str, SplitScan], include_ood: bool,
                   with_skips: bool) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]]:
     """Every split's question and annotation shards and its manifest summary (the ood split last)."""
     shards, annotations, summaries = [], [], {}
     for s, r in rows.items():
         q, a = write_split(out, s, r.table)
         shards, annotations = shards + q, annotations + a
-        summaries[s] = split_summary(r.table, TABLE) | {"excluded": len(loaded[s].excluded)}
+        summaries[s] = split_summary(r.table, TABLE) | {"excluded": len(scans[s].excluded)}
         if with_skips:
             summaries[s]["skipped"] = r.skipped
     if include_ood:
@@ -224,17 +233,6 @@ def _write_splits(out: Path, rows: dict[str, SplitRows], loaded: dict[str, Split
         shards, annotations = shards + q, annotations + a
         summaries[OOD_SPLIT] = split_summary(table, OOD_QTYPES)
     return shards, annotations, summaries
-
-
-def object_states(usable, pri: Priors) -> dict[str, float]:
-    """How many object types an episode has in each state (``Visibility.state``), on average over
-    the usable episodes: the types of its scene and of its room type's universe, which are all
-    the types its object questions could name."""
-    totals = dict.fromkeys(STATES, 0)
-    for u in usable:
-        for k, n in u.visibility.state_counts(pri.room(u.visibility.room).object_universe).items():
-            totals[k] += n
-    return {k: round(v / max(len(usable), 1), 2) for k, v in totals.items()}
 
 
 def _holdout_episodes(path: Path | None, set_id: int | None) -> tuple[dict[str, set[str]], dict | None]:

@@ -25,13 +25,13 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from qagen.plumbing.fileio import read_parquet, write_parquet
+from qagen.plumbing.fileio import ParquetStream, read_parquet
 from qagen.plumbing.schema import EPISODE_ARROW_SCHEMA, EPISODES_DIR
 from qagen.plumbing.text import object_type
 from qagen.sources.replay_tables import states_path
 
 from .load import UsableEpisode
-from .shards import ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, chunked_by, sha256_file, shard_count
+from .shards import ROW_GROUP_SIZE, ROWS_PER_SHARD, ZSTD_LEVEL, sha256_file
 
 EPISODE_DICT_COLUMNS = ["split", "episode_id", "action", "action_targets", "seen_types", "uncertain_types"]
 # Replay state columns copied as they are.
@@ -60,12 +60,26 @@ def episode_table(replay: str | Path, split: str, usable: list[UsableEpisode],
     None: no frame names (a build without ALFRED); an episode whose frames are not one per state
     gets none. The per-state lists are computed on integer codes in numpy: a train split's 333,844
     states as Python lists took 830 MiB and 3 s."""
+    return episode_rows(read_parquet(states_path(replay, split), columns=EPISODE_STATE_COLUMNS), split,
+                        usable, frames)
+
+
+# What the rows read of the replay's states table.
+EPISODE_STATE_COLUMNS = [*_COPIED, "visible_types", "visible_object_ids", "near_objects"]
+
+
+def episode_rows(t: pa.Table, split: str, usable: list[UsableEpisode],
+                 frames: dict[str, tuple[str | None, ...]] | None = None) -> pa.Table:
+    """:func:`episode_table` of (part of) the split's states table (``EPISODE_STATE_COLUMNS``,
+    plain): the rows of those of ``usable`` it holds. Rows of consecutive parts, concatenated,
+    are the rows of the whole."""
     want = {u.episode.episode_id: u for u in usable}
-    t = read_parquet(states_path(replay, split),
-                     columns=[*_COPIED, "visible_types", "visible_object_ids", "near_objects"])
+    t = t.select([c for c in EPISODE_STATE_COLUMNS if c in t.column_names])
     keep = pc.is_in(t.column("episode_id"), value_set=pa.array(sorted(want), pa.string()))
     if not pc.all(keep).as_py():  # each copy of a train split's states is some 200 MiB
         t = t.filter(keep)
+    if not t.num_rows:
+        return EPISODE_ARROW_SCHEMA.empty_table()
     order = pc.sort_indices(t, [("episode_id", "ascending"), ("state_idx", "ascending")])
     if not np.array_equal(order.to_numpy(), np.arange(t.num_rows)):  # the replay writes them in order
         t = t.take(order)
@@ -166,19 +180,59 @@ def _as(values: Any, kind: pa.DataType) -> pa.Array | pa.ChunkedArray:
 def write_episode_shards(out: Path, split: str, table: pa.Table) -> list[dict[str, Any]]:
     """Write a split's episode rows as ``episodes/<split>/part-NNNNN.parquet`` (atomically, old
     parts removed first); return their manifest entries."""
-    d = out / EPISODES_DIR / split
-    if d.exists():
-        for old in d.glob("part-*.parquet"):
-            old.unlink()
-    entries = []
-    for j in range(shard_count(table.num_rows)):
-        rel = episode_shard_path(split, j)
-        part = table.slice(j * ROWS_PER_SHARD, ROWS_PER_SHARD)
-        write_parquet(out / rel, chunked_by(part, ROW_GROUP_SIZE), use_dictionary=EPISODE_DICT_COLUMNS,
-                      row_group_size=ROW_GROUP_SIZE, compression_level=ZSTD_LEVEL)
-        entries.append({"path": rel, "split": split, "rows": part.num_rows, "sha256": sha256_file(out / rel)})
-    return entries
+    shards = EpisodeShards(out, split)
+    shards.add(table)
+    return shards.close()
 
 
-__all__ = ["episode_shard_path", "episode_table",
+class EpisodeShards:
+    """A split's episode rows written as they come, in order, a row group at a time: the same
+    files as :func:`write_episode_shards` of all the rows, holding at most a row group's rows."""
+
+    def __init__(self, out: Path, split: str) -> None:
+        self.out, self.split = out, split
+        self.entries: list[dict[str, Any]] = []
+        self._file: ParquetStream | None = None
+        d = out / EPISODES_DIR / split
+        if d.exists():
+            for old in d.glob("part-*.parquet"):
+                old.unlink()
+
+    def add(self, table: pa.Table) -> None:
+        while table.num_rows:
+            f = self._file or self._open()
+            n = min(table.num_rows, ROWS_PER_SHARD - f.rows - f.held)
+            f.write(table.slice(0, n))
+            table = table.slice(n)
+            if f.rows + f.held == ROWS_PER_SHARD:
+                self._close()
+
+    def close(self) -> list[dict[str, Any]]:
+        """Write the last shard (an empty split still has one); return every shard's entry."""
+        if self._file is None and not self.entries:
+            self._open()
+        if self._file is not None:
+            self._close()
+        return self.entries
+
+    def abort(self) -> None:
+        if self._file is not None:
+            self._file.abort()
+            self._file = None
+
+    def _open(self) -> ParquetStream:
+        rel = episode_shard_path(self.split, len(self.entries))
+        self._file = ParquetStream(self.out / rel, EPISODE_ARROW_SCHEMA, ROW_GROUP_SIZE,
+                                   use_dictionary=EPISODE_DICT_COLUMNS, compression_level=ZSTD_LEVEL)
+        return self._file
+
+    def _close(self) -> None:
+        f, self._file = self._file, None
+        f.close()
+        rel = episode_shard_path(self.split, len(self.entries))
+        self.entries.append({"path": rel, "split": self.split, "rows": f.rows,
+                             "sha256": sha256_file(self.out / rel)})
+
+
+__all__ = ["EPISODE_STATE_COLUMNS", "EpisodeShards", "episode_rows", "episode_shard_path", "episode_table",
            "write_episode_shards"]

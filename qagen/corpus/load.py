@@ -8,15 +8,26 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 from msgspec import UNSET
 from tqdm.auto import tqdm
 
+from qagen.plumbing.fileio import read_parquet
 from qagen.sources.episode import Episode, EpisodeError
-from qagen.sources.ingest import IngestRow, read_episodes
-from qagen.sources.replay_tables import ReplayTablesMissing, episodes_path
+from qagen.sources.ingest import IngestRow, frames_of, ingest_rows, read_episodes_table
+from qagen.sources.replay_tables import ReplayTablesMissing, episodes_path, scenes_path, states_path
 
 from .questions import EpisodeFacts, episode_facts
-from .visibility import EpisodeStates, Visibility, load_episode_states, load_visibility
+from .visibility import (
+    SCENE_COLUMNS,
+    STATE_COLUMNS,
+    EpisodeStates,
+    Visibility,
+    episode_states_of,
+    visibility_of,
+)
 
 
 class UsableEpisode(NamedTuple):
@@ -72,13 +83,107 @@ def load_rows(split: str, rows: list[IngestRow], vis: dict[str, Visibility],
 
 def load_split(replay: str | Path, split: str, progress: bool = False) -> SplitEpisodes:
     """Every ingested episode of a split, usable or excluded (see :func:`load_rows`)."""
-    if not episodes_path(replay, split).exists():
-        raise ReplayTablesMissing(f"{episodes_path(replay, split)} is missing; run `replay` or pass --alfred")
-    out = load_rows(split, read_episodes(replay, split, qa_view=True), load_visibility(replay, split),
-                    progress)
-    states = load_episode_states(replay, split)
-    out.states = {u.episode.episode_id: states[u.episode.episode_id] for u in out.usable}
-    return out
+    return SplitTables.read(replay, split).load(progress)
 
 
-__all__ = ["SplitEpisodes", "UsableEpisode", "load_rows", "load_split"]
+# What a split's episodes are loaded from, of the replay's states table.
+LOAD_STATE_COLUMNS = [*STATE_COLUMNS, "near_objects"]
+
+
+@dataclass(frozen=True)
+class SplitTables:
+    """A split's episodes, scenes and states tables as Arrow, each sorted by episode id (the states
+    by (episode_id, state_idx)), and each episode's rows of the states. Arrow is compact beside the
+    Python objects an episode is loaded as (train: ~250 MiB of the states' columns against ~750 MiB
+    of loaded episodes), so a stage reads each table once and loads a chunk of episodes at a time
+    (:meth:`chunk`, :meth:`load`), on its workers, which fork with the tables."""
+
+    replay: str
+    split: str
+    episodes: pa.Table  # the ingest rows, with the qa view (and frames, where read)
+    scenes: pa.Table
+    states: pa.Table
+    state_rows: dict[str, tuple[int, int]]  # episode_id → its first and end row of ``states``
+
+    @classmethod
+    def read(cls, replay: str | Path, split: str, *, frames: bool = False,
+             state_columns: list[str] = LOAD_STATE_COLUMNS) -> SplitTables:
+        """The tables of ``split`` (``state_columns`` of the states, whichever of them it has;
+        ``frames``: the episodes' frames too). Raises ReplayTablesMissing naming a missing table."""
+        if not episodes_path(replay, split).exists():
+            raise ReplayTablesMissing(f"{episodes_path(replay, split)} is missing; run `replay` or pass "
+                                      "--alfred")
+        for p in (states_path(replay, split), scenes_path(replay, split)):
+            if not p.exists():
+                raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {split} --out {replay}` "
+                                          "first")
+        episodes = _sorted(read_episodes_table(replay, split, qa_view=True, frames=frames), ["episode_id"])
+        scenes = read_parquet(scenes_path(replay, split), columns=SCENE_COLUMNS)
+        # The states' strings dictionary-encoded (train's 206 MiB → 64 MiB); a chunk's are plain.
+        states = _sorted(read_parquet(states_path(replay, split), columns=state_columns,
+                                      read_dictionary=_DICTIONARY_COLUMNS), ["episode_id", "state_idx"])
+        eid = pc.dictionary_encode(states.column("episode_id")).combine_chunks()  # sorted: codes ascend
+        starts = np.searchsorted(eid.indices.to_numpy(zero_copy_only=False),
+                                 np.arange(len(eid.dictionary) + 1)).tolist()
+        names = eid.dictionary.to_pylist()
+        rows = {e: (a, b) for e, a, b in zip(names, starts[:-1], starts[1:], strict=True)}
+        return cls(str(replay), split, episodes, scenes, states, rows)
+
+    def __len__(self) -> int:
+        return self.episodes.num_rows
+
+    def chunk(self, lo: int, hi: int) -> SplitTables:
+        """The tables of the episodes of rows ``lo:hi`` of :attr:`episodes` (by id), zero-copy
+        where they are contiguous (the episodes and the states)."""
+        episodes = self.episodes.slice(lo, hi - lo)
+        ids = episodes.column("episode_id")
+        spans = {e: self.state_rows[e] for e in ids.to_pylist() if e in self.state_rows}
+        first = min((a for a, _ in spans.values()), default=0)
+        end = max((b for _, b in spans.values()), default=first)
+        scenes = self.scenes.filter(pc.is_in(self.scenes.column("episode_id"),
+                                             value_set=ids.combine_chunks()))
+        return SplitTables(self.replay, self.split, episodes, scenes, _plain(self.states, first, end),
+                           {e: (a - first, b - first) for e, (a, b) in spans.items()})
+
+    def load(self, progress: bool = False) -> SplitEpisodes:
+        """The episodes of these tables, usable or excluded (:func:`load_rows`), with the replay
+        states of the usable ones."""
+        vis = visibility_of(self.states, self.scenes)
+        out = load_rows(self.split, ingest_rows(self.episodes), vis, progress)
+        states = episode_states_of(self.states, states_path(self.replay, self.split))
+        out.states = {u.episode.episode_id: states[u.episode.episode_id] for u in out.usable}
+        return out
+
+    def frames(self) -> dict[str, tuple[str | None, ...]] | None:
+        """episode_id → its states' frames, where read and ingested (``read_frames``)."""
+        return frames_of(self.episodes)
+
+
+_DICTIONARY_COLUMNS = ["action", "visible_types.list.element", "visible_object_ids.list.element",
+                       "near_objects.list.element"]
+
+
+def _plain(t: pa.Table, first: int, end: int) -> pa.Table:
+    """Rows ``first:end`` of ``t`` in their own buffers (a slice would carry, and pickle, the whole
+    table's), each dictionary-encoded column as plain as the file has it."""
+    t = t.take(pa.array(np.arange(first, end)))
+
+    def plain(a: pa.ChunkedArray) -> pa.ChunkedArray:
+        kind = a.type
+        if pa.types.is_dictionary(kind):
+            return a.cast(kind.value_type)
+        if pa.types.is_list(kind) and pa.types.is_dictionary(kind.value_type):
+            return a.cast(pa.list_(kind.value_type.value_type))
+        return a
+
+    return pa.table([plain(c) for c in t.columns], names=t.column_names)
+
+
+def _sorted(t: pa.Table, keys: list[str]) -> pa.Table:
+    """``t`` sorted by ``keys`` (stable), untouched when it already is (the replay writes its
+    states in order)."""
+    order = pc.sort_indices(t, [(k, "ascending") for k in keys])
+    return t if np.array_equal(order.to_numpy(), np.arange(t.num_rows)) else t.take(order)
+
+
+__all__ = ["LOAD_STATE_COLUMNS", "SplitEpisodes", "SplitTables", "UsableEpisode", "load_rows", "load_split"]

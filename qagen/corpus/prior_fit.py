@@ -91,6 +91,20 @@ def _ratio(yes: np.ndarray, no: np.ndarray) -> np.ndarray:
     return np.where((yes > 0) & (no > 0), no / np.maximum(yes, 1e-12), np.where(yes > 0, 1e-3, 1.0))
 
 
+class FitInput(NamedTuple):
+    """What the fit reads of one usable train episode before its room type's object universe is
+    known (a build gathers them a chunk of episodes at a time)."""
+
+    episode_id: str
+    steps: tuple[tuple[str, str], ...]  # (verb, converted text) of each plan step
+    done: frozenset[str]  # EpisodeFacts.done
+    visibility: Visibility
+
+    @classmethod
+    def of(cls, facts: EpisodeFacts, vis: Visibility) -> FitInput:
+        return cls(facts.episode_id, tuple((s.verb, s.text) for s in facts.steps), facts.done, vis)
+
+
 class TrainEpisode(NamedTuple):
     """What the priors read of one usable train episode."""
 
@@ -106,9 +120,14 @@ class TrainEpisode(NamedTuple):
     def of(cls, facts: EpisodeFacts, vis: Visibility, universe: tuple[str, ...]) -> TrainEpisode:
         """``universe``: :func:`train_universe` of the train episodes of its room type, as the
         generator will see it in :attr:`RoomPriors.object_universe`."""
+        return cls.of_input(FitInput.of(facts, vis), universe)
+
+    @classmethod
+    def of_input(cls, i: FitInput, universe: tuple[str, ...]) -> TrainEpisode:
+        vis = i.visibility
         neg = tuple(object_negatives(vis, universe))
-        return cls(facts.episode_id, tuple((s.verb, s.text) for s in facts.steps), facts.done,
-                   frozenset(object_positives(vis)), neg, vis.room, frozenset(neg) & vis.scene)
+        return cls(i.episode_id, i.steps, i.done, frozenset(object_positives(vis)), neg, vis.room,
+                   frozenset(neg) & vis.scene)
 
 
 def train_universe(visibilities: Iterable[Visibility]) -> tuple[str, ...]:
@@ -217,9 +236,13 @@ def train_episodes(facts: Iterable[EpisodeFacts], vis: dict[str, Visibility]) ->
     """What the fit reads of the usable train episodes of one room type (``facts``: their
     :class:`EpisodeFacts`, ``vis``: their visibility by episode id): the room type's object
     universe is the types seen in these episodes."""
-    facts = list(facts)
-    universe = train_universe(vis[f.episode_id] for f in facts)
-    return [TrainEpisode.of(f, vis[f.episode_id], universe) for f in facts]
+    return fit_episodes([FitInput.of(f, vis[f.episode_id]) for f in facts])
+
+
+def fit_episodes(inputs: Sequence[FitInput]) -> list[TrainEpisode]:
+    """:func:`train_episodes` of the :class:`FitInput` of one room type's usable train episodes."""
+    universe = train_universe(i.visibility for i in inputs)
+    return [TrainEpisode.of_input(i, universe) for i in inputs]
 
 
 def compute_priors(facts: Sequence[EpisodeFacts], vis: dict[str, Visibility],
@@ -275,4 +298,5 @@ def fit_room(episodes: Sequence[TrainEpisode], max_per_type: int = DEFAULT_MAX_P
 _FIT = {"object": _object_fit, "step": _step_fit}
 
 
-__all__ = ["TrainEpisode", "compute_priors", "fit_priors", "fit_room", "train_episodes", "train_universe"]
+__all__ = ["FitInput", "TrainEpisode", "compute_priors", "fit_episodes", "fit_priors", "fit_room",
+           "train_episodes", "train_universe"]

@@ -16,7 +16,7 @@ from typing import Any
 import pyarrow as pa
 
 from qagen.plumbing.executor import default_workers
-from qagen.plumbing.fileio import write_parquet
+from qagen.plumbing.fileio import ParquetStream
 from qagen.plumbing.schema import ANNOTATION_COLUMNS, ANNOTATIONS_DIR, stored_columns
 
 ROWS_PER_SHARD = 250_000
@@ -40,23 +40,12 @@ def shard_count(rows: int) -> int:
     return max(1, -(-rows // ROWS_PER_SHARD))
 
 
-def chunked_by(t: pa.Table, size: int) -> pa.Table:
-    """``t`` with one chunk per ``size`` rows: a row group must be one chunk for the file's
-    bytes not to depend on how the rows were gathered. Only a group that straddles a chunk
-    border is copied."""
-    groups = []
-    for start in range(0, t.num_rows, size):
-        g = t.slice(start, size)
-        groups.append(g.combine_chunks() if any(c.num_chunks > 1 for c in g.columns) else g)
-    return pa.concat_tables(groups) if groups else t.combine_chunks()
-
-
 def write_shard(out: Path, split: str, j: int, rows: pa.Table, folder: str = "") -> dict[str, Any]:
     """Write shard j of a split (atomically) into ``<folder><split>/``; return its manifest entry."""
     rel = shard_path(split, j, folder)
-    write_parquet(out / rel, chunked_by(rows, ROW_GROUP_SIZE),
-                  use_dictionary=[c for c in DICT_COLUMNS if c in rows.schema.names],
-                  row_group_size=ROW_GROUP_SIZE, compression_level=ZSTD_LEVEL)
+    with ParquetStream(out / rel, rows.schema, ROW_GROUP_SIZE, compression_level=ZSTD_LEVEL,
+                       use_dictionary=[c for c in DICT_COLUMNS if c in rows.schema.names]) as f:
+        f.write(rows)
     return {"path": rel, "split": split, "rows": rows.num_rows, "sha256": sha256_file(out / rel)}
 
 
@@ -86,5 +75,5 @@ def remove_shards(out: Path, split: str) -> None:
             old.unlink()
 
 
-__all__ = ["DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "chunked_by", "remove_shards",
+__all__ = ["DICT_COLUMNS", "ROWS_PER_SHARD", "ROW_GROUP_SIZE", "ZSTD_LEVEL", "remove_shards",
            "sha256_file", "shard_count", "shard_path", "write_shard", "write_shards", "write_split"]

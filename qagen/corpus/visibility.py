@@ -88,8 +88,8 @@ def _seen_by_episode(states: pa.Table, column: str = "visible_types") -> dict[st
     states = states.unify_dictionaries().combine_chunks()
     if not states.num_rows:
         return {}
-    eid, lists = states.column("episode_id").chunk(0), states.column(column).chunk(0)
-    types = lists.flatten()  # the list elements (offsets respected), a dictionary array
+    eid, lists = _encoded(states.column("episode_id").chunk(0)), states.column(column).chunk(0)
+    types = _encoded(lists.flatten())  # the list elements (offsets respected), a dictionary array
     ep_code = eid.indices.take(pc.list_parent_indices(lists)).to_numpy()
     hit = np.zeros((len(eid.dictionary), len(types.dictionary)), bool)
     hit[ep_code, types.indices.to_numpy()] = True  # each (episode, type) pair once, in O(states)
@@ -100,6 +100,11 @@ def _seen_by_episode(states: pa.Table, column: str = "visible_types") -> dict[st
     return out
 
 
+def _encoded(a: pa.Array) -> pa.DictionaryArray:
+    """``a`` dictionary-encoded (as the split-wide reads have it already)."""
+    return a if pa.types.is_dictionary(a.type) else pc.dictionary_encode(a)
+
+
 def load_visibility(replay: str | Path, split: str) -> dict[str, Visibility]:
     """episode_id → Visibility for every episode the scenes table lists."""
     for p in (states_path(replay, split), scenes_path(replay, split)):
@@ -108,11 +113,22 @@ def load_visibility(replay: str | Path, split: str) -> dict[str, Visibility]:
     states = read_parquet(states_path(replay, split), columns=["episode_id", "visible_types", "near_objects"],
                           read_dictionary=["episode_id", "visible_types.list.element",
                                            "near_objects.list.element"])
+    return visibility_of(states, read_parquet(scenes_path(replay, split), columns=SCENE_COLUMNS))
+
+
+SCENE_COLUMNS = ["episode_id", "scene", "object_types", "backend", "status", "reason", "unplaced_types"]
+
+
+def visibility_of(states: pa.Table, scenes: pa.Table) -> dict[str, Visibility]:
+    """:func:`load_visibility` of (part of) a states table (its ``episode_id``, ``visible_types``
+    and, where recorded, ``near_objects``; plain or dictionary-encoded) and the scenes rows of its
+    episodes."""
+    states = states.select([c for c in ("episode_id", "visible_types", "near_objects")
+                            if c in states.column_names])
     seen = _seen_by_episode(states)
     # A replay from before near_objects: no in-scene type is sure to be unseen.
     near = _near_by_episode(states) if "near_objects" in states.column_names else None
-    scenes = read_parquet(scenes_path(replay, split), columns=[
-        "episode_id", "scene", "object_types", "backend", "status", "reason", "unplaced_types"]).to_pydict()
+    scenes = scenes.select([c for c in SCENE_COLUMNS if c in scenes.column_names]).to_pydict()
     unplaced = scenes.get("unplaced_types") or [()] * len(scenes["episode_id"])
     return {
         eid: Visibility(eid, frozenset(seen.get(eid, ())), frozenset(types or ()), backend or "",
@@ -131,8 +147,8 @@ def _near_by_episode(states: pa.Table) -> dict[str, set[str]]:
     states = states.unify_dictionaries().combine_chunks()
     if not states.num_rows:
         return {}
-    eid, lists = states.column("episode_id").chunk(0), states.column("near_objects").chunk(0)
-    ids = lists.flatten()
+    eid, lists = _encoded(states.column("episode_id").chunk(0)), states.column("near_objects").chunk(0)
+    ids = _encoded(lists.flatten())
     t_names = sorted({object_type(i) for i in ids.dictionary.to_pylist()})
     code = {t: k for k, t in enumerate(t_names)}
     id_type = np.array([code[object_type(i)] for i in ids.dictionary.to_pylist()] or [0], np.int64)
@@ -178,7 +194,17 @@ def load_episode_states(replay: str | Path, split: str) -> dict[str, EpisodeStat
     path = states_path(replay, split)
     if not path.exists():
         raise ReplayTablesMissing(f"{path} is missing; run `replay --splits {split} --out {replay}` first")
-    t = read_parquet(path, columns=["episode_id", "state_idx", "high_idx", "visible_types"])
+    return episode_states_of(read_parquet(path, columns=STATE_COLUMNS), path)
+
+
+STATE_COLUMNS = ["episode_id", "state_idx", "high_idx", "visible_types"]
+
+
+def episode_states_of(t: pa.Table, path: str | Path) -> dict[str, EpisodeStates]:
+    """:func:`load_episode_states` of (part of) the states table at ``path`` (plain columns)."""
+    t = t.select(STATE_COLUMNS)
+    if not t.num_rows:
+        return {}
     t = t.take(pc.sort_indices(t, [("episode_id", "ascending"), ("state_idx", "ascending")]))
     eids = t.column("episode_id").to_pylist()
     sidx = t.column("state_idx").to_numpy()
@@ -208,6 +234,6 @@ def replay_backends(replay: str | Path, split: str) -> list[str]:
     return sorted({b for b, s in zip(t["backend"], t["status"], strict=True) if s == "ok"})
 
 
-__all__ = ["STATES", "SURELY_SEEN", "SURELY_UNSEEN", "UNCERTAIN", "EpisodeStates", "ReplayTablesMissing",
-           "Visibility", "load_episode_states", "load_visibility", "replay_backends", "scenes_path",
-           "states_path"]
+__all__ = ["SCENE_COLUMNS", "STATES", "STATE_COLUMNS", "SURELY_SEEN", "SURELY_UNSEEN", "UNCERTAIN",
+           "EpisodeStates", "ReplayTablesMissing", "Visibility", "episode_states_of", "load_episode_states",
+           "load_visibility", "replay_backends", "scenes_path", "states_path", "visibility_of"]

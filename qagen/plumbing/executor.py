@@ -13,6 +13,7 @@ the parent stops every worker of ``map_items``.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import ctypes
 import multiprocessing as mp
@@ -20,7 +21,7 @@ import multiprocessing.util as mp_util
 import os
 import signal
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
 
@@ -180,20 +181,43 @@ def map_items(
     ``count(x)`` of them an item (an item that is a chunk of episodes counts its episodes).
 
     Any failure (an item's exception, Ctrl-C) stops every worker before it is raised."""
+    return list(iter_items(fn, items, workers=workers, executor=executor, desc=desc, progress=progress,
+                           chunksize=chunksize, initializer=initializer, initargs=initargs, unit=unit,
+                           count=count))
+
+
+def iter_items(
+    fn: Callable[[T], R],
+    items: Sequence[T],
+    *,
+    workers: int | None = None,
+    executor: str = "local",
+    desc: str = "",
+    progress: bool = True,
+    chunksize: int = 16,
+    initializer: Callable[..., Any] | None = None,
+    initargs: tuple = (),
+    unit: str = "episodes",
+    count: Callable[[T], int] = lambda _x: 1,
+) -> Iterator[R]:
+    """:func:`map_items` as a generator: each result in input order as soon as it and those before
+    it are done, so that the caller can write it while the workers go on (and hold no more of the
+    results than it keeps). Leaving the loop early stops the workers."""
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
     workers = workers or default_workers()
     with _progress.bar(sum(count(x) for x in items), desc, unit, enabled=progress) as bar:
         if executor == "ray":
-            return _map_ray(fn, items, workers, bar, initializer, initargs, count)
+            yield from _map_ray(fn, items, workers, bar, initializer, initargs, count)
+            return
         if workers <= 1 or len(items) <= 1:
             if initializer is not None:
                 initializer(*initargs)
-            out = []
             for x in items:
-                out.append(fn(x))
+                r = fn(x)
                 bar.update(count(x))
-            return out
+                yield r
+            return
         pool = ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
                                    initargs=(initializer, initargs))
         try:
@@ -209,15 +233,19 @@ def map_items(
             finally:
                 signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
             futures += [pool.submit(_run_chunk, fn, items[i : i + size]) for i in starts[1:]]
-            out = []
-            for i, f in zip(starts, futures, strict=True):
-                out += f.result()
+            pending = collections.deque(zip(starts, futures, strict=True))
+            del futures  # a future keeps its result: each is let go once its items are given out
+            while pending:
+                i, f = pending.popleft()
+                done = f.result()
+                del f
                 bar.update(sum(count(x) for x in items[i : i + size]))
-        except BaseException:
+                while done:
+                    yield done.pop(0)
+        except BaseException:  # GeneratorExit too: a caller that stops early stops the workers
             _stop(pool)
             raise
         pool.shutdown(wait=True)
-        return out
 
 
 def _map_ray(fn, items, workers, bar, initializer, initargs, count):
@@ -262,4 +290,4 @@ def _map_ray(fn, items, workers, bar, initializer, initargs, count):
             ray.shutdown()
 
 
-__all__ = ["EXECUTORS", "default_workers", "map_items", "on_worker_exit", "worker_lifetime"]
+__all__ = ["EXECUTORS", "default_workers", "iter_items", "map_items", "on_worker_exit", "worker_lifetime"]

@@ -79,9 +79,60 @@ def read_parquet(path: str | os.PathLike, columns: list[str] | None = None,
         raise CorruptFile(path) from e
 
 
+_PARQUET_OPTS = {"compression": "zstd", "compression_level": 9, "write_statistics": True}
+
+
 def write_parquet(target: str | os.PathLike, table: pa.Table, **kwargs: Any) -> None:
     """Write a Parquet file atomically. Defaults favour small, reproducible files."""
-    opts = {"compression": "zstd", "compression_level": 9, "write_statistics": True}
-    opts.update(kwargs)
     with atomic_path(target) as tmp:
-        pq.write_table(table, tmp, **opts)
+        pq.write_table(table, tmp, **(_PARQUET_OPTS | kwargs))
+
+
+class ParquetStream:
+    """A Parquet file written atomically a row group at a time, as its rows come (:meth:`write`,
+    then :meth:`close`, which renames it into place; :meth:`abort` leaves nothing). Each group's
+    rows are made one chunk just before they are written, so the bytes are those of
+    :func:`write_parquet` of all the rows with the same ``row_group_size``, however they came, and
+    no more than a group's rows are copied or held at a time."""
+
+    def __init__(self, target: str | os.PathLike, schema: pa.Schema, row_group_size: int,
+                 **kwargs: Any) -> None:
+        self.rows, self._size, self._schema = 0, row_group_size, schema  # rows: written so far
+        self._parts: list[pa.Table] = []
+        self.held = 0  # rows given, not yet written
+        self._stack = contextlib.ExitStack()
+        tmp = self._stack.enter_context(atomic_path(target))
+        self._writer = pq.ParquetWriter(tmp, schema, **(_PARQUET_OPTS | kwargs))
+
+    def __enter__(self) -> ParquetStream:
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.abort()
+
+    def write(self, table: pa.Table) -> None:
+        self._parts.append(table)
+        self.held += table.num_rows
+        while self.held >= self._size:
+            self._group(self._size)
+
+    def close(self) -> None:
+        if self.held or not self.rows:
+            self._group(self.held)
+        self._writer.close()
+        self._stack.close()
+
+    def abort(self) -> None:
+        with contextlib.suppress(Exception):
+            self._writer.close()
+        self._stack.__exit__(RuntimeError, RuntimeError("aborted"), None)
+
+    def _group(self, n: int) -> None:
+        rows = pa.concat_tables(self._parts) if self._parts else self._schema.empty_table()
+        group, rest = rows.slice(0, n).combine_chunks(), rows.slice(n)
+        self._parts, self.held = ([rest] if rest.num_rows else []), rest.num_rows
+        self._writer.write_table(group, row_group_size=self._size)
+        self.rows += n

@@ -167,15 +167,30 @@ def read_episodes(work_dir: str | Path, split: str, qa_view: bool = False) -> li
     """The split's rows with one of the two episode records read, the other left None: the full
     ``episode`` (what replay needs), or with ``qa_view`` that view (what question generation needs);
     their frames are not read (:func:`read_frames`)."""
+    return ingest_rows(read_episodes_table(work_dir, split, qa_view))
+
+
+def read_episodes_table(work_dir: str | Path, split: str, qa_view: bool = False,
+                        frames: bool = False) -> pa.Table:
+    """The split's episodes table as Arrow, with the full ``episode`` or (``qa_view``) that view,
+    and with ``frames`` where asked for and ingested. Raises ValueError naming the file when a
+    column is missing (a table of an older ingest)."""
     path = episodes_path(work_dir, split)
-    skip = {"episode" if qa_view else "qa_view", "frames"}
+    skip = {"episode" if qa_view else "qa_view"} | (set() if frames else {"frames"})
     names = [n for n in EPISODES_SCHEMA.names if n not in skip]
     t = read_parquet(path, columns=names)
-    missing = [n for n in names if n not in t.column_names]
+    missing = [n for n in names if n not in t.column_names and n != "frames"]
     if missing:
         raise ValueError(f"{path}: columns {missing} missing (ingested by an older qagen: ingest again)")
-    d = t.to_pydict() | {n: [None] * t.num_rows for n in skip}
-    return [IngestRow(*(d[n][i] for n in EPISODES_SCHEMA.names)) for i in range(t.num_rows)]
+    return t
+
+
+def ingest_rows(t: pa.Table) -> list[IngestRow]:
+    """The rows of (part of) an episodes table; the records it does not hold left None (frames
+    are never read here: :func:`frames_of`)."""
+    d = t.select([n for n in t.column_names if n != "frames"]).to_pydict()
+    none = [None] * t.num_rows
+    return [IngestRow(*r) for r in zip(*(d.get(n, none) for n in EPISODES_SCHEMA.names[:-1]), strict=True)]
 
 
 def read_frames(work_dir: str | Path, split: str) -> dict[str, tuple[str | None, ...]] | None:
@@ -184,11 +199,16 @@ def read_frames(work_dir: str | Path, split: str) -> dict[str, tuple[str | None,
     path = episodes_path(work_dir, split)
     if "frames" not in pq.read_schema(path).names:
         return None
-    t = read_parquet(path, columns=["episode_id", "status", "frames"])
+    return frames_of(read_parquet(path, columns=["episode_id", "status", "frames"]))
+
+
+def frames_of(t: pa.Table) -> dict[str, tuple[str | None, ...]] | None:
+    """:func:`read_frames` of (part of) an episodes table read with its frames."""
+    if "frames" not in t.column_names:
+        return None
     cols = (t.column(c).to_pylist() for c in ("episode_id", "status", "frames"))
     out = {e: tuple(f) for e, st, f in zip(*cols, strict=True) if st == "ok" and f is not None}
     return out or None
-
 
 
 def iter_ok_episodes(work_dir: str | Path, split: str) -> Iterator[Episode]:
@@ -204,6 +224,9 @@ def ingest_stamp(work_dir: str | Path, split: str) -> dict:
 __all__ = [
     "EPISODES_SCHEMA",
     "IngestRow",
+    "frames_of",
+    "ingest_rows",
+    "read_episodes_table",
     "episodes_table",
     "episodes_path",
     "ingest",

@@ -54,17 +54,19 @@ class SentencePool:
     @classmethod
     def build(cls, facts: Iterable[EpisodeFacts]) -> SentencePool:
         """The pool of these episodes' sentences that name their step's object."""
+        return cls.of_named(named_sentences(facts))
+
+    @classmethod
+    def of_named(cls, named_steps: Iterable[tuple[str, str, str, str]]) -> SentencePool:
+        """The pool of :func:`named_sentences` (of consecutive parts of the episodes, joined in
+        their order: the same pool as of the whole)."""
         desc: dict[str, set[str]] = {}
         named: dict[str, set[str]] = {}
         verb_of: dict[str, str] = {}
-        for f in facts:
-            for sents in f.aligned.values():
-                for step, s in zip(f.steps, sents, strict=True):
-                    if not names_step(s, step):
-                        continue
-                    desc.setdefault(s, set()).add(step.text)
-                    named.setdefault(s, set()).add(step.args[0])
-                    verb_of[step.text] = step.verb
+        for s, text, obj, verb in named_steps:
+            desc.setdefault(s, set()).add(text)
+            named.setdefault(s, set()).add(obj)
+            verb_of[text] = verb
         by_text: dict[str, list[str]] = {}
         for s in sorted(desc):
             for t in desc[s]:
@@ -88,12 +90,33 @@ class SentencePool:
         return self._cdf[key]
 
 
-def room_pools(facts: Iterable[EpisodeFacts]) -> dict[int, SentencePool]:
-    """A split's sentence pools, one per room type: a complex negative comes from the room."""
+def named_sentences(facts: Iterable[EpisodeFacts]) -> list[tuple[str, str, str, str]]:
+    """(sentence, step text, step object, verb) of each human step sentence of these episodes that
+    names its step's object (:func:`names_step`), in the episodes' order."""
+    return [(s, step.text, step.args[0], step.verb) for f in facts for sents in f.aligned.values()
+            for step, s in zip(f.steps, sents, strict=True) if names_step(s, step)]
+
+
+def room_named_sentences(facts: Iterable[EpisodeFacts]) -> dict[int, list[tuple[str, str, str, str]]]:
+    """:func:`named_sentences` per room type (what :func:`room_pools` pools)."""
     by_room: dict[int, list[EpisodeFacts]] = {}
     for f in facts:
         by_room.setdefault(f.episode.room, []).append(f)
-    return {r: SentencePool.build(fs) for r, fs in sorted(by_room.items())}
+    return {r: named_sentences(fs) for r, fs in sorted(by_room.items())}
+
+
+def room_pools(facts: Iterable[EpisodeFacts]) -> dict[int, SentencePool]:
+    """A split's sentence pools, one per room type: a complex negative comes from the room."""
+    return room_pools_of([room_named_sentences(facts)])
+
+
+def room_pools_of(parts: Iterable[dict[int, list[tuple[str, str, str, str]]]]) -> dict[int, SentencePool]:
+    """:func:`room_pools` of a split from :func:`room_named_sentences` of its consecutive parts."""
+    by_room: dict[int, list[tuple[str, str, str, str]]] = {}
+    for part in parts:
+        for r, named in part.items():
+            by_room.setdefault(r, []).extend(named)
+    return {r: SentencePool.of_named(v) for r, v in sorted(by_room.items())}
 
 
 @lru_cache(maxsize=1 << 18)
@@ -320,7 +343,8 @@ def evidence_named_step(q: QA, c: EvidenceContext) -> tuple[int, ...]:
 
 
 
-__all__ = ["SentencePool", "evidence_named_step", "names_step", "room_pools", "sentence_negative",
+__all__ = ["SentencePool", "evidence_named_step", "named_sentences", "names_step", "room_named_sentences",
+           "room_pools", "room_pools_of", "sentence_negative",
            "step_negative"]
 
 

@@ -10,11 +10,11 @@ from qagen.corpus import build as build_module  # the module (qagen.build is the
 from qagen.corpus import buildgen
 from qagen.corpus.build import DICT_COLUMNS, build, load_split, split_summary
 from qagen.corpus.generate import episode_rng, generate
+from qagen.corpus.load import SplitTables
 from qagen.corpus.priors import Priors
 from qagen.corpus.questions.actions import room_pools
 from qagen.corpus.rows import sort_by_question_id
-from qagen.corpus.shards import chunked_by
-from qagen.plumbing.fileio import write_parquet
+from qagen.plumbing.fileio import ParquetStream, write_parquet
 from qagen.plumbing.schema import (
     EITHER_OR_QTYPES,
     QA_ARROW_SCHEMA,
@@ -98,8 +98,12 @@ def test_fit_and_pools_on_workers_are_the_plain_fit_and_pools(replay):
     from qagen.corpus.prior_fit import compute_priors
     from qagen.corpus.questions.actions import names_step
 
-    usable = {s: load_split(replay, s).usable for s in ("train", "valid_seen", "valid_unseen")}
-    pri, pools = buildgen.fit_and_pools(usable, 10, None, workers=2)
+    splits = ("train", "valid_seen", "valid_unseen")
+    usable = {s: load_split(replay, s).usable for s in splits}
+    tables = {s: SplitTables.read(replay, s) for s in splits}
+    scans = buildgen.scan_splits(tables, fit=True, workers=2)
+    assert {s: sc.usable for s, sc in scans.items()} == {s: len(u) for s, u in usable.items()}
+    pri, pools = buildgen.fit_and_pools(scans, 10, None, workers=2)
     train = usable["train"]
     assert pri.to_json() == compute_priors([f for _, _, f in train], {e.episode_id: v for e, v, _ in train},
                                            10).to_json()
@@ -112,7 +116,7 @@ def test_fit_and_pools_on_workers_are_the_plain_fit_and_pools(replay):
                     assert pools[s][vis.room].names(sent, step) == names_step(sent, step)
                     asked += 1
     assert asked
-    given, _ = buildgen.fit_and_pools(usable, 10, pri, workers=2)  # given priors are not refitted
+    given, _ = buildgen.fit_and_pools(scans, 10, pri, workers=2)  # given priors are not refitted
     assert given is pri
 
 
@@ -155,15 +159,25 @@ def test_split_summary_matches_a_row_by_row_count(single):
     assert split_summary(t, QUESTION_QTYPES + SUMMARY_QTYPES) == _summary_by_rows(t)
 
 
-def test_rows_gathered_in_pieces_write_the_bytes_of_one_chunk(single, tmp_path):
+@pytest.mark.parametrize("cuts", [(7, 157), (64, 128), (1, 2, 3, 200)])
+def test_rows_streamed_in_pieces_write_the_bytes_of_one_chunk(single, tmp_path, cuts):
     t = split_table(single, "train").combine_chunks()
-    pieces = pa.concat_tables([t.slice(0, 7), t.slice(7, 150), t.slice(157)])  # borders off the groups
-    assert pieces.column("question").num_chunks == 3
-    opts = {"use_dictionary": DICT_COLUMNS, "row_group_size": 64, "compression_level": 3}
-    write_parquet(tmp_path / "one.parquet", t, **opts)
-    write_parquet(tmp_path / "pieces.parquet", chunked_by(pieces, 64), **opts)
-    assert (tmp_path / "one.parquet").read_bytes() == (tmp_path / "pieces.parquet").read_bytes()
-    assert [c.num_chunks for c in chunked_by(pieces, 64).columns][0] == -(-t.num_rows // 64)
+    assert t.num_rows > max(cuts) + 64
+    opts = {"use_dictionary": DICT_COLUMNS, "compression_level": 3}
+    write_parquet(tmp_path / "one.parquet", t, row_group_size=64, **opts)
+    with ParquetStream(tmp_path / "stream.parquet", t.schema, 64, **opts) as f:
+        for lo, hi in zip((0, *cuts), (*cuts, t.num_rows), strict=True):  # borders off the groups
+            f.write(t.slice(lo, hi - lo))
+            assert f.held < 64 and f.rows % 64 == 0
+    assert (tmp_path / "stream.parquet").read_bytes() == (tmp_path / "one.parquet").read_bytes()
+
+
+def test_a_stream_that_fails_leaves_nothing(single, tmp_path):
+    t = split_table(single, "train")
+    with pytest.raises(KeyboardInterrupt), ParquetStream(tmp_path / "x.parquet", t.schema, 64) as f:
+        f.write(t)
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_interrupted_after_the_shards_leaves_the_old_release(replay, single, tmp_path, monkeypatch):
