@@ -90,6 +90,20 @@ def _enospc_writer(monkeypatch, when):
 
     monkeypatch.setattr(fileio.pq, "write_table", write)
 
+    class Writer(pq.ParquetWriter):  # what a file written a row group at a time ends in
+        def __init__(self, where, *a, **kw):
+            super().__init__(where, *a, **kw)
+            self.path = str(where)
+
+        def close(self):
+            super().close()
+            if when(self.path):
+                data = Path(self.path).read_bytes()
+                Path(self.path).write_bytes(data[: len(data) // 2])
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(fileio.pq, "ParquetWriter", Writer)
+
 
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_a_full_disk_while_writing_shards_is_one_line_and_leaves_nothing(synth, tmp_path, monkeypatch,

@@ -111,24 +111,37 @@ class ParquetStream:
         if kind is None:
             self.close()
         else:
-            self.abort()
+            self._end(exc)
 
     def write(self, table: pa.Table) -> None:
         self._parts.append(table)
         self.held += table.num_rows
-        while self.held >= self._size:
-            self._group(self._size)
+        try:
+            while self.held >= self._size:
+                self._group(self._size)
+        except BaseException as e:
+            self._end(e)
+            raise
 
     def close(self) -> None:
-        if self.held or not self.rows:
-            self._group(self.held)
-        self._writer.close()
+        try:
+            if self.held or not self.rows:
+                self._group(self.held)
+            self._writer.close()
+        except BaseException as e:
+            self._end(e)
+            raise
         self._stack.close()
 
     def abort(self) -> None:
+        """Leave nothing of the file (a stage that fails elsewhere)."""
+        self._end(RuntimeError("aborted"))
+
+    def _end(self, e: BaseException) -> None:
+        """Remove the temp file; a full disk raises ``DiskFull`` naming the target (atomic_path)."""
         with contextlib.suppress(Exception):
             self._writer.close()
-        self._stack.__exit__(RuntimeError, RuntimeError("aborted"), None)
+        self._stack.__exit__(type(e), e, e.__traceback__)
 
     def _group(self, n: int) -> None:
         rows = pa.concat_tables(self._parts) if self._parts else self._schema.empty_table()

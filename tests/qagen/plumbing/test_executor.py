@@ -20,7 +20,8 @@ def test_iter_items_gives_map_items_results_in_order(workers):
     assert [r for r, _ in got] == [x * x for x in items]
     assert [r for r, _ in map_items(_square_and_pid, items, workers=workers, progress=False)] == \
         [r for r, _ in got]
-    assert (len({p for _, p in got}) > 1) == (workers > 1)  # on the workers, or in this process
+    here = {p == os.getpid() for _, p in got}
+    assert here == {workers == 1}  # on the workers, or in this process
 
 
 def test_iter_items_yields_before_the_map_ends_and_stops_when_left():
