@@ -96,8 +96,9 @@ def _enospc_writer(monkeypatch, when):
             self.path = str(where)
 
         def close(self):
+            was_open = self.is_open  # pyarrow closes again when the writer is collected
             super().close()
-            if when(self.path):
+            if was_open and when(self.path):
                 data = Path(self.path).read_bytes()
                 Path(self.path).write_bytes(data[: len(data) // 2])
                 raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
