@@ -154,14 +154,18 @@ def _build(
     pri.save(out / PRIORS_FILE)
     params = GenParams(pri, seed, max_per_type, hold)
     episodes = {s: EpisodeShards(out, s) for s in splits}  # the second config, written as it comes
-    rows = generate_rows(tables, pools, params, episodes=episodes, executor=executor, workers=workers,
-                         progress=progress)
+    try:
+        rows = generate_rows(tables, pools, params, episodes=episodes, executor=executor, workers=workers,
+                             progress=progress)
+        episode_shards = [e for s in splits for e in episodes[s].close()]
+    except BaseException:
+        for e in episodes.values():  # no file left open (the stage folder goes with the failure)
+            e.abort()
+        raise
     del tables, pools
     write_json(out / RULES_FILE, build_rules())
     shards, annotation_shards, summaries = _write_splits(out, rows, scans, include_ood, skip_counts)
-    episode_shards = []
-    for s in splits:  # the second config: one row per replay state of the split's usable episodes
-        episode_shards += episodes[s].close()
+    for s in splits:
         n = max(scans[s].usable, 1)
         summaries[s]["object_states"] = {k: round(v / n, 2) for k, v in rows[s].object_states.items()}
         del rows[s]
