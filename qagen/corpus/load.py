@@ -107,9 +107,11 @@ class SplitTables:
 
     @classmethod
     def read(cls, replay: str | Path, split: str, *, frames: bool = False,
-             state_columns: list[str] = LOAD_STATE_COLUMNS) -> SplitTables:
-        """The tables of ``split`` (``state_columns`` of the states, whichever of them it has;
-        ``frames``: the episodes' frames too). Raises ReplayTablesMissing naming a missing table."""
+             state_columns: list[str] = LOAD_STATE_COLUMNS,
+             scene_columns: list[str] = SCENE_COLUMNS) -> SplitTables:
+        """The tables of ``split`` (``state_columns`` of the states and ``scene_columns`` of the
+        scenes, whichever of them it has; ``frames``: the episodes' frames too). Raises
+        ReplayTablesMissing naming a missing table."""
         if not episodes_path(replay, split).exists():
             raise ReplayTablesMissing(f"{episodes_path(replay, split)} is missing; run `replay` or pass "
                                       "--alfred")
@@ -118,7 +120,7 @@ class SplitTables:
                 raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {split} --out {replay}` "
                                           "first")
         episodes = _sorted(read_episodes_table(replay, split, qa_view=True, frames=frames), ["episode_id"])
-        scenes = read_parquet(scenes_path(replay, split), columns=SCENE_COLUMNS)
+        scenes = read_parquet(scenes_path(replay, split), columns=scene_columns)
         # The states' strings dictionary-encoded (train's 206 MiB → 64 MiB); a chunk's are plain.
         states = _sorted(read_parquet(states_path(replay, split), columns=state_columns,
                                       read_dictionary=_DICTIONARY_COLUMNS), ["episode_id", "state_idx"])

@@ -14,7 +14,7 @@ or room-type baseline scores chance on it by construction.
 
 from __future__ import annotations
 
-from collections import Counter, defaultdict
+from collections import defaultdict
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -71,7 +71,7 @@ def select(units: list[tuple[int, Unit]], classes: tuple[str, ...] | None, cap: 
     for e, u in units:
         by_key[u.key][u.answer].append((e, u))
     keys = sorted(by_key, key=repr)
-    used: Counter[int] = Counter()
+    used: dict[int, int] = {}  # plain dicts: Counter's methods were most of a train split's 3.4 s
     kept: list[tuple[int, QA]] = []
     for ki in rng.permutation(len(keys)).tolist():
         groups = by_key[keys[ki]]
@@ -80,12 +80,13 @@ def select(units: list[tuple[int, Unit]], classes: tuple[str, ...] | None, cap: 
         lists = [groups.get(c, []) for c in (classes or sorted(groups))]
         lists = [[lst[i] for i in rng.permutation(len(lst)).tolist()] for lst in lists]
         for group in zip(*lists, strict=False):
-            need: Counter[int] = Counter()
+            need: dict[int, int] = {}
             for e, u in group:
-                need[e] += len(u.qas)
-            if any(used[e] + n > cap for e, n in need.items()):
+                need[e] = need.get(e, 0) + len(u.qas)
+            if any(used.get(e, 0) + n > cap for e, n in need.items()):
                 continue
-            used.update(need)
+            for e, n in need.items():
+                used[e] = used.get(e, 0) + n
             kept += [(e, q) for e, u in group for q in u.qas]
     return kept
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
+import pyarrow as pa
 import pyarrow.compute as pc
 
 from qagen.plumbing.fileio import read_parquet
@@ -104,9 +105,21 @@ def load_details(replay: str | Path, split: str) -> dict[str, EpisodeDetail]:
     for p in (sp, cp):
         if not p.exists():
             raise ReplayTablesMissing(f"{p} is missing; run `replay --splits {split} --out {replay}` first")
-    t = read_parquet(sp, columns=["episode_id", "state_idx", "high_idx", "visible_types",
-                                  "visible_object_ids", "near_objects"])
+    return details_of(read_parquet(sp, columns=DETAIL_STATE_COLUMNS), read_parquet(cp), sp)
+
+
+# What the detail reads of the states table and of the scenes table.
+DETAIL_STATE_COLUMNS = ["episode_id", "state_idx", "high_idx", "visible_types", "visible_object_ids",
+                        "near_objects"]
+DETAIL_SCENE_COLUMNS = ["episode_id", "object_ids", "unplaced_types"]
+
+
+def details_of(t: pa.Table, scenes: pa.Table, path: str | Path) -> dict[str, EpisodeDetail]:
+    """:func:`load_details` of (part of) the states table at ``path`` (``DETAIL_STATE_COLUMNS``,
+    plain) and the scenes rows of its episodes."""
+    t = t.select(DETAIL_STATE_COLUMNS)
     t = t.take(pc.sort_indices(t, [("episode_id", "ascending"), ("state_idx", "ascending")]))
+    sp = path
     cols = t.to_pydict()
     per: dict[str, tuple[list[int], list[frozenset[str]], dict[str, int], dict[str, int]]] = {}
     for eid, k, h, types, vis, near in zip(cols["episode_id"], cols["state_idx"], cols["high_idx"],
@@ -125,7 +138,7 @@ def load_details(replay: str | Path, split: str) -> dict[str, EpisodeDetail]:
         for ty in set(types or ()) - {object_type(i) for i in vis or ()}:
             seen.setdefault(ty + UNNAMED, k)
             close.setdefault(ty + UNNAMED, k)
-    scenes = read_parquet(cp).to_pydict()
+    scenes = scenes.select([c for c in DETAIL_SCENE_COLUMNS if c in scenes.column_names]).to_pydict()
     n = len(scenes["episode_id"])
     out = {}
     # a replay without placed instances (or types without a position): none is sure to be unseen
@@ -137,4 +150,5 @@ def load_details(replay: str | Path, split: str) -> dict[str, EpisodeDetail]:
     return out
 
 
-__all__ = ["NEVER", "EpisodeDetail", "load_details"]
+__all__ = ["DETAIL_SCENE_COLUMNS", "DETAIL_STATE_COLUMNS", "NEVER", "EpisodeDetail", "details_of",
+           "load_details"]
