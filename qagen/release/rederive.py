@@ -18,14 +18,14 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from qagen.corpus.load import SplitEpisodes, load_split
+from qagen.corpus.load import SplitEpisodes, SplitTables
 from qagen.corpus.priors import Priors
 from qagen.corpus.qtypes import TABLE, register
 from qagen.corpus.questions import CheckContext, type_phrase
 from qagen.corpus.questions.actions import names_step
 from qagen.corpus.questions.base import EvidenceContext, qa_of_row
 from qagen.corpus.visibility import EpisodeStates
-from qagen.plumbing.executor import map_items
+from qagen.plumbing.executor import iter_items
 from qagen.plumbing.schema import OOD_SPLIT
 from qagen.sources.ingest import ingest
 from qagen.sources.registry import open_source
@@ -38,6 +38,12 @@ def split_sentences(se: SplitEpisodes) -> dict[int, dict[str, tuple[set[str], se
     """room type → sentence → (episode ids that wrote it, step texts it describes), over a
     split's usable episodes, of the sentences that name their step's object (the sentences
     :func:`qagen.corpus.questions.actions.room_pools` draws complex negatives from)."""
+    out: dict[int, dict[str, tuple[set[str], set[str]]]] = {}
+    merge_sentences(out, _sentences(se))
+    return out
+
+
+def _sentences(se: SplitEpisodes) -> dict[int, dict[str, tuple[set[str], set[str]]]]:
     out: dict[int, dict[str, tuple[set[str], set[str]]]] = {}
     for u in se.usable:
         f = u.facts
@@ -52,16 +58,26 @@ def split_sentences(se: SplitEpisodes) -> dict[int, dict[str, tuple[set[str], se
     return out
 
 
-def _details(replay: Path, split: str, table: pa.Table):
-    """The split's per-state replay record where one of its rows is of an extended type (whose
-    checks read it), else None."""
+def merge_sentences(into: dict, part: dict) -> None:
+    """:func:`split_sentences` of some episodes added to ``into`` (that of others)."""
+    for r, sents in part.items():
+        room = into.setdefault(r, {})
+        for s, (e, t) in sents.items():
+            have = room.get(s)
+            if have is None:
+                room[s] = (e, t)
+            else:
+                have[0].update(e)
+                have[1].update(t)
+
+
+def _with_details(split: str, table: pa.Table) -> bool:
+    """Whether one of the split's rows is of an extended type (whose checks read the per-state
+    replay record, :class:`~qagen.corpus.extended.detail.EpisodeDetail`)."""
     from qagen.corpus.extended import NAMES
-    from qagen.corpus.extended.detail import load_details
 
     mine = pc.equal(table.column("split"), split)
-    if not pc.any(pc.and_(mine, pc.is_in(table.column("qtype"), pa.array(sorted(NAMES))))).as_py():
-        return None
-    return _loaded(("details", replay, split), lambda: load_details(replay, split))
+    return pc.any(pc.and_(mine, pc.is_in(table.column("qtype"), pa.array(sorted(NAMES))))).as_py()
 
 
 # What one validate run has loaded, per replay folder and split: the release's configs re-derive
@@ -120,8 +136,8 @@ def check_evidence(r: dict[str, Any], facts, states: EpisodeStates) -> str | Non
     return None
 
 
-_work: dict[str, Any] = {}  # in a worker: the table and each split's loaded episodes (set by _init)
-CHUNK = 16384  # rows per task: ~40 tasks for the full nine types, enough to balance two workers
+_work: dict[str, Any] = {}  # in a worker: the rows, each split's tables and sentences (set by _init)
+CHUNK = 256  # episodes per task, as the build's
 
 
 def _init(work: dict[str, Any]) -> None:
@@ -132,31 +148,85 @@ def _init(work: dict[str, Any]) -> None:
             register(qt)
 
 
-def check_chunk(item: tuple[str, int, int]) -> tuple[list[str], set[str], int]:
-    """The problems of the split's rows ``lo:hi`` (in row order), the episodes they ask of and
-    how many rows there were."""
+def scan_chunk(item: tuple[str, int, int]) -> tuple[list[str], list[dict[str, str]], dict]:
+    """A chunk's usable episodes (ids), its excluded ones and its sentences
+    (:func:`split_sentences` of its episodes)."""
+    split, lo, hi = item
+    se = _work["tables"][split].chunk(lo, hi).load()
+    return [u.episode.episode_id for u in se.usable], se.excluded, _sentences(se)
+
+
+def check_chunk(item: tuple[str, int, int]) -> tuple[list[tuple[int, str]], set[str], int]:
+    """The problems of the rows asked of a chunk's episodes, each with the row's position among
+    the split's rows, the episodes they ask of and how many rows there were."""
+    from qagen.corpus.extended.detail import details_of
+
     split, lo, hi = item
     w, sp = _work, _work["splits"][split]
-    usable, details, priors = sp["usable"], sp["details"], w["priors"]
-    rows = w["table"].take(sp["rows"][lo:hi]).to_pylist()
-    problems, with_rows = [], set()
-    for r in rows:
+    chunk = w["tables"][split].chunk(lo, hi)
+    se = chunk.load()
+    usable = {u.episode.episode_id: u for u in se.usable}
+    details = details_of(chunk.states, chunk.scenes, chunk.replay) if sp["details"] else None
+    ids = chunk.episodes.column("episode_id").combine_chunks()
+    at = pc.indices_nonzero(pc.is_in(sp["episode_id"], value_set=ids))  # positions among the split's rows
+    rows = w["table"].take(sp["rows"].take(at)).to_pylist()
+    problems, with_rows, priors = [], set(), w["priors"]
+    for pos, r in zip(at.to_pylist(), rows, strict=True):
         u = usable.get(r["episode_id"])
         if u is None:
-            problems.append(f"{r['question_id']}: episode not usable in the sources")
+            problems.append((pos, f"{r['question_id']}: episode not usable in the sources"))
             continue
         with_rows.add(r["episode_id"])
         if r["task_path"] != u.episode.task_path:
-            problems.append(f"{r['question_id']}: task_path differs from the episode's")
+            problems.append((pos, f"{r['question_id']}: task_path differs from the episode's"))
         room = u.visibility.room
         c = CheckContext(u.facts, u.visibility, priors.room(room), sp["sentences"].get(room, {}),
                          details.get(r["episode_id"]) if details is not None else None)
         why = check_row(r, c)
         if why is None and w["with_evidence"]:
-            why = check_evidence(r, u.facts, sp["states"][r["episode_id"]])
+            why = check_evidence(r, u.facts, se.states[r["episode_id"]])
         if why:
-            problems.append(f"{r['question_id']}: {why}")
+            problems.append((pos, f"{r['question_id']}: {why}"))
     return problems, with_rows, len(rows)
+
+
+# What the checks read of the states and the scenes: loading an episode, and its detail.
+def _columns() -> tuple[list[str], list[str]]:
+    from qagen.corpus.extended.detail import DETAIL_SCENE_COLUMNS, DETAIL_STATE_COLUMNS
+    from qagen.corpus.load import LOAD_STATE_COLUMNS
+    from qagen.corpus.visibility import SCENE_COLUMNS
+
+    return (list(dict.fromkeys([*LOAD_STATE_COLUMNS, *DETAIL_STATE_COLUMNS])),
+            list(dict.fromkeys([*SCENE_COLUMNS, *DETAIL_SCENE_COLUMNS])))
+
+
+def _split(replay: Path, split: str, executor: str, workers: int | None) -> dict[str, Any]:
+    """A split's tables, its usable episodes (ids, in order), its excluded ones and its sentences,
+    from a scan of its chunks on the executor; loaded once per validate run (``shared_loads``)."""
+
+    def scan() -> dict[str, Any]:
+        states, scenes = _columns()
+        tables = SplitTables.read(replay, split, state_columns=states, scene_columns=scenes)
+        pa.default_memory_pool().release_unused()  # the read's buffers: the workers fork with the tables
+        items = [(split, lo, min(lo + CHUNK, len(tables))) for lo in range(0, len(tables), CHUNK)]
+        usable, excluded, sentences = [], [], {}
+        for ids, exc, sents in _map(scan_chunk, items, {"tables": {split: tables}}, executor, workers):
+            usable += ids
+            excluded += exc
+            merge_sentences(sentences, sents)
+        return {"tables": tables, "items": items, "usable": usable, "excluded": excluded,
+                "sentences": sentences}
+
+    return _loaded(("split", replay, split), scan)
+
+
+def _map(fn, items, work, executor, workers):
+    try:
+        yield from iter_items(fn, items, workers=workers, executor=executor, desc="re-derive", progress=False,
+                              chunksize=1, count=lambda it: it[2] - it[1], initializer=_init,
+                              initargs=(work | {"qtypes": tuple(TABLE.values())},))
+    finally:
+        _init({})  # an in-process run leaves nothing behind
 
 
 def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
@@ -165,8 +235,9 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
     """Check every row of ``table`` against its episode. ``priors``: the release's
     ``priors.json`` (per room type, the object types negatives may come from). ``alfred``: the
     episode source the release was built from (``qagen.sources.registry.open_source``), to
-    ingest again first; None: the replay folder's episodes as they are. The rows are checked in
-    chunks on the executor's ``workers``; the report is the same for any number of them."""
+    ingest again first; None: the replay folder's episodes as they are. The episodes are loaded
+    and their rows checked a chunk at a time on the executor's ``workers`` (no process holds a
+    split as Python objects); the report is the same for any number of them and any chunking."""
     if replay is None:
         report.add("re-deriving answers needs --replay (the replay folder the release was built from)")
         return
@@ -184,40 +255,44 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
                 report.add(f"{src.name} input {k} differs from the one the release was built from")
     with_evidence = "evidence_states" in table.column_names
     excluded = {(e["split"], e["task_path"]) for e in manifest["excluded"]}
+    loaded = {s: _split(replay, s, executor, workers) for s in splits}
     work: dict[str, Any] = {"table": table.select(COLUMNS + (["evidence_states"] if with_evidence else [])),
                             "priors": priors, "with_evidence": with_evidence, "splits": {},
-                            "qtypes": tuple(TABLE.values())}
+                            "tables": {s: sp["tables"] for s, sp in loaded.items()}}
     items = []
     for split in splits:
-        se = _loaded(("split", replay, split), lambda split=split: load_split(replay, split))
         rows = pc.indices_nonzero(pc.equal(table.column("split"), split))
-        work["splits"][split] = {
-            "usable": {u.episode.episode_id: u for u in se.usable}, "states": se.states, "rows": rows,
-            "sentences": _loaded(("sentences", replay, split), lambda se=se: split_sentences(se)),
-            "details": _details(replay, split, table), "se": se}
-        items += [(split, lo, min(lo + CHUNK, len(rows))) for lo in range(0, len(rows), CHUNK)]
-    try:
-        done = map_items(check_chunk, items, workers=workers, executor=executor, desc="re-derive",
-                         progress=False, chunksize=1, count=lambda it: it[2] - it[1], unit="rows",
-                         initializer=_init, initargs=(work,))
-    finally:
-        _init({})  # an in-process run leaves nothing behind
+        work["splits"][split] = {"rows": rows, "episode_id": table.column("episode_id").take(rows),
+                                 "sentences": loaded[split]["sentences"],
+                                 "details": _with_details(split, table)}
+        items += loaded[split]["items"]
+    pa.default_memory_pool().release_unused()  # what the scans' reads left: the workers fork now
+    done = list(_map(check_chunk, items, work, executor, workers))
     n = 0
     for split in splits:
-        sp = work["splits"][split]
-        for miss in sorted({(e["split"], e["task_path"]) for e in sp["se"].excluded} - excluded)[:5]:
+        sp, ld = work["splits"][split], loaded[split]
+        for miss in sorted({(e["split"], e["task_path"]) for e in ld["excluded"]} - excluded)[:5]:
             report.add(f"{split}: {miss[1]} is unusable but the manifest does not list it")
-        with_rows = set()
-        for (s, _, _), (problems, eps, rows) in zip(items, done, strict=True):
+        with_rows, problems, covered = set(), [], 0
+        for (s, _, _), (found, eps, rows) in zip(items, done, strict=True):
             if s == split:
-                for p in problems:
-                    report.add(p)
+                problems += found
                 with_rows |= eps
-                n += rows
+                covered += rows
+        if covered < len(sp["rows"]):  # rows of episodes the sources do not have at all
+            known = pa.array(ld["tables"].episodes.column("episode_id").to_pylist(), pa.string())
+            at = pc.indices_nonzero(pc.invert(pc.is_in(sp["episode_id"], value_set=known)))
+            qids = table.column("question_id").take(sp["rows"].take(at)).to_pylist()
+            problems += [(p, f"{q}: episode not usable in the sources") for p, q in zip(at.to_pylist(), qids,
+                                                                                       strict=True)]
+        for _, p in sorted(problems, key=lambda x: x[0]):  # in the rows' order
+            report.add(p)
+        n += len(sp["rows"])
         # the extended config asks only where the evidence makes an answer sure: not every episode
-        for eid in sorted(set(sp["usable"]) - with_rows)[:5] if manifest.get("config") is None else ():
+        for eid in sorted(set(ld["usable"]) - with_rows)[:5] if manifest.get("config") is None else ():
             report.add(f"{split}: usable episode {eid} has no questions and is not listed as excluded")
     report.checked["rederived_rows"] = n
 
 
-__all__ = ["check_chunk", "check_evidence", "check_row", "rederive", "shared_loads", "split_sentences"]
+__all__ = ["check_chunk", "check_evidence", "check_row", "merge_sentences", "rederive", "scan_chunk",
+           "shared_loads", "split_sentences"]

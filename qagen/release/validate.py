@@ -216,6 +216,7 @@ def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bo
     elif episodes is not None and report.ok:
         report.checked["episode_rows"] = episodes.num_rows
         report.checked["evidence_rows"] = check_evidence(table, episodes, report, workers)
+    episodes = None  # read for the evidence check only: not held while the answers are re-derived
     sums = sum_problems(root) if check_sums else None  # a committed release: as SHA256SUMS says
     if sums is not None:
         report.checked["files_as_recorded"] = sums[0]
@@ -228,7 +229,7 @@ def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bo
 
         rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp),
                  workers=workers)
-    del table, tables, episodes  # a config's check loads its own: not both at once
+    del table, tables  # a config's check loads its own: not both at once
     for name, entry in sorted(named_configs(manifest).items()):
         _validate_config(root, name, entry, replay, report, workers)
     return report
