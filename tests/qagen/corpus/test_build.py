@@ -7,6 +7,7 @@ import shutil
 
 import orjson
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
@@ -19,7 +20,7 @@ from qagen.plumbing.fileio import write_json, write_parquet
 from qagen.release.validate import validate
 
 from ..qa_synth import write_replay
-from ..shard_edit import edit_rows, reseal, split_table
+from ..shard_edit import edit_rows, read_rows, reseal, split_table
 
 
 @pytest.fixture(scope="module")
@@ -237,3 +238,34 @@ def test_manifest_records_the_replay_model_version(replay, tmp_path):
     versions = {s: e.get("replay_model_version") for s, e in m["inputs"]["replay"].items()}
     assert versions == {"train": "7", "valid_seen": "5", "valid_unseen": None}
     assert validate(tmp_path / "b").ok  # the field fits the manifest schema
+
+
+@pytest.mark.parametrize(("workers", "chunk"), [(1, 256), (2, 1), (2, 3)])
+def test_validate_reports_rows_the_sources_lack_in_the_rows_order(release, replay, tmp_path, monkeypatch,
+                                                                    workers, chunk):
+    from qagen.release import rederive as rederive_module
+
+    monkeypatch.setattr(rederive_module, "CHUNK", chunk)
+    root = _copy(release, tmp_path)
+    rows = read_rows(root)
+    eids = list(dict.fromkeys(r["episode_id"] for r in rows))
+    assert len(eids) >= 3
+    gone = eids[1]  # an episode the sources no longer have, between two that they do
+
+    def flip(rows):
+        for e in (eids[0], eids[2]):
+            r = next(r for r in rows if r["episode_id"] == e and r["qtype"] == "simple_just_after")
+            r["answer"] = "go to the fridge" if r["answer"] != "go to the fridge" else "go to the sink basin"
+
+    _fix_checksum(root, _tamper_rows(root, flip))
+    shutil.copytree(replay, tmp_path / "r")
+    p = tmp_path / "r" / "episodes" / "valid_seen.parquet"
+    t = pq.read_table(p)
+    pq.write_table(t.filter(pc.not_equal(t.column("episode_id"), gone)), p)
+    report = validate(root, replay=tmp_path / "r", workers=workers)
+    mine = [x for x in report.problems if x.split("/", 1)[0] in eids[:3]]
+    lost = [f"{r['question_id']}: episode not usable in the sources" for r in rows if r["episode_id"] == gone]
+    assert lost and set(lost) <= set(mine)
+    order = {r["question_id"]: i for i, r in enumerate(rows)}
+    at = [order[x.split(":", 1)[0]] for x in mine]
+    assert at == sorted(at) and len(mine) == len(lost) + 2  # both flipped answers, in the rows' order
