@@ -119,7 +119,7 @@ def scan_task(item: tuple[str, int, int]) -> tuple[list, list[RoomOf], list[FitI
     """A chunk's excluded episodes, its usable ones' rooms, their fit inputs (train, when fitted)
     and their named step sentences per room type."""
     split, lo, hi = item
-    se = _work["tables"][split].chunk(lo, hi).load()
+    se = _work["tables"][split].chunk(lo, hi).load(states=False)
     rooms = [RoomOf(ep.episode_id, ep.scene, ep.room, ep.room_type) for ep, _, _ in se.usable]
     fit = [FitInput.of(f, v) for _, v, f in se.usable] if split in _work["fit"] else []
     return se.excluded, rooms, fit, room_named_sentences(f for _, _, f in se.usable)

@@ -147,11 +147,13 @@ class SplitTables:
         return SplitTables(self.replay, self.split, episodes, scenes, _plain(self.states, first, end),
                            {e: (a - first, b - first) for e, (a, b) in spans.items()})
 
-    def load(self, progress: bool = False) -> SplitEpisodes:
+    def load(self, progress: bool = False, *, states: bool = True) -> SplitEpisodes:
         """The episodes of these tables, usable or excluded (:func:`load_rows`), with the replay
-        states of the usable ones."""
+        states of the usable ones (``states`` False: without, ``SplitEpisodes.states`` empty)."""
         vis = visibility_of(self.states, self.scenes)
         out = load_rows(self.split, ingest_rows(self.episodes), vis, progress)
+        if not states:
+            return out
         states = episode_states_of(self.states, states_path(self.replay, self.split))
         out.states = {u.episode.episode_id: states[u.episode.episode_id] for u in out.usable}
         return out

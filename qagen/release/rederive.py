@@ -152,7 +152,7 @@ def scan_chunk(item: tuple[str, int, int]) -> tuple[list[str], list[dict[str, st
     """A chunk's usable episodes (ids), its excluded ones and its sentences
     (:func:`split_sentences` of its episodes)."""
     split, lo, hi = item
-    se = _work["tables"][split].chunk(lo, hi).load()
+    se = _work["tables"][split].chunk(lo, hi).load(states=False)
     return [u.episode.episode_id for u in se.usable], se.excluded, _sentences(se)
 
 

@@ -45,9 +45,10 @@ def init_work(work: dict[str, Any]) -> None:
     _work = work
 
 
-def _load(split: str, lo: int, hi: int) -> tuple[SplitTables, SplitEpisodes, dict[str, EpisodeDetail]]:
+def _load(split: str, lo: int, hi: int, states: bool = True
+          ) -> tuple[SplitTables, SplitEpisodes, dict[str, EpisodeDetail]]:
     chunk = _work["tables"][split].chunk(lo, hi)
-    return chunk, chunk.load(), details_of(chunk.states, chunk.scenes, chunk.replay)
+    return chunk, chunk.load(states=states), details_of(chunk.states, chunk.scenes, chunk.replay)
 
 
 def _units(u, detail: EpisodeDetail, ti: int) -> list[Unit]:
@@ -127,7 +128,7 @@ def units_task(item: tuple[str, int, int]) -> tuple[int, list, list[Sketches], l
     of its units and ``(episode, why it offered nothing)``, the episode numbered among the chunk's
     usable ones."""
     split, lo, hi = item
-    _, se, details = _load(split, lo, hi)
+    _, se, details = _load(split, lo, hi, states=False)  # the rows' evidence is the second pass's
     sketches = [Sketches() for _ in TYPES]
     why: list[list[tuple[int, str]]] = [[] for _ in TYPES]
     for e, u in enumerate(se.usable):
