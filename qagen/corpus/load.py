@@ -94,9 +94,9 @@ LOAD_STATE_COLUMNS = [*STATE_COLUMNS, "near_objects"]
 class SplitTables:
     """A split's episodes, scenes and states tables as Arrow, each sorted by episode id (the states
     by (episode_id, state_idx)), and each episode's rows of the states. Arrow is compact beside the
-    Python objects an episode is loaded as (train: ~250 MiB of the states' columns against ~750 MiB
-    of loaded episodes), so a stage reads each table once and loads a chunk of episodes at a time
-    (:meth:`chunk`, :meth:`load`), on its workers, which fork with the tables."""
+    Python objects an episode is loaded as (train's states: 64 MiB, their strings dictionary-encoded,
+    against ~750 MiB for train loaded whole), so a stage reads each table once and loads a chunk of
+    episodes at a time (:meth:`chunk`, :meth:`load`), on its workers, which fork with the tables."""
 
     replay: str
     split: str
@@ -135,8 +135,9 @@ class SplitTables:
         return self.episodes.num_rows
 
     def chunk(self, lo: int, hi: int) -> SplitTables:
-        """The tables of the episodes of rows ``lo:hi`` of :attr:`episodes` (by id), zero-copy
-        where they are contiguous (the episodes and the states)."""
+        """The tables of the episodes of rows ``lo:hi`` of :attr:`episodes` (by id): the episodes a
+        slice, the scenes and the states copies of their rows (the states' strings plain, as the
+        file has them)."""
         episodes = self.episodes.slice(lo, hi - lo)
         ids = episodes.column("episode_id")
         spans = {e: self.state_rows[e] for e in ids.to_pylist() if e in self.state_rows}

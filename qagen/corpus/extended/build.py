@@ -65,9 +65,9 @@ def generate_splits(replay: Path, splits: list[str], priors: Priors, seed: int, 
                     ) -> dict[str, tuple[pa.Table, list[dict[str, str]], dict]]:
     """Per split: its rows (in question_id order), its excluded episodes and per type why episodes
     offered nothing; ``episodes``: per split, where the episodes config rows of the episodes it asks
-    are written as they come. Two maps over chunks of episodes on the executor, the types balanced
-    over each split between them (:mod:`.split_gen`); the bytes are the same for any number of
-    workers and any chunking."""
+    are written as they come. Two maps over chunks of episodes on the executor and, between them,
+    one over the (split, type) pairs that balances each type over its split (:mod:`.split_gen`);
+    the bytes are the same for any number of workers and any chunking."""
     tables = {s: SplitTables.read(replay, s, frames=episodes is not None, state_columns=STATE_COLUMNS,
                                   scene_columns=SCENE_COLUMNS) for s in splits}
     pa.default_memory_pool().release_unused()  # the reads' buffers: the workers would fork with them
