@@ -3,6 +3,7 @@ a killed build's leftovers are cleared by the next one."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import shutil
@@ -149,3 +150,35 @@ def test_force_swaps_a_finished_release_in_one_piece(synth, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["corpus"]
     assert CliRunner().invoke(qagen_app, ["validate", str(out)]).exit_code == 0
     shutil.rmtree(out)
+
+
+def test_a_process_forked_by_a_killed_build_does_not_keep_its_output_locked(tmp_path):
+    """A build's workers are forked while it holds the output's lock. Killed with it, a worker that
+    takes a moment to exit kept the inherited lock, and the next build was refused as busy."""
+    from qagen.plumbing import outdir
+
+    code = textwrap.dedent("""
+        import os, sys, time
+        from pathlib import Path
+        from qagen.plumbing import outdir
+        with outdir._lock(Path(sys.argv[1])):
+            child = os.fork()
+            if child == 0:  # a worker that outlives its parent by a few seconds
+                time.sleep(20)
+                os._exit(0)
+            print(child, flush=True)
+            time.sleep(60)
+    """)
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True)
+    child = int(p.stdout.readline())
+    try:
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(10)
+        os.kill(child, 0)  # still alive, as a worker in its grace period is
+        assert outdir.lock_path(out).exists()  # the killed build left its lock file
+        with outdir._lock(out):  # and the next build takes the lock all the same
+            pass
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(child, signal.SIGKILL)

@@ -57,6 +57,22 @@ def check_output(out: str | os.PathLike, force: bool = False, flag: str = "--out
     return out
 
 
+_HELD: set[int] = set()  # the lock files' descriptors this process holds
+
+
+def _drop_inherited_locks() -> None:
+    """In a forked child (a build's worker): close the parent's lock descriptors. A flock lives as
+    long as any process has its descriptor open, so a worker still exiting after its parent was
+    killed kept the output locked, and the next build was refused as busy."""
+    for fd in _HELD:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _HELD.clear()
+
+
+os.register_at_fork(after_in_child=_drop_inherited_locks)
+
+
 @contextlib.contextmanager
 def _lock(out: Path) -> Iterator[None]:
     path = lock_path(out)
@@ -76,6 +92,7 @@ def _lock(out: Path) -> Iterator[None]:
         if same:
             break
         os.close(fd)
+    _HELD.add(fd)
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
@@ -83,6 +100,7 @@ def _lock(out: Path) -> Iterator[None]:
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(path)
+        _HELD.discard(fd)
         os.close(fd)
 
 
