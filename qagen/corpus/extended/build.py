@@ -17,109 +17,78 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from qagen.corpus.build import PRIORS_FILE, _inputs, _open_source, _source_inputs
 from qagen.corpus.counts import skip_counts, split_summary
-from qagen.corpus.episode_rows import EPISODE_STATE_COLUMNS, EpisodeShards
+from qagen.corpus.episode_rows import write_episode_shards
 from qagen.corpus.generate import GENERATOR_VERSION
-from qagen.corpus.load import LOAD_STATE_COLUMNS, SplitTables
+from qagen.corpus.load import load_split
 from qagen.corpus.priors import Priors
 from qagen.corpus.rows import sort_by_question_id
 from qagen.corpus.rules import build_rules
 from qagen.corpus.shards import write_split
-from qagen.corpus.visibility import SCENE_COLUMNS as LOAD_SCENE_COLUMNS
-from qagen.plumbing.executor import iter_items
+from qagen.plumbing.executor import map_items
 from qagen.plumbing.fileio import write_json
-from qagen.plumbing.ipc import unpack
 from qagen.plumbing.nogc import without_cyclic_gc
 from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE, record_config
-from qagen.plumbing.schema import QA_ARROW_SCHEMA, SCHEMA_VERSION
+from qagen.plumbing.schema import SCHEMA_VERSION
 from qagen.sources.replay_tables import require_tables
 
 from . import CONFIG, NAMES, TYPES, known
-from .detail import DETAIL_SCENE_COLUMNS, DETAIL_STATE_COLUMNS
-from .split_gen import Sketches, init_work, rows_task, select_task, units_task
+from .detail import load_details
+from .split_gen import init_work, split_task
 
 # The extended types' rules; 1.1: take_out only where exactly one object came out of the container type
 EXTENDED_VERSION = "1.1"
 SPLITS = ("train", "valid_seen", "valid_unseen")
-# What the build reads of the states and the scenes: what loading an episode, its detail and its
-# episodes config rows read.
-STATE_COLUMNS = list(dict.fromkeys([*LOAD_STATE_COLUMNS, *DETAIL_STATE_COLUMNS, *EPISODE_STATE_COLUMNS]))
-SCENE_COLUMNS = list(dict.fromkeys([*LOAD_SCENE_COLUMNS, *DETAIL_SCENE_COLUMNS]))
-
-
-CHUNK = 256  # episodes per task, as the nine's build
 
 
 def split_rows(replay: Path, split: str, priors: Priors, seed: int, progress: bool = False):
-    """One split's rows (a table in question_id order), its excluded episodes and per type why
+    """One split's rows (a table in question_id order), its loaded episodes and per type why
     episodes offered nothing, drawn in this process."""
-    return generate_splits(replay, [split], priors, seed, progress=progress, workers=1)[split]
+    table, se, skipped, _ = generate_splits(replay, [split], priors, seed, progress=progress, workers=1,
+                                            episodes=False)[split]
+    return table, se, skipped
 
 
 def generate_splits(replay: Path, splits: list[str], priors: Priors, seed: int, *, progress: bool = False,
                     workers: int | None = None, executor: str = "local",
-                    episodes: dict[str, EpisodeShards] | None = None
-                    ) -> dict[str, tuple[pa.Table, list[dict[str, str]], dict]]:
-    """Per split: its rows (in question_id order), its excluded episodes and per type why episodes
-    offered nothing; ``episodes``: per split, where the episodes config rows of the episodes it asks
-    are written as they come. Two maps over chunks of episodes on the executor and, between them,
-    one over the (split, type) pairs that balances each type over its split (:mod:`.split_gen`);
-    the bytes are the same for any number of workers and any chunking."""
-    tables = {s: SplitTables.read(replay, s, frames=episodes is not None, state_columns=STATE_COLUMNS,
-                                  scene_columns=SCENE_COLUMNS) for s in splits}
-    pa.default_memory_pool().release_unused()  # the reads' buffers: the workers would fork with them
-    items = [(s, lo, min(lo + CHUNK, len(t))) for s, t in tables.items() for lo in range(0, len(t), CHUNK)]
-    work = {"tables": tables, "priors": priors, "seed": seed, "episodes": episodes is not None}
-    sketches = {s: [Sketches() for _ in TYPES] for s in splits}
-    why: dict[str, list[dict[str, str]]] = {s: [] for s in splits}
-    excluded: dict[str, list[dict[str, str]]] = {s: [] for s in splits}
-    first: dict[tuple[str, int], int] = {}
-    drawn = _map(units_task, items, work, "extended: draw", executor, workers, progress)
-    for (s, lo, _), (n, exc, sk, reasons) in zip(items, drawn, strict=True):
-        first[s, lo] = e0 = len(why[s])
-        why[s] += [{} for _ in range(n)]
-        excluded[s] += exc
-        for ti, t in enumerate(TYPES):
-            sketches[s][ti].extend(sk[ti], e0)
-            for e, reason in reasons[ti]:
-                why[s][e0 + e][t.name] = reason
-    # the costliest first (seen_by has most units; train is most of the episodes), so that the
-    # workers finish together
-    size = {(s, ti): len(sk) for s in splits for ti, sk in enumerate(sketches[s])}
-    order = sorted(size, key=lambda it: -size[it])
-    kept = {s: [None] * len(TYPES) for s in splits}
-    for (s, ti), k in zip(order, _map(select_task, order, work | {"sketches": sketches}, "extended: balance",
-                                      executor, workers, progress, count=lambda _: 1, unit="types"),
-                          strict=True):
-        kept[s][ti] = k
-    del sketches
-    parts: dict[str, list[list[pa.Table]]] = {s: [[] for _ in TYPES] for s in splits}
-    made = _map(rows_task, items, work | {"kept": kept, "first": first}, "extended: rows", executor, workers,
-                progress)
-    for (s, _, _), (typed, ep_rows) in zip(items, made, strict=True):
-        for ti, packed in enumerate(typed):
-            parts[s][ti].append(unpack(packed))
-        if episodes is not None:
-            episodes[s].add(unpack(ep_rows))
-    out = {}
-    for s in splits:
-        typed = [pa.concat_tables(p) if p else QA_ARROW_SCHEMA.empty_table() for p in parts.pop(s)]
-        table = sort_by_question_id(pa.concat_tables(typed))
-        exc = sorted(excluded[s], key=lambda x: (x["task_path"], x["episode_id"]))
-        out[s] = (table, exc, skip_counts(why[s]))
-    return out
-
-
-def _map(fn, items, work, desc, executor, workers, progress, count=lambda it: it[2] - it[1],
-         unit="episodes"):
+                    episodes: bool = True) -> dict[str, tuple[pa.Table, Any, dict, pa.Table | None]]:
+    """Per split: its rows (in question_id order), its loaded episodes, per type why episodes offered
+    nothing and (with ``episodes``) the episodes config rows of the episodes it asks. The types'
+    draws and the episodes rows are tasks on the executor (:mod:`.split_gen`); the bytes are the
+    same for any number of workers."""
+    loaded = {s: load_split(replay, s, progress) for s in splits}
+    work = {"splits": loaded, "details": {s: load_details(replay, s) for s in splits}, "priors": priors,
+            "seed": seed, "replay": replay}
+    # the costliest first (seen_by draws most candidates; train is most of the episodes), so that
+    # the workers finish together
+    slow = [i for i, t in enumerate(TYPES) if t.name == "seen_by"]
+    items = [(kind, s, i) for s in sorted(splits, key=lambda s: -len(loaded[s].usable))
+             for kind, i in [*(("type", i) for i in slow), *([("episodes", 0)] if episodes else []),
+                             *(("type", i) for i in range(len(TYPES)) if i not in slow)]]
     try:
-        yield from iter_items(fn, items, workers=workers, executor=executor, desc=desc, progress=progress,
-                              chunksize=1, count=count, unit=unit, initializer=init_work, initargs=(work,))
+        done = dict(zip(items, map_items(split_task, items, workers=workers, executor=executor,
+                                         desc="extended", progress=progress, chunksize=1, unit="tasks",
+                                         initializer=init_work, initargs=(work,)), strict=True))
     finally:
         init_work({})  # an in-process run leaves nothing behind
+    out = {}
+    for s in splits:
+        parts = [done["type", s, i] for i in range(len(TYPES))]
+        table = sort_by_question_id(pa.concat_tables([p[0] for p in parts]))
+        why: list[dict[str, str]] = [{} for _ in loaded[s].usable]
+        for t, (_, reasons) in zip(TYPES, parts, strict=True):
+            for e, reason in reasons:
+                why[e][t.name] = reason
+        ep_rows = done.get(("episodes", s, 0))
+        if ep_rows is not None:  # an episode's states only where it asks
+            ep_rows = ep_rows.filter(pc.is_in(ep_rows.column("episode_id"),
+                                              value_set=pc.unique(table.column("episode_id"))))
+        out[s] = (table, loaded[s], skip_counts(why), ep_rows)
+    return out
 
 
 @without_cyclic_gc
@@ -143,23 +112,17 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
         inputs = _source_inputs(replay, splits, src, progress)
         pri.save(stage / PRIORS_FILE)
         write_json(stage / RULES_FILE, build_rules())  # the extended types' own caps among them
-        shards, annotation_shards, summaries, excluded = [], [], {}, []
-        # the episodes config the rows' evidence_states index, as the nine types' build writes it
-        episodes = {s: EpisodeShards(stage, s) for s in splits}
-        try:
-            generated = generate_splits(replay, splits, pri, seed, progress=progress, workers=workers,
-                                        executor=executor, episodes=episodes)
-            episode_shards = [e for s in splits for e in episodes[s].close()]
-        except BaseException:
-            for e in episodes.values():  # no file left open (the stage folder goes with the failure)
-                e.abort()
-            raise
+        shards, annotation_shards, summaries, excluded, episode_shards = [], [], {}, [], []
+        generated = generate_splits(replay, splits, pri, seed, progress=progress, workers=workers,
+                                    executor=executor)
         for s in splits:
-            table, exc, skipped = generated.pop(s)
+            table, se, skipped, ep_rows = generated[s]
             q, a = write_split(stage, s, table)
             shards, annotation_shards = shards + q, annotation_shards + a
-            summaries[s] = split_summary(table, NAMES) | {"excluded": len(exc), "skipped": skipped}
-            excluded += exc
+            # the episodes config the rows' evidence_states index, as the nine types' build writes it
+            episode_shards += write_episode_shards(stage, s, ep_rows)
+            summaries[s] = split_summary(table, NAMES) | {"excluded": len(se.excluded), "skipped": skipped}
+            excluded += se.excluded
         manifest = {
             "schema_version": SCHEMA_VERSION,
             "generator_version": GENERATOR_VERSION,
@@ -182,4 +145,4 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
     return manifest
 
 
-__all__ = ["CHUNK", "EXTENDED_VERSION", "SPLITS", "build_extended", "generate_splits", "split_rows"]
+__all__ = ["EXTENDED_VERSION", "SPLITS", "build_extended", "generate_splits", "split_rows"]
