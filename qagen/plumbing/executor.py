@@ -163,27 +163,11 @@ def _stop(pool: ProcessPoolExecutor) -> None:
 
 
 # -- the map ----------------------------------------------------------------------------------
-def map_items(
-    fn: Callable[[T], R],
-    items: Sequence[T],
-    *,
-    workers: int | None = None,
-    executor: str = "local",
-    desc: str = "",
-    progress: bool = True,
-    chunksize: int = 16,
-    initializer: Callable[..., Any] | None = None,
-    initargs: tuple = (),
-    unit: str = "episodes",
-    count: Callable[[T], int] = lambda _x: 1,
-) -> list[R]:
-    """``[fn(x) for x in items]``, run by ``executor``, counted by a progress bar in ``unit``:
-    ``count(x)`` of them an item (an item that is a chunk of episodes counts its episodes).
-
-    Any failure (an item's exception, Ctrl-C) stops every worker before it is raised."""
-    return list(iter_items(fn, items, workers=workers, executor=executor, desc=desc, progress=progress,
-                           chunksize=chunksize, initializer=initializer, initargs=initargs, unit=unit,
-                           count=count))
+def map_items(fn: Callable[[T], R], items: Sequence[T], **kwargs: Any) -> list[R]:
+    """``[fn(x) for x in items]``, run as :func:`iter_items` runs it (the same arguments), the
+    results gathered in input order. Any failure (an item's exception, Ctrl-C) stops every worker
+    before it is raised."""
+    return list(iter_items(fn, items, **kwargs))
 
 
 def iter_items(
@@ -200,9 +184,12 @@ def iter_items(
     unit: str = "episodes",
     count: Callable[[T], int] = lambda _x: 1,
 ) -> Iterator[R]:
-    """:func:`map_items` as a generator: each result in input order as soon as it and those before
-    it are done, so that the caller can write it while the workers go on (and hold no more of the
-    results than it keeps). Leaving the loop early stops the workers."""
+    """``fn(x)`` of each item, run by ``executor`` (``local`` processes or ``ray``) on ``workers``
+    (None: one per core), counted by a progress bar in ``unit``: ``count(x)`` of them an item (an
+    item that is a chunk of episodes counts its episodes). A generator: each result in input order
+    as soon as it and those before it are done, so that the caller can write it while the workers
+    go on (and hold no more of the results than it keeps). Leaving the loop early, an item's
+    exception or Ctrl-C stops every worker."""
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; expected one of {', '.join(EXECUTORS)}")
     workers = workers or default_workers()
