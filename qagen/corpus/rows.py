@@ -18,7 +18,7 @@ from qagen.sources.episode import Episode
 from .questions import QA
 
 EPISODE_COLUMNS = ("split", "episode_id", "task_path", "scene", "task_type")
-_episode_values = attrgetter(*EPISODE_COLUMNS)
+episode_values = attrgetter(*EPISODE_COLUMNS)
 
 
 def question_id(episode_id: str, qtype: str, k: int) -> str:
@@ -30,7 +30,7 @@ def row_dict(ep: Episode, q: QA, k: int, evidence: Iterable[int] = ()) -> dict[s
     evidence states."""
     return {
         "question_id": question_id(ep.episode_id, q.qtype, k),
-        **dict(zip(EPISODE_COLUMNS, _episode_values(ep), strict=True)),
+        **dict(zip(EPISODE_COLUMNS, episode_values(ep), strict=True)),
         "qtype": q.qtype,
         "category": spec(q.qtype).category,
         "question": q.question,
@@ -57,7 +57,7 @@ def in_question_id_order(qas: list[tuple[int, QA]]) -> list[tuple[int, QA]]:
 
 
 def rows_batch(episodes: Iterable[tuple[Episode, list[tuple[int, QA]], list[tuple[int, ...]]]]
-               ) -> pa.RecordBatch:
+               ) -> pa.Table:
     """The rows of some episodes, each with its (k, QA) in question-id order and each
     question's evidence states.
 
@@ -71,25 +71,38 @@ def rows_batch(episodes: Iterable[tuple[Episode, list[tuple[int, QA]], list[tupl
     qas: list[QA] = []
     evidence: list[tuple[int, ...]] = []
     for ep, kqs, ev in episodes:
-        eps.append(_episode_values(ep))
+        eps.append(episode_values(ep))
         counts.append(len(kqs))
         ks += [k for k, _ in kqs]
         qas += [q for _, q in kqs]
         evidence += ev
-    which = pa.array(np.repeat(np.arange(len(eps), dtype=np.int64), counts))
-    ep_cols = list(zip(*eps, strict=True)) if eps else [()] * len(EPISODE_COLUMNS)
+    which = np.repeat(np.arange(len(eps), dtype=np.int64), counts)
+    return with_episodes(eps, which, ks, qa_columns(qas, evidence))
+
+
+def qa_columns(qas: list[QA], evidence: list[tuple[int, ...]]) -> dict[str, pa.Array]:
+    """The question columns of rows (every column of :data:`QA_ARROW_SCHEMA` but the episode's and
+    the question id): each :class:`QA`'s fields, its type's category and its evidence states."""
     qa_cols = list(zip(*qas, strict=True)) if qas else [()] * len(QA._fields)
-    cols: dict[str, Any] = {c: pa.array(v, pa.string()).take(which)
-                            for c, v in zip(EPISODE_COLUMNS, ep_cols, strict=True)}
-    cols.update(zip(QA._fields, qa_cols, strict=True))
-    category = {q: spec(q).category for q in set(cols["qtype"])}
-    cols["category"] = [category[q] for q in cols["qtype"]]
-    cols["qtype"] = pa.array(cols["qtype"], pa.string())
-    k2 = pc.utf8_lpad(pc.cast(pa.array(ks, pa.int64()), pa.string()), width=2, padding="0")
-    cols["question_id"] = pc.binary_join_element_wise(cols["episode_id"], cols["qtype"], k2, "/")
+    cols = {f: pa.array(v, QA_ARROW_SCHEMA.field(f).type) for f, v in zip(QA._fields, qa_cols, strict=True)}
+    category = {q: spec(q).category for q in set(qa_cols[0])}
+    cols["category"] = pa.array([category[q] for q in qa_cols[0]], pa.string())
     cols["evidence_states"] = pa.array(evidence, pa.list_(pa.int32()))
-    return pa.RecordBatch.from_arrays([c if isinstance(c := cols[f.name], pa.Array) else pa.array(c, f.type)
-                                       for f in QA_ARROW_SCHEMA], schema=QA_ARROW_SCHEMA)
+    return cols
+
+
+def with_episodes(eps: list[tuple], which: np.ndarray, ks: Any, cols: dict[str, Any]) -> pa.Table:
+    """Rows as a table of :data:`QA_ARROW_SCHEMA`: the question columns ``cols``
+    (:func:`qa_columns`, arrays or a table's columns), each row's episode columns from ``eps``
+    (per episode its values of :data:`EPISODE_COLUMNS`) at its index in ``which``, and its
+    question id from its episode, type and number in ``ks``."""
+    ep_cols = list(zip(*eps, strict=True)) if eps else [()] * len(EPISODE_COLUMNS)
+    which = pa.array(which, pa.int64())
+    out = {c: pa.array(v, pa.string()).take(which) for c, v in zip(EPISODE_COLUMNS, ep_cols, strict=True)}
+    out.update(cols)
+    k2 = pc.utf8_lpad(pc.cast(pa.array(ks, pa.int64()), pa.string()), width=2, padding="0")
+    out["question_id"] = pc.binary_join_element_wise(out["episode_id"], out["qtype"], k2, "/")
+    return pa.table([out[f.name] for f in QA_ARROW_SCHEMA], schema=QA_ARROW_SCHEMA)
 
 
 def sort_by_question_id(t: pa.Table) -> pa.Table:
@@ -102,5 +115,5 @@ def sort_by_question_id(t: pa.Table) -> pa.Table:
     return t
 
 
-__all__ = ["EPISODE_COLUMNS", "in_question_id_order", "question_id", "row_dict", "rows_batch",
-           "sort_by_question_id"]
+__all__ = ["EPISODE_COLUMNS", "episode_values", "in_question_id_order", "qa_columns", "question_id",
+           "row_dict", "rows_batch", "sort_by_question_id", "with_episodes"]

@@ -10,9 +10,11 @@ from __future__ import annotations
 import pyarrow as pa
 
 
-def pack(t: pa.Table | pa.RecordBatch) -> bytes:
+def pack(t: pa.Table | pa.RecordBatch, compression: str | None = None) -> bytes:
+    """``t`` as Arrow IPC bytes; ``compression`` ("lz4", "zstd"): its buffers compressed, for bytes a
+    process holds a while (the extended build's train candidates: about a fifth of their size)."""
     sink = pa.BufferOutputStream()
-    with pa.ipc.new_stream(sink, t.schema) as w:
+    with pa.ipc.new_stream(sink, t.schema, options=pa.ipc.IpcWriteOptions(compression=compression)) as w:
         w.write(t)
     return sink.getvalue().to_pybytes()
 

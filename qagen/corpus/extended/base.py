@@ -14,7 +14,6 @@ or room-type baseline scores chance on it by construction.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -67,28 +66,55 @@ def select(units: list[tuple[int, Unit]], classes: tuple[str, ...] | None, cap: 
     keeps as many rows of each answer, so neither the key (the question, the room) nor a prior over
     answers tells which (measured on releases/v6's take_out, kept unbalanced: the train majority of
     the question answered 0.185 of valid_unseen, three times a uniform guess among its answers)."""
-    by_key: dict[Hashable, dict[str, list[tuple[int, Unit]]]] = defaultdict(lambda: defaultdict(list))
-    for e, u in units:
-        by_key[u.key][u.answer].append((e, u))
-    keys = sorted(by_key, key=repr)
+    keys: dict[Hashable, int] = {}
+    answers: dict[str, int] = {}
+    codes = [(e, keys.setdefault(u.key, len(keys)), answers.setdefault(u.answer, len(answers)), len(u.qas))
+             for e, u in units]
+    e, k, a, n = (np.array(c, np.int64).reshape(-1) for c in zip(*codes, strict=True)) if codes else \
+        (np.zeros(0, np.int64),) * 4
+    return [(units[i][0], q) for i in balance(e, k, a, n, list(keys), list(answers), classes, cap, rng)
+            for q in units[i][1].qas]
+
+
+def balance(e: np.ndarray, k: np.ndarray, a: np.ndarray, n: np.ndarray, keys: list[Hashable],
+            answers: list[str], classes: tuple[str, ...] | None, cap: int,
+            rng: np.random.Generator) -> list[int]:
+    """:func:`select` on units as arrays (per unit its episode index, its key's and its answer's
+    codes into ``keys`` and ``answers``, and its number of questions): the numbers of the units
+    kept, in the order kept. A train split's ~10^6 units as Python objects were some 400 MiB."""
+    if not len(k):
+        return []
+    # per key, per answer, its units in their order
+    order = np.lexsort((np.arange(len(k)), a, k))
+    ks, ans = k[order], a[order]
+    starts = np.flatnonzero(np.r_[True, (ks[1:] != ks[:-1]) | (ans[1:] != ans[:-1])])
+    units = order.tolist()
+    by_key: dict[int, dict[str, list[int]]] = {}
+    for lo, hi, key, answer in zip(starts.tolist(), [*starts[1:].tolist(), len(units)], ks[starts].tolist(),
+                                   ans[starts].tolist(), strict=True):
+        by_key.setdefault(key, {})[answers[answer]] = units[lo:hi]
+    ordered = sorted(by_key, key=lambda c: repr(keys[c]))
+    e_of, n_of = e.tolist(), n.tolist()
     used: dict[int, int] = {}  # plain dicts: Counter's methods were most of a train split's 3.4 s
-    kept: list[tuple[int, QA]] = []
-    for ki in rng.permutation(len(keys)).tolist():
-        groups = by_key[keys[ki]]
+    kept: list[int] = []
+    for ki in rng.permutation(len(ordered)).tolist():
+        groups = by_key[ordered[ki]]
         if classes is None and len(groups) < 2:
             continue  # one answer only: the question would tell it
         lists = [groups.get(c, []) for c in (classes or sorted(groups))]
-        lists = [[lst[i] for i in rng.permutation(len(lst)).tolist()] for lst in lists]
+        # (a permutation of 0 or 1 items draws nothing: most keys of seen_by have one unit a class)
+        lists = [lst if len(lst) < 2 else [lst[i] for i in rng.permutation(len(lst)).tolist()]
+                 for lst in lists]
         for group in zip(*lists, strict=False):
             need: dict[int, int] = {}
-            for e, u in group:
-                need[e] = need.get(e, 0) + len(u.qas)
-            if any(used.get(e, 0) + n > cap for e, n in need.items()):
+            for u in group:
+                need[e_of[u]] = need.get(e_of[u], 0) + n_of[u]
+            if any(used.get(x, 0) + m > cap for x, m in need.items()):
                 continue
-            for e, n in need.items():
-                used[e] = used.get(e, 0) + n
-            kept += [(e, q) for e, u in group for q in u.qas]
+            for x, m in need.items():
+                used[x] = used.get(x, 0) + m
+            kept += group
     return kept
 
 
-__all__ = ["ExtendedType", "Unit", "flat", "select"]
+__all__ = ["ExtendedType", "Unit", "balance", "flat", "select"]

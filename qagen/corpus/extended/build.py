@@ -21,15 +21,17 @@ import pyarrow.compute as pc
 
 from qagen.corpus.build import PRIORS_FILE, _inputs, _open_source, _source_inputs
 from qagen.corpus.counts import skip_counts, split_summary
-from qagen.corpus.episode_rows import write_episode_shards
+from qagen.corpus.episode_rows import EPISODE_STATE_COLUMNS, EpisodeShards
 from qagen.corpus.generate import GENERATOR_VERSION
-from qagen.corpus.load import load_split
+from qagen.corpus.load import LOAD_STATE_COLUMNS, SplitTables
 from qagen.corpus.priors import Priors
-from qagen.corpus.rows import sort_by_question_id
+from qagen.corpus.rows import EPISODE_COLUMNS, qa_columns, sort_by_question_id
 from qagen.corpus.rules import build_rules
 from qagen.corpus.shards import write_split
-from qagen.plumbing.executor import map_items
+from qagen.corpus.visibility import SCENE_COLUMNS as LOAD_SCENE_COLUMNS
+from qagen.plumbing.executor import iter_items
 from qagen.plumbing.fileio import write_json
+from qagen.plumbing.ipc import unpack
 from qagen.plumbing.nogc import without_cyclic_gc
 from qagen.plumbing.outdir import staged_output
 from qagen.plumbing.releases import RULES_FILE, record_config
@@ -37,58 +39,106 @@ from qagen.plumbing.schema import SCHEMA_VERSION
 from qagen.sources.replay_tables import require_tables
 
 from . import CONFIG, NAMES, TYPES, known
-from .detail import load_details
-from .split_gen import init_work, split_task
+from .detail import DETAIL_SCENE_COLUMNS, DETAIL_STATE_COLUMNS
+from .split_gen import Sketches, draw_task, init_work, kept_rows
 
 # The extended types' rules; 1.1: take_out only where exactly one object came out of the container type
 EXTENDED_VERSION = "1.1"
 SPLITS = ("train", "valid_seen", "valid_unseen")
+# What the build reads of the states and the scenes: what loading an episode, its detail and its
+# episodes config rows read.
+STATE_COLUMNS = list(dict.fromkeys([*LOAD_STATE_COLUMNS, *DETAIL_STATE_COLUMNS, *EPISODE_STATE_COLUMNS]))
+SCENE_COLUMNS = list(dict.fromkeys([*LOAD_SCENE_COLUMNS, *DETAIL_SCENE_COLUMNS]))
+CHUNK = 256  # episodes per task, as the nine's build
 
 
 def split_rows(replay: Path, split: str, priors: Priors, seed: int, progress: bool = False):
-    """One split's rows (a table in question_id order), its loaded episodes and per type why
+    """One split's rows (a table in question_id order), its excluded episodes and per type why
     episodes offered nothing, drawn in this process."""
-    table, se, skipped, _ = generate_splits(replay, [split], priors, seed, progress=progress, workers=1,
-                                            episodes=False)[split]
-    return table, se, skipped
+    return generate_splits(replay, [split], priors, seed, progress=progress, workers=1)[split]
 
 
 def generate_splits(replay: Path, splits: list[str], priors: Priors, seed: int, *, progress: bool = False,
                     workers: int | None = None, executor: str = "local",
-                    episodes: bool = True) -> dict[str, tuple[pa.Table, Any, dict, pa.Table | None]]:
-    """Per split: its rows (in question_id order), its loaded episodes, per type why episodes offered
-    nothing and (with ``episodes``) the episodes config rows of the episodes it asks. The types'
-    draws and the episodes rows are tasks on the executor (:mod:`.split_gen`); the bytes are the
-    same for any number of workers."""
-    loaded = {s: load_split(replay, s, progress) for s in splits}
-    work = {"splits": loaded, "details": {s: load_details(replay, s) for s in splits}, "priors": priors,
-            "seed": seed, "replay": replay}
-    # the costliest first (seen_by draws most candidates; train is most of the episodes), so that
-    # the workers finish together
-    slow = [i for i, t in enumerate(TYPES) if t.name == "seen_by"]
-    items = [(kind, s, i) for s in sorted(splits, key=lambda s: -len(loaded[s].usable))
-             for kind, i in [*(("type", i) for i in slow), *([("episodes", 0)] if episodes else []),
-                             *(("type", i) for i in range(len(TYPES)) if i not in slow)]]
+                    episodes: dict[str, EpisodeShards] | None = None
+                    ) -> dict[str, tuple[pa.Table, list[dict[str, str]], dict]]:
+    """Per split: its rows (in question_id order), its excluded episodes and per type why episodes
+    offered nothing; ``episodes``: per split, where the episodes config rows of the episodes it asks
+    are written. One map over chunks of episodes on the executor draws (:mod:`.split_gen`); each
+    split is balanced in this process once its chunks are in, while the workers draw the next
+    split's. The bytes are the same for any number of workers and any chunking."""
+    tables = {s: SplitTables.read(replay, s, frames=episodes is not None, state_columns=STATE_COLUMNS,
+                                  scene_columns=SCENE_COLUMNS) for s in splits}
+    pa.default_memory_pool().release_unused()  # the reads' buffers: the workers would fork with them
+    # the largest split first: it is balanced here while the workers draw the others
+    order = sorted(splits, key=lambda s: -len(tables[s]))
+    items = [(s, lo, min(lo + CHUNK, len(tables[s]))) for s in order
+             for lo in range(0, len(tables[s]), CHUNK)]
+    left = {s: sum(1 for it in items if it[0] == s) for s in splits}
+    work = {"tables": tables, "priors": priors, "seed": seed, "episodes": episodes is not None}
+    drawn = {s: _Drawn() for s in splits}
+    out = {}
     try:
-        done = dict(zip(items, map_items(split_task, items, workers=workers, executor=executor,
-                                         desc="extended", progress=progress, chunksize=1, unit="tasks",
-                                         initializer=init_work, initargs=(work,)), strict=True))
+        for (s, _, _), d in zip(items, iter_items(draw_task, items, workers=workers, executor=executor,
+                                                  desc="extended", progress=progress, chunksize=1,
+                                                  count=lambda it: it[2] - it[1], initializer=init_work,
+                                                  initargs=(work,)), strict=True):
+            drawn[s].add(d)
+            left[s] -= 1
+            if not left[s]:
+                out[s] = drawn.pop(s).finish(s, seed, episodes[s] if episodes is not None else None)
     finally:
         init_work({})  # an in-process run leaves nothing behind
-    out = {}
-    for s in splits:
-        parts = [done["type", s, i] for i in range(len(TYPES))]
-        table = sort_by_question_id(pa.concat_tables([p[0] for p in parts]))
-        why: list[dict[str, str]] = [{} for _ in loaded[s].usable]
-        for t, (_, reasons) in zip(TYPES, parts, strict=True):
-            for e, reason in reasons:
-                why[e][t.name] = reason
-        ep_rows = done.get(("episodes", s, 0))
-        if ep_rows is not None:  # an episode's states only where it asks
-            ep_rows = ep_rows.filter(pc.is_in(ep_rows.column("episode_id"),
-                                              value_set=pc.unique(table.column("episode_id"))))
-        out[s] = (table, loaded[s], skip_counts(why), ep_rows)
+    for s in drawn:  # a split without episodes
+        out[s] = drawn[s].finish(s, seed, episodes[s] if episodes is not None else None)
     return out
+
+
+class _Drawn:
+    """A split's draw, gathered chunk by chunk (:func:`~.split_gen.draw_task`), then balanced."""
+
+    def __init__(self) -> None:
+        self.episodes: list[tuple] = []
+        self.excluded: list[dict[str, str]] = []
+        self.why: list[dict[str, str]] = []
+        self.sketches = [Sketches() for _ in TYPES]
+        self.candidates: list[list[bytes]] = [[] for _ in TYPES]
+        self.episode_rows: list[bytes] = []
+
+    def add(self, d: dict[str, Any]) -> None:
+        e0 = len(self.episodes)
+        self.episodes += d["episodes"]
+        self.excluded += d["excluded"]
+        self.why += [{} for _ in d["episodes"]]
+        for ti, t in enumerate(TYPES):
+            self.sketches[ti].extend(d["sketches"][ti], e0)
+            self.candidates[ti].append(d["candidates"][ti])
+            for e, reason in d["why"][ti]:
+                self.why[e0 + e][t.name] = reason
+        if d["episode_rows"] is not None:
+            self.episode_rows.append(d["episode_rows"])
+
+    def finish(self, split: str, seed: int, shards: EpisodeShards | None):
+        """The split's rows (in question_id order), its excluded episodes and per type why episodes
+        offered nothing; the episodes config rows of the episodes asked written to ``shards``."""
+        typed, asked = [], set()
+        for ti in range(len(TYPES)):
+            candidates = pa.concat_tables([unpack(b) for b in self.candidates[ti]]
+                                          or [pa.table(qa_columns([], []))])
+            self.candidates[ti] = []
+            rows, on = kept_rows(ti, split, self.sketches[ti], candidates, self.episodes, seed)
+            del candidates
+            pa.default_memory_pool().release_unused()  # a train type's candidates: ~100 MiB
+            typed.append(rows)
+            asked.update(self.episodes[e][EPISODE_COLUMNS.index("episode_id")] for e in on.tolist())
+        if shards is not None:
+            value_set = pa.array(sorted(asked), pa.string())
+            for b in self.episode_rows:
+                t = unpack(b)
+                shards.add(t.filter(pc.is_in(t.column("episode_id"), value_set=value_set)))
+        table = sort_by_question_id(pa.concat_tables(typed))
+        excluded = sorted(self.excluded, key=lambda x: (x["task_path"], x["episode_id"]))
+        return table, excluded, skip_counts(self.why)
 
 
 @without_cyclic_gc
@@ -113,16 +163,22 @@ def build_extended(replay: str | Path, out: str | Path, *, priors: str | Path, s
         pri.save(stage / PRIORS_FILE)
         write_json(stage / RULES_FILE, build_rules())  # the extended types' own caps among them
         shards, annotation_shards, summaries, excluded, episode_shards = [], [], {}, [], []
-        generated = generate_splits(replay, splits, pri, seed, progress=progress, workers=workers,
-                                    executor=executor)
+        # the episodes config the rows' evidence_states index, as the nine types' build writes it
+        streams = {s: EpisodeShards(stage, s) for s in splits}
+        try:
+            generated = generate_splits(replay, splits, pri, seed, progress=progress, workers=workers,
+                                        executor=executor, episodes=streams)
+        except BaseException:
+            for st in streams.values():
+                st.abort()
+            raise
         for s in splits:
-            table, se, skipped, ep_rows = generated[s]
+            table, exc, skipped = generated[s]
             q, a = write_split(stage, s, table)
             shards, annotation_shards = shards + q, annotation_shards + a
-            # the episodes config the rows' evidence_states index, as the nine types' build writes it
-            episode_shards += write_episode_shards(stage, s, ep_rows)
-            summaries[s] = split_summary(table, NAMES) | {"excluded": len(se.excluded), "skipped": skipped}
-            excluded += se.excluded
+            episode_shards += streams[s].close()
+            summaries[s] = split_summary(table, NAMES) | {"excluded": len(exc), "skipped": skipped}
+            excluded += exc
         manifest = {
             "schema_version": SCHEMA_VERSION,
             "generator_version": GENERATOR_VERSION,

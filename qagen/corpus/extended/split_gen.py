@@ -1,12 +1,18 @@
-"""A split of the extended config on the shared executor: one task per (split, type), and one per
-split for its episodes config rows.
+"""The extended config's draw on the shared executor, a chunk of episodes at a time.
+
+:func:`draw_task` loads a chunk's episodes (``SplitTables.chunk``) and draws every type's sure
+candidates of each usable one, each question with its evidence states: the candidates as an Arrow
+table of question columns, their units as :class:`Sketches` (per unit its key, answer class and
+number of questions: what :func:`~.base.select` reads), why an episode offered nothing, and the
+episodes config rows of the chunk's usable episodes. The parent balances each (split, type) over
+the split's sketches as soon as the split's chunks are in and takes the kept rows out of the
+candidates (:func:`kept_rows`): nothing is drawn twice, and no process holds a split as Python
+objects.
 
 Every type is drawn on its own: each episode's generator for it is the type's child of the
 episode's seeded generator, and the split is balanced per type with its own seeded generator, so a
-type's rows do not depend on which process drew them or on the other types. A task gets the
-split's loaded episodes and replay detail through the executor's initializer (a forked worker
-shares the parent's), and sends back only the rows it keeps: an Arrow table, small beside the
-candidates it drew from (the seen_by type offers some 900,000 on train and keeps 49,818).
+type's rows do not depend on which process drew them, on the chunking or on the other types
+(tested).
 """
 
 from __future__ import annotations
@@ -14,20 +20,22 @@ from __future__ import annotations
 import hashlib
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 
-from qagen.corpus.episode_rows import episode_table
+from qagen.corpus.episode_rows import episode_rows
 from qagen.corpus.generate import episode_rng
 from qagen.corpus.questions import Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
-from qagen.corpus.rows import row_dict
-from qagen.plumbing.schema import QA_ARROW_SCHEMA
-from qagen.sources.ingest import read_frames
+from qagen.corpus.rows import EPISODE_COLUMNS, episode_values, qa_columns, with_episodes
+from qagen.plumbing.ipc import pack
 
 from . import CONFIG, TYPES
-from .base import select
+from .base import balance
+from .detail import details_of
 
-_work: dict[str, Any] = {}  # in a worker: per split its loaded episodes and detail (set by init_work)
+_EPISODE_ID = EPISODE_COLUMNS.index("episode_id")
+_work: dict[str, Any] = {}  # in a worker: the splits' tables, the priors and the seed (set by init_work)
 
 
 def init_work(work: dict[str, Any]) -> None:
@@ -35,45 +43,128 @@ def init_work(work: dict[str, Any]) -> None:
     _work = work
 
 
-def type_rows(split: str, ti: int) -> tuple[pa.Table, list[tuple[int, str]]]:
-    """The rows type ``TYPES[ti]`` keeps of the split (sorted per episode by a seeded hash) and,
-    per episode index, why it offered nothing."""
-    se, details = _work["splits"][split], _work["details"][split]
-    priors, seed, t = _work["priors"], _work["seed"], TYPES[ti]
-    units, why = [], []
+class Sketches:
+    """The units of one type in some episodes, as :func:`~.base.select` reads them, in arrays: per
+    unit its episode's number, its key and answer class (codes into ``keys`` and ``answers``) and
+    its number of questions. A train split's ~10^6 units as Python objects took some 370 MiB of
+    the parent."""
+
+    def __init__(self) -> None:
+        self.keys: list[Any] = []
+        self.answers: list[str] = []
+        self._codes: tuple[dict, dict] = ({}, {})
+        self._cols: list[list[np.ndarray]] = [[], [], [], []]
+        self._rows: list[tuple[int, int, int, int]] = []
+
+    def add(self, e: int, key: Any, answer: str, n: int) -> None:
+        self._rows.append((e, self._code(0, key), self._code(1, answer), n))
+
+    def extend(self, other: Sketches, first: int) -> None:
+        """``other``'s units after these, its episodes numbered from ``first``."""
+        e, k, a, n = other.arrays()
+        remap = [np.array([self._code(j, v) for v in vals] or [0], np.int64)
+                 for j, vals in enumerate((other.keys, other.answers))]
+        for col, arr in zip(self._cols, (e + first, remap[0][k], remap[1][a], n), strict=True):
+            col.append(arr)
+
+    def __len__(self) -> int:
+        return len(self._rows) + sum(len(a) for a in self._cols[0])
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        if self._rows:
+            for col, arr in zip(self._cols, np.array(self._rows, np.int64).reshape(-1, 4).T, strict=True):
+                col.append(arr)
+            self._rows = []
+        return tuple(np.concatenate(c) if c else np.zeros(0, np.int64) for c in self._cols)
+
+    def _code(self, j: int, value: Any) -> int:
+        codes = self._codes[j]
+        if value not in codes:
+            codes[value] = len(codes)
+            (self.keys, self.answers)[j].append(value)
+        return codes[value]
+
+    def __getstate__(self):
+        self.arrays()
+        return {"keys": self.keys, "answers": self.answers, "cols": self._cols}
+
+    def __setstate__(self, state) -> None:
+        self.keys, self.answers, self._cols, self._rows = state["keys"], state["answers"], state["cols"], []
+        self._codes = ({k: i for i, k in enumerate(self.keys)}, {a: i for i, a in enumerate(self.answers)})
+
+
+def draw_task(item: tuple[str, int, int]) -> dict[str, Any]:
+    """A chunk's draw (episodes numbered among the chunk's usable ones): ``episodes``, per usable
+    episode its values of ``EPISODE_COLUMNS``; ``excluded``; per type its ``sketches``, its
+    ``candidates`` (packed: ``qagen.plumbing.ipc``; the question columns, a row per question of
+    every unit in the sketches' order) and ``why`` (episode, reason)
+    it offered nothing; ``episode_rows`` (packed, where the build writes them)."""
+    split, lo, hi = item
+    chunk = _work["tables"][split].chunk(lo, hi)
+    se = chunk.load()
+    details = details_of(chunk.states, chunk.scenes, chunk.replay)
+    priors, seed = _work["priors"], _work["seed"]
+    sketches = [Sketches() for _ in TYPES]
+    qas: list[list] = [[] for _ in TYPES]
+    evidence: list[list] = [[] for _ in TYPES]
+    why: list[list[tuple[int, str]]] = [[] for _ in TYPES]
     for e, u in enumerate(se.usable):
-        ep = u.episode
-        rng = episode_rng(seed, f"{CONFIG}/{ep.episode_id}").spawn(len(TYPES))[ti]
-        ctx = Context(u.facts, u.visibility, rng, t.record.cap(0), priors.room(u.visibility.room), None,
-                      {"detail": details[ep.episode_id]}, qtype=t.name)
-        try:
-            units += [(e, x) for x in t.units(ctx)]
-        except NoQuestion as no:
-            why.append((e, no.reason))
-    kept = select(units, t.classes, t.record.spec.most or 10, episode_rng(seed, f"{CONFIG}/{split}/{t.name}"))
-    per_episode: dict[int, list] = {}
-    for e, q in kept:
-        per_episode.setdefault(e, []).append(q)
-    rows = []
-    for e, qs in sorted(per_episode.items()):
-        ep = se.usable[e].episode
-        # numbered in a seeded order that knows nothing of the answer: sorted by (question,
-        # answer), k told the answer of a type with few rows per episode (object states: k of n
-        # gave 0.62 on valid_seen)
-        qs.sort(key=lambda q: hashlib.sha256(f"{seed}:{ep.episode_id}:{q.question}".encode()).digest())
-        ev = EvidenceContext(se.usable[e].facts, se.states[ep.episode_id])
-        rows += [row_dict(ep, q, k, t.record.evidence_states(q, ev)) for k, q in enumerate(qs)]
-    return pa.Table.from_pylist(rows, schema=QA_ARROW_SCHEMA), why
+        eid = u.episode.episode_id
+        rngs = episode_rng(seed, f"{CONFIG}/{eid}").spawn(len(TYPES))
+        ev = EvidenceContext(u.facts, se.states[eid])
+        for ti, t in enumerate(TYPES):
+            ctx = Context(u.facts, u.visibility, rngs[ti], t.record.cap(0), priors.room(u.visibility.room),
+                          None, {"detail": details[eid]}, qtype=t.name)
+            try:
+                units = t.units(ctx)
+            except NoQuestion as no:
+                why[ti].append((e, no.reason))
+                continue
+            for x in units:
+                sketches[ti].add(e, x.key, x.answer, len(x.qas))
+                qas[ti] += x.qas
+            evidence[ti] += [t.record.evidence_states(q, ev) for q in qas[ti][len(evidence[ti]):]]
+    # compressed: the parent holds a split's until it is balanced
+    candidates = [pack(pa.table(qa_columns(q, v)), "lz4") for q, v in zip(qas, evidence, strict=True)]
+    out = {"episodes": [episode_values(u.episode) for u in se.usable], "excluded": se.excluded,
+           "sketches": sketches, "candidates": candidates, "why": why, "episode_rows": None}
+    if _work["episodes"]:
+        out["episode_rows"] = pack(episode_rows(chunk.states, split, se.usable, chunk.frames()), "lz4")
+    return out
 
 
-def split_task(item: tuple[str, str, int]) -> Any:
-    """``("type", split, i)``: :func:`type_rows`; ``("episodes", split, 0)``: the episodes config
-    rows of every usable episode of the split (the build keeps those of the episodes asked)."""
-    kind, split, ti = item
-    if kind == "type":
-        return type_rows(split, ti)
-    return episode_table(_work["replay"], split, _work["splits"][split].usable,
-                         read_frames(_work["replay"], split))
+def kept_rows(ti: int, split: str, sketches: Sketches, candidates: pa.Table, episodes: list[tuple],
+              seed: int) -> tuple[pa.Table, np.ndarray]:
+    """Type ``TYPES[ti]`` balanced over a split: the rows kept of its ``candidates`` (every chunk's,
+    in order; ``sketches`` their units, episodes numbered over the split's usable ones, whose
+    values of ``EPISODE_COLUMNS`` are ``episodes``), per episode numbered in a seeded order that
+    knows nothing of the answer; and the numbers of the episodes asked."""
+    t = TYPES[ti]
+    ue, uk, ua, un = sketches.arrays()
+    rng = episode_rng(seed, f"{CONFIG}/{split}/{t.name}")
+    units = np.array(balance(ue, uk, ua, un, sketches.keys, sketches.answers, t.classes,
+                             t.record.spec.most or 10, rng), np.int64)
+    # a unit's questions are rows start[u]:start[u] + n[u] of the candidates, kept together
+    count = un[units]
+    first = (np.cumsum(un) - un)[units]
+    at = np.repeat(first - np.cumsum(count) + count, count) + np.arange(count.sum())
+    rows = candidates.take(pa.array(at, pa.int64()))
+    e = np.repeat(ue[units], count).tolist()
+    eid = [episodes[x][_EPISODE_ID] for x in e]
+    # sorted by (question, answer) the number k told the answer of a type with few rows per
+    # episode (object states: k of n gave 0.62 on valid_seen); the hash's ties stay in kept order
+    digest = [hashlib.sha256(f"{seed}:{i}:{q}".encode()).digest()
+              for i, q in zip(eid, rows.column("question").to_pylist(), strict=True)]
+    order = sorted(range(len(e)), key=lambda j: (e[j], digest[j]))
+    ks, last, k = [], None, 0
+    for j in order:
+        k = k + 1 if e[j] == last else 0
+        last = e[j]
+        ks.append(k)
+    rows = rows.take(pa.array(order, pa.int64()))
+    which = np.array([e[j] for j in order], np.int64)
+    return with_episodes(episodes, which, ks, dict(zip(rows.column_names, rows.columns, strict=True))), \
+        np.unique(which)
 
 
-__all__ = ["init_work", "split_task", "type_rows"]
+__all__ = ["Sketches", "draw_task", "init_work", "kept_rows"]

@@ -194,9 +194,13 @@ def test_validate_rederives_every_row_and_catches_a_corrupted_one(built, replay_
     assert len(bad.problems) == len(NAMES) + 1
 
 
-@pytest.mark.parametrize("workers", [1, 3])
-def test_workers_do_not_change_a_byte(built, replay_dir, alfred, tmp_path, workers):
+@pytest.mark.parametrize(("workers", "chunk"), [(1, 256), (3, 256), (2, 7)])
+def test_workers_do_not_change_a_byte(built, replay_dir, alfred, tmp_path, monkeypatch, workers, chunk):
+    from qagen.corpus.extended import build as extended_build
     from qagen.corpus.extended.build import build_extended
+
+    # chunk borders of 7 episodes: each split is balanced over every chunk's sketches and candidates
+    monkeypatch.setattr(extended_build, "CHUNK", chunk)
 
     build_extended(replay_dir, tmp_path, priors=RELEASES[-1] / "priors.json", splits=SPLITS, source=alfred,
                    workers=workers)
