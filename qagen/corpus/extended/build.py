@@ -25,7 +25,7 @@ from qagen.corpus.episode_rows import EPISODE_STATE_COLUMNS, EpisodeShards
 from qagen.corpus.generate import GENERATOR_VERSION
 from qagen.corpus.load import LOAD_STATE_COLUMNS, SplitTables
 from qagen.corpus.priors import Priors
-from qagen.corpus.rows import EPISODE_COLUMNS, qa_columns, sort_by_question_id
+from qagen.corpus.rows import EPISODE_COLUMNS, sort_by_question_id
 from qagen.corpus.rules import build_rules
 from qagen.corpus.shards import write_split
 from qagen.corpus.visibility import SCENE_COLUMNS as LOAD_SCENE_COLUMNS
@@ -123,12 +123,8 @@ class _Drawn:
         offered nothing; the episodes config rows of the episodes asked written to ``shards``."""
         typed, asked = [], set()
         for ti in range(len(TYPES)):
-            candidates = pa.concat_tables([unpack(b) for b in self.candidates[ti]]
-                                          or [pa.table(qa_columns([], []))])
+            rows, on = kept_rows(ti, split, self.sketches[ti], self.candidates[ti], self.episodes, seed)
             self.candidates[ti] = []
-            rows, on = kept_rows(ti, split, self.sketches[ti], candidates, self.episodes, seed)
-            del candidates
-            pa.default_memory_pool().release_unused()  # a train type's candidates: ~100 MiB
             typed.append(rows)
             asked.update(self.episodes[e][EPISODE_COLUMNS.index("episode_id")] for e in on.tolist())
         if shards is not None:

@@ -28,7 +28,7 @@ from qagen.corpus.generate import episode_rng
 from qagen.corpus.questions import Context, NoQuestion
 from qagen.corpus.questions.base import EvidenceContext
 from qagen.corpus.rows import EPISODE_COLUMNS, episode_values, qa_columns, with_episodes
-from qagen.plumbing.ipc import pack
+from qagen.plumbing.ipc import pack, unpack
 
 from . import CONFIG, TYPES
 from .base import balance
@@ -133,10 +133,10 @@ def draw_task(item: tuple[str, int, int]) -> dict[str, Any]:
     return out
 
 
-def kept_rows(ti: int, split: str, sketches: Sketches, candidates: pa.Table, episodes: list[tuple],
+def kept_rows(ti: int, split: str, sketches: Sketches, candidates: list[bytes], episodes: list[tuple],
               seed: int) -> tuple[pa.Table, np.ndarray]:
     """Type ``TYPES[ti]`` balanced over a split: the rows kept of its ``candidates`` (every chunk's,
-    in order; ``sketches`` their units, episodes numbered over the split's usable ones, whose
+    packed, in order; ``sketches`` their units, episodes numbered over the split's usable ones, whose
     values of ``EPISODE_COLUMNS`` are ``episodes``), per episode numbered in a seeded order that
     knows nothing of the answer; and the numbers of the episodes asked."""
     t = TYPES[ti]
@@ -148,7 +148,7 @@ def kept_rows(ti: int, split: str, sketches: Sketches, candidates: pa.Table, epi
     count = un[units]
     first = (np.cumsum(un) - un)[units]
     at = np.repeat(first - np.cumsum(count) + count, count) + np.arange(count.sum())
-    rows = candidates.take(pa.array(at, pa.int64()))
+    rows = _take(candidates, at)
     e = np.repeat(ue[units], count).tolist()
     eid = [episodes[x][_EPISODE_ID] for x in e]
     # sorted by (question, answer) the number k told the answer of a type with few rows per
@@ -165,6 +165,23 @@ def kept_rows(ti: int, split: str, sketches: Sketches, candidates: pa.Table, epi
     which = np.array([e[j] for j in order], np.int64)
     return with_episodes(episodes, which, ks, dict(zip(rows.column_names, rows.columns, strict=True))), \
         np.unique(which)
+
+
+def _take(packed: list[bytes], at: np.ndarray) -> pa.Table:
+    """Rows ``at`` of the packed chunks' tables put end to end, one chunk unpacked at a time (train's
+    seen_by candidates whole were some 120 MiB)."""
+    order = np.argsort(at, kind="stable")
+    parts, start = [], 0
+    for b in packed:
+        t = unpack(b)
+        lo, hi = np.searchsorted(at[order], [start, start + t.num_rows])
+        parts.append(t.take(pa.array(at[order[lo:hi]] - start, pa.int64())))
+        start += t.num_rows
+    if not parts:
+        return pa.table(qa_columns([], []))
+    inverse = np.empty_like(order)
+    inverse[order] = np.arange(len(order))
+    return pa.concat_tables(parts).take(pa.array(inverse, pa.int64()))
 
 
 __all__ = ["Sketches", "draw_task", "init_work", "kept_rows"]
