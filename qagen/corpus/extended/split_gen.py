@@ -31,7 +31,7 @@ from qagen.corpus.rows import EPISODE_COLUMNS, episode_values, qa_columns, with_
 from qagen.plumbing.ipc import pack, unpack
 
 from . import CONFIG, TYPES
-from .base import balance
+from .base import Unit, balance
 from .detail import details_of
 
 _EPISODE_ID = EPISODE_COLUMNS.index("episode_id")
@@ -54,10 +54,18 @@ class Sketches:
         self.answers: list[str] = []
         self._codes: tuple[dict, dict] = ({}, {})
         self._cols: list[list[np.ndarray]] = [[], [], [], []]
-        self._rows: list[tuple[int, int, int, int]] = []
 
-    def add(self, e: int, key: Any, answer: str, n: int) -> None:
-        self._rows.append((e, self._code(0, key), self._code(1, answer), n))
+    @classmethod
+    def of(cls, units: list[tuple[int, Unit]]) -> Sketches:
+        """The sketches of ``(episode, unit)``s, in their order."""
+        out = cls()
+        keys, answers = out._codes
+        cols = ([e for e, _ in units], [keys.setdefault(u.key, len(keys)) for _, u in units],
+                [answers.setdefault(u.answer, len(answers)) for _, u in units],
+                [len(u.qas) for _, u in units])
+        out.keys, out.answers = list(keys), list(answers)
+        out._cols = [[np.array(c, np.int64)] for c in cols]
+        return out
 
     def extend(self, other: Sketches, first: int) -> None:
         """``other``'s units after these, its episodes numbered from ``first``."""
@@ -68,13 +76,9 @@ class Sketches:
             col.append(arr)
 
     def __len__(self) -> int:
-        return len(self._rows) + sum(len(a) for a in self._cols[0])
+        return sum(len(a) for a in self._cols[0])
 
     def arrays(self) -> tuple[np.ndarray, ...]:
-        if self._rows:
-            for col, arr in zip(self._cols, np.array(self._rows, np.int64).reshape(-1, 4).T, strict=True):
-                col.append(arr)
-            self._rows = []
         return tuple(np.concatenate(c) if c else np.zeros(0, np.int64) for c in self._cols)
 
     def _code(self, j: int, value: Any) -> int:
@@ -85,11 +89,10 @@ class Sketches:
         return codes[value]
 
     def __getstate__(self):
-        self.arrays()
         return {"keys": self.keys, "answers": self.answers, "cols": self._cols}
 
     def __setstate__(self, state) -> None:
-        self.keys, self.answers, self._cols, self._rows = state["keys"], state["answers"], state["cols"], []
+        self.keys, self.answers, self._cols = state["keys"], state["answers"], state["cols"]
         self._codes = ({k: i for i, k in enumerate(self.keys)}, {a: i for i, a in enumerate(self.answers)})
 
 
@@ -104,7 +107,7 @@ def draw_task(item: tuple[str, int, int]) -> dict[str, Any]:
     se = chunk.load()
     details = details_of(chunk.states, chunk.scenes, chunk.replay)
     priors, seed = _work["priors"], _work["seed"]
-    sketches = [Sketches() for _ in TYPES]
+    units_of: list[list[tuple[int, Unit]]] = [[] for _ in TYPES]
     qas: list[list] = [[] for _ in TYPES]
     evidence: list[list] = [[] for _ in TYPES]
     why: list[list[tuple[int, str]]] = [[] for _ in TYPES]
@@ -120,14 +123,15 @@ def draw_task(item: tuple[str, int, int]) -> dict[str, Any]:
             except NoQuestion as no:
                 why[ti].append((e, no.reason))
                 continue
+            units_of[ti] += [(e, x) for x in units]
             for x in units:
-                sketches[ti].add(e, x.key, x.answer, len(x.qas))
                 qas[ti] += x.qas
             evidence[ti] += [t.record.evidence_states(q, ev) for q in qas[ti][len(evidence[ti]):]]
     # compressed: the parent holds a split's until it is balanced
     candidates = [pack(pa.table(qa_columns(q, v)), "lz4") for q, v in zip(qas, evidence, strict=True)]
     out = {"episodes": [episode_values(u.episode) for u in se.usable], "excluded": se.excluded,
-           "sketches": sketches, "candidates": candidates, "why": why, "episode_rows": None}
+           "sketches": [Sketches.of(u) for u in units_of], "candidates": candidates, "why": why,
+           "episode_rows": None}
     if _work["episodes"]:
         out["episode_rows"] = pack(episode_rows(chunk.states, split, se.usable, chunk.frames()), "lz4")
     return out
