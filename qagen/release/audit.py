@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from qagen.plumbing.qtypes import names, order, spec
 
@@ -47,7 +49,7 @@ from .audit_context import (
     score_context,
     with_rooms,
 )
-from .audit_panels import SUBSET_SPLIT, Panels, extra_columns, panels_markdown, verdicts
+from .audit_panels import SUBSET_SPLIT, Panels, panel_columns, panels_markdown, verdicts
 from .audit_panels import target as panel_target
 from .configs import with_release_types
 from .stats import ReleaseError, read_manifest, read_split
@@ -80,21 +82,29 @@ def kind(qtype: str) -> str:
     return "temporal" if s.category == "temporal" else "other"
 
 
-def _load(release: Path, split: str, manifest: dict) -> pd.DataFrame:
-    t = read_split(release, split, _COLUMNS, manifest)
-    df = t.to_pandas()
-    extra = extra_columns(release, split, manifest)
-    df = pd.concat([df, extra[[c for c in extra if c not in df]]], axis=1)
-    for q in sorted(set(df["qtype"])):
+def _read(release: Path, split: str, manifest: dict) -> pa.Table:
+    """The split's question rows, with the audit's and the panels' columns, as Arrow: compact, where
+    the same rows in pandas hold a Python object per list cell (the train split is turned into
+    pandas one qtype at a time)."""
+    extra = [c for c in panel_columns(release, split, manifest) if c not in _COLUMNS]
+    t = read_split(release, split, [*_COLUMNS, *extra], manifest)
+    for q in sorted(pc.unique(t.column("qtype")).to_pylist()):
         try:
             spec(q)
         except KeyError as e:  # a type the audit cannot judge is an error, not a row left out
             raise AuditError(f"{release / split}: column qtype: {e.args[0]}") from e
+    return t.filter(pc.is_in(t.column("qtype"), pa.array(names(question=True))))
+
+
+def _frame(t: pa.Table, release: Path, split: str, manifest: dict) -> pd.DataFrame:
     try:
-        return with_rooms(df[df["qtype"].isin(names(question=True))].reset_index(drop=True),
-                          manifest.get("rooms"))
+        return with_rooms(t.to_pandas(), manifest.get("rooms"))
     except ValueError as e:  # the context baselines need every question row's room type
         raise AuditError(f"{release / split}: column scene: {e}") from e
+
+
+def _load(release: Path, split: str, manifest: dict) -> pd.DataFrame:
+    return _frame(_read(release, split, manifest), release, split, manifest)
 
 
 def _mode(values: pd.Series) -> str:
@@ -211,10 +221,15 @@ def audit(
     for split in (train_split, *eval_splits):
         if split not in manifest["splits"]:
             raise AuditError(f"{release / 'manifest.json'}: splits: no split {split!r} to audit")
-    train = _load(release, train_split, manifest)
+    train = _read(release, train_split, manifest)
     evals = {s: _load(release, s, manifest) for s in eval_splits}
-    qtypes = [q for q in names(question=True) if (train["qtype"] == q).any()]
-    panels = Panels(release, manifest, train, train_split)
+    present = set(pc.unique(train.column("qtype")).to_pylist())
+    qtypes = [q for q in names(question=True) if q in present]
+    # Where each train episode happened (every room known, or the audit fails before fitting).
+    where = _frame(train.select([c for c in ("episode_id", "scene") if c in train.column_names]),
+                   release, train_split, manifest)
+    panels = Panels(release, manifest, where, train_split)
+    del where
     subset = _subset_rows(release, evals)
     kinds = {kind(q) for q in qtypes}
     result: dict[str, Any] = {
@@ -231,8 +246,8 @@ def audit(
 
     missed, context_missed, all_verdicts = [], [], []
     for q in iterate(qtypes, "audit", "question types", enabled=progress):
-        result["qtypes"][q] = _audit_type(q, train[train["qtype"] == q], evals, panels, subset,
-                                          missed, context_missed, all_verdicts)
+        tr = _frame(train.filter(pc.equal(train.column("qtype"), q)), release, train_split, manifest)
+        result["qtypes"][q] = _audit_type(q, tr, evals, panels, subset, missed, context_missed, all_verdicts)
     result["missed"] = missed
     result["context_missed"] = context_missed
     # Passed: every text target met or its miss explained (the card then says why), and every

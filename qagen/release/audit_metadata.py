@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
 
 ALLOWED = ("question_index", "split", "episode_id")
 PROTOCOL = ("type_rows_in_episode",)
@@ -52,9 +54,13 @@ _STOP = frozenset("a an the did you do of to in on or and which what how many ha
 _WORD = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
 
 
-@lru_cache(maxsize=1 << 18)  # a panel asks it of the same questions and choices over and over
-def _words(text: str) -> frozenset[str]:
+def _word_set(text: str) -> frozenset[str]:
     return frozenset(w.lower() for w in _WORD.findall(text)) - _STOP
+
+
+# A panel asks it of the same questions and choices over and over (the episodes config's states,
+# each asked once, go uncached: they would fill the cache and evict those).
+_words = lru_cache(maxsize=1 << 18)(_word_set)
 
 
 def words(text: str) -> frozenset[str]:
@@ -62,9 +68,10 @@ def words(text: str) -> frozenset[str]:
     return _words(str(text))
 
 
-def _match(col_words: list[frozenset[str]], df: pd.DataFrame, kind: str) -> list:
+def _match(col_words: list[frozenset[str]], df: pd.DataFrame, kind: str,
+           question_words: list[frozenset[str]] | None) -> list:
     """Rule key: for either/or, which option shares more words with the column; else how many of
-    the question's words it shares (at most 3)."""
+    the question's words (``question_words``, per row of ``df``) it shares (at most 3)."""
     if kind == "either_or":
         out = []
         for w, c in zip(col_words, df["choices"], strict=True):
@@ -72,11 +79,13 @@ def _match(col_words: list[frozenset[str]], df: pd.DataFrame, kind: str) -> list
             b = len(w & words(c[1])) if len(c) > 1 else 0
             out.append("first" if a > b else "second" if b > a else "tie")
         return out
-    return [min(len(w & words(q)), 3) for w, q in zip(col_words, df["question"], strict=True)]
+    return [min(len(w & q), 3) for w, q in zip(col_words, question_words, strict=True)]
 
 
-def _rules(column: str, df: pd.DataFrame, kind: str, state_words: Callable | None) -> dict[str, list]:
-    """Rule name → key per row of ``df`` for one column (no rule: the release lacks the column)."""
+def _rules(column: str, df: pd.DataFrame, kind: str, state_words: Callable | None,
+           question_words: list[frozenset[str]] | None = None) -> dict[str, list]:
+    """Rule name → key per row of ``df`` for one column (no rule: the release lacks the column);
+    ``question_words``: the words of each row's question (needed unless either/or)."""
     if column in ("question_index", "type_rows_in_episode"):
         k = [int(str(q).rsplit("/", 1)[-1]) if str(q).rsplit("/", 1)[-1].isdigit() else -1
              for q in df["question_id"]]
@@ -97,10 +106,11 @@ def _rules(column: str, df: pd.DataFrame, kind: str, state_words: Callable | Non
         rules = {"non-empty": [len(v) > 0 for v in values], "length": [min(len(v), 10) for v in values]}
         if state_words is not None:
             rules["states' words match"] = _match(
-                [state_words(e, v) for e, v in zip(df["episode_id"], values, strict=True)], df, kind)
+                [state_words(e, v) for e, v in zip(df["episode_id"], values, strict=True)], df, kind,
+                question_words)
     if column in ("task_path", "task_type", "objects"):
         rules["words match"] = _match([words(" ".join(v) if isinstance(v, tuple) else v) for v in values],
-                                      df, kind)
+                                      df, kind, question_words)
     return rules
 
 
@@ -145,9 +155,14 @@ def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: st
     out: dict[str, dict[str, Any]] = {}
     sw = state_words or {}
     train_q, rows_q = train["question"].tolist(), rows["question"].tolist()  # read once, not per rule
+    # Each question's words once per call, outside the words cache: a question is seldom asked by
+    # another type, and a type's questions would fill the cache with what no later type reads.
+    train_qw = rows_qw = None
+    if kind != "either_or":
+        train_qw, rows_qw = [_word_set(str(q)) for q in train_q], [_word_set(str(q)) for q in rows_q]
     for column in METADATA_COLUMNS:
-        fit_rules = _rules(column, train, kind, sw.get("train"))
-        ev_rules = _rules(column, rows, kind, sw.get("eval"))
+        fit_rules = _rules(column, train, kind, sw.get("train"), train_qw)
+        ev_rules = _rules(column, rows, kind, sw.get("eval"), rows_qw)
         acc: dict[str, float] = {}
         support = MIN_SUPPORT if column in ALLOWED else 1
         for name, keys in fit_rules.items():
@@ -168,19 +183,28 @@ def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: st
     return out
 
 
-def state_words_of(states: pd.DataFrame) -> Callable[[str, tuple[int, ...]], frozenset[str]]:
+def state_words_of(states: pa.Table) -> Callable[[str, tuple[int, ...]], frozenset[str]]:
     """A function (episode, state indices) → words of those states in the episodes config: the types
     seen there, the action and its targets."""
-    by: dict[tuple[str, int], frozenset[str]] = {}
-    for e, k, seen, act, tgt in zip(states["episode_id"], states["state_idx"], states["seen_types"],
-                                    states["action"], states["action_targets"], strict=True):
-        parts = [*(() if seen is None else seen), str(act), *(() if tgt is None else tgt)]
-        by[(e, int(k))] = words(" ".join(parts))
+    # Each state's text, joined in Arrow (its words are those of its parts: no word spans a space; a
+    # missing action reads "None" as str(None) does). The words of each distinct text are taken once
+    # and kept as a tuple of shared strings: a frozenset per state held some 200 MiB on the train split.
+    joined = [pc.binary_join(states.column(c), " ") for c in ("seen_types", "action_targets")]
+    action = pc.fill_null(states.column("action").cast(pa.string()), "None")
+    text = pc.binary_join_element_wise(joined[0], action, joined[1], " ", null_handling="replace")
+    distinct = pc.unique(text)
+    vocab: dict[str, str] = {}
+    words_of = [tuple(vocab.setdefault(w, w) for w in _word_set(t)) for t in distinct.to_pylist()]
+    by: dict[str, dict[int, tuple[str, ...]]] = {}
+    for e, k, i in zip(states.column("episode_id").to_pylist(), states.column("state_idx").to_pylist(),
+                       pc.index_in(text, distinct).to_pylist(), strict=True):
+        by.setdefault(e, {})[k] = words_of[i]
 
     def get(episode: str, idx: tuple[int, ...]) -> frozenset[str]:
         out: set[str] = set()
+        of = by.get(episode, {})
         for k in idx:
-            out |= by.get((episode, int(k)), frozenset())
+            out.update(of.get(int(k), ()))
         return frozenset(out)
 
     return get

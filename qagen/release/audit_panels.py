@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .audit_memory import (
@@ -35,7 +36,7 @@ from .audit_memory import (
     score_memory,
 )
 from .audit_metadata import ALLOWED, METADATA_COLUMNS, READ_COLUMNS, metadata_panel, state_words_of
-from .stats import ReleaseError, read_split
+from .stats import ReleaseError, annotation_paths, shard_paths
 
 TARGETS = {"yes_no": 0.55, "either_or": 0.60}
 CHANCE_TIMES = 1.5  # any other answer kind: at most 1.5 times chance
@@ -50,23 +51,22 @@ def target(kind: str, chance: float) -> float | None:
     return None if kind == "temporal" else round(CHANCE_TIMES * chance, 4)
 
 
-def extra_columns(release: Path, split: str, manifest: dict) -> pd.DataFrame:
-    """The columns the panels read beside the audit's, those the release has (older releases lack some)."""
-    cols = {}
-    for c in READ_COLUMNS:
-        try:
-            cols[c] = read_split(release, split, [c], manifest).column(c).to_pylist()
-        except ReleaseError:
-            continue
-    return pd.DataFrame(cols)
+def panel_columns(release: Path, split: str, manifest: dict) -> list[str]:
+    """The columns the panels read beside the audit's, those the release has (older releases lack
+    some): in every shard of the question rows, or of their annotations."""
+    names = []
+    for paths in (shard_paths(release, split, manifest), annotation_paths(release, split, manifest)):
+        if paths:
+            names.append(set.intersection(*(set(pq.read_schema(p).names) for p in paths)))
+    return [c for c in READ_COLUMNS if any(c in n for n in names)]
 
 
-def _states(release: Path, manifest: dict, split: str) -> pd.DataFrame | None:
+def _states(release: Path, manifest: dict, split: str) -> pa.Table | None:
     paths = [release / s["path"] for s in manifest.get("episode_shards", []) if s.get("split") == split]
     if not paths:
         return None
     cols = ["episode_id", "state_idx", "seen_types", "action", "action_targets"]
-    return pd.concat([pq.read_table(p, columns=cols).to_pandas() for p in sorted(paths)], ignore_index=True)
+    return pa.concat_tables([pq.read_table(p, columns=cols) for p in sorted(paths)])
 
 
 class Panels:
