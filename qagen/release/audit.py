@@ -83,9 +83,9 @@ def kind(qtype: str) -> str:
 
 
 def _read(release: Path, split: str, manifest: dict) -> pa.Table:
-    """The split's question rows, with the audit's and the panels' columns, as Arrow: compact, where
-    the same rows in pandas hold a Python object per list cell (the train split is turned into
-    pandas one qtype at a time)."""
+    """The split's rows, with the audit's and the panels' columns, as Arrow: compact, where the same
+    rows in pandas hold a Python object per list cell (the train split is turned into pandas one
+    qtype at a time, and never copied whole)."""
     extra = [c for c in panel_columns(release, split, manifest) if c not in _COLUMNS]
     t = read_split(release, split, [*_COLUMNS, *extra], manifest)
     for q in sorted(pc.unique(t.column("qtype")).to_pylist()):
@@ -93,6 +93,10 @@ def _read(release: Path, split: str, manifest: dict) -> pa.Table:
             spec(q)
         except KeyError as e:  # a type the audit cannot judge is an error, not a row left out
             raise AuditError(f"{release / split}: column qtype: {e.args[0]}") from e
+    return t
+
+
+def _questions(t: pa.Table) -> pa.Table:
     return t.filter(pc.is_in(t.column("qtype"), pa.array(names(question=True))))
 
 
@@ -104,7 +108,7 @@ def _frame(t: pa.Table, release: Path, split: str, manifest: dict) -> pd.DataFra
 
 
 def _load(release: Path, split: str, manifest: dict) -> pd.DataFrame:
-    return _frame(_read(release, split, manifest), release, split, manifest)
+    return _frame(_questions(_read(release, split, manifest)), release, split, manifest)
 
 
 def _mode(values: pd.Series) -> str:
@@ -222,15 +226,20 @@ def audit(
         if split not in manifest["splits"]:
             raise AuditError(f"{release / 'manifest.json'}: splits: no split {split!r} to audit")
     train = _read(release, train_split, manifest)
+    # Where each train episode happened (every room known, or the audit fails before fitting): the
+    # distinct (episode, scene) pairs of the question rows, all that the panels ask of them.
+    cols = [c for c in ("episode_id", "scene") if c in train.column_names]
+    where = _questions(train.select(["qtype", *cols])).group_by(cols, use_threads=False).aggregate([])
+    where = _frame(where, release, train_split, manifest)
     evals = {s: _load(release, s, manifest) for s in eval_splits}
     present = set(pc.unique(train.column("qtype")).to_pylist())
     qtypes = [q for q in names(question=True) if q in present]
-    # Where each train episode happened (every room known, or the audit fails before fitting).
-    where = _frame(train.select([c for c in ("episode_id", "scene") if c in train.column_names]),
-                   release, train_split, manifest)
     panels = Panels(release, manifest, where, train_split)
     del where
     subset = _subset_rows(release, evals)
+    # Arrow's allocator keeps what it freed for its own reuse (the reads' decode buffers, a type's
+    # slices); the Python objects fitted next cannot use it: hand it back, here and after each type.
+    pa.default_memory_pool().release_unused()
     kinds = {kind(q) for q in qtypes}
     result: dict[str, Any] = {
         "generator_version": manifest.get("generator_version"),
@@ -248,6 +257,8 @@ def audit(
     for q in iterate(qtypes, "audit", "question types", enabled=progress):
         tr = _frame(train.filter(pc.equal(train.column("qtype"), q)), release, train_split, manifest)
         result["qtypes"][q] = _audit_type(q, tr, evals, panels, subset, missed, context_missed, all_verdicts)
+        del tr
+        pa.default_memory_pool().release_unused()
     result["missed"] = missed
     result["context_missed"] = context_missed
     # Passed: every text target met or its miss explained (the card then says why), and every

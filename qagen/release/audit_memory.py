@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from qagen.plumbing.text import words_of_type
@@ -53,12 +55,15 @@ def episode_seen(release: Path, manifest: dict, split: str) -> dict[str, frozens
     paths = [release / s["path"] for s in manifest.get("episode_shards", []) if s.get("split") == split]
     if not paths:
         raise ReleaseError(f"{release / 'manifest.json'}: episode_shards: none for split {split!r}")
-    seen: dict[str, set[str]] = {}
-    for p in sorted(paths):
-        t = pq.read_table(p, columns=["episode_id", "seen_types"])
-        episodes, types_per_state = t.column("episode_id").to_pylist(), t.column("seen_types").to_pylist()
-        for e, types in zip(episodes, types_per_state, strict=True):
-            seen.setdefault(e, set()).update(types or ())
+    t = pa.concat_tables([pq.read_table(p, columns=["episode_id", "seen_types"]) for p in sorted(paths)])
+    episodes, types = t.column("episode_id").combine_chunks(), t.column("seen_types").combine_chunks()
+    # The distinct (episode, type) pairs in Arrow: a Python string per listed type would be some
+    # millions of objects on the train split.
+    pairs = pa.table({"e": episodes.take(pc.list_parent_indices(types)), "t": pc.list_flatten(types)})
+    pairs = pairs.group_by(["e", "t"], use_threads=False).aggregate([])
+    seen: dict[str, set[str]] = {e: set() for e in pc.unique(episodes).to_pylist()}
+    for e, ty in zip(pairs.column("e").to_pylist(), pairs.column("t").to_pylist(), strict=True):
+        seen[e].add(ty)
     return {e: frozenset(v) for e, v in seen.items()}
 
 

@@ -159,7 +159,12 @@ def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: st
     # another type, and a type's questions would fill the cache with what no later type reads.
     train_qw = rows_qw = None
     if kind != "either_or":
-        train_qw, rows_qw = [_word_set(str(q)) for q in train_q], [_word_set(str(q)) for q in rows_q]
+        vocab: dict[str, str] = {}  # one string per word, not one per word of every question
+
+        def question_words(qs: list) -> list[frozenset[str]]:
+            return [frozenset(vocab.setdefault(w, w) for w in _word_set(str(q))) for q in qs]
+
+        train_qw, rows_qw = question_words(train_q), question_words(rows_q)
     for column in METADATA_COLUMNS:
         fit_rules = _rules(column, train, kind, sw.get("train"), train_qw)
         ev_rules = _rules(column, rows, kind, sw.get("eval"), rows_qw)
