@@ -67,6 +67,9 @@ COUNT_TARGET = {"count": 0.375}
 # qtype -> why the generator cannot reach the target for it (empty: every target is met).
 KNOWN_LIMITS: dict[str, str] = {}
 _COLUMNS = ("qtype", "question", "answer", "choices", "scene")
+# Columns of few distinct values, kept as Arrow dictionaries while the train split is held (some
+# 80 MiB less), decoded where rows become pandas.
+_FEW_VALUES = ("split", "episode_id", "qtype", "answer", "task_path", "scene", "task_type", "category")
 
 
 class AuditError(ReleaseError):
@@ -88,6 +91,9 @@ def _read(release: Path, split: str, manifest: dict) -> pa.Table:
     qtype at a time, and never copied whole)."""
     extra = [c for c in panel_columns(release, split, manifest) if c not in _COLUMNS]
     t = read_split(release, split, [*_COLUMNS, *extra], manifest)
+    for c in _FEW_VALUES:
+        if c in t.column_names:  # one chunk, so one dictionary (a group-by cannot unify several)
+            t = t.set_column(t.column_names.index(c), c, t.column(c).combine_chunks().dictionary_encode())
     for q in sorted(pc.unique(t.column("qtype")).to_pylist()):
         try:
             spec(q)
@@ -101,6 +107,8 @@ def _questions(t: pa.Table) -> pa.Table:
 
 
 def _frame(t: pa.Table, release: Path, split: str, manifest: dict) -> pd.DataFrame:
+    t = pa.table({c: col.cast(col.type.value_type) if pa.types.is_dictionary(col.type) else col
+                  for c, col in zip(t.column_names, t.columns, strict=True)})
     try:
         return with_rooms(t.to_pandas(), manifest.get("rooms"))
     except ValueError as e:  # the context baselines need every question row's room type

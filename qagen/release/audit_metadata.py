@@ -192,10 +192,11 @@ def state_words_of(states: pa.Table) -> Callable[[str, tuple[int, ...]], frozens
     """A function (episode, state indices) → words of those states in the episodes config: the types
     seen there, the action and its targets."""
     # Each state's text, joined in Arrow (its words are those of its parts: no word spans a space; a
-    # missing action reads "None" as str(None) does). The words of each distinct text are taken once
-    # and kept as a tuple of shared strings: a frozenset per state held some 200 MiB on the train split.
+    # missing action reads "nan", as it did read through pandas). The words of each distinct text are
+    # taken once and kept as a tuple of shared strings: a frozenset per state held some 200 MiB on the
+    # train split.
     joined = [pc.binary_join(states.column(c), " ") for c in ("seen_types", "action_targets")]
-    action = pc.fill_null(states.column("action").cast(pa.string()), "None")
+    action = pc.fill_null(states.column("action").cast(pa.string()), "nan")
     text = pc.binary_join_element_wise(joined[0], action, joined[1], " ", null_handling="replace")
     distinct = pc.unique(text)
     vocab: dict[str, str] = {}

@@ -114,3 +114,22 @@ def test_a_majority_is_the_most_frequent_label_ties_to_the_first_in_string_order
     assert _majority(keys, labels, support=3) == {"a": "no"}
     assert _majority([float("nan"), 1.0], np.array(["yes", "no"], dtype=object)) == {1.0: "no"}
     assert words("BathtubBasin in the sink_basin") == frozenset({"bathtub", "basin", "sink"})
+
+
+def test_state_words_are_the_words_of_each_states_types_action_and_targets():
+    import pyarrow as pa
+
+    from qagen.release.audit_metadata import state_words_of, words
+
+    states = pa.table({
+        "episode_id": ["e1", "e1", "e1", "e2"],
+        "state_idx": pa.array([0, 1, 2, 0], pa.int32()),
+        "seen_types": [["SinkBasin", "Apple"], [], None, ["Apple", "SinkBasin"]],
+        "action": ["PickupObject", None, "PutObject", "PickupObject"],
+        "action_targets": [["Apple"], None, [], ["Apple"]],
+    })
+    get = state_words_of(states)
+    assert get("e1", (0,)) == words("SinkBasin Apple PickupObject Apple") == get("e2", (0,))
+    assert get("e1", (1,)) == words("nan")  # a missing action, as pandas read it
+    assert get("e1", (1, 2)) == words("nan PutObject")
+    assert get("e1", (7,)) == get("e3", (0,)) == frozenset()
