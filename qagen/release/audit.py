@@ -47,12 +47,12 @@ from .audit_context import (
     context_section,
     fit_context,
     score_context,
-    with_rooms,
 )
-from .audit_panels import SUBSET_SPLIT, Panels, panel_columns, panels_markdown, verdicts
+from .audit_panels import SUBSET_SPLIT, Panels, panels_markdown, verdicts
 from .audit_panels import target as panel_target
+from .audit_rows import AuditError, frame_of, load_rows, questions_of, read_rows
 from .configs import with_release_types
-from .stats import ReleaseError, read_manifest, read_split
+from .stats import read_manifest
 
 BASELINES = ("answer_prior", "question_majority", "bow_logreg", "option_frequency")
 BASELINE_TITLES = {
@@ -66,16 +66,6 @@ TARGETS = {"yes_no": 0.55, "either_or": 0.60}
 COUNT_TARGET = {"count": 0.375}
 # qtype -> why the generator cannot reach the target for it (empty: every target is met).
 KNOWN_LIMITS: dict[str, str] = {}
-_COLUMNS = ("qtype", "question", "answer", "choices", "scene")
-# Columns of few distinct values, kept as Arrow dictionaries while the train split is held (some
-# 80 MiB less), decoded where rows become pandas.
-_FEW_VALUES = ("split", "episode_id", "qtype", "answer", "task_path", "scene", "task_type", "category")
-
-
-class AuditError(ReleaseError):
-    """The release cannot be audited (missing split, no train rows for a type, ...)."""
-
-
 def kind(qtype: str) -> str:
     """Which baselines and target a type gets, from its record: its answer kind when that is
     yes/no or either/or, else "temporal" or "other" (no target)."""
@@ -83,40 +73,6 @@ def kind(qtype: str) -> str:
     if s.answers in ("yes_no", "either_or", "count"):
         return s.answers
     return "temporal" if s.category == "temporal" else "other"
-
-
-def _read(release: Path, split: str, manifest: dict) -> pa.Table:
-    """The split's rows, with the audit's and the panels' columns, as Arrow: compact, where the same
-    rows in pandas hold a Python object per list cell (the train split is turned into pandas one
-    qtype at a time, and never copied whole)."""
-    extra = [c for c in panel_columns(release, split, manifest) if c not in _COLUMNS]
-    t = read_split(release, split, [*_COLUMNS, *extra], manifest)
-    for c in _FEW_VALUES:
-        if c in t.column_names:  # one chunk, so one dictionary (a group-by cannot unify several)
-            t = t.set_column(t.column_names.index(c), c, t.column(c).combine_chunks().dictionary_encode())
-    for q in sorted(pc.unique(t.column("qtype")).to_pylist()):
-        try:
-            spec(q)
-        except KeyError as e:  # a type the audit cannot judge is an error, not a row left out
-            raise AuditError(f"{release / split}: column qtype: {e.args[0]}") from e
-    return t
-
-
-def _questions(t: pa.Table) -> pa.Table:
-    return t.filter(pc.is_in(t.column("qtype"), pa.array(names(question=True))))
-
-
-def _frame(t: pa.Table, release: Path, split: str, manifest: dict) -> pd.DataFrame:
-    t = pa.table({c: col.cast(col.type.value_type) if pa.types.is_dictionary(col.type) else col
-                  for c, col in zip(t.column_names, t.columns, strict=True)})
-    try:
-        return with_rooms(t.to_pandas(), manifest.get("rooms"))
-    except ValueError as e:  # the context baselines need every question row's room type
-        raise AuditError(f"{release / split}: column scene: {e}") from e
-
-
-def _load(release: Path, split: str, manifest: dict) -> pd.DataFrame:
-    return _frame(_questions(_read(release, split, manifest)), release, split, manifest)
 
 
 def _mode(values: pd.Series) -> str:
@@ -233,13 +189,13 @@ def audit(
     for split in (train_split, *eval_splits):
         if split not in manifest["splits"]:
             raise AuditError(f"{release / 'manifest.json'}: splits: no split {split!r} to audit")
-    train = _read(release, train_split, manifest)
+    train = read_rows(release, train_split, manifest)
     # Where each train episode happened (every room known, or the audit fails before fitting): the
     # distinct (episode, scene) pairs of the question rows, all that the panels ask of them.
     cols = [c for c in ("episode_id", "scene") if c in train.column_names]
-    where = _questions(train.select(["qtype", *cols])).group_by(cols, use_threads=False).aggregate([])
-    where = _frame(where, release, train_split, manifest)
-    evals = {s: _load(release, s, manifest) for s in eval_splits}
+    where = questions_of(train.select(["qtype", *cols])).group_by(cols, use_threads=False).aggregate([])
+    where = frame_of(where, release, train_split, manifest)
+    evals = {s: load_rows(release, s, manifest) for s in eval_splits}
     present = set(pc.unique(train.column("qtype")).to_pylist())
     qtypes = [q for q in names(question=True) if q in present]
     panels = Panels(release, manifest, where, train_split)
@@ -263,7 +219,7 @@ def audit(
 
     missed, context_missed, all_verdicts = [], [], []
     for q in iterate(qtypes, "audit", "question types", enabled=progress):
-        tr = _frame(train.filter(pc.equal(train.column("qtype"), q)), release, train_split, manifest)
+        tr = frame_of(train.filter(pc.equal(train.column("qtype"), q)), release, train_split, manifest)
         result["qtypes"][q] = _audit_type(q, tr, evals, panels, subset, missed, context_missed, all_verdicts)
         del tr
         pa.default_memory_pool().release_unused()

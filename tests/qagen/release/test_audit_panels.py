@@ -82,12 +82,12 @@ V6 = Path(__file__).resolve().parents[3] / "releases" / "v6"
 @pytest.mark.slow
 @pytest.mark.skipif(not (V6 / "manifest.json").is_file(), reason="releases/v6 not here")
 def test_on_v6_the_panels_find_the_known_leaks_and_the_rebuilt_subset_has_none():
-    from qagen.release.audit import _load
+    from qagen.release.audit_rows import load_rows
     from qagen.release.stats import read_manifest
     from qagen.release.subset import scene_balanced
 
     manifest = read_manifest(V6)
-    train, ev = _load(V6, "train", manifest), _load(V6, "valid_seen", manifest)
+    train, ev = load_rows(V6, "train", manifest), load_rows(V6, "valid_seen", manifest)
     q = "object_yes_no"
     tr, rows = train[train["qtype"] == q], ev[ev["qtype"] == q]
     panel = metadata_panel("yes_no", tr, rows, "no")
