@@ -27,6 +27,8 @@ from qagen.plumbing.qtypes import SPECS
 from qagen.plumbing.schema import EPISODE_ARROW_SCHEMA, EPISODES_DIR, OOD_SPLIT
 from qagen.plumbing.text import words_of_type
 
+from .evidence_arrays import EpisodeArrays, certified
+
 
 def read_episode_shards(root: Path, manifest: dict[str, Any], report, safe) -> pa.Table | None:
     """The episode rows the manifest lists, each shard checked (None when the release has none)."""
@@ -215,13 +217,19 @@ def _init(work: dict[str, Any]) -> None:
 
 
 def _check_chunk(item: tuple[int, int]) -> tuple[list[str], set[tuple[str, str]], int]:
-    """The problems of question rows ``lo:hi`` in row order, the episodes they ask, rows checked."""
+    """The problems of question rows ``lo:hi`` in row order, the episodes they ask, rows checked.
+    The rows certified on arrays (:func:`~qagen.release.evidence_arrays.certified`) hold; the
+    others are read one at a time, which words each problem."""
     lo, hi = item
-    rows = _work["table"].slice(lo, hi - lo).to_pylist()
+    table = _work["table"].slice(lo, hi - lo)
+    ok = certified(table, _work["arrays"])
+    held = table.filter(pa.array(ok)).group_by(["split", "episode_id"]).aggregate([])
+    asked = set(zip(held.column("split").to_pylist(), held.column("episode_id").to_pylist(), strict=True))
+    rows = table.take(pa.array(np.flatnonzero(~ok))).to_pylist()
     spans = _work["spans"]
     keys = {(r["split"], r["episode_id"]) for r in rows} & spans.keys()
     index = _episode_index(_work["episodes"], spans, sorted(keys))
-    problems, asked, n = [], set(), 0
+    problems, n = [], int(ok.sum())
     for r in rows:
         if r["split"] == OOD_SPLIT:
             if r["evidence_states"]:
@@ -253,6 +261,7 @@ def check_evidence(questions: pa.Table, episodes: pa.Table, report, workers: int
         done = map_items(_check_chunk, items, workers=workers, desc="evidence", progress=False, chunksize=1,
                          unit="rows", count=lambda it: it[1] - it[0], initializer=_init,
                          initargs=({"spans": spans, "episodes": episodes.select(["high_idx", "seen_types"]),
+                                    "arrays": EpisodeArrays.of(episodes, spans),
                                     "table": questions.select(cols)},))
     finally:
         _init({})  # an in-process run leaves nothing behind
