@@ -78,17 +78,31 @@ class EpisodeArrays:
         rows = np.flatnonzero(ep_of >= 0)
         order = np.argsort(ep_of[rows] * n_steps + step[rows], kind="stable")
         steps = (ep_of[rows] * n_steps + step[rows])[order]
-        seen_col = episodes.column("seen_types").combine_chunks()
-        parent = pc.list_parent_indices(seen_col).to_numpy()
-        enc = pc.dictionary_encode(pc.list_flatten(seen_col))
-        t = enc.indices.to_numpy(zero_copy_only=False).astype(np.int64)
-        keep = ep_of[parent] >= 0
-        parent, t = parent[keep], t[keep]
-        e, n_types = ep_of[parent], len(enc.dictionary)
-        seen = np.sort(((e * n_types + t) * n_states) + (parent - start[e]))
-        seen_steps = np.sort((e * n_types + t) * n_steps + step[parent])
-        return cls(keys, start, size, step, enc.dictionary, n_steps, n_states, steps, rows[order], seen,
-                   seen_steps)
+        # every (row, type seen) pair as codes, a few arrays of one int per pair at a time (the
+        # column itself stays in its chunks: 1.6M pairs on the nine's)
+        seen_col = episodes.column("seen_types")
+        flat = pc.list_flatten(seen_col)
+        types = pc.unique(flat)
+        codes = pc.index_in(flat, value_set=types).chunks
+        t = np.concatenate([c.to_numpy(zero_copy_only=False) for c in codes] or [np.zeros(0, np.int32)])
+        t = t.astype(np.int64)
+        parent = np.concatenate([pc.list_parent_indices(c).to_numpy() + off for c, off in zip(
+            seen_col.chunks, np.cumsum([0] + [len(c) for c in seen_col.chunks[:-1]]), strict=True)]
+            or [np.zeros(0, np.int64)])
+        n_types = len(types)
+        mine = ep_of >= 0
+        e_row = np.where(mine, ep_of, 0)
+        # code (episode * T + type) * n_states + state = row part + type part
+        seen = (np.where(mine, e_row * n_types * n_states - start[e_row] + np.arange(len(ep_of)), -1)
+                if len(start) else np.full(len(ep_of), -1, np.int64))[parent]
+        keep = seen >= 0  # pairs of episodes held here (all of them, but where an episode's rows recur)
+        seen += t * n_states
+        seen_steps = (e_row * n_types * n_steps + step)[parent]
+        seen_steps += t * n_steps
+        seen, seen_steps = (seen, seen_steps) if keep.all() else (seen[keep], seen_steps[keep])
+        seen.sort()
+        seen_steps.sort()
+        return cls(keys, start, size, step, types, n_steps, n_states, steps, rows[order], seen, seen_steps)
 
 
 def _within(size: np.ndarray) -> np.ndarray:

@@ -118,16 +118,20 @@ def _check_table(t: pa.Table, manifest: dict, rules: dict[str, Any], report: Rep
             report.add(f"either/or answer not one of two distinct choices: "
                        f"{pc.filter(eo.column('question_id'), bad)[0].as_py()}")
 
-    qa = t.select(["question_id", "episode_id", "qtype", "question", "answer"]).filter(
-        pc.not_equal(t.column("split"), OOD_SPLIT))
-    if qa.num_rows:
-        per = qa.group_by(["episode_id", "qtype"]).aggregate([("question_id", "count")])
-        over = pc.greater(per.column("question_id_count"), _caps(per.column("qtype"), manifest, rules))
+    # Grouped with the split as a key, the ood rows (no episode) fall in groups of their own, dropped
+    # after: no copy of the rows (some 100 MiB); one thread's hash tables, not one per core.
+    def per(keys: list[str]) -> pa.Table:
+        g = t.group_by(["split", *keys], use_threads=False).aggregate([("question_id", "count")])
+        return g.filter(pc.not_equal(g.column("split"), OOD_SPLIT))
+
+    if pc.any(pc.not_equal(t.column("split"), OOD_SPLIT)).as_py():
+        caps = per(["episode_id", "qtype"])
+        over = pc.greater(caps.column("question_id_count"), _caps(caps.column("qtype"), manifest, rules))
         if pc.any(over).as_py():
-            row = pc.filter(per, over).slice(0, 1).to_pylist()[0]
+            row = pc.filter(caps, over).slice(0, 1).to_pylist()[0]
             report.add(f"over the cap of {row['qtype']} (max_per_type={manifest.get('max_per_type')}): "
                        f"{row['question_id_count']} questions in episode {row['episode_id']}")
-        pairs = qa.group_by(["episode_id", "question", "answer"]).aggregate([("question_id", "count")])
+        pairs = per(["episode_id", "question", "answer"])
         rep = pc.greater(pairs.column("question_id_count"), 1)
         if pc.any(rep).as_py():
             report.add(f"(question, answer) repeated within episode "
