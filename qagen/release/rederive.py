@@ -5,6 +5,12 @@ generator (plan steps in simple English, what the low-level actions did, the cle
 sentences: :func:`qagen.corpus.questions.episode_facts`) and its rules for negatives, but none of
 its sampling: each row is checked on its own by its qtype's check in
 :data:`qagen.corpus.qtypes.TABLE`.
+
+The episodes are loaded and their rows checked a chunk at a time, in one pass over the split. A
+check that reads the whole split (a complex negative's sentence must come from another episode of
+the split and room type) cannot finish in its chunk: its row goes back to the parent with what the
+check reads of its episode (:class:`LaterFacts`) and is checked there once every chunk's sentences
+are in.
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ import contextlib
 from collections.abc import Callable, Iterator
 from contextvars import ContextVar
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -148,6 +154,29 @@ def _init(work: dict[str, Any]) -> None:
             register(qt)
 
 
+class _Later(Exception):
+    """A check read the split's sentences, which no chunk holds whole: its row is checked again in
+    the parent once every chunk's sentences are in (:func:`rederive`)."""
+
+
+class _SentencesLater:
+    """The split's sentences as a chunk's checks see them: reading them defers the row."""
+
+    def get(self, *_: Any) -> Any:
+        raise _Later
+
+    __getitem__ = __contains__ = get
+
+
+class LaterFacts(NamedTuple):
+    """What a check that reads the split's sentences may read of its episode, sent to the parent
+    with the row (the episode's :class:`~qagen.corpus.questions.EpisodeFacts` stay in the worker)."""
+
+    episode_id: str
+    sentences: frozenset[str]
+    done: frozenset[str]
+
+
 def scan_chunk(item: tuple[str, int, int]) -> tuple[list[str], list[dict[str, str]], dict]:
     """A chunk's usable episodes (ids), its excluded ones and its sentences
     (:func:`split_sentences` of its episodes)."""
@@ -156,9 +185,13 @@ def scan_chunk(item: tuple[str, int, int]) -> tuple[list[str], list[dict[str, st
     return [u.episode.episode_id for u in se.usable], se.excluded, _sentences(se)
 
 
-def check_chunk(item: tuple[str, int, int]) -> tuple[list[tuple[int, str]], set[str], int]:
+def check_chunk(item: tuple[str, int, int]) -> dict[str, Any]:
     """The problems of the rows asked of a chunk's episodes, each with the row's position among
-    the split's rows, the episodes they ask of and how many rows there were."""
+    the split's rows (``problems``), the episodes they ask of (``asked``), how many rows there
+    were (``rows``), the chunk's usable episodes (``usable``, ids) and excluded ones
+    (``excluded``), and the rows whose checks read the split's sentences (``later``: position,
+    row, room type, :class:`LaterFacts`, the evidence's problem or None) with the chunk's
+    sentences (``sentences``, :func:`split_sentences` of its episodes; None where no row needs them)."""
     from qagen.corpus.extended.detail import details_of
 
     split, lo, hi = item
@@ -170,7 +203,8 @@ def check_chunk(item: tuple[str, int, int]) -> tuple[list[tuple[int, str]], set[
     ids = chunk.episodes.column("episode_id").combine_chunks()
     at = pc.indices_nonzero(pc.is_in(sp["episode_id"], value_set=ids))  # positions among the split's rows
     rows = w["table"].take(sp["rows"].take(at)).to_pylist()
-    problems, with_rows, priors = [], set(), w["priors"]
+    problems, later, with_rows, priors, pending = [], [], set(), w["priors"], _SentencesLater()
+    facts_later: dict[str, LaterFacts] = {}
     for pos, r in zip(at.to_pylist(), rows, strict=True):
         u = usable.get(r["episode_id"])
         if u is None:
@@ -180,14 +214,33 @@ def check_chunk(item: tuple[str, int, int]) -> tuple[list[tuple[int, str]], set[
         if r["task_path"] != u.episode.task_path:
             problems.append((pos, f"{r['question_id']}: task_path differs from the episode's"))
         room = u.visibility.room
-        c = CheckContext(u.facts, u.visibility, priors.room(room), sp["sentences"].get(room, {}),
+        c = CheckContext(u.facts, u.visibility, priors.room(room), pending,
                          details.get(r["episode_id"]) if details is not None else None)
-        why = check_row(r, c)
+        try:
+            why = check_row(r, c)
+        except _Later:
+            f = u.facts
+            if f.episode_id not in facts_later:  # one per episode (``sentences`` is made anew each call)
+                facts_later[f.episode_id] = LaterFacts(f.episode_id, f.sentences, f.done)
+            ev = check_evidence(r, f, se.states[r["episode_id"]]) if w["with_evidence"] else None
+            later.append((pos, r, room, facts_later[f.episode_id], ev))
+            continue
         if why is None and w["with_evidence"]:
             why = check_evidence(r, u.facts, se.states[r["episode_id"]])
         if why:
             problems.append((pos, f"{r['question_id']}: {why}"))
-    return problems, with_rows, len(rows)
+    return {"problems": problems, "asked": with_rows, "rows": len(rows), "usable": list(usable),
+            "excluded": se.excluded, "later": later, "sentences": _sentences(se) if later else None}
+
+
+def _checked_later(later: list, sentences: dict) -> list[tuple[int, str]]:
+    """The problems of the rows a chunk deferred, checked with the split's ``sentences``."""
+    out = []
+    for pos, r, room, facts, ev in later:
+        why = check_row(r, CheckContext(facts, None, None, sentences.get(room, {}))) or ev
+        if why:
+            out.append((pos, f"{r['question_id']}: {why}"))
+    return out
 
 
 # What the checks read of the states and the scenes: loading an episode, and its detail.
@@ -200,24 +253,27 @@ def _columns() -> tuple[list[str], list[str]]:
             list(dict.fromkeys([*SCENE_COLUMNS, *DETAIL_SCENE_COLUMNS])))
 
 
-def _split(replay: Path, split: str, executor: str, workers: int | None) -> dict[str, Any]:
-    """A split's tables, its usable episodes (ids, in order), its excluded ones and its sentences,
-    from a scan of its chunks on the executor; loaded once per validate run (``shared_loads``)."""
+def _split(replay: Path, split: str) -> dict[str, Any]:
+    """A split's tables and its chunks, read once per validate run (``shared_loads``)."""
 
-    def scan() -> dict[str, Any]:
+    def read() -> dict[str, Any]:
         states, scenes = _columns()
         tables = SplitTables.read(replay, split, state_columns=states, scene_columns=scenes)
-        pa.default_memory_pool().release_unused()  # the read's buffers: the workers fork with the tables
         items = [(split, lo, min(lo + CHUNK, len(tables))) for lo in range(0, len(tables), CHUNK)]
-        usable, excluded, sentences = [], [], {}
-        for ids, exc, sents in _map(scan_chunk, items, {"tables": {split: tables}}, executor, workers):
-            usable += ids
-            excluded += exc
-            merge_sentences(sentences, sents)
-        return {"tables": tables, "items": items, "usable": usable, "excluded": excluded,
-                "sentences": sentences}
+        return {"tables": tables, "items": items}
 
-    return _loaded(("split", replay, split), scan)
+    return _loaded(("split", replay, split), read)
+
+
+def _sentences_of(split: str, items: list, done: list[dict], tables: SplitTables, executor: str,
+                  workers: int | None) -> dict:
+    """The split's sentences: its chunks' as their checks sent them, the others' from a scan."""
+    missing = [it for it, d in zip(items, done, strict=True) if d["sentences"] is None]
+    scanned = iter(_map(scan_chunk, missing, {"tables": {split: tables}}, executor, workers))
+    out: dict = {}
+    for d in done:
+        merge_sentences(out, d["sentences"] if d["sentences"] is not None else next(scanned)[2])
+    return out
 
 
 def _map(fn, items, work, executor, workers):
@@ -255,7 +311,7 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
                 report.add(f"{src.name} input {k} differs from the one the release was built from")
     with_evidence = "evidence_states" in table.column_names
     excluded = {(e["split"], e["task_path"]) for e in manifest["excluded"]}
-    loaded = {s: _split(replay, s, executor, workers) for s in splits}
+    loaded = {s: _split(replay, s) for s in splits}
     work: dict[str, Any] = {"table": table.select(COLUMNS + (["evidence_states"] if with_evidence else [])),
                             "priors": priors, "with_evidence": with_evidence, "splits": {},
                             "tables": {s: sp["tables"] for s, sp in loaded.items()}}
@@ -263,23 +319,24 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
     for split in splits:
         rows = pc.indices_nonzero(pc.equal(table.column("split"), split))
         work["splits"][split] = {"rows": rows, "episode_id": table.column("episode_id").take(rows),
-                                 "sentences": loaded[split]["sentences"],
                                  "details": _with_details(split, table)}
         items += loaded[split]["items"]
-    pa.default_memory_pool().release_unused()  # what the scans' reads left: the workers fork now
+    pa.default_memory_pool().release_unused()  # what the reads left: the workers fork now
     done = list(_map(check_chunk, items, work, executor, workers))
     n = 0
     for split in splits:
         sp, ld = work["splits"][split], loaded[split]
-        for miss in sorted({(e["split"], e["task_path"]) for e in ld["excluded"]} - excluded)[:5]:
+        mine = [d for (s, _, _), d in zip(items, done, strict=True) if s == split]
+        usable = [e for d in mine for e in d["usable"]]
+        unusable = {(e["split"], e["task_path"]) for d in mine for e in d["excluded"]}
+        for miss in sorted(unusable - excluded)[:5]:
             report.add(f"{split}: {miss[1]} is unusable but the manifest does not list it")
-        with_rows, problems, covered = set(), [], 0
-        for (s, _, _), (found, eps, rows) in zip(items, done, strict=True):
-            if s == split:
-                problems += found
-                with_rows |= eps
-                covered += rows
-        if covered < len(sp["rows"]):  # rows of episodes the sources do not have at all
+        problems = [p for d in mine for p in d["problems"]]
+        if any(d["later"] for d in mine):
+            sentences = _sentences_of(split, ld["items"], mine, ld["tables"], executor, workers)
+            problems += [p for d in mine for p in _checked_later(d["later"], sentences)]
+        with_rows = set().union(*(d["asked"] for d in mine))
+        if sum(d["rows"] for d in mine) < len(sp["rows"]):  # rows of episodes the sources do not have at all
             known = pa.array(ld["tables"].episodes.column("episode_id").to_pylist(), pa.string())
             at = pc.indices_nonzero(pc.invert(pc.is_in(sp["episode_id"], value_set=known)))
             qids = table.column("question_id").take(sp["rows"].take(at)).to_pylist()
@@ -289,7 +346,7 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
             report.add(p)
         n += len(sp["rows"])
         # the extended config asks only where the evidence makes an answer sure: not every episode
-        for eid in sorted(set(ld["usable"]) - with_rows)[:5] if manifest.get("config") is None else ():
+        for eid in sorted(set(usable) - with_rows)[:5] if manifest.get("config") is None else ():
             report.add(f"{split}: usable episode {eid} has no questions and is not listed as excluded")
     report.checked["rederived_rows"] = n
 

@@ -256,6 +256,10 @@ def test_validate_reports_rows_the_sources_lack_in_the_rows_order(release, repla
         for e in (eids[0], eids[2]):
             r = next(r for r in rows if r["episode_id"] == e and r["qtype"] == "simple_just_after")
             r["answer"] = "go to the fridge" if r["answer"] != "go to the fridge" else "go to the sink basin"
+            # a complex negative no episode wrote: caught only with the whole split's sentences
+            r = next(r for r in rows if r["episode_id"] == e and r["qtype"] == "complex_action_yes_no"
+                     and r["answer"] == "no")
+            r["question"] = "did you juggle three apples by the window?"
 
     _fix_checksum(root, _tamper_rows(root, flip))
     shutil.copytree(replay, tmp_path / "r")
@@ -268,4 +272,30 @@ def test_validate_reports_rows_the_sources_lack_in_the_rows_order(release, repla
     assert lost and set(lost) <= set(mine)
     order = {r["question_id"]: i for i, r in enumerate(rows)}
     at = [order[x.split(":", 1)[0]] for x in mine]
-    assert at == sorted(at) and len(mine) == len(lost) + 2  # both flipped answers, in the rows' order
+    assert at == sorted(at) and len(mine) == len(lost) + 4  # the four tampered rows, in the rows' order
+    assert sum("negative sentence comes from no other episode" in x for x in mine) == 2
+
+
+@pytest.mark.parametrize("chunk", [1, 2])
+def test_rederive_reads_the_whole_splits_sentences_where_one_chunk_asks_for_them(release, replay, monkeypatch,
+                                                                                  chunk):
+    """A complex negative is checked against every sentence of its split and room type: where the
+    rows of one episode alone read them, the other chunks' sentences come from a scan."""
+    from qagen.corpus.priors import Priors
+    from qagen.release import rederive as rederive_module
+    from qagen.release.rowcheck import Report
+    from qagen.release.stats import read_split
+
+    monkeypatch.setattr(rederive_module, "CHUNK", chunk)
+    m = orjson.loads((release / "manifest.json").read_bytes())
+    cols = [*rederive_module.COLUMNS, "evidence_states"]
+    t = pa.concat_tables(read_split(release, s, cols, m) for s in ("train", "valid_seen", "valid_unseen"))
+    q, a = t.column("qtype"), t.column("answer")
+    complex_no = pc.and_(pc.equal(q, "complex_action_yes_no"), pc.equal(a, "no"))
+    first = pc.filter(t.column("episode_id"), complex_no)[0]
+    t = t.filter(pc.invert(pc.and_(complex_no, pc.not_equal(t.column("episode_id"), first))))
+    assert 0 < pc.sum(pc.equal(t.column("qtype"), "complex_action_yes_no")).as_py()
+    report = Report("r")
+    priors = Priors.load(release / "priors.json")
+    rederive_module.rederive(t, m, report, replay=replay, priors=priors, workers=2)
+    assert report.problems == [] and report.checked["rederived_rows"] == t.num_rows
