@@ -26,6 +26,8 @@ def audit(
         False, help="exit 1 when a type misses its target without a documented reason"
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output"),
+    workers: int = typer.Option(None, min=1, help="processes auditing the types (default: one per core; "
+                                "the same result for any)"),
 ) -> None:
     """Fit text-only baselines on the train split and report accuracy per qtype and split.
 
@@ -47,10 +49,10 @@ def audit(
         from qagen.release.audit import write_audit
         from qagen.release.card import write_card as write_card_file
 
-        result = write_audit(release, train_split, evals, progress=not quiet)
+        result = write_audit(release, train_split, evals, progress=not quiet, workers=workers)
         write_card_file(release)
     else:
-        result = run_audit(release, train_split, evals, progress=not quiet)
+        result = run_audit(release, train_split, evals, progress=not quiet, workers=workers)
     typer.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else audit_markdown(result))
     if write_card:
         typer.echo(f"wrote {release / 'audit.json'} and {release / 'README.md'}", err=True)

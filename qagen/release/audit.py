@@ -28,6 +28,7 @@ blocks, and every target into ``verdicts``: one that must hold and is missed fai
 from __future__ import annotations
 
 import os
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -182,8 +183,10 @@ def audit(
     train_split: str = "train",
     eval_splits: Sequence[str] = ("valid_seen", "valid_unseen"),
     progress: bool = False,
+    workers: int | None = None,
 ) -> dict[str, Any]:
-    """Fit the text-only baselines on ``train_split``; accuracy per qtype and evaluation split."""
+    """Fit the text-only baselines on ``train_split``; accuracy per qtype and evaluation split.
+    The types are audited on the executor's ``workers`` (None: one per core; the same result for any)."""
     release = Path(release)
     manifest = read_manifest(release)
     for split in (train_split, *eval_splits):
@@ -215,14 +218,25 @@ def audit(
         "context_targets": {**CONTEXT_TARGETS, "scene": dict(SCENE_TARGET)},
         "qtypes": {},
     }
-    from qagen.plumbing.progress import iterate
+    from qagen.plumbing.executor import iter_items
 
+    # the types on the workers (forked with the rows read), the most train rows first: none long left for last
+    n_train = dict(Counter(train.column("qtype").to_pylist()))
+    todo = sorted(qtypes, key=lambda q: -n_train.get(q, 0))
+    work = {"train": train, "release": release, "train_split": train_split, "manifest": manifest,
+            "evals": evals, "panels": panels, "subset": subset}
+    try:
+        done = dict(zip(todo, iter_items(_type_task, todo, workers=workers, desc="audit", progress=progress,
+                                         chunksize=1, unit="question types", initializer=TASK.update,
+                                         initargs=(work,)), strict=True))
+    finally:
+        TASK.clear()
     missed, context_missed, all_verdicts = [], [], []
-    for q in iterate(qtypes, "audit", "question types", enabled=progress):
-        tr = frame_of(train.filter(pc.equal(train.column("qtype"), q)), release, train_split, manifest)
-        result["qtypes"][q] = _audit_type(q, tr, evals, panels, subset, missed, context_missed, all_verdicts)
-        del tr
-        pa.default_memory_pool().release_unused()
+    for q in qtypes:
+        result["qtypes"][q], m, cm, v = done[q]
+        missed += m
+        context_missed += cm
+        all_verdicts += v
     result["missed"] = missed
     result["context_missed"] = context_missed
     # Passed: every text target met or its miss explained (the card then says why), and every
@@ -232,6 +246,19 @@ def audit(
     result["passed"] = (all(m["qtype"] in KNOWN_LIMITS for m in missed) and not context_missed
                         and result["verdicts_passed"])
     return result
+
+
+TASK: dict[str, Any] = {}  # in a worker: what every type's audit reads (the rows, the panels, ...)
+
+
+def _type_task(q: str) -> tuple[dict[str, Any], list, list, list]:
+    """One type's entry of the audit, its misses, its context misses and its verdicts."""
+    w, missed, context_missed, all_verdicts = TASK, [], [], []
+    tr = frame_of(w["train"].filter(pc.equal(w["train"].column("qtype"), q)), w["release"], w["train_split"],
+                  w["manifest"])
+    entry = _audit_type(q, tr, w["evals"], w["panels"], w["subset"], missed, context_missed, all_verdicts)
+    pa.default_memory_pool().release_unused()  # the type's slices: a worker's next type cannot use them
+    return entry, missed, context_missed, all_verdicts
 
 
 def _audit_type(q: str, tr: pd.DataFrame, evals: dict[str, pd.DataFrame], panels: Panels,
@@ -355,6 +382,7 @@ def write_audit(
     train_split: str = "train",
     eval_splits: Sequence[str] = ("valid_seen", "valid_unseen"),
     progress: bool = False,
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Write ``<release>/audit.json`` and that of every config the release carries
     (``<release>/extended/audit.json``: its baselines, which the card's section on it and ``qagen
@@ -363,9 +391,10 @@ def write_audit(
     from qagen.plumbing.releases import named_configs
 
     release = Path(release)
-    result = audit(release, train_split, eval_splits, progress=progress)
+    result = audit(release, train_split, eval_splits, progress=progress, workers=workers)
     write_json(release / "audit.json", result)
     for entry in named_configs(read_manifest(release)).values():
         folder = release / Path(entry["path"]).parent
-        write_json(folder / "audit.json", audit(folder, train_split, eval_splits, progress=progress))
+        write_json(folder / "audit.json", audit(folder, train_split, eval_splits, progress=progress,
+                                                workers=workers))
     return result
