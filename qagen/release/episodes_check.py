@@ -8,7 +8,9 @@ sure absence ("no"); otherwise what the rule its type's record names says
 (:data:`~qagen.plumbing.qtypes.EvidenceRule`: for an object answer exactly the states whose
 ``seen_types`` hold it; for an action answer exactly the states of the step it names; for a
 temporal answer the states of one other step, before or after the named one; for a summary every
-state; ...). A type whose record names no rule is a problem, never a row let pass. ``validate --replay``
+state; ...). A type whose record names no rule is a problem, never a row let pass. The rows are
+certified in chunks on arrays (:mod:`qagen.release.evidence_arrays`); the ones left open are read
+one at a time here, which words each problem. ``validate --replay``
 checks the same evidence against the replay itself (:func:`qagen.release.rederive.check_evidence`).
 """
 
