@@ -26,9 +26,9 @@ from qagen.plumbing.text import words_of_type
 
 _SEP = "\x1f"  # between a split and an episode id in a key (neither holds it)
 # The rules decided here, numbered; 0: left to the row-at-a-time check.
-_RULES = ("", "seen", "named_step", "side_step", "two_steps", "seen_before_step", "seen_in_step",
+_DECIDED = ("", "seen", "named_step", "side_step", "two_steps", "seen_before_step", "seen_in_step",
           "every_state", "none")
-_CODE = {r: i for i, r in enumerate(_RULES)}
+_CODE = {r: i for i, r in enumerate(_DECIDED)}
 
 
 def _keys(split: pa.ChunkedArray | pa.Array, eid: pa.ChunkedArray | pa.Array) -> pa.Array:
@@ -192,12 +192,11 @@ def _holds(rule, before, e, h, has_h, t, k, st, parent, length, ea: EpisodeArray
     np.minimum.at(lo, parent, st)
     np.maximum.at(hi, parent, st)
     lo_q, hi_q = np.clip(lo, 0, H - 1), np.clip(hi, 0, H - 1)
-    # the first state of the named step (ALFRED's "before" it), 0 where the episode has none
+    # the first state of the named step (the states before the step lie below it), 0 where it has none
     at = np.searchsorted(ea.steps, e * H + hq)
     found = h_ok & (step_count(hq) > 0)
     k0 = np.where(found, ea.first[np.minimum(at, max(len(ea.first) - 1, 0))] - ea.start[e], 0) if len(
         ea.first) else np.zeros(n, np.int64)
-    sb = (e * T + tq) * S
     ss = (e * T + tq) * H + hq
     tests = {
         "seen": (t >= 0) & all_(seen_el) & (length == seen_n),
@@ -207,7 +206,7 @@ def _holds(rule, before, e, h, has_h, t, k, st, parent, length, ea: EpisodeArray
         "two_steps": (length > 0) & (lo != hi) & all_((st == lo[parent]) | (st == hi[parent]))
                      & (length == step_count(lo_q) + step_count(hi_q)),
         "seen_before_step": has_h & (t >= 0) & all_(seen_el & (k < k0[parent]))
-                            & (length == np.where(t >= 0, _count(ea.seen, sb, sb + k0), 0)),
+                            & (length == np.where(t >= 0, _count(ea.seen, base, base + k0), 0)),
         "seen_in_step": h_ok & (t >= 0) & all_(seen_el & (st == h[parent]))
                         & (length == np.where(t >= 0, _count(ea.seen_steps, ss, ss + 1), 0)),
         "every_state": length == ea.size[e] if len(ea.size) else np.zeros(n, bool),
