@@ -23,9 +23,7 @@ Two kinds of column:
 
 from __future__ import annotations
 
-import math
 import re
-from collections import Counter
 from collections.abc import Callable
 from functools import lru_cache
 from typing import Any
@@ -122,21 +120,75 @@ def _labels(df: pd.DataFrame, kind: str) -> np.ndarray:
     return np.where(answers == first, "first", "second").astype(object)
 
 
+class _Labels:
+    """Train labels as codes, each code's label, and its rank in string order (a tie's winner)."""
+
+    def __init__(self, labels: np.ndarray):
+        self.codes, self.values = pd.factorize(np.fromiter(labels, dtype=object, count=len(labels)),
+                                               use_na_sentinel=False)
+        by_text = sorted(range(len(self.values)), key=lambda i: str(self.values[i]))
+        self.rank = np.empty(len(self.values), np.int64)
+        self.rank[by_text] = np.arange(len(self.values))
+
+
+def _codes(values: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Codes of ``values`` (equal values, equal codes), the distinct values, and where a value is
+    None. NaN is missing (code -1); None is a value (the last code), which a caller may drop."""
+    codes, uniques = pd.factorize(np.fromiter(values, dtype=object, count=len(values)))  # a tuple: one item
+    none = np.fromiter((v is None for v in values), dtype=bool, count=len(values))
+    codes[none] = len(uniques)
+    return codes, uniques, none
+
+
+def _best(codes: np.ndarray, labels: _Labels, support: int) -> np.ndarray:
+    """Per code: the code of its majority label (ties: the label first in string order), or -1 for
+    a code with fewer than ``support`` rows; ``codes`` < 0 count for nothing."""
+    n_codes = int(codes.max()) + 1 if len(codes) else 0
+    ok = codes >= 0
+    c, lab = codes[ok], labels.codes[ok]
+    pairs, count = np.unique(c * len(labels.values) + lab, return_counts=True)
+    pc, pl = pairs // max(1, len(labels.values)), pairs % max(1, len(labels.values))
+    order = np.lexsort((labels.rank[pl], -count, pc))
+    first = order[np.r_[True, pc[order][1:] != pc[order][:-1]]] if len(order) else order
+    best = np.full(n_codes, -1, np.int64)
+    best[pc[first]] = pl[first]
+    best[np.bincount(c, minlength=n_codes) < support] = -1
+    return best
+
+
 def _majority(keys: list, labels: np.ndarray, support: int = 1) -> dict:
     """Key → its majority train label (ties: the label first in string order), for keys with at
     least ``support`` train rows; a missing key (None, NaN) has none."""
-    n: Counter = Counter(zip(keys, labels.tolist(), strict=True))
-    total: Counter = Counter()
-    for (k, _), c in n.items():
-        total[k] += c
-    best: dict = {}
-    for (k, a), c in n.items():
-        if total[k] < support or k is None or (isinstance(k, float) and math.isnan(k)):
-            continue
-        had = best.get(k)
-        if had is None or c > had[0] or (c == had[0] and str(a) < str(had[1])):
-            best[k] = (c, a)
-    return {k: a for k, (_, a) in best.items()}
+    lab = _Labels(labels)
+    codes, uniques, none = _codes(keys)
+    best = _best(np.where(none, -1, codes), lab, support)
+    return {uniques[c]: lab.values[b] for c, b in enumerate(best.tolist()) if b >= 0}
+
+
+def _predictions(keys: list, ev_keys: list, q_codes: np.ndarray, labels: _Labels, support: int,
+                 fallback: Any) -> tuple[np.ndarray, np.ndarray]:
+    """A rule's two baselines on the eval rows: the majority train label of each eval row's key
+    (else ``fallback``), and that of its (key, question) (else the first). ``q_codes``: the codes
+    of the train rows' questions, then the eval rows'. Train and eval keys are coded together."""
+    n = len(keys)
+    values = np.append(labels.values.astype(object), np.array([fallback], dtype=object))  # -1: fallback
+
+    def lookup(codes: np.ndarray, otherwise: np.ndarray) -> np.ndarray:
+        best = _best(codes[:n], labels, support)
+        ev = codes[n:]
+        got = np.full(len(ev), -1, np.int64)
+        known = (ev >= 0) & (ev < len(best))
+        got[known] = best[ev[known]]
+        return np.where(got >= 0, values[got], otherwise)
+
+    kc, _, none = _codes(keys + ev_keys)
+    pred = lookup(np.where(none, -1, kc), np.full(len(ev_keys), fallback, dtype=object))
+    # (key, question): None is a key there (a tuple holding it is no missing value)
+    width = int(q_codes.max()) + 1 if len(q_codes) else 1
+    pair = np.where((kc >= 0) & (q_codes >= 0), kc * width + q_codes, -1)
+    pair_codes = pd.factorize(pair)[0]
+    pair_codes[pair < 0] = -1
+    return pred, lookup(pair_codes, pred)
 
 
 def _hashable(keys: list) -> list:
@@ -151,32 +203,28 @@ def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: st
     answers = rows["answer"].to_numpy(dtype=object)
     first = np.array([c[0] if len(c) else "" for c in rows["choices"]], dtype=object)
     second = np.array([c[1] if len(c) > 1 else "" for c in rows["choices"]], dtype=object)
+    labels = _Labels(train_labels)
     fallback = prior if kind != "either_or" else _majority([0] * len(train), train_labels)[0]
     out: dict[str, dict[str, Any]] = {}
     sw = state_words or {}
     train_q, rows_q = train["question"].tolist(), rows["question"].tolist()  # read once, not per rule
-    # Each question's words once per call, outside the words cache: a question is seldom asked by
-    # another type, and a type's questions would fill the cache with what no later type reads.
+    q_codes, q_values, _ = _codes(train_q + rows_q)
     train_qw = rows_qw = None
     if kind != "either_or":
-        vocab: dict[str, str] = {}  # one string per word, not one per word of every question
-
-        def question_words(qs: list) -> list[frozenset[str]]:
-            return [frozenset(vocab.setdefault(w, w) for w in _word_set(str(q))) for q in qs]
-
-        train_qw, rows_qw = question_words(train_q), question_words(rows_q)
+        # Each distinct question's words once, outside the words cache: a question is seldom asked
+        # by another type, and a type's questions would fill the cache with what no later type reads.
+        of = [_word_set(str(q)) for q in q_values]
+        qw = [of[c] if 0 <= c < len(of) else _word_set(str(q))
+              for c, q in zip(q_codes.tolist(), train_q + rows_q, strict=True)]
+        train_qw, rows_qw = qw[: len(train_q)], qw[len(train_q) :]
     for column in METADATA_COLUMNS:
         fit_rules = _rules(column, train, kind, sw.get("train"), train_qw)
         ev_rules = _rules(column, rows, kind, sw.get("eval"), rows_qw)
         acc: dict[str, float] = {}
         support = MIN_SUPPORT if column in ALLOWED else 1
         for name, keys in fit_rules.items():
-            keys, ev_keys = _hashable(keys), _hashable(ev_rules[name])
-            alone = _majority(keys, train_labels, support)
-            pred = np.array([alone.get(k, fallback) for k in ev_keys], dtype=object)
-            with_q = _majority(list(zip(keys, train_q, strict=True)), train_labels, support)
-            pred_q = np.array([with_q.get((k, q), p) for k, q, p in zip(ev_keys, rows_q, pred, strict=True)],
-                              dtype=object)
+            pred, pred_q = _predictions(_hashable(keys), _hashable(ev_rules[name]), q_codes, labels, support,
+                                        fallback)
             for label, p in ((name, pred), (f"{name} + question", pred_q)):
                 if kind == "either_or":
                     p = np.where(p == "first", first, second)

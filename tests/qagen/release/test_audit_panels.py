@@ -133,3 +133,46 @@ def test_state_words_are_the_words_of_each_states_types_action_and_targets():
     assert get("e1", (1,)) == words("nan")  # a missing action, as pandas read it
     assert get("e1", (1, 2)) == words("nan PutObject")
     assert get("e1", (7,)) == get("e3", (0,)) == frozenset()
+
+
+def _counted(keys: list, labels: list, support: int) -> dict:
+    """The majority rule as a count per (key, label) states it: the reference the coded one must match."""
+    n: dict = {}
+    for k, a in zip(keys, labels, strict=True):
+        n[(k, a)] = n.get((k, a), 0) + 1
+    total: dict = {}
+    for (k, _), c in n.items():
+        total[k] = total.get(k, 0) + c
+    best: dict = {}
+    for (k, a), c in n.items():
+        if total[k] >= support and k is not None and not (isinstance(k, float) and k != k):
+            had = best.get(k)
+            if had is None or c > had[0] or (c == had[0] and str(a) < str(had[1])):
+                best[k] = (c, a)
+    return {k: a for k, (_, a) in best.items()}
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_coded_baselines_answer_as_the_counted_majority_of_each_key_and_question(seed):
+    from qagen.release.audit_metadata import _codes, _Labels, _predictions
+
+    rng = np.random.default_rng(seed)
+    pool = [None, 0, 1, 2, True, "a", "b", ("x", 1), ("x", None), (), 7.5]
+    questions = ["q1", "q2", "q3", None]
+
+    def draw(n):
+        return [pool[i] for i in rng.integers(0, len(pool), n)], [questions[i] for i in rng.integers(0, 4, n)]
+
+    keys, train_q = draw(300)
+    ev_keys, rows_q = draw(120)
+    labels = np.array(rng.choice(["yes", "no", "maybe"], size=300), dtype=object)
+    for support in (1, 3, 40):
+        q_codes = _codes(train_q + rows_q)[0]
+        pred, pred_q = _predictions(keys, ev_keys, q_codes, _Labels(labels), support, "prior")
+        alone = _counted(keys, labels.tolist(), support)
+        # a (key, question) pair is a key even where its key is None
+        with_q = _counted(list(zip(keys, train_q, strict=True)), labels.tolist(), support)
+        want = [alone.get(k, "prior") for k in ev_keys]
+        assert pred.tolist() == want
+        pairs = zip(ev_keys, rows_q, strict=True)
+        assert pred_q.tolist() == [with_q.get(kq, p) for kq, p in zip(pairs, want, strict=True)]
