@@ -308,7 +308,7 @@ def _audit_type(q: str, tr: pd.DataFrame, evals: dict[str, pd.DataFrame], panels
         }
     sub = subset[subset["qtype"] == q] if subset is not None else None
     if sub is not None and len(sub) and "memory" in fitted_panels:
-        extra = panels.score(q, kind(q), fitted_panels, sub, SUBSET_SPLIT, fitted["prior"])
+        extra = panels.score(q, kind(q), fitted_panels, sub, SUBSET_SPLIT, fitted["prior"], metadata=False)
         entry[SUBSET_SPLIT] = {"rows": len(sub), "memory": extra["memory"]}
         all_verdicts += verdicts(q, kind(q), entry["chance"], SUBSET_SPLIT, {}, extra, True)
     return entry

@@ -26,7 +26,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -134,10 +134,25 @@ class _Labels:
 def _codes(values: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Codes of ``values`` (equal values, equal codes), the distinct values, and where a value is
     None. NaN is missing (code -1); None is a value (the last code), which a caller may drop."""
-    codes, uniques = pd.factorize(np.fromiter(values, dtype=object, count=len(values)))  # a tuple: one item
+    codes, uniques = pd.factorize(_objects(values))
     none = np.fromiter((v is None for v in values), dtype=bool, count=len(values))
     codes[none] = len(uniques)
     return codes, uniques, none
+
+
+def _objects(values: list) -> np.ndarray:
+    return np.fromiter(values, dtype=object, count=len(values))  # a tuple stays one item
+
+
+def _codes_in(uniques: np.ndarray, values: list | np.ndarray) -> np.ndarray:
+    """Each value's code among ``uniques`` (as ``_codes`` gave them, None the code after them), -1
+    for a value not among them."""
+    vals = values if isinstance(values, np.ndarray) else _objects(values)
+    codes = pd.factorize(np.concatenate([uniques, vals]))[0][len(uniques):]
+    codes[codes >= len(uniques)] = -1
+    if vals.dtype == object:
+        codes[np.fromiter((v is None for v in vals), dtype=bool, count=len(vals))] = len(uniques)
+    return codes
 
 
 def _best(codes: np.ndarray, labels: _Labels, support: int) -> np.ndarray:
@@ -165,66 +180,101 @@ def _majority(keys: list, labels: np.ndarray, support: int = 1) -> dict:
     return {uniques[c]: lab.values[b] for c, b in enumerate(best.tolist()) if b >= 0}
 
 
-def _predictions(keys: list, ev_keys: list, q_codes: np.ndarray, labels: _Labels, support: int,
-                 fallback: Any) -> tuple[np.ndarray, np.ndarray]:
-    """A rule's two baselines on the eval rows: the majority train label of each eval row's key
-    (else ``fallback``), and that of its (key, question) (else the first). ``q_codes``: the codes
-    of the train rows' questions, then the eval rows'. Train and eval keys are coded together."""
-    n = len(keys)
-    values = np.append(labels.values.astype(object), np.array([fallback], dtype=object))  # -1: fallback
-
-    def lookup(codes: np.ndarray, otherwise: np.ndarray) -> np.ndarray:
-        best = _best(codes[:n], labels, support)
-        ev = codes[n:]
-        got = np.full(len(ev), -1, np.int64)
-        known = (ev >= 0) & (ev < len(best))
-        got[known] = best[ev[known]]
-        return np.where(got >= 0, values[got], otherwise)
-
-    kc, _, none = _codes(keys + ev_keys)
-    pred = lookup(np.where(none, -1, kc), np.full(len(ev_keys), fallback, dtype=object))
-    # (key, question): None is a key there (a tuple holding it is no missing value)
-    width = int(q_codes.max()) + 1 if len(q_codes) else 1
-    pair = np.where((kc >= 0) & (q_codes >= 0), kc * width + q_codes, -1)
-    pair_codes = pd.factorize(pair)[0]
-    pair_codes[pair < 0] = -1
-    return pred, lookup(pair_codes, pred)
-
-
 def _hashable(keys: list) -> list:
     return [tuple(k) if isinstance(k, list | np.ndarray) else k for k in keys]
 
 
-def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: str,
-                   state_words: dict[str, Callable] | None = None) -> dict[str, dict[str, Any]]:
-    """Per column: every rule's two baselines' accuracy on ``rows`` (fitted on ``train``, one
-    qtype), the best, and whether a model may read the column."""
+class _Rule(NamedTuple):
+    """A rule fitted on train: its distinct keys and each one's majority label code, and the same
+    of its (key, question) pairs (coded as key code × width + question code)."""
+
+    keys: np.ndarray
+    best: np.ndarray
+    pairs: np.ndarray
+    best_q: np.ndarray
+
+
+def _fit_rule(keys: list, fit: dict[str, Any], support: int) -> _Rule:
+    kc, uniques, none = _codes(keys)
+    best = _best(np.where(none, -1, kc), fit["labels"], support)
+    # (key, question): None is a key there (a tuple holding it is no missing value)
+    pair = np.where((kc >= 0) & (fit["q_codes"] >= 0), kc * fit["width"] + fit["q_codes"], -1)
+    pair_codes, pairs = pd.factorize(pair)
+    pair_codes[pair < 0] = -1
+    return _Rule(uniques, best, pairs, _best(pair_codes, fit["labels"], support))
+
+
+def _predict(rule: _Rule, ev_keys: list, q_codes: np.ndarray, width: int, values: np.ndarray, fallback: Any
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """A fitted rule's two baselines on eval rows: the majority train label of each row's key
+    (else ``fallback``), and that of its (key, question) (else the first). ``q_codes``: the rows'
+    questions' codes among the train's; ``values``: the labels by code, the fallback last."""
+
+    def lookup(best: np.ndarray, codes: np.ndarray, otherwise: np.ndarray) -> np.ndarray:
+        got = np.full(len(codes), -1, np.int64)
+        known = (codes >= 0) & (codes < len(best))
+        got[known] = best[codes[known]]
+        return np.where(got >= 0, values[got], otherwise)
+
+    kc = _codes_in(rule.keys, ev_keys)
+    pred = lookup(rule.best, np.where(kc == len(rule.keys), -1, kc), np.full(len(kc), fallback, dtype=object))
+    pair = np.where((kc >= 0) & (q_codes >= 0), kc * width + q_codes, -1)
+    pair_codes = _codes_in(rule.pairs, pair)
+    pair_codes[pair < 0] = -1
+    return pred, lookup(rule.best_q, pair_codes, pred)
+
+
+def metadata_fit(kind: str, train: pd.DataFrame, state_words: Callable | None = None) -> dict[str, Any]:
+    """What :func:`metadata_score` needs of one qtype's ``train`` rows: every column's rules fitted
+    (``state_words``: of the train split's states, for the either/or types' evidence rule)."""
     train_labels = _labels(train, kind)
-    answers = rows["answer"].to_numpy(dtype=object)
-    first = np.array([c[0] if len(c) else "" for c in rows["choices"]], dtype=object)
-    second = np.array([c[1] if len(c) > 1 else "" for c in rows["choices"]], dtype=object)
     labels = _Labels(train_labels)
-    fallback = prior if kind != "either_or" else _majority([0] * len(train), train_labels)[0]
-    out: dict[str, dict[str, Any]] = {}
-    sw = state_words or {}
-    train_q, rows_q = train["question"].tolist(), rows["question"].tolist()  # read once, not per rule
-    q_codes, q_values, _ = _codes(train_q + rows_q)
-    train_qw = rows_qw = None
+    train_q = train["question"].tolist()
+    q_codes, q_values, _ = _codes(train_q)
+    fit: dict[str, Any] = {
+        "kind": kind, "labels": labels, "q_values": q_values, "q_codes": q_codes, "width": len(q_values) + 1,
+        "fallback": _majority([0] * len(train), train_labels)[0] if kind == "either_or" else None,
+        "rules": {},
+    }
+    train_qw = None
     if kind != "either_or":
         # Each distinct question's words once, outside the words cache: a question is seldom asked
         # by another type, and a type's questions would fill the cache with what no later type reads.
-        of = [_word_set(str(q)) for q in q_values]
-        qw = [of[c] if 0 <= c < len(of) else _word_set(str(q))
-              for c, q in zip(q_codes.tolist(), train_q + rows_q, strict=True)]
-        train_qw, rows_qw = qw[: len(train_q)], qw[len(train_q) :]
+        fit["q_words"] = [_word_set(str(q)) for q in [*q_values, None]]
+        train_qw = [fit["q_words"][c] if c >= 0 else _word_set(str(q))
+                    for c, q in zip(q_codes.tolist(), train_q, strict=True)]
     for column in METADATA_COLUMNS:
-        fit_rules = _rules(column, train, kind, sw.get("train"), train_qw)
-        ev_rules = _rules(column, rows, kind, sw.get("eval"), rows_qw)
-        acc: dict[str, float] = {}
         support = MIN_SUPPORT if column in ALLOWED else 1
-        for name, keys in fit_rules.items():
-            pred, pred_q = _predictions(_hashable(keys), _hashable(ev_rules[name]), q_codes, labels, support,
-                                        fallback)
+        fit["rules"][column] = {name: _fit_rule(_hashable(keys), fit, support) for name, keys in
+                                _rules(column, train, kind, state_words, train_qw).items()}
+    return fit
+
+
+def metadata_score(fit: dict[str, Any], rows: pd.DataFrame, prior: str,
+                   state_words: Callable | None = None) -> dict[str, dict[str, Any]]:
+    """Per column: every fitted rule's two baselines' accuracy on ``rows`` (of the fit's qtype), the
+    best, and whether a model may read the column. ``state_words``: of the rows' split's states
+    (None: the evidence rule that reads them is not scored)."""
+    kind = fit["kind"]
+    answers = rows["answer"].to_numpy(dtype=object)
+    first = np.array([c[0] if len(c) else "" for c in rows["choices"]], dtype=object)
+    second = np.array([c[1] if len(c) > 1 else "" for c in rows["choices"]], dtype=object)
+    fallback = prior if kind != "either_or" else fit["fallback"]
+    values = np.append(fit["labels"].values.astype(object), np.array([fallback], dtype=object))
+    rows_q = rows["question"].tolist()
+    q_codes = _codes_in(fit["q_values"], rows_q)
+    rows_qw = None
+    if kind != "either_or":
+        rows_qw = [fit["q_words"][c] if c >= 0 else _word_set(str(q))
+                   for c, q in zip(q_codes.tolist(), rows_q, strict=True)]
+    out: dict[str, dict[str, Any]] = {}
+    for column in METADATA_COLUMNS:
+        ev_rules = _rules(column, rows, kind, state_words, rows_qw)
+        acc: dict[str, float] = {}
+        for name, rule in fit["rules"][column].items():
+            if name not in ev_rules:  # the evidence rule of states' words, without the eval's states
+                continue
+            pred, pred_q = _predict(rule, _hashable(ev_rules[name]), q_codes, fit["width"], values, fallback)
             for label, p in ((name, pred), (f"{name} + question", pred_q)):
                 if kind == "either_or":
                     p = np.where(p == "first", first, second)
@@ -234,6 +284,16 @@ def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: st
         best = max(acc, key=lambda b: (acc[b], b))
         out[column] = {"allowed": column in ALLOWED, "accuracy": acc, "best": acc[best], "best_rule": best}
     return out
+
+
+def metadata_panel(kind: str, train: pd.DataFrame, rows: pd.DataFrame, prior: str,
+                   state_words: dict[str, Callable] | None = None) -> dict[str, dict[str, Any]]:
+    """:func:`metadata_score` of ``rows`` by :func:`metadata_fit` of ``train`` (``state_words``: per
+    side, ``train`` and ``eval``, the states' words; the evidence rule that reads them needs both)."""
+    sw = state_words or {}
+    both = sw.get("train") is not None and sw.get("eval") is not None
+    return metadata_score(metadata_fit(kind, train, sw.get("train") if both else None), rows, prior,
+                          sw.get("eval") if both else None)
 
 
 def state_words_of(states: pa.Table) -> Callable[[str, tuple[int, ...]], frozenset[str]]:

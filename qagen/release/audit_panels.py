@@ -35,7 +35,14 @@ from .audit_memory import (
     fit_memory,
     score_memory,
 )
-from .audit_metadata import ALLOWED, METADATA_COLUMNS, READ_COLUMNS, metadata_panel, state_words_of
+from .audit_metadata import (
+    ALLOWED,
+    METADATA_COLUMNS,
+    READ_COLUMNS,
+    metadata_fit,
+    metadata_score,
+    state_words_of,
+)
 from .stats import ReleaseError, annotation_paths, shard_paths
 
 TARGETS = {"yes_no": 0.55, "either_or": 0.60}
@@ -93,18 +100,24 @@ class Panels:
         return self._states[split]
 
     def fit(self, qtype: str, kind: str, train: pd.DataFrame) -> dict[str, Any]:
-        fitted: dict[str, Any] = {"train": train}
+        """The panels fitted on a qtype's train rows, once for every split they score."""
+        fitted: dict[str, Any] = {"metadata": metadata_fit(kind, train, self._words_of(kind, train,
+                                                                                        self.train_split))}
         if self.memory is not None and asks_objects(qtype):
             fitted["memory"] = fit_memory(kind, train, self.memory, self.words)
         return fitted
 
-    def score(self, qtype: str, kind: str, fitted: dict, rows: pd.DataFrame, split: str, prior: str):
-        sw = None
-        if kind == "either_or" and "evidence_states" in rows:
-            sw = {"train": self.state_words(self.train_split), "eval": self.state_words(split)}
-            if sw["train"] is None or sw["eval"] is None:
-                sw = None
-        out: dict[str, Any] = {"metadata": metadata_panel(kind, fitted["train"], rows, prior, sw)}
+    def _words_of(self, kind: str, rows: pd.DataFrame, split: str):
+        """The split's states' words, where an either/or type's evidence rule reads them."""
+        return self.state_words(split) if kind == "either_or" and "evidence_states" in rows else None
+
+    def score(self, qtype: str, kind: str, fitted: dict, rows: pd.DataFrame, split: str, prior: str,
+              metadata: bool = True) -> dict[str, Any]:
+        """The panels on ``rows`` of ``split`` (``metadata`` False: the memory panel alone)."""
+        out: dict[str, Any] = {}
+        if metadata:
+            sw = self._words_of(kind, rows, split)
+            out["metadata"] = metadata_score(fitted["metadata"], rows, prior, sw)
         if "memory" in fitted:
             out["memory"] = score_memory(qtype, fitted["memory"], rows)
         return out

@@ -154,21 +154,24 @@ def _counted(keys: list, labels: list, support: int) -> dict:
 
 @pytest.mark.parametrize("seed", range(6))
 def test_coded_baselines_answer_as_the_counted_majority_of_each_key_and_question(seed):
-    from qagen.release.audit_metadata import _codes, _Labels, _predictions
+    from qagen.release.audit_metadata import _codes, _codes_in, _fit_rule, _Labels, _predict
 
     rng = np.random.default_rng(seed)
-    pool = [None, 0, 1, 2, True, "a", "b", ("x", 1), ("x", None), (), 7.5]
-    questions = ["q1", "q2", "q3", None]
+    pool = [None, 0, 1, 2, True, "a", "b", ("x", 1), ("x", None), (), 7.5, "z"]
+    questions = ["q1", "q2", "q3", None, "q4"]
 
-    def draw(n):
-        return [pool[i] for i in rng.integers(0, len(pool), n)], [questions[i] for i in rng.integers(0, 4, n)]
+    def draw(n, m):  # the eval rows have a key (z) and a question (q4) train never had
+        return [pool[i] for i in rng.integers(0, m + 7, n)], [questions[i] for i in rng.integers(0, m, n)]
 
-    keys, train_q = draw(300)
-    ev_keys, rows_q = draw(120)
+    keys, train_q = draw(300, 4)
+    ev_keys, rows_q = draw(120, 5)
     labels = np.array(rng.choice(["yes", "no", "maybe"], size=300), dtype=object)
+    q_codes, q_values, _ = _codes(train_q)
+    fit = {"labels": _Labels(labels), "q_codes": q_codes, "width": len(q_values) + 1}
+    values = np.append(fit["labels"].values, np.array(["prior"], dtype=object))
     for support in (1, 3, 40):
-        q_codes = _codes(train_q + rows_q)[0]
-        pred, pred_q = _predictions(keys, ev_keys, q_codes, _Labels(labels), support, "prior")
+        rule = _fit_rule(keys, fit, support)
+        pred, pred_q = _predict(rule, ev_keys, _codes_in(q_values, rows_q), fit["width"], values, "prior")
         alone = _counted(keys, labels.tolist(), support)
         # a (key, question) pair is a key even where its key is None
         with_q = _counted(list(zip(keys, train_q, strict=True)), labels.tolist(), support)
