@@ -37,6 +37,7 @@ import pyarrow.parquet as pq
 
 from qagen.plumbing.text import words_of_type
 
+from .audit_metadata import majority
 from .stats import ReleaseError
 
 MEMORY_BASELINES = ("room_share", "scene_share", "scene_type_majority", "memory_logreg")
@@ -184,12 +185,10 @@ def fit_memory(kind: str, train: pd.DataFrame, memory: Memory, words: TypeWords)
     """What the memory baselines learn from one qtype's train question rows (with ``room``)."""
     fitted: dict[str, Any] = {"kind": kind, "memory": memory, "words": words,
                               "prior": _mode(train["answer"])}
-    named = [words.named(q) for q in train["question"]]
-    key = [(s, n) for s, n in zip(train["scene"], named, strict=True)]
-    fitted["scene_type"] = (
-        pd.DataFrame({"k": key, "a": train["answer"].to_numpy(dtype=object)})
-        .groupby("k", sort=False)["a"].agg(_mode).to_dict()
-    )
+    named = [words.named(q) for q in train["question"].tolist()]
+    key = list(zip(train["scene"].tolist(), named, strict=True))
+    answers = train["answer"].to_numpy(dtype=object)
+    fitted["scene_type"] = majority(key, answers)
     # Per share bin, the majority train answer (counts, and yes/no types whose answer is not
     # whether the type was seen).
     fitted["bins"] = {}
@@ -197,8 +196,7 @@ def fit_memory(kind: str, train: pd.DataFrame, memory: Memory, words: TypeWords)
         if how == "scene_type_majority":
             continue
         sh = _shares(memory, how, train, [n[0] if n else None for n in named])
-        b = pd.DataFrame({"b": [_bin(x) for x in sh], "a": train["answer"].to_numpy(dtype=object)})
-        fitted["bins"][how] = b.groupby("b")["a"].agg(_mode).to_dict()
+        fitted["bins"][how] = majority([_bin(x) for x in sh], answers)
     if kind == "other":  # answers per question text, and the type each answer names
         fitted["answers"] = train.groupby("question")["answer"].agg(lambda a: sorted(set(a))).to_dict()
         fitted["all_answers"] = sorted(set(train["answer"]))

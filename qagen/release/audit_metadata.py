@@ -86,7 +86,7 @@ def _rules(column: str, df: pd.DataFrame, kind: str, state_words: Callable | Non
     ``question_words``: the words of each row's question (needed unless either/or)."""
     if column in ("question_index", "type_rows_in_episode"):
         k = [int(str(q).rsplit("/", 1)[-1]) if str(q).rsplit("/", 1)[-1].isdigit() else -1
-             for q in df["question_id"]]
+             for q in df["question_id"].tolist()]
         if column == "question_index":
             return {"k": k}
         n = df.groupby(["episode_id", "qtype"])["qtype"].transform("size").tolist()
@@ -171,7 +171,7 @@ def _best(codes: np.ndarray, labels: _Labels, support: int) -> np.ndarray:
     return best
 
 
-def _majority(keys: list, labels: np.ndarray, support: int = 1) -> dict:
+def majority(keys: list, labels: np.ndarray, support: int = 1) -> dict:
     """Key → its majority train label (ties: the label first in string order), for keys with at
     least ``support`` train rows; a missing key (None, NaN) has none."""
     lab = _Labels(labels)
@@ -233,7 +233,7 @@ def metadata_fit(kind: str, train: pd.DataFrame, state_words: Callable | None = 
     q_codes, q_values, _ = _codes(train_q)
     fit: dict[str, Any] = {
         "kind": kind, "labels": labels, "q_values": q_values, "q_codes": q_codes, "width": len(q_values) + 1,
-        "fallback": _majority([0] * len(train), train_labels)[0] if kind == "either_or" else None,
+        "fallback": majority([0] * len(train), train_labels)[0] if kind == "either_or" else None,
         "rules": {},
     }
     train_qw = None

@@ -105,14 +105,14 @@ def test_on_v6_the_panels_find_the_known_leaks_and_the_rebuilt_subset_has_none()
 
 
 def test_a_majority_is_the_most_frequent_label_ties_to_the_first_in_string_order():
-    from qagen.release.audit_metadata import _majority, words
+    from qagen.release.audit_metadata import majority, words
 
     keys = ["a", "a", "a", "b", "b", "c", None, None, ("x", 1), ("x", 1)]
     labels = np.array(["no", "yes", "no", "yes", "no", "yes", "yes", "yes", "second", "first"], dtype=object)
-    assert _majority(keys, labels) == {"a": "no", "b": "no", "c": "yes", ("x", 1): "first"}
+    assert majority(keys, labels) == {"a": "no", "b": "no", "c": "yes", ("x", 1): "first"}
     # a key with fewer train rows than the support answers nothing (the caller's fallback)
-    assert _majority(keys, labels, support=3) == {"a": "no"}
-    assert _majority([float("nan"), 1.0], np.array(["yes", "no"], dtype=object)) == {1.0: "no"}
+    assert majority(keys, labels, support=3) == {"a": "no"}
+    assert majority([float("nan"), 1.0], np.array(["yes", "no"], dtype=object)) == {1.0: "no"}
     assert words("BathtubBasin in the sink_basin") == frozenset({"bathtub", "basin", "sink"})
 
 
