@@ -195,6 +195,7 @@ class _Rule(NamedTuple):
 
 
 def _fit_rule(keys: list, fit: dict[str, Any], support: int) -> _Rule:
+    """One rule's keys (a key per train row) fitted: ``fit`` holds the train labels and questions."""
     kc, uniques, none = _codes(keys)
     best = _best(np.where(none, -1, kc), fit["labels"], support)
     # (key, question): None is a key there (a tuple holding it is no missing value)
