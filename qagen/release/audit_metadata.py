@@ -80,6 +80,10 @@ def _match(col_words: list[frozenset[str]], df: pd.DataFrame, kind: str,
     return [min(len(w & q), 3) for w, q in zip(col_words, question_words, strict=True)]
 
 
+def _hashable(keys: list) -> list:
+    return [tuple(k) if isinstance(k, list | np.ndarray) else k for k in keys]
+
+
 def _rules(column: str, df: pd.DataFrame, kind: str, state_words: Callable | None,
            question_words: list[frozenset[str]] | None = None) -> dict[str, list]:
     """Rule name → key per row of ``df`` for one column (no rule: the release lacks the column);
@@ -95,9 +99,11 @@ def _rules(column: str, df: pd.DataFrame, kind: str, state_words: Callable | Non
     if column not in df:
         return {}
     values = df[column].tolist()
-    if column in ("objects", "evidence_states"):
+    listed = column in ("objects", "evidence_states")
+    if listed:
         values = [tuple(v) if v is not None else () for v in values]
-    rules: dict[str, list] = {"value": values}
+    # a key must be hashable (the other rules' keys are numbers, booleans and tuples)
+    rules: dict[str, list] = {"value": values if listed else _hashable(values)}
     if column in ("high_idx", "annotation_idx"):
         rules[">= 0"] = [v >= 0 for v in values]
     if column == "evidence_states":
@@ -180,10 +186,6 @@ def majority(keys: list, labels: np.ndarray, support: int = 1) -> dict:
     return {uniques[c]: lab.values[b] for c, b in enumerate(best.tolist()) if b >= 0}
 
 
-def _hashable(keys: list) -> list:
-    return [tuple(k) if isinstance(k, list | np.ndarray) else k for k in keys]
-
-
 class _Rule(NamedTuple):
     """A rule fitted on train: its distinct keys and each one's majority label code, and the same
     of its (key, question) pairs (coded as key code × width + question code)."""
@@ -246,7 +248,7 @@ def metadata_fit(kind: str, train: pd.DataFrame, state_words: Callable | None = 
                     for c, q in zip(q_codes.tolist(), train_q, strict=True)]
     for column in METADATA_COLUMNS:
         support = MIN_SUPPORT if column in ALLOWED else 1
-        fit["rules"][column] = {name: _fit_rule(_hashable(keys), fit, support) for name, keys in
+        fit["rules"][column] = {name: _fit_rule(keys, fit, support) for name, keys in
                                 _rules(column, train, kind, state_words, train_qw).items()}
     return fit
 
@@ -275,7 +277,7 @@ def metadata_score(fit: dict[str, Any], rows: pd.DataFrame, prior: str,
         for name, rule in fit["rules"][column].items():
             if name not in ev_rules:  # the evidence rule of states' words, without the eval's states
                 continue
-            pred, pred_q = _predict(rule, _hashable(ev_rules[name]), q_codes, fit["width"], values, fallback)
+            pred, pred_q = _predict(rule, ev_rules[name], q_codes, fit["width"], values, fallback)
             for label, p in ((name, pred), (f"{name} + question", pred_q)):
                 if kind == "either_or":
                     p = np.where(p == "first", first, second)
