@@ -49,6 +49,7 @@ from .audit_context import (
     fit_context,
     score_context,
 )
+from .audit_metadata import majority
 from .audit_panels import SUBSET_SPLIT, Panels, panels_markdown, verdicts
 from .audit_panels import target as panel_target
 from .audit_rows import AuditError, frame_of, load_rows, questions_of, read_rows
@@ -80,13 +81,6 @@ def _mode(values: pd.Series) -> str:
     """Most frequent value; ties go to the smallest string so the result is deterministic."""
     vc = values.value_counts()
     return str(min(vc.index[vc == vc.max()]))
-
-
-def _question_majority(train: pd.DataFrame) -> dict[str, str]:
-    pairs = train.groupby(["question", "answer"], sort=False).size().reset_index(name="n")
-    pairs = pairs.sort_values(["question", "n", "answer"], ascending=[True, False, True], kind="stable")
-    best = pairs.drop_duplicates("question", keep="first")
-    return dict(zip(best["question"], best["answer"], strict=True))
 
 
 def _first(choices: pd.Series) -> np.ndarray:
@@ -123,14 +117,13 @@ class _BowModel:
 def _fit(qtype: str, train: pd.DataFrame) -> dict[str, Any]:
     """Everything the baselines learn from the train rows of one qtype."""
     k = kind(qtype)
-    fitted: dict[str, Any] = {"prior": _mode(train["answer"]), "majority": _question_majority(train)}
+    questions, answers = train["question"].tolist(), train["answer"].to_numpy(dtype=object)
+    fitted: dict[str, Any] = {"prior": _mode(train["answer"]), "majority": majority(questions, answers)}
     if k in ("yes_no", "count"):
-        fitted["bow"] = _BowModel(train["question"].tolist(), train["answer"].to_numpy(dtype=object))
+        fitted["bow"] = _BowModel(questions, answers)
     elif k == "either_or":
-        is_first = np.where(
-            train["answer"].to_numpy(dtype=object) == _first(train["choices"]), "first", "second"
-        )
-        fitted["bow"] = _BowModel(train["question"].tolist(), is_first.astype(object))
+        is_first = np.where(answers == _first(train["choices"]), "first", "second")
+        fitted["bow"] = _BowModel(questions, is_first.astype(object))
         fitted["answer_counts"] = train["answer"].value_counts().to_dict()
     fitted["context"] = fit_context(k, train, fitted["prior"], fitted["majority"], _BowModel, _first, _second)
     return fitted

@@ -35,6 +35,8 @@ import pandas as pd
 
 from qagen.plumbing.rooms import room_type
 
+from .audit_metadata import majority
+
 CONTEXT_BASELINES = ("room_majority", "scene_majority", "room_bow_logreg", "room_option_prior")
 ROOM_BASELINES = ("room_majority", "room_bow_logreg", "room_option_prior")
 CONTEXT_TITLES = {
@@ -63,10 +65,8 @@ def with_rooms(df: pd.DataFrame, named: dict[str, int] | None = None) -> pd.Data
 
 def _majority(train: pd.DataFrame, keys: list[str]) -> dict[tuple, str]:
     """Most frequent answer per key tuple; ties go to the smallest answer string."""
-    n = train.groupby([*keys, "answer"], sort=False).size().reset_index(name="n")
-    n = n.sort_values([*keys, "n", "answer"], ascending=[True] * len(keys) + [False, True], kind="stable")
-    best = n.drop_duplicates(keys, keep="first")
-    return dict(zip(zip(*(best[k] for k in keys), strict=True), best["answer"], strict=True))
+    rows = list(zip(*(train[k].tolist() for k in keys), strict=True))
+    return majority(rows, train["answer"].to_numpy(dtype=object))
 
 
 def _lookup(table: dict[tuple, str], rows: pd.DataFrame, keys: list[str], fallback: np.ndarray) -> np.ndarray:

@@ -196,12 +196,23 @@ class _Rule(NamedTuple):
     best_q: np.ndarray
 
 
+def _pairs(key_codes: np.ndarray, q_codes: np.ndarray, width: int) -> np.ndarray:
+    """Each row's (key, question) as one integer, -1 where either is missing. None is a key there
+    (a tuple holding it is no missing value)."""
+    return np.where((key_codes >= 0) & (q_codes >= 0), key_codes * width + q_codes, -1)
+
+
+def _question_words(fit: dict[str, Any], q_codes: np.ndarray, questions: list) -> list[frozenset[str]]:
+    """Each question's words, a distinct question's taken once (``fit``'s)."""
+    return [fit["q_words"][c] if c >= 0 else _word_set(str(q))
+            for c, q in zip(q_codes.tolist(), questions, strict=True)]
+
+
 def _fit_rule(keys: list, fit: dict[str, Any], support: int) -> _Rule:
     """One rule's keys (a key per train row) fitted: ``fit`` holds the train labels and questions."""
     kc, uniques, none = _codes(keys)
     best = _best(np.where(none, -1, kc), fit["labels"], support)
-    # (key, question): None is a key there (a tuple holding it is no missing value)
-    pair = np.where((kc >= 0) & (fit["q_codes"] >= 0), kc * fit["width"] + fit["q_codes"], -1)
+    pair = _pairs(kc, fit["q_codes"], fit["width"])
     pair_codes, pairs = pd.factorize(pair)
     pair_codes[pair < 0] = -1
     return _Rule(uniques, best, pairs, _best(pair_codes, fit["labels"], support))
@@ -221,7 +232,7 @@ def _predict(rule: _Rule, ev_keys: list, q_codes: np.ndarray, width: int, values
 
     kc = _codes_in(rule.keys, ev_keys)
     pred = lookup(rule.best, np.where(kc == len(rule.keys), -1, kc), np.full(len(kc), fallback, dtype=object))
-    pair = np.where((kc >= 0) & (q_codes >= 0), kc * width + q_codes, -1)
+    pair = _pairs(kc, q_codes, width)
     pair_codes = _codes_in(rule.pairs, pair)
     pair_codes[pair < 0] = -1
     return pred, lookup(rule.best_q, pair_codes, pred)
@@ -244,8 +255,7 @@ def metadata_fit(kind: str, train: pd.DataFrame, state_words: Callable | None = 
         # Each distinct question's words once, outside the words cache: a question is seldom asked
         # by another type, and a type's questions would fill the cache with what no later type reads.
         fit["q_words"] = [_word_set(str(q)) for q in [*q_values, None]]
-        train_qw = [fit["q_words"][c] if c >= 0 else _word_set(str(q))
-                    for c, q in zip(q_codes.tolist(), train_q, strict=True)]
+        train_qw = _question_words(fit, q_codes, train_q)
     for column in METADATA_COLUMNS:
         support = MIN_SUPPORT if column in ALLOWED else 1
         fit["rules"][column] = {name: _fit_rule(keys, fit, support) for name, keys in
@@ -268,8 +278,7 @@ def metadata_score(fit: dict[str, Any], rows: pd.DataFrame, prior: str,
     q_codes = _codes_in(fit["q_values"], rows_q)
     rows_qw = None
     if kind != "either_or":
-        rows_qw = [fit["q_words"][c] if c >= 0 else _word_set(str(q))
-                   for c, q in zip(q_codes.tolist(), rows_q, strict=True)]
+        rows_qw = _question_words(fit, q_codes, rows_q)
     out: dict[str, dict[str, Any]] = {}
     for column in METADATA_COLUMNS:
         ev_rules = _rules(column, rows, kind, state_words, rows_qw)
