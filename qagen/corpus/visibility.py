@@ -205,28 +205,40 @@ def episode_states_of(t: pa.Table, path: str | Path) -> dict[str, EpisodeStates]
     t = t.select(STATE_COLUMNS)
     if not t.num_rows:
         return {}
-    t = t.take(pc.sort_indices(t, [("episode_id", "ascending"), ("state_idx", "ascending")]))
-    eids = t.column("episode_id").to_pylist()
-    sidx = t.column("state_idx").to_numpy()
-    hidx = t.column("high_idx").to_pylist()
+    order = pc.sort_indices(t, [("episode_id", "ascending"), ("state_idx", "ascending")])
+    if not np.array_equal(order.to_numpy(), np.arange(t.num_rows)):  # a replay writes them in order
+        t = t.take(order)
+    eid = pc.dictionary_encode(t.column("episode_id")).combine_chunks()  # sorted: equal ids adjacent
+    codes = eid.indices.to_numpy()
+    starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
+    sizes = np.diff(np.r_[starts, len(codes)])
+    first = np.repeat(starts, sizes)  # each state's episode's first row
+    bad = np.flatnonzero(t.column("state_idx").to_numpy() != np.arange(len(codes)) - first)
+    names = [eid.dictionary[c].as_py() for c in codes[starts].tolist()]
+    if len(bad):
+        e = int(np.searchsorted(starts, bad[0], side="right")) - 1
+        raise ValueError(f"{path}: episode {names[e]}: state_idx is not 0..{sizes[e] - 1}")
+    # Each type's states of each episode: the visible types' (episode, type) groups, the types in
+    # name order, the states in order within a group (one stable sort, no loop over the ~10^6 pairs).
     lists = t.column("visible_types").combine_chunks()
-    parents = pc.list_parent_indices(lists).to_numpy()
-    types = lists.flatten().to_pylist()
-    out: dict[str, EpisodeStates] = {}
-    start = 0
-    bounds = [i for i in range(1, len(eids)) if eids[i] != eids[i - 1]] + [len(eids)]
-    cuts = np.searchsorted(parents, bounds)  # each episode's slice of the flattened types
-    lo = 0
-    for end, hi in zip(bounds, cuts.tolist(), strict=True):
-        eid = eids[start]
-        if not np.array_equal(sidx[start:end], np.arange(end - start)):
-            raise ValueError(f"{path}: episode {eid}: state_idx is not 0..{end - start - 1}")
-        seen: dict[str, list[int]] = {}
-        for row, ty in zip(parents[lo:hi].tolist(), types[lo:hi], strict=True):
-            seen.setdefault(ty, []).append(row - start)
-        out[eid] = EpisodeStates(tuple(hidx[start:end]), {ty: tuple(v) for ty, v in sorted(seen.items())})
-        start, lo = end, hi
-    return out
+    rows = pc.list_parent_indices(lists).to_numpy()
+    types = pc.dictionary_encode(lists.flatten())
+    t_names = types.dictionary.to_pylist()
+    rank = np.empty(len(t_names), np.int64)
+    rank[sorted(range(len(t_names)), key=t_names.__getitem__)] = np.arange(len(t_names))
+    ep = np.repeat(np.arange(len(starts)), sizes)[rows]
+    key = ep * max(1, len(t_names)) + rank[types.indices.to_numpy()]
+    order = np.argsort(key, kind="stable")
+    key, local = key[order], (rows - first[rows])[order].tolist()
+    cuts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]).tolist() + [len(key)]
+    by_ep: list[dict[str, tuple[int, ...]]] = [{} for _ in starts]
+    group_ep, group_type = np.divmod(key[cuts[:-1]], max(1, len(t_names)))
+    by_rank = sorted(t_names)
+    for e, r, a, b in zip(group_ep.tolist(), group_type.tolist(), cuts[:-1], cuts[1:], strict=True):
+        by_ep[e][by_rank[r]] = tuple(local[a:b])
+    hidx = t.column("high_idx").to_pylist()
+    return {name: EpisodeStates(tuple(hidx[a:a + n]), seen)
+            for name, a, n, seen in zip(names, starts.tolist(), sizes.tolist(), by_ep, strict=True)}
 
 
 def replay_backends(replay: str | Path, split: str) -> list[str]:

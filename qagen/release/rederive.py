@@ -16,7 +16,7 @@ are in.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from contextvars import ContextVar
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -26,7 +26,7 @@ import pyarrow.compute as pc
 
 from qagen.corpus.load import SplitEpisodes, SplitTables
 from qagen.corpus.priors import Priors
-from qagen.corpus.qtypes import TABLE, register
+from qagen.corpus.qtypes import TABLE, register, registered
 from qagen.corpus.questions import CheckContext, type_phrase
 from qagen.corpus.questions.actions import names_step
 from qagen.corpus.questions.base import EvidenceContext, qa_of_row
@@ -111,9 +111,10 @@ def _loaded(key: tuple, load: Callable[[], Any]) -> Any:
     return cache[key]
 
 
-def check_row(r: dict[str, Any], c: CheckContext) -> str | None:
-    """What is wrong with one row's answer, or None."""
-    qt = TABLE.get(r["qtype"])
+def check_row(r: dict[str, Any], c: CheckContext, known: Collection[str] | None = None) -> str | None:
+    """What is wrong with one row's answer, or None. ``known``: the names of the types its release
+    folder knows (None: every type known here)."""
+    qt = TABLE.get(r["qtype"]) if known is None or r["qtype"] in known else None
     return qt.check(r, c) if qt is not None else f"unknown qtype {r['qtype']}"
 
 
@@ -186,21 +187,34 @@ def scan_chunk(item: tuple[str, int, int]) -> tuple[list[str], list[dict[str, st
 
 
 def check_chunk(item: tuple[str, int, int]) -> dict[str, Any]:
-    """The problems of the rows asked of a chunk's episodes, each with the row's position among
-    the split's rows (``problems``), the episodes they ask of (``asked``), how many rows there
-    were (``rows``), the chunk's usable episodes (``usable``, ids) and excluded ones
-    (``excluded``), and the rows whose checks read the split's sentences (``later``: position,
-    row, room type, :class:`LaterFacts`, the evidence's problem or None) with the chunk's
-    sentences (``sentences``, :func:`split_sentences` of its episodes; None where no row needs them)."""
+    """A chunk's episodes loaded once, and the rows each plan (:func:`plan_rederive`: a release
+    folder) asks of them checked: per plan, None where it has no row of the split, else its
+    problems, each with the row's position among the split's rows (``problems``), the episodes
+    they ask of (``asked``), how many rows there were (``rows``) and the rows whose checks read the
+    split's sentences (``later``: position, row, room type, :class:`LaterFacts`, the evidence's
+    problem or None); with the chunk's usable episodes (``usable``, ids), excluded ones
+    (``excluded``) and its sentences (``sentences``, :func:`split_sentences` of its episodes;
+    None where no plan's row needs them)."""
     from qagen.corpus.extended.detail import details_of
 
     split, lo, hi = item
-    w, sp = _work, _work["splits"][split]
-    chunk = w["tables"][split].chunk(lo, hi)
+    chunk = _work["tables"][split].chunk(lo, hi)
     se = chunk.load()
     usable = {u.episode.episode_id: u for u in se.usable}
-    details = details_of(chunk.states, chunk.scenes, chunk.replay) if sp["details"] else None
+    plans = [(w, w["splits"].get(split)) for w in _work["plans"]]
+    details = (details_of(chunk.states, chunk.scenes, chunk.replay)
+               if any(sp is not None and sp["details"] for _, sp in plans) else None)
     ids = chunk.episodes.column("episode_id").combine_chunks()
+    out = [None if sp is None else _check_rows(w, sp, ids, se, usable, details if sp["details"] else None)
+           for w, sp in plans]
+    later = any(d is not None and d["later"] for d in out)
+    return {"plans": out, "usable": list(usable), "excluded": se.excluded,
+            "sentences": _sentences(se) if later else None}
+
+
+def _check_rows(w: dict[str, Any], sp: dict[str, Any], ids: pa.Array, se: SplitEpisodes,
+                usable: dict, details: dict | None) -> dict[str, Any]:
+    """One plan's rows of a chunk's episodes checked (:func:`check_chunk`)."""
     at = pc.indices_nonzero(pc.is_in(sp["episode_id"], value_set=ids))  # positions among the split's rows
     rows = w["table"].take(sp["rows"].take(at)).to_pylist()
     problems, later, with_rows, priors, pending = [], [], set(), w["priors"], _SentencesLater()
@@ -217,7 +231,7 @@ def check_chunk(item: tuple[str, int, int]) -> dict[str, Any]:
         c = CheckContext(u.facts, u.visibility, priors.room(room), pending,
                          details.get(r["episode_id"]) if details is not None else None)
         try:
-            why = check_row(r, c)
+            why = check_row(r, c, w["qtypes"])
         except _Later:
             f = u.facts
             if f.episode_id not in facts_later:  # one per episode (``sentences`` is made anew each call)
@@ -229,15 +243,15 @@ def check_chunk(item: tuple[str, int, int]) -> dict[str, Any]:
             why = check_evidence(r, u.facts, se.states[r["episode_id"]])
         if why:
             problems.append((pos, f"{r['question_id']}: {why}"))
-    return {"problems": problems, "asked": with_rows, "rows": len(rows), "usable": list(usable),
-            "excluded": se.excluded, "later": later, "sentences": _sentences(se) if later else None}
+    return {"problems": problems, "asked": with_rows, "rows": len(rows), "later": later}
 
 
-def _checked_later(later: list, sentences: dict) -> list[tuple[int, str]]:
+def _checked_later(later: list, sentences: dict,
+                   known: Collection[str] | None = None) -> list[tuple[int, str]]:
     """The problems of the rows a chunk deferred, checked with the split's ``sentences``."""
     out = []
     for pos, r, room, facts, ev in later:
-        why = check_row(r, CheckContext(facts, None, None, sentences.get(room, {}))) or ev
+        why = check_row(r, CheckContext(facts, None, None, sentences.get(room, {})), known) or ev
         if why:
             out.append((pos, f"{r['question_id']}: {why}"))
     return out
@@ -285,6 +299,16 @@ def _map(fn, items, work, executor, workers):
         _init({})  # an in-process run leaves nothing behind
 
 
+class Plan(NamedTuple):
+    """One release folder's re-derivation, ready to run with others (:func:`run_rederive`)."""
+
+    report: Any
+    replay: Path
+    manifest: dict
+    work: dict[str, Any]  # what the workers read of it (check_chunk)
+    qtypes: tuple  # the folder's known types (QType records)
+
+
 def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
              replay: str | Path | None = None, priors: Priors | None = None, workers: int | None = None,
              executor: str = "local") -> None:
@@ -294,12 +318,21 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
     ingest again first; None: the replay folder's episodes as they are. The episodes are loaded
     and their rows checked a chunk at a time on the executor's ``workers`` (no process holds a
     split as Python objects); the report is the same for any number of them and any chunking."""
+    with shared_loads():
+        run_rederive([plan_rederive(table, manifest, report, alfred=alfred, replay=replay, priors=priors)],
+                     workers, executor)
+
+
+def plan_rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
+                  replay: str | Path | None = None, priors: Priors | None = None) -> Plan | None:
+    """:func:`rederive`'s checks of ``table`` made ready (the splits read, the sources ingested
+    again), or None (and why, in ``report``) where they cannot run."""
     if replay is None:
         report.add("re-deriving answers needs --replay (the replay folder the release was built from)")
-        return
+        return None
     if priors is None:
         report.add("re-deriving answers needs the release's priors")
-        return
+        return None
     replay = Path(replay)
     splits = sorted(set(table.column("split").to_pylist()) - {OOD_SPLIT})
     if alfred is not None:
@@ -310,31 +343,54 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
             if k in sums and sums[k] != v:
                 report.add(f"{src.name} input {k} differs from the one the release was built from")
     with_evidence = "evidence_states" in table.column_names
-    excluded = {(e["split"], e["task_path"]) for e in manifest["excluded"]}
-    loaded = {s: _split(replay, s) for s in splits}
     work: dict[str, Any] = {"table": table.select(COLUMNS + (["evidence_states"] if with_evidence else [])),
                             "priors": priors, "with_evidence": with_evidence, "splits": {},
-                            "tables": {s: sp["tables"] for s, sp in loaded.items()}}
-    items = []
+                            "qtypes": frozenset(TABLE)}
     for split in splits:
         rows = pc.indices_nonzero(pc.equal(table.column("split"), split))
         work["splits"][split] = {"rows": rows, "episode_id": table.column("episode_id").take(rows),
                                  "details": _with_details(split, table)}
-        items += loaded[split]["items"]
-    pa.default_memory_pool().release_unused()  # what the reads left: the workers fork now
-    done = list(_map(check_chunk, items, work, executor, workers))
-    n = 0
-    for split in splits:
-        sp, ld = work["splits"][split], loaded[split]
-        mine = [d for (s, _, _), d in zip(items, done, strict=True) if s == split]
-        usable = [e for d in mine for e in d["usable"]]
-        unusable = {(e["split"], e["task_path"]) for d in mine for e in d["excluded"]}
+    return Plan(report, replay, manifest, work, tuple(TABLE.values()))
+
+
+def run_rederive(plans: list[Plan | None], workers: int | None = None, executor: str = "local") -> None:
+    """Run the plans: those of one replay folder in one pass over its chunks, each chunk's
+    episodes loaded once for all of them; each plan's problems added to its report, in its rows'
+    order, the plans in turn."""
+    plans = [p for p in plans if p is not None]
+    for replay in dict.fromkeys(p.replay for p in plans):
+        mine = [p for p in plans if p.replay == replay]
+        splits = sorted({s for p in mine for s in p.work["splits"]})
+        loaded = {s: _split(replay, s) for s in splits}
+        items = [it for s in splits for it in loaded[s]["items"]]
+        work = {"plans": [p.work for p in mine], "tables": {s: ld["tables"] for s, ld in loaded.items()}}
+        known = {q.name: q for p in mine for q in p.qtypes}
+        with registered(*(q for n, q in known.items() if n not in TABLE)):
+            pa.default_memory_pool().release_unused()  # what the reads left: the workers fork now
+            done = list(_map(check_chunk, items, work, executor, workers))
+            for i, p in enumerate(mine):
+                _finish(p, i, items, done, loaded, executor, workers)
+
+
+def _finish(plan: Plan, i: int, items: list, done: list[dict], loaded: dict, executor: str,
+            workers: int | None) -> None:
+    """Plan ``i``'s problems from the chunks' results, added to its report."""
+    report, table, n = plan.report, plan.work["table"], 0
+    excluded = {(e["split"], e["task_path"]) for e in plan.manifest["excluded"]}
+    for split, sp in plan.work["splits"].items():
+        ld = loaded[split]
+        chunks = [d for (s, _, _), d in zip(items, done, strict=True) if s == split]
+        mine = [d["plans"][i] for d in chunks]
+        usable = [e for d in chunks for e in d["usable"]]
+        unusable = {(e["split"], e["task_path"]) for d in chunks for e in d["excluded"]}
         for miss in sorted(unusable - excluded)[:5]:
             report.add(f"{split}: {miss[1]} is unusable but the manifest does not list it")
         problems = [p for d in mine for p in d["problems"]]
         if any(d["later"] for d in mine):
-            sentences = _sentences_of(split, ld["items"], mine, ld["tables"], executor, workers)
-            problems += [p for d in mine for p in _checked_later(d["later"], sentences)]
+            if "sentences" not in ld:  # the split's, whichever plan reads them first
+                ld["sentences"] = _sentences_of(split, ld["items"], chunks, ld["tables"], executor, workers)
+            sentences = ld["sentences"]
+            problems += [p for d in mine for p in _checked_later(d["later"], sentences, plan.work["qtypes"])]
         with_rows = set().union(*(d["asked"] for d in mine))
         if sum(d["rows"] for d in mine) < len(sp["rows"]):  # rows of episodes the sources do not have at all
             known = pa.array(ld["tables"].episodes.column("episode_id").to_pylist(), pa.string())
@@ -346,10 +402,11 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
             report.add(p)
         n += len(sp["rows"])
         # the extended config asks only where the evidence makes an answer sure: not every episode
-        for eid in sorted(set(usable) - with_rows)[:5] if manifest.get("config") is None else ():
+        for eid in sorted(set(usable) - with_rows)[:5] if plan.manifest.get("config") is None else ():
             report.add(f"{split}: usable episode {eid} has no questions and is not listed as excluded")
     report.checked["rederived_rows"] = n
 
 
-__all__ = ["check_chunk", "check_evidence", "check_row", "merge_sentences", "rederive", "scan_chunk",
+__all__ = ["Plan", "check_chunk", "check_evidence", "check_row", "merge_sentences", "plan_rederive",
+           "rederive", "run_rederive", "scan_chunk",
            "shared_loads", "split_sentences"]

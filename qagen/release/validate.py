@@ -34,7 +34,7 @@ from qagen.plumbing.nogc import without_cyclic_gc
 from qagen.plumbing.qtypes import names
 from qagen.plumbing.releases import cap_of, named_configs, release_rules, sum_problems
 from qagen.plumbing.schema import ANNOTATIONS_DIR, EVIDENCE_COLUMN, OOD_SPLIT, stored_columns
-from qagen.release.configs import with_release_types
+from qagen.release.configs import release_types, with_release_types
 
 from .episodes_check import check_evidence, read_episode_shards
 from .rowcheck import Report, arrow_schema_of, check_rows, row_schema_of
@@ -179,14 +179,23 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
     """Check the release folder ``path`` (see the module doc). ``check_sums`` False: leave its files
     against ``SHA256SUMS`` to the caller (the release a config folder sits in checks them).
     ``workers``: the processes re-deriving the answers (None: one per core)."""
-    from .rederive import shared_loads
+    from .rederive import Plan, run_rederive, shared_loads
 
+    later: list = []
     with shared_loads():  # the configs re-derive from the same replay: each split loaded once
-        return _validate(Path(path), alfred, replay, check_sums, workers)
+        report = _validate(Path(path), alfred, replay, check_sums, workers, later)
+        # every folder's answers in one pass over the episodes, then the configs' reports joined
+        run_rederive([p for p in later if isinstance(p, Plan)], workers)
+    for step in later:
+        if not isinstance(step, Plan):
+            step()
+    return report
 
 
-def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bool,
-              workers: int | None) -> Report:
+def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bool, workers: int | None,
+              later: list) -> Report:
+    """The folder's checks; its re-derivation (a :class:`~qagen.release.rederive.Plan`) and each
+    config's report joined to it (a call) appended to ``later``, in the order they report."""
     report = Report(str(root))
     manifest = _manifest(root, report)
     if manifest is None:
@@ -229,13 +238,13 @@ def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bo
     if report.ok and (alfred is not None or replay is not None):
         from qagen.corpus.priors import Priors
 
-        from .rederive import rederive
+        from .rederive import plan_rederive
 
-        rederive(table, manifest, report, alfred=alfred, replay=replay, priors=Priors.load(pp),
-                 workers=workers)
-    del table, tables  # a config's check loads its own: not both at once
+        later.append(plan_rederive(table, manifest, report, alfred=alfred, replay=replay,
+                                   priors=Priors.load(pp)))
+    del table, tables
     for name, entry in sorted(named_configs(manifest).items()):
-        _validate_config(root, name, entry, replay, report, workers)
+        _validate_config(root, name, entry, replay, report, workers, later)
     return report
 
 
@@ -326,21 +335,28 @@ def _priors(root: Path, manifest: dict, report: Report) -> Path | None:
 
 
 def _validate_config(root: Path, name: str, entry: dict[str, str], replay: str | Path | None,
-                     report: Report, workers: int | None = None) -> None:
+                     report: Report, workers: int | None, later: list) -> None:
     """A config the release carries: its manifest as named, then the folder as a release (re-derived
-    from ``replay`` where given: the release's own re-derivation has ingested the sources already)."""
+    from ``replay`` where given: the release's own re-derivation has ingested the sources already),
+    its problems joined to ``report`` once re-derived (``later``)."""
     p = _safe(root, entry["path"])
     if p is None or not p.is_file():
         report.add(f"manifest.json: configs/{name}: {entry['path']!r} missing or outside the release")
         return
-    if hashlib.sha256(p.read_bytes()).hexdigest() != entry["sha256"]:
-        report.add(f"{entry['path']}: sha256 differs from the one manifest.json names (configs/{name})")
-    # the release's own check covers its files
-    sub = validate(p.parent, replay=replay, check_sums=False, workers=workers)
-    for problem in sub.problems:
-        report.add(f"{name}: {problem}")
-    report.n_problems += sub.n_problems - len(sub.problems)
-    report.checked[f"{name}"] = sub.checked
+    own = [] if hashlib.sha256(p.read_bytes()).hexdigest() == entry["sha256"] else [
+        f"{entry['path']}: sha256 differs from the one manifest.json names (configs/{name})"]
+    with release_types(p.parent):  # the release's own check covers its files
+        sub = _validate(p.parent, None, replay, False, workers, later)
+
+    def join() -> None:
+        for problem in own:
+            report.add(problem)
+        for problem in sub.problems:
+            report.add(f"{name}: {problem}")
+        report.n_problems += sub.n_problems - len(sub.problems)
+        report.checked[f"{name}"] = sub.checked
+
+    later.append(join)
 
 
 __all__ = ["Report", "arrow_schema_of", "check_rows", "load_schema", "row_schema_of", "validate"]

@@ -97,3 +97,39 @@ def test_the_build_writes_its_episode_shards_as_a_whole_split_would(replay, tmp_
         whole = episode_table(replay, split, load_split(replay, split).usable)
         assert [e["rows"] for e in entries] == [min(40, whole.num_rows - 40 * j) for j in range(len(entries))]
         assert got.to_pylist() == whole.to_pylist(), split
+
+
+def _states_counted(rows: list[dict]) -> dict:
+    """episode_states_of, written plainly: each episode's states in order, and per type (in name
+    order) every state that lists it, once per listing."""
+    out: dict = {}
+    for r in sorted(rows, key=lambda r: (r["episode_id"], r["state_idx"])):
+        hi, seen = out.setdefault(r["episode_id"], ([], {}))
+        hi.append(r["high_idx"])
+        for t in r["visible_types"] or ():
+            seen.setdefault(t, []).append(r["state_idx"])
+    return {e: (tuple(h), {t: tuple(v) for t, v in sorted(s.items())}) for e, (h, s) in sorted(out.items())}
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_episode_states_are_each_types_states_in_order_whatever_the_rows_order(seed):
+    import numpy as np
+
+    from qagen.corpus.visibility import episode_states_of
+
+    rng = np.random.default_rng(seed)
+    names = ["Apple", "Bowl", "apple", "CounterTop", "Ä", "Mug", "Bread"]  # code-point order
+    rows = [{"episode_id": f"ep{e:02d}", "state_idx": k, "high_idx": int(k // 3),
+             "visible_types": (None if rng.random() < 0.05 else
+                               [names[i] for i in rng.integers(0, len(names), rng.integers(0, 5))])}
+            for e in rng.permutation(12) for k in range(int(rng.integers(1, 9)))]
+    order = rng.permutation(len(rows))
+    t = pa.Table.from_pylist([rows[i] for i in order])
+    got = episode_states_of(t, "states.parquet")
+    assert list(got) == sorted(got)
+    assert {e: (s.high_idx, s.seen_at) for e, s in got.items()} == _states_counted(rows)
+    assert all(list(s.seen_at) == sorted(s.seen_at) for s in got.values())
+    # a missing state is named, with its episode: the first in id order that has one
+    gap = [r for r in rows if not (r["episode_id"] in ("ep03", "ep07") and r["state_idx"] == 0)]
+    with pytest.raises(ValueError, match=r"states.parquet: episode ep03: state_idx is not 0\.\."):
+        episode_states_of(pa.Table.from_pylist(gap), "states.parquet")

@@ -105,6 +105,50 @@ def test_a_corrupted_extended_row_fails_validation(v6, tmp_path):
                                                "before plan step"), files.text()
 
 
+def test_the_release_and_its_config_are_rederived_in_one_pass_reporting_as_apart(v6, tmp_path, monkeypatch):
+    """A replay that lost an episode since the build (its scenes row quarantined): one validate
+    re-derives both folders in one pass over the episodes, each chunk loaded once for both, and
+    reports what validating each folder on its own reports, the release's problems first, the
+    config's after, prefixed by its name."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    from qagen.corpus.load import SplitTables
+    from qagen.release import rederive, rowcheck
+
+    replay, release = v6
+    lost = tmp_path / "replay"
+    shutil.copytree(replay, lost)
+    scenes = pq.read_table(lost / "scenes" / "valid_seen.parquet")
+    eid = scenes.column("episode_id")[0].as_py()
+    at = pc.equal(scenes.column("episode_id"), eid)
+    for col, value in (("status", "quarantined"), ("reason", "lost since the build")):
+        i = scenes.schema.get_field_index(col)
+        scenes = scenes.set_column(i, col, pc.if_else(at, pa.scalar(value), scenes.column(col)))
+    pq.write_table(scenes, lost / "scenes" / "valid_seen.parquet")
+    loads: list[tuple[str, str]] = []
+    real = SplitTables.load
+
+    def counted(self, *a, **k):
+        loads.append((self.split, self.episodes.column("episode_id")[0].as_py()))
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(SplitTables, "load", counted)
+    monkeypatch.setattr(rowcheck, "MAX_LISTED", 10**6)  # every problem listed, the config's too
+    report = validate(release, replay=lost, workers=1)  # in this process: every load counted
+    chunks = [it for s in ("train", "valid_seen", "valid_unseen") for it in rederive._split(lost, s)["items"]]
+    assert len(loads) == len(set(loads)) == len(chunks)  # each chunk once, for both folders
+    alone = validate(release / "extended", replay=lost, workers=1)
+    ours = [p for p in report.problems if not p.startswith("extended: ")]
+    assert report.problems == ours + [f"extended: {p}" for p in alone.problems]  # the release's first
+    assert ours and alone.problems and report.n_problems == len(report.problems)
+    trial = eid.rsplit("/", 1)[-1]
+    for problems in (ours, alone.problems):  # its rows, and (the release's) negatives it wrote
+        assert any(p.startswith(f"{trial}/") and p.endswith("not usable in the sources") for p in problems)
+    assert report.checked["extended"] == alone.checked
+
+
 def test_a_changed_config_manifest_fails_validation(v6, tmp_path):
     _, release = v6
     bad = _copy(release, tmp_path)
