@@ -28,7 +28,6 @@ from qagen.corpus.load import SplitEpisodes, SplitTables
 from qagen.corpus.priors import Priors
 from qagen.corpus.qtypes import TABLE, register, registered
 from qagen.corpus.questions import CheckContext, type_phrase
-from qagen.corpus.questions.actions import names_step
 from qagen.corpus.questions.base import EvidenceContext, qa_of_row
 from qagen.corpus.visibility import EpisodeStates
 from qagen.plumbing.executor import iter_items
@@ -36,45 +35,11 @@ from qagen.plumbing.schema import OOD_SPLIT
 from qagen.sources.ingest import ingest
 from qagen.sources.registry import open_source
 
+from .sentences import chunk_sentences as _sentences
+from .sentences import merge_sentences, split_sentences
+
 COLUMNS = ["split", "episode_id", "task_path", "question_id", "qtype", "question", "answer", "choices",
            "objects", "high_idx", "annotation_idx"]
-
-
-def split_sentences(se: SplitEpisodes) -> dict[int, dict[str, tuple[set[str], set[str]]]]:
-    """room type → sentence → (episode ids that wrote it, step texts it describes), over a
-    split's usable episodes, of the sentences that name their step's object (the sentences
-    :func:`qagen.corpus.questions.actions.room_pools` draws complex negatives from)."""
-    out: dict[int, dict[str, tuple[set[str], set[str]]]] = {}
-    merge_sentences(out, _sentences(se))
-    return out
-
-
-def _sentences(se: SplitEpisodes) -> dict[int, dict[str, tuple[set[str], set[str]]]]:
-    out: dict[int, dict[str, tuple[set[str], set[str]]]] = {}
-    for u in se.usable:
-        f = u.facts
-        room = out.setdefault(u.visibility.room, {})
-        for sents in f.aligned.values():
-            for step, s in zip(f.steps, sents, strict=True):
-                if not names_step(s, step):
-                    continue
-                e, t = room.setdefault(s, (set(), set()))
-                e.add(f.episode_id)
-                t.add(step.text)
-    return out
-
-
-def merge_sentences(into: dict, part: dict) -> None:
-    """:func:`split_sentences` of some episodes added to ``into`` (that of others)."""
-    for r, sents in part.items():
-        room = into.setdefault(r, {})
-        for s, (e, t) in sents.items():
-            have = room.get(s)
-            if have is None:
-                room[s] = (e, t)
-            else:
-                have[0].update(e)
-                have[1].update(t)
 
 
 def _with_details(split: str, table: pa.Table) -> bool:
@@ -187,14 +152,10 @@ def scan_chunk(item: tuple[str, int, int]) -> tuple[list[str], list[dict[str, st
 
 
 def check_chunk(item: tuple[str, int, int]) -> dict[str, Any]:
-    """A chunk's episodes loaded once, and the rows each plan (:func:`plan_rederive`: a release
-    folder) asks of them checked: per plan, None where it has no row of the split, else its
-    problems, each with the row's position among the split's rows (``problems``), the episodes
-    they ask of (``asked``), how many rows there were (``rows``) and the rows whose checks read the
-    split's sentences (``later``: position, row, room type, :class:`LaterFacts`, the evidence's
-    problem or None); with the chunk's usable episodes (``usable``, ids), excluded ones
-    (``excluded``) and its sentences (``sentences``, :func:`split_sentences` of its episodes;
-    None where no plan's row needs them)."""
+    """A chunk's episodes loaded once and each plan's rows of them checked (``plans``: per plan
+    :func:`_check_rows`, None where it has no row of the split), with the chunk's usable episodes
+    (``usable``, ids), excluded ones (``excluded``) and, where a plan's row reads them, its
+    sentences (``sentences``, :func:`split_sentences` of its episodes; else None)."""
     from qagen.corpus.extended.detail import details_of
 
     split, lo, hi = item
@@ -214,7 +175,10 @@ def check_chunk(item: tuple[str, int, int]) -> dict[str, Any]:
 
 def _check_rows(w: dict[str, Any], sp: dict[str, Any], ids: pa.Array, se: SplitEpisodes,
                 usable: dict, details: dict | None) -> dict[str, Any]:
-    """One plan's rows of a chunk's episodes checked (:func:`check_chunk`)."""
+    """One plan's rows of a chunk's episodes checked: the problems, each with the row's position
+    among the split's rows (``problems``), the episodes asked (``asked``), how many rows (``rows``)
+    and the rows whose checks read the split's sentences (``later``: position, row, room type,
+    :class:`LaterFacts`, the evidence's problem or None)."""
     at = pc.indices_nonzero(pc.is_in(sp["episode_id"], value_set=ids))  # positions among the split's rows
     rows = w["table"].take(sp["rows"].take(at)).to_pylist()
     problems, later, with_rows, priors, pending = [], [], set(), w["priors"], _SentencesLater()
@@ -312,12 +276,9 @@ class Plan(NamedTuple):
 def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
              replay: str | Path | None = None, priors: Priors | None = None, workers: int | None = None,
              executor: str = "local") -> None:
-    """Check every row of ``table`` against its episode. ``priors``: the release's
-    ``priors.json`` (per room type, the object types negatives may come from). ``alfred``: the
-    episode source the release was built from (``qagen.sources.registry.open_source``), to
-    ingest again first; None: the replay folder's episodes as they are. The episodes are loaded
-    and their rows checked a chunk at a time on the executor's ``workers`` (no process holds a
-    split as Python objects); the report is the same for any number of them and any chunking."""
+    """Check every row of ``table`` against its episode (:func:`plan_rederive`, :func:`run_rederive`):
+    the episodes loaded and their rows checked a chunk at a time on the executor's ``workers`` (no
+    process holds a split as Python objects), the report the same for any number and chunking."""
     with shared_loads():
         run_rederive([plan_rederive(table, manifest, report, alfred=alfred, replay=replay, priors=priors)],
                      workers, executor)
@@ -325,8 +286,11 @@ def rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
 
 def plan_rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None,
                   replay: str | Path | None = None, priors: Priors | None = None) -> Plan | None:
-    """:func:`rederive`'s checks of ``table`` made ready (the splits read, the sources ingested
-    again), or None (and why, in ``report``) where they cannot run."""
+    """:func:`rederive`'s checks of ``table`` made ready, or None (and why, in ``report``) where
+    they cannot run. ``priors``: the release's ``priors.json`` (per room type, the object types
+    negatives may come from). ``alfred``: the episode source the release was built from
+    (``qagen.sources.registry.open_source``), ingested again first; None: the replay folder's
+    episodes as they are."""
     if replay is None:
         report.add("re-deriving answers needs --replay (the replay folder the release was built from)")
         return None
