@@ -149,9 +149,10 @@ def _near_by_episode(states: pa.Table) -> dict[str, set[str]]:
         return {}
     eid, lists = _encoded(states.column("episode_id").chunk(0)), states.column("near_objects").chunk(0)
     ids = _encoded(lists.flatten())
-    t_names = sorted({object_type(i) for i in ids.dictionary.to_pylist()})
+    types = [object_type(i) for i in ids.dictionary.to_pylist()]
+    t_names = sorted(set(types))
     code = {t: k for k, t in enumerate(t_names)}
-    id_type = np.array([code[object_type(i)] for i in ids.dictionary.to_pylist()] or [0], np.int64)
+    id_type = np.array([code[t] for t in types] or [0], np.int64)
     ep_code = eid.indices.take(pc.list_parent_indices(lists)).to_numpy()
     hit = np.zeros((len(eid.dictionary), max(1, len(t_names))), bool)
     hit[ep_code, id_type[ids.indices.to_numpy()]] = True
