@@ -40,6 +40,7 @@ from .sentences import merge_sentences, split_sentences
 
 COLUMNS = ["split", "episode_id", "task_path", "question_id", "qtype", "question", "answer", "choices",
            "objects", "high_idx", "annotation_idx"]
+_REPEATED = {"split", "episode_id", "task_path", "qtype", "question", "answer"}
 
 
 def _with_details(split: str, table: pa.Table) -> bool:
@@ -180,7 +181,7 @@ def _check_rows(w: dict[str, Any], sp: dict[str, Any], ids: pa.Array, se: SplitE
     and the rows whose checks read the split's sentences (``later``: position, row, room type,
     :class:`LaterFacts`, the evidence's problem or None)."""
     at = pc.indices_nonzero(pc.is_in(sp["episode_id"], value_set=ids))  # positions among the split's rows
-    rows = w["table"].take(sp["rows"].take(at)).to_pylist()
+    rows = _plain(w["table"].take(sp["rows"].take(at))).to_pylist()
     problems, later, with_rows, priors, pending = [], [], set(), w["priors"], _SentencesLater()
     facts_later: dict[str, LaterFacts] = {}
     for pos, r in zip(at.to_pylist(), rows, strict=True):
@@ -208,6 +209,12 @@ def _check_rows(w: dict[str, Any], sp: dict[str, Any], ids: pa.Array, se: SplitE
         if why:
             problems.append((pos, f"{r['question_id']}: {why}"))
     return {"problems": problems, "asked": with_rows, "rows": len(rows), "later": later}
+
+
+def _plain(t: pa.Table) -> pa.Table:
+    """``t`` with its dictionary-encoded columns decoded (a chunk's rows, before they are Python)."""
+    return pa.table({c: a.cast(a.type.value_type) if pa.types.is_dictionary(a.type) else a
+                     for c, a in zip(t.column_names, t.columns, strict=True)})
 
 
 def _checked_later(later: list, sentences: dict,
@@ -307,8 +314,12 @@ def plan_rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None
             if k in sums and sums[k] != v:
                 report.add(f"{src.name} input {k} differs from the one the release was built from")
     with_evidence = "evidence_states" in table.column_names
-    work: dict[str, Any] = {"table": table.select(COLUMNS + (["evidence_states"] if with_evidence else [])),
-                            "priors": priors, "with_evidence": with_evidence, "splits": {},
+    # the rows wait, in this process and in every worker, while the other folders are checked:
+    # their repeated strings dictionary-encoded (train's 153 MiB of rows → 90)
+    rows = table.select(COLUMNS + (["evidence_states"] if with_evidence else []))
+    rows = pa.table({c: pc.dictionary_encode(rows.column(c)) if c in _REPEATED else rows.column(c)
+                     for c in rows.column_names})
+    work: dict[str, Any] = {"table": rows, "priors": priors, "with_evidence": with_evidence, "splits": {},
                             "qtypes": frozenset(TABLE)}
     for split in splits:
         rows = pc.indices_nonzero(pc.equal(table.column("split"), split))
