@@ -315,7 +315,7 @@ def plan_rederive(table: pa.Table, manifest: dict, report, *, alfred: Any = None
                 report.add(f"{src.name} input {k} differs from the one the release was built from")
     with_evidence = "evidence_states" in table.column_names
     # the rows wait, in this process and in every worker, while the other folders are checked:
-    # their repeated strings dictionary-encoded (train's 153 MiB of rows → 90)
+    # their repeated strings dictionary-encoded (train's 153 MiB of rows → 78)
     rows = table.select(COLUMNS + (["evidence_states"] if with_evidence else []))
     rows = pa.table({c: pc.dictionary_encode(rows.column(c)) if c in _REPEATED else rows.column(c)
                      for c in rows.column_names})
