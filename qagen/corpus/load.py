@@ -14,7 +14,7 @@ import pyarrow.compute as pc
 from msgspec import UNSET
 from tqdm.auto import tqdm
 
-from qagen.plumbing.fileio import read_parquet
+from qagen.plumbing.fileio import decoded, read_parquet
 from qagen.sources.episode import Episode, EpisodeError
 from qagen.sources.ingest import IngestRow, frames_of, ingest_rows, read_episodes_table
 from qagen.sources.replay_tables import ReplayTablesMissing, episodes_path, scenes_path, states_path
@@ -171,17 +171,7 @@ _DICTIONARY_COLUMNS = ["action", "visible_types.list.element", "visible_object_i
 def _plain(t: pa.Table, first: int, end: int) -> pa.Table:
     """Rows ``first:end`` of ``t`` in their own buffers (a slice would carry, and pickle, the whole
     table's), each dictionary-encoded column as plain as the file has it."""
-    t = t.take(pa.array(np.arange(first, end)))
-
-    def plain(a: pa.ChunkedArray) -> pa.ChunkedArray:
-        kind = a.type
-        if pa.types.is_dictionary(kind):
-            return a.cast(kind.value_type)
-        if pa.types.is_list(kind) and pa.types.is_dictionary(kind.value_type):
-            return a.cast(pa.list_(kind.value_type.value_type))
-        return a
-
-    return pa.table([plain(c) for c in t.columns], names=t.column_names)
+    return decoded(t.take(pa.array(np.arange(first, end))))
 
 
 def _sorted(t: pa.Table, keys: list[str]) -> pa.Table:

@@ -59,6 +59,20 @@ def read_json(path: str | os.PathLike) -> Any:
     return orjson.loads(Path(path).read_bytes())
 
 
+def decoded(t: pa.Table) -> pa.Table:
+    """``t`` with each dictionary-encoded column (and list of them) plain, as the file has it."""
+
+    def plain(a: pa.ChunkedArray) -> pa.ChunkedArray:
+        kind = a.type
+        if pa.types.is_dictionary(kind):
+            return a.cast(kind.value_type)
+        if pa.types.is_list(kind) and pa.types.is_dictionary(kind.value_type):
+            return a.cast(pa.list_(kind.value_type.value_type))
+        return a
+
+    return pa.table([plain(c) for c in t.columns], names=t.column_names)
+
+
 def read_parquet(path: str | os.PathLike, columns: list[str] | None = None,
                  read_dictionary: list[str] | None = None) -> pa.Table:
     """One Parquet file (what it has of ``columns`` and ``read_dictionary``), read without the dataset

@@ -10,6 +10,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from qagen.plumbing.fileio import decoded
 from qagen.plumbing.qtypes import names, spec
 
 from .audit_context import with_rooms
@@ -49,8 +50,7 @@ def questions_of(t: pa.Table) -> pa.Table:
 
 
 def frame_of(t: pa.Table, release: Path, split: str, manifest: dict) -> pd.DataFrame:
-    t = pa.table({c: col.cast(col.type.value_type) if pa.types.is_dictionary(col.type) else col
-                  for c, col in zip(t.column_names, t.columns, strict=True)})
+    t = decoded(t)
     try:
         return with_rooms(t.to_pandas(), manifest.get("rooms"))
     except ValueError as e:  # the context baselines need every question row's room type

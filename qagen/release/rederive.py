@@ -31,6 +31,7 @@ from qagen.corpus.questions import CheckContext, type_phrase
 from qagen.corpus.questions.base import EvidenceContext, qa_of_row
 from qagen.corpus.visibility import EpisodeStates
 from qagen.plumbing.executor import iter_items
+from qagen.plumbing.fileio import decoded
 from qagen.plumbing.schema import OOD_SPLIT
 from qagen.sources.ingest import ingest
 from qagen.sources.registry import open_source
@@ -181,7 +182,7 @@ def _check_rows(w: dict[str, Any], sp: dict[str, Any], ids: pa.Array, se: SplitE
     and the rows whose checks read the split's sentences (``later``: position, row, room type,
     :class:`LaterFacts`, the evidence's problem or None)."""
     at = pc.indices_nonzero(pc.is_in(sp["episode_id"], value_set=ids))  # positions among the split's rows
-    rows = _plain(w["table"].take(sp["rows"].take(at))).to_pylist()
+    rows = decoded(w["table"].take(sp["rows"].take(at))).to_pylist()  # plain before Python
     problems, later, with_rows, priors, pending = [], [], set(), w["priors"], _SentencesLater()
     facts_later: dict[str, LaterFacts] = {}
     for pos, r in zip(at.to_pylist(), rows, strict=True):
@@ -209,12 +210,6 @@ def _check_rows(w: dict[str, Any], sp: dict[str, Any], ids: pa.Array, se: SplitE
         if why:
             problems.append((pos, f"{r['question_id']}: {why}"))
     return {"problems": problems, "asked": with_rows, "rows": len(rows), "later": later}
-
-
-def _plain(t: pa.Table) -> pa.Table:
-    """``t`` with its dictionary-encoded columns decoded (a chunk's rows, before they are Python)."""
-    return pa.table({c: a.cast(a.type.value_type) if pa.types.is_dictionary(a.type) else a
-                     for c, a in zip(t.column_names, t.columns, strict=True)})
 
 
 def _checked_later(later: list, sentences: dict,
