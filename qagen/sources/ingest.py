@@ -16,10 +16,12 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from qagen.plumbing.executor import default_workers, map_items
+from qagen.plumbing.executor import default_workers, iter_items
 from qagen.plumbing.fileio import read_json, read_parquet, write_json, write_parquet
+from qagen.plumbing.ipc import pack, unpack
 
 from .base import EpisodeSource, Unreadable
 from .episode import Episode
@@ -79,51 +81,59 @@ def _row(item: Episode | Unreadable, frames: tuple[str | None, ...] | None = Non
                      ep.qa_view().to_json(), frames)
 
 
-def _ingest_part(job: tuple[str, str, int, int]) -> list[IngestRow]:
-    """The rows of one part of a split: every ``parts``-th episode of the source. Each worker
-    reads the whole source (ALFRED: zstd and the tar headers, ~0.3 ms an episode) and parses
-    only its own part (~0.7 ms an episode), with its frames from the same file."""
+def _ingest_part(job: tuple[str, str, int, int]) -> bytes:
+    """The episodes table of one part of a split (packed: ``qagen.plumbing.ipc``): every
+    ``parts``-th episode of the source. Each worker reads the whole source (ALFRED: zstd and the
+    tar headers, ~0.3 ms an episode) and parses only its own part (~0.7 ms an episode), with its
+    frames from the same file."""
     spec, split, part, parts = job
-    return [_row(e, f) for e, f in episodes_with_frames(open_source(spec), split, part, parts)]
+    rows = [_row(e, f) for e, f in episodes_with_frames(open_source(spec), split, part, parts)]
+    return pack(episodes_table(rows))
 
 
 def _ingest_splits(source: EpisodeSource, splits: list[str], progress: bool,
-                   workers: int | None) -> dict[str, list[IngestRow]]:
-    """Each split's rows sorted by task path (duplicates quarantined), all splits' parts
-    parsed in one pool of ``workers`` (default: one per core)."""
+                   workers: int | None) -> Iterator[tuple[str, pa.Table]]:
+    """Each split's episodes table, its rows sorted by task path (duplicates quarantined), as
+    soon as its parts are in; all splits' parts parsed in one pool of ``workers`` (default: one
+    per core). The parent holds a split as Arrow, never as Python objects (train's ~150 MB of
+    episode JSON was some 600 MiB of them, and the heap they left stayed with the replay that
+    ingest runs in)."""
     n = workers or default_workers()
     jobs = [(source.spec, split, k, n) for split in splits for k in range(n)]
-    parts = map_items(_ingest_part, jobs, workers=n, desc=f"ingest {','.join(splits)} ({n} parts each)",
-                      progress=progress, chunksize=1, unit="parts")
-    out: dict[str, list[IngestRow]] = {s: [] for s in splits}
-    for (_, split, _, _), rows in zip(jobs, parts, strict=True):
-        out[split].extend(rows)
-    for rows in out.values():
-        rows.sort(key=lambda r: r.task_path)
-        _mark_duplicates(rows)
-    return out
+    parts = iter_items(_ingest_part, jobs, workers=n, desc=f"ingest {','.join(splits)} ({n} parts each)",
+                       progress=progress, chunksize=1, unit="parts")
+    got: list[pa.Table] = []
+    for (_, split, k, _), packed in zip(jobs, parts, strict=True):
+        got.append(unpack(packed))
+        if k == n - 1:
+            t = pa.concat_tables(got)
+            got = []
+            yield split, _mark_duplicates(t.take(pc.sort_indices(t, [("task_path", "ascending")])))  # stable
 
 
-def _mark_duplicates(rows: list[IngestRow]) -> None:
-    seen: dict[str, int] = {}
-    for i, r in enumerate(rows):
-        if r.status != "ok":
+def _mark_duplicates(t: pa.Table) -> pa.Table:
+    """``t`` with every ok row whose episode_id an earlier ok row has quarantined (a duplicate
+    of that row's task path), its episode, view and frames dropped."""
+    first: dict[str, int] = {}
+    why: dict[int, str] = {}
+    paths = t.column("task_path").to_pylist()
+    for i, (e, status) in enumerate(zip(t.column("episode_id").to_pylist(), t.column("status").to_pylist(),
+                                        strict=True)):
+        if status != "ok":
             continue
-        if r.episode_id in seen:
-            rows[i] = IngestRow(
-                r.episode_id,
-                r.split,
-                r.task_path,
-                r.scene,
-                "quarantined",
-                f"task_id: duplicate of {rows[seen[r.episode_id]].task_path}",
-                r.source,
-                None,
-                None,
-                None,
-            )
+        if e in first:
+            why[i] = f"task_id: duplicate of {paths[first[e]]}"
         else:
-            seen[r.episode_id] = i
+            first[e] = i
+    t = t.combine_chunks()
+    if not why:
+        return t
+    dup = pa.array([i in why for i in range(t.num_rows)])
+    reasons = pa.array([why.get(i, r) for i, r in enumerate(t.column("reason").to_pylist())], pa.string())
+    cols = {"status": pc.if_else(dup, "quarantined", t.column("status")), "reason": reasons}
+    for c in ("episode", "qa_view", "frames"):
+        cols[c] = pc.if_else(dup, pa.nulls(t.num_rows, t.schema.field(c).type), t.column(c))
+    return pa.table({c: cols.get(c, t.column(c)) for c in t.column_names}, schema=t.schema)
 
 
 def episodes_table(rows: list[IngestRow]) -> pa.Table:
@@ -155,10 +165,12 @@ def ingest(
         if force or not (path.exists() and stamp_path.exists() and read_json(stamp_path) == stamp):
             todo[split] = stamp
     if todo:
-        for split, rows in _ingest_splits(src, list(todo), progress, workers).items():
+        for split, table in _ingest_splits(src, list(todo), progress, workers):
             # zstd level 3, not fileio's 9: for this work table (read back column by column by
             # replay and build) it writes in a fifth of the time, 15 MB instead of 11 for train
-            write_parquet(out[split], episodes_table(rows), compression_level=3)
+            write_parquet(out[split], table, compression_level=3)
+            del table
+            pa.default_memory_pool().release_unused()
             write_json(out[split].with_suffix(".json"), todo[split])
     return out
 

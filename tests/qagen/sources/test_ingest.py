@@ -142,3 +142,42 @@ def test_an_old_episodes_table_is_refused_with_its_path(tmp_path):
     pq.write_table(pq.read_table(out["valid_seen"]).drop_columns(["qa_view"]), out["valid_seen"])
     with pytest.raises(ValueError, match=r"valid_seen\.parquet: columns \['qa_view'\] missing"):
         read_episodes(tmp_path / "work", "valid_seen", qa_view=True)
+
+
+def test_every_copy_of_a_task_id_after_the_first_ok_one_is_quarantined_without_its_records(tmp_path):
+    """The table as marked row by row: sorted by task path, the first ok row of a task_id kept and
+    every later ok one quarantined as its duplicate (episode, view and frames null), whatever the
+    number of workers the parts are parsed on."""
+    from qagen.sources.frames import episodes_with_frames
+    from qagen.sources.ingest import _row, episodes_table
+
+    members = {}
+    for i in range(5):
+        t = small_traj()
+        t["task_id"] = f"trial_T000{i}_test"
+        members[f"task-{4 - i}/trial_T000{i}_test"] = orjson.dumps(t)
+    members["task-0a/trial_T0002_test"] = members["task-2/trial_T0002_test"]
+    members["task-9/trial_T0002_test"] = members["task-2/trial_T0002_test"]
+    members["task-00/trial_T0004_bad"] = b"{"  # quarantined: sorts first, before its ok namesake
+    _write_archive(tmp_path / "alfred", "valid_seen", members)
+    src = AlfredSource(tmp_path / "alfred")
+    rows = sorted((_row(e, f) for e, f in episodes_with_frames(src, "valid_seen", 0, 1)),
+                  key=lambda r: r.task_path)
+    first: dict[str, str] = {}
+    for i, r in enumerate(rows):
+        if r.status == "ok" and r.episode_id in first:
+            rows[i] = r.__class__(r.episode_id, r.split, r.task_path, r.scene, "quarantined",
+                                  f"task_id: duplicate of {first[r.episode_id]}", r.source, None)
+        elif r.status == "ok":
+            first[r.episode_id] = r.task_path
+    want = episodes_table(rows)
+    for n in (1, 2, 3):
+        out = ingest(src, ["valid_seen"], tmp_path / f"w{n}", progress=False, workers=n)
+        got = pq.read_table(out["valid_seen"])
+        assert got.equals(want), n
+    marked = [r for r in read_episodes(tmp_path / "w2", "valid_seen") if "duplicate" in r.reason]
+    assert [(r.task_path, r.reason) for r in marked] == [
+        ("task-2/trial_T0002_test", "task_id: duplicate of task-0a/trial_T0002_test"),
+        ("task-9/trial_T0002_test", "task_id: duplicate of task-0a/trial_T0002_test")]
+    assert all(r.episode is None and r.qa_view is None for r in marked)
+    assert pq.read_table(tmp_path / "w2" / "episodes" / "valid_seen.parquet").column("frames").null_count >= 2
