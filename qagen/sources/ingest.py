@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
+from itertools import islice
 from pathlib import Path
 
 import pyarrow as pa
@@ -46,6 +47,7 @@ EPISODES_SCHEMA = pa.schema(
     ]
 )
 INGEST_VERSION = "3"  # 3: frames
+_BATCH = 256  # rows a worker holds as Python objects at a time
 
 
 @dataclass(frozen=True)
@@ -82,13 +84,16 @@ def _row(item: Episode | Unreadable, frames: tuple[str | None, ...] | None = Non
 
 
 def _ingest_part(job: tuple[str, str, int, int]) -> bytes:
-    """The episodes table of one part of a split (packed: ``qagen.plumbing.ipc``): every
-    ``parts``-th episode of the source. Each worker reads the whole source (ALFRED: zstd and the
-    tar headers, ~0.3 ms an episode) and parses only its own part (~0.7 ms an episode), with its
-    frames from the same file."""
+    """The episodes table of one part of a split (packed, lz4: ``qagen.plumbing.ipc``): every
+    ``parts``-th episode of the source, made a batch of rows at a time. Each worker reads the whole
+    source (ALFRED: zstd and the tar headers, ~0.3 ms an episode) and parses only its own part
+    (~0.7 ms an episode), with its frames from the same file."""
     spec, split, part, parts = job
-    rows = [_row(e, f) for e, f in episodes_with_frames(open_source(spec), split, part, parts)]
-    return pack(episodes_table(rows))
+    items = iter(episodes_with_frames(open_source(spec), split, part, parts))
+    batches = [episodes_table([])]
+    while got := list(islice(items, _BATCH)):
+        batches.append(episodes_table([_row(e, f) for e, f in got]))
+    return pack(pa.concat_tables(batches), "lz4")  # JSON: a third of the bytes to hold and send
 
 
 def _ingest_splits(source: EpisodeSource, splits: list[str], progress: bool,
