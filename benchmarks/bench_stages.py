@@ -35,6 +35,9 @@ for f in sorted(Path(sys.argv[1]).rglob("traj_data.json")):
 print(n, "files")
 """
 
+FRESH_REPLAY = "replay, empty folder (ingest inside)"
+FRESH_DIR = "fresh-replay"  # that stage's folder under a checkout's scratch, emptied before each run
+
 # Exit codes a stage may end with that are not a failure of the benchmark: the audit exits 1 when a
 # baseline beats a target that must hold, as it does on a corpus of a few splits (the rest is timed).
 TOLERATED = {"audit": {1: "targets missed"}}
@@ -67,6 +70,11 @@ def stage_commands(scratch: Path, alfred: Path, splits: list[str], workers: int,
         "replay geometry": [[py, "-c", "from replay.cli import main; main()", "--splits", joined,
                              "--out", str(replay_dir), "--alfred", str(alfred), "--backend", "geometry",
                              "--workers", w, "--force"]],
+        # as a fresh `make replay` runs: into an empty folder, ingest inside the same process (its
+        # peak RSS is what a fresh machine sees; its time is in no pipeline multiple)
+        FRESH_REPLAY: [[py, "-c", "from replay.cli import main; main()", "--splits", joined,
+                        "--out", str(scratch / FRESH_DIR), "--alfred", str(alfred), "--backend", "geometry",
+                        "--workers", w]],
         "build": [qagen + ["build", "--alfred", str(alfred), "--replay", str(replay_dir),
                            "--out", str(corpus), "--splits", joined, "--max-per-type", str(max_per_type),
                            "--seed", "0", *nine_priors]],

@@ -5,7 +5,8 @@ REF``, an A/B of that ref's code against this checkout's, in the same run.
 Each stage runs in its own process (``python -m``/``-c`` from its checkout's root, so that
 checkout's code is imported; its CPU and peak RSS include its worker processes, read from
 ``wait4``: the RSS is the largest single process's), in pipeline order, on a scratch folder of its
-checkout's own: ingest (``force``: it parses again), replay (``--force``), the build of the nine
+checkout's own: ingest (``force``: it parses again), replay (``--force``), replay into an empty
+folder (ingest inside, as a fresh ``make replay``: its peak RSS), the build of the nine
 (into an empty folder), the extended config's build into it (as ``make build``), ``validate`` and
 ``validate --alfred --replay`` (of both configs), ``audit`` and the reference rule's predictions
 (``prompts --rule``) graded by ``score``. The floor is plain ``json.load`` of the same
@@ -36,6 +37,8 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.bench_report import Run, failed, path_lines, rss_line, stage_table  # noqa: E402
 from benchmarks.bench_stages import (  # noqa: E402
+    FRESH_DIR,
+    FRESH_REPLAY,
     TOLERATED,
     export_ref,
     floor_command,
@@ -78,9 +81,12 @@ def describe_head() -> str:
 
 
 def prepare(stage: str, scratch: Path) -> None:
-    """What a stage needs before it is timed: the build writes into an empty folder."""
+    """What a stage needs before it is timed: the build, and the replay run as a fresh machine runs
+    it, write into an empty folder."""
     if stage == "build":
         shutil.rmtree(scratch / "corpus", ignore_errors=True)
+    if stage == FRESH_REPLAY:
+        shutil.rmtree(scratch / FRESH_DIR, ignore_errors=True)
     if stage == "prompts --rule":
         (scratch / "prompts").mkdir(parents=True, exist_ok=True)
 

@@ -65,3 +65,22 @@ def test_a_baseline_is_its_refs_files_without_releases(tmp_path):
     assert git("worktree", "list") == worktrees
     with pytest.raises(subprocess.CalledProcessError):
         export_ref(ROOT, "no-such-ref-anywhere", tmp_path / "other")
+
+
+def test_the_fresh_replay_runs_into_a_folder_of_its_own_emptied_before_each_run(tmp_path):
+    """Ingest inside the replay's process (as a fresh `make replay`): an empty folder every round,
+    never the replay folder the later stages read; its time is in no pipeline multiple."""
+    from benchmarks.bench_report import PATHS
+    from benchmarks.bench_stages import FRESH_DIR, FRESH_REPLAY
+    from benchmarks.run import prepare
+
+    cmds = stage_commands(tmp_path, tmp_path, ["valid_seen"], 2, 14, tmp_path / "priors.json")
+    (cmd,) = cmds[FRESH_REPLAY]
+    out = cmd[cmd.index("--out") + 1]
+    assert out == str(tmp_path / FRESH_DIR) and "--force" not in cmd
+    assert all(out not in " ".join(c) for name, cs in cmds.items() if name != FRESH_REPLAY for c in cs)
+    assert list(cmds).index(FRESH_REPLAY) == list(cmds).index("replay geometry") + 1
+    assert all(FRESH_REPLAY not in stages for _, stages, _ in PATHS)
+    (tmp_path / FRESH_DIR / "episodes").mkdir(parents=True)
+    prepare(FRESH_REPLAY, tmp_path)
+    assert not (tmp_path / FRESH_DIR).exists()
