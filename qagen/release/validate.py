@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import hashlib
 import re
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import orjson
 import pyarrow as pa
@@ -179,23 +180,31 @@ def validate(path: str | Path, alfred: Any = None, replay: str | Path | None = N
     """Check the release folder ``path`` (see the module doc). ``check_sums`` False: leave its files
     against ``SHA256SUMS`` to the caller (the release a config folder sits in checks them).
     ``workers``: the processes re-deriving the answers (None: one per core)."""
-    from .rederive import Plan, run_rederive, shared_loads
+    from .rederive import run_rederive, shared_loads
 
-    later: list = []
+    later = _Later([], [])
     with shared_loads():  # the configs re-derive from the same replay: each split loaded once
         report = _validate(Path(path), alfred, replay, check_sums, workers, later)
         # every folder's answers in one pass over the episodes, then the configs' reports joined
-        run_rederive([p for p in later if isinstance(p, Plan)], workers)
-    for step in later:
-        if not isinstance(step, Plan):
-            step()
+        run_rederive(later.plans, workers)
+    for join in later.joins:
+        join()
     return report
 
 
+class _Later(NamedTuple):
+    """What a validate run does once every folder's own files are checked: each folder's
+    re-derivation (:class:`~qagen.release.rederive.Plan`; None where it cannot run, its reason
+    reported), all in one pass, then each config's report joined to its release's, in order."""
+
+    plans: list
+    joins: list[Callable[[], None]]
+
+
 def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bool, workers: int | None,
-              later: list) -> Report:
-    """The folder's checks; its re-derivation (a :class:`~qagen.release.rederive.Plan`) and each
-    config's report joined to it (a call) appended to ``later``, in the order they report."""
+              later: _Later) -> Report:
+    """The folder's checks; its re-derivation and each config's report joined to it, left in
+    ``later``."""
     report = Report(str(root))
     manifest = _manifest(root, report)
     if manifest is None:
@@ -240,7 +249,7 @@ def _validate(root: Path, alfred: Any, replay: str | Path | None, check_sums: bo
 
         from .rederive import plan_rederive
 
-        later.append(plan_rederive(table, manifest, report, alfred=alfred, replay=replay,
+        later.plans.append(plan_rederive(table, manifest, report, alfred=alfred, replay=replay,
                                    priors=Priors.load(pp)))
     del table, tables
     for name, entry in sorted(named_configs(manifest).items()):
@@ -335,7 +344,7 @@ def _priors(root: Path, manifest: dict, report: Report) -> Path | None:
 
 
 def _validate_config(root: Path, name: str, entry: dict[str, str], replay: str | Path | None,
-                     report: Report, workers: int | None, later: list) -> None:
+                     report: Report, workers: int | None, later: _Later) -> None:
     """A config the release carries: its manifest as named, then the folder as a release (re-derived
     from ``replay`` where given: the release's own re-derivation has ingested the sources already),
     its problems joined to ``report`` once re-derived (``later``)."""
@@ -356,7 +365,7 @@ def _validate_config(root: Path, name: str, entry: dict[str, str], replay: str |
         report.n_problems += sub.n_problems - len(sub.problems)
         report.checked[f"{name}"] = sub.checked
 
-    later.append(join)
+    later.joins.append(join)
 
 
 __all__ = ["Report", "arrow_schema_of", "check_rows", "load_schema", "row_schema_of", "validate"]

@@ -201,6 +201,17 @@ def test_cli_build_and_validate(replay, tmp_path):
     assert r.exit_code == 1 and "error:" in r.output
 
 
+def test_sources_without_a_replay_folder_are_a_problem_of_the_report_not_a_crash(release, tmp_path):
+    """Re-deriving needs the replay folder: the sources alone say so in the report (exit 1), and
+    the rest is checked as without them."""
+    report = validate(release, alfred=tmp_path)
+    assert not report.ok and report.problems == [
+        "re-deriving answers needs --replay (the replay folder the release was built from)"]
+    assert report.checked["rows"] == validate(release).checked["rows"]
+    r = CliRunner().invoke(app, ["validate", str(release), "--alfred", str(tmp_path)])
+    assert r.exit_code == 1 and "needs --replay" in r.output and "Traceback" not in r.output
+
+
 @pytest.mark.parametrize("cmd", ["build", "validate"])
 def test_help_has_an_example(cmd):
     r = CliRunner().invoke(app, [cmd, "--help"])
