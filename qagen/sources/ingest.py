@@ -23,6 +23,7 @@ import pyarrow.parquet as pq
 from qagen.plumbing.executor import default_workers, iter_items
 from qagen.plumbing.fileio import read_json, read_parquet, write_json, write_parquet
 from qagen.plumbing.ipc import pack, unpack
+from qagen.plumbing.nogc import without_cyclic_gc
 
 from .base import EpisodeSource, Unreadable
 from .episode import Episode
@@ -149,6 +150,7 @@ def episodes_table(rows: list[IngestRow]) -> pa.Table:
     return pa.table(cols, schema=EPISODES_SCHEMA)
 
 
+@without_cyclic_gc
 def ingest(
     source: EpisodeSource | str | Path | None,
     splits: Iterable[str],
