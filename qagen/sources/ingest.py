@@ -101,9 +101,9 @@ def _ingest_splits(source: EpisodeSource, splits: list[str], progress: bool,
                    workers: int | None) -> Iterator[tuple[str, pa.Table]]:
     """Each split's episodes table, its rows sorted by task path (duplicates quarantined), as
     soon as its parts are in; all splits' parts parsed in one pool of ``workers`` (default: one
-    per core). The parent holds a split as Arrow, never as Python objects (train's ~150 MB of
-    episode JSON was some 600 MiB of them, and the heap they left stayed with the replay that
-    ingest runs in)."""
+    per core). The parent holds a split as Arrow, never as Python rows: as rows, the three
+    splits took the parent to ~590 MiB, and the heap they left (~540 MiB) stayed with the replay
+    that ingest runs in."""
     n = workers or default_workers()
     jobs = [(source.spec, split, k, n) for split in splits for k in range(n)]
     parts = iter_items(_ingest_part, jobs, workers=n, desc=f"ingest {','.join(splits)} ({n} parts each)",
@@ -118,8 +118,8 @@ def _ingest_splits(source: EpisodeSource, splits: list[str], progress: bool,
 
 
 def _mark_duplicates(t: pa.Table) -> pa.Table:
-    """``t`` with every ok row whose episode_id an earlier ok row has quarantined (a duplicate
-    of that row's task path), its episode, view and frames dropped."""
+    """``t`` with each ok row whose episode_id an earlier ok row already has quarantined, as that
+    row's duplicate: its episode, view and frames null."""
     first: dict[str, int] = {}
     why: dict[int, str] = {}
     paths = t.column("task_path").to_pylist()
