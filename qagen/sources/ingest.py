@@ -111,10 +111,10 @@ def _ingest_splits(source: EpisodeSource, splits: list[str], progress: bool,
     got: list[pa.Table] = []
     for (_, split, k, _), packed in zip(jobs, parts, strict=True):
         got.append(unpack(packed))
-        if k == n - 1:
-            t = pa.concat_tables(got)
-            got = []
-            yield split, _mark_duplicates(t.take(pc.sort_indices(t, [("task_path", "ascending")])))  # stable
+        if k == n - 1:  # the split's parts joined, sorted (a stable sort) and let go
+            t, got = pa.concat_tables(got), []
+            t = t.take(pc.sort_indices(t, [("task_path", "ascending")]))
+            yield split, _mark_duplicates(t)
 
 
 def _mark_duplicates(t: pa.Table) -> pa.Table:
