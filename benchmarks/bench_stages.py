@@ -64,17 +64,17 @@ def stage_commands(scratch: Path, alfred: Path, splits: list[str], workers: int,
     # Without train, the build has no split to fit its priors on: it reuses a saved priors.json.
     nine_priors = [] if "train" in splits else ["--priors", str(priors)]
     fit, scored = audit_splits(splits)
+
+    def replay(out: Path, *more: str) -> list[str]:  # replay.cli has no __main__: main(), as `replay` does
+        return [py, "-c", "from replay.cli import main; main()", "--splits", joined, "--out", str(out),
+                "--alfred", str(alfred), "--backend", "geometry", "--workers", w, *more]
+
     return {
         "ingest (archives → episodes)": [[py, "-c", INGEST, str(alfred), joined, str(replay_dir), w]],
-        # replay.cli has no __main__: call its main() as the `replay` script does
-        "replay geometry": [[py, "-c", "from replay.cli import main; main()", "--splits", joined,
-                             "--out", str(replay_dir), "--alfred", str(alfred), "--backend", "geometry",
-                             "--workers", w, "--force"]],
+        "replay geometry": [replay(replay_dir, "--force")],
         # as a fresh `make replay` runs: into an empty folder, ingest inside the same process (its
         # peak RSS is what a fresh machine sees; its time is in no pipeline multiple)
-        FRESH_REPLAY: [[py, "-c", "from replay.cli import main; main()", "--splits", joined,
-                        "--out", str(scratch / FRESH_DIR), "--alfred", str(alfred), "--backend", "geometry",
-                        "--workers", w]],
+        FRESH_REPLAY: [replay(scratch / FRESH_DIR)],
         "build": [qagen + ["build", "--alfred", str(alfred), "--replay", str(replay_dir),
                            "--out", str(corpus), "--splits", joined, "--max-per-type", str(max_per_type),
                            "--seed", "0", *nine_priors]],
