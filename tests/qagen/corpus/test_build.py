@@ -19,20 +19,7 @@ from qagen.plumbing.errors import UsageError
 from qagen.plumbing.fileio import write_json, write_parquet
 from qagen.release.validate import validate
 
-from ..qa_synth import write_replay
 from ..shard_edit import edit_rows, read_rows, reseal, split_table
-
-
-@pytest.fixture(scope="module")
-def replay(tmp_path_factory):
-    return write_replay(tmp_path_factory.mktemp("replay"))
-
-
-@pytest.fixture(scope="module")
-def release(replay, tmp_path_factory):
-    out = tmp_path_factory.mktemp("release")
-    build(replay, out, alfred=False, progress=False)
-    return out
 
 
 def _files(root):

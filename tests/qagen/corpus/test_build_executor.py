@@ -23,13 +23,7 @@ from qagen.plumbing.schema import (
     YES_NO_QTYPES,
 )
 
-from ..qa_synth import write_replay
 from ..shard_edit import split_table
-
-
-@pytest.fixture(scope="module")
-def replay(tmp_path_factory):
-    return write_replay(tmp_path_factory.mktemp("replay"))
 
 
 @pytest.fixture(scope="module")

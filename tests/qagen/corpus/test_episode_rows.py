@@ -6,7 +6,6 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from qagen.corpus.build import build
 from qagen.corpus.episode_rows import episode_table
 from qagen.corpus.load import load_split
 from qagen.corpus.visibility import SURELY_SEEN, UNCERTAIN
@@ -15,20 +14,7 @@ from qagen.plumbing.schema import EPISODE_ARROW_SCHEMA
 from qagen.sources.frames import split_frames, state_frames
 from qagen.sources.ingest import read_frames
 
-from ..qa_synth import write_replay
 from ..shard_edit import split_table
-
-
-@pytest.fixture(scope="module")
-def replay(tmp_path_factory):
-    return write_replay(tmp_path_factory.mktemp("replay"))
-
-
-@pytest.fixture(scope="module")
-def release(replay, tmp_path_factory):
-    out = tmp_path_factory.mktemp("release")
-    build(replay, out, alfred=False, progress=False)
-    return out
 
 
 def _episodes(rows):

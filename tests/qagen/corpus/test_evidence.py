@@ -8,26 +8,12 @@ import shutil
 import pyarrow.parquet as pq
 import pytest
 
-from qagen.corpus.build import build
 from qagen.corpus.qtypes import TABLE
 from qagen.corpus.visibility import load_episode_states, load_visibility
 from qagen.release.validate import validate
 
-from ..qa_synth import write_replay
 from ..shard_edit import reseal, split_table, write_rows
 from .test_build import _fix_checksum, _tamper_rows
-
-
-@pytest.fixture(scope="module")
-def replay(tmp_path_factory):
-    return write_replay(tmp_path_factory.mktemp("replay"))
-
-
-@pytest.fixture(scope="module")
-def release(replay, tmp_path_factory):
-    out = tmp_path_factory.mktemp("release")
-    build(replay, out, alfred=False, progress=False)
-    return out
 
 
 def _rows(release, split):

@@ -15,14 +15,7 @@ from qagen.corpus.episode_rows import EPISODE_DICT_COLUMNS, EpisodeShards, episo
 from qagen.corpus.load import SplitTables, load_split
 from qagen.plumbing.fileio import read_json, write_parquet
 
-from ..qa_synth import write_replay
-
 SPLITS = ("train", "valid_seen", "valid_unseen")
-
-
-@pytest.fixture(scope="module")
-def replay(tmp_path_factory):
-    return write_replay(tmp_path_factory.mktemp("replay"))
 
 
 @pytest.mark.parametrize("size", [1, 3, 7, 10_000])
