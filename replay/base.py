@@ -9,8 +9,9 @@ tables; every backend writes the same tables, tagged with its name.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NamedTuple, Protocol
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 # object_type is re-exported: replay's modules take it from here, beside the types below
 from qagen.plumbing.text import object_type as object_type
@@ -68,10 +69,11 @@ class EpisodeReplay:
     scene: str
     object_types: tuple[str, ...]  # every type present at the start of the episode, sorted
     backend: str
-    states: tuple[StateRow, ...]
+    states: Sequence[StateRow]  # a tuple, or rows made from ``columns`` when first read
     object_ids: tuple[str, ...] = ()  # every object instance placed at the start (known position)
     unplaced_types: tuple[str, ...] = ()  # object_types of which some instance may lack a position
     model_version: str = ""  # the backend's model version (geometry: REPLAY_MODEL_VERSION)
+    columns: Any = None  # the states as ``replay.tables.StateColumns``, where the backend makes them so
 
     def __post_init__(self) -> None:
         # a backend that lists no instances vouches for no type: every type may hold an unplaced one

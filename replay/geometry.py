@@ -14,16 +14,15 @@ unseen, whatever an untrusted container was guessed to hide.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from qagen.sources.episode import Episode
 
 from . import camera
-from .base import EpisodeReplay, ReplayError, SceneLayout, StateRow, object_type
+from .base import EpisodeReplay, ReplayError, SceneLayout, object_type
 from .objects import MOVABLE, REPLAY_MODEL_VERSION, id_position
 from .scene import SceneState, _Obj
+from .tables import StateColumns, StateRows
 
 NAME = "geometry"
 # ``near_objects``: the visibility rule widened by these margins (range and half-angle on every
@@ -102,21 +101,19 @@ def replay_episode(ep: Episode, layout: SceneLayout) -> EpisodeReplay:
     ]
     in_view = camera.pairs_in_view(d_all, a_obj, cam, rules, same_cam[s_idx], o_idx)
     near, vis = np.flatnonzero(in_view[0]), np.flatnonzero(in_view[1] & ~hidden)
-    targets, boxes = _target_pixels(tk, tc, ta, eye, cam, L + 1)
-    near_ids = _per_state(s_idx[near], o_idx[near], ids, L + 1)
-    vis_ids = _per_state(s_idx[vis], o_idx[vis], ids, L + 1)
-    type_of = {o.oid: o.type for o in scene.objs.values()}  # object_type of each id
-    rows = _state_rows(ep, poses, type_of, vis_ids, near_ids, carried, targets, boxes)
+    columns = _columns(ep, poses, scene, ids, (s_idx[vis], o_idx[vis]), (s_idx[near], o_idx[near]), carried,
+                       _target_pixels(tk, tc, ta, eye, cam, L + 1))
     return EpisodeReplay(
         ep.episode_id,
         ep.split,
         ep.scene,
         scene_inventory(ep, layout),
         NAME,
-        tuple(rows),
+        StateRows(columns),
         object_ids=instances,
         unplaced_types=tuple(sorted(set(scene_inventory(ep, layout)) - _placed_types(ep))),
         model_version=REPLAY_MODEL_VERSION,
+        columns=columns,
     )
 
 
@@ -131,25 +128,20 @@ def _epoch_pairs(ep: Episode, scene: SceneState, poses, eye):
     # "epoch") see one snapshot of the scene. Every (state, object) pair of every epoch is then
     # tested in one pass, first against the widened rule, then the pairs near enough against the rule.
     st, obj, d, hid = [], [], [], []
-    boxes: dict[int, int] = {}  # id(object) → its box: an object keeps its box while it moves
-    objs: list[_Obj] = []
     start = 0
     interactions = [la.idx for la in ep.low_actions if la.object_id is not None]
     cuts = [la.idx + 1 for la in ep.low_actions if la.action in _CHANGES] + [L + 1]
+    objs: list[_Obj] = []
     for end in cuts:
         if end <= start:
             continue
-        live = scene.snapshot(trusted_only=True)  # what may be near; the hidden ones are never seen
-        for o in live:
-            if id(o) not in boxes:
-                boxes[id(o)] = len(objs)
-                objs.append(o)
+        # what may be near, by id; the hidden ones are never seen (an object keeps its number while it moves)
+        objs, live, hidden, centres = scene.view()
         n = end - start
         st.append(np.repeat(np.arange(start, end), len(live)))
-        obj.append(np.tile(np.array([boxes[id(o)] for o in live], dtype=np.int64), n))
-        hid.append(np.tile(np.array([scene.hidden(o) for o in live], dtype=bool), n))
-        centres = np.array([o.centre for o in live]) if live else np.zeros((0, 3))
-        d.append((centres[None, :, :] - eye[start:end, None, :]).reshape(-1, 3))
+        obj.append(np.tile(live, n))
+        hid.append(np.tile(hidden, n))
+        d.append((centres[live][None, :, :] - eye[start:end, None, :]).reshape(-1, 3))
         carried[start:end] = [tuple(scene.carried())] * n
         # the epoch's interactions: toggles, then the one that ends it
         for k in (i for i in interactions if start <= i < end):
@@ -165,64 +157,62 @@ def _epoch_pairs(ep: Episode, scene: SceneState, poses, eye):
     return pairs, objs, carried, (tk, tc, ta)
 
 
-def _state_rows(
-    ep: Episode, poses, type_of: dict, vis_ids, near_ids, carried, targets, boxes
-) -> list[StateRow]:
-    """One StateRow per state (the last one's action "End"); the held object counts as seen."""
-    L = len(ep.low_actions)
-    rows = []
-    types_of: dict[tuple[str, ...], tuple[str, ...]] = {}  # neighbouring states mostly see the same set
-    for k, (x, y, z, rotation, horizon) in enumerate(poses.tolist()):
-        la = ep.low_actions[k] if k < L else None
-        seen, close = vis_ids[k], near_ids[k]
-        if carried[k]:  # the held object (and what it holds) counts as visible
-            seen, close = tuple(sorted(seen + carried[k])), tuple(sorted(close + carried[k]))
-        if seen not in types_of:
-            types_of[seen] = tuple(sorted({type_of[i] for i in seen}))
-        rows.append(
-            StateRow(
-                state_idx=k,
-                high_idx=la.high_idx if la else ep.low_actions[-1].high_idx,
-                action=la.action if la else "End",
-                x=x,
-                y=y,
-                z=z,
-                rotation=rotation,
-                horizon=horizon,
-                visible_object_ids=seen,
-                visible_types=types_of[seen],
-                target_xy=targets[k],
-                target_bbox=boxes[k],
-                near_object_ids=close,
-            )
-        )
-    return rows
+def _columns(ep: Episode, poses, scene: SceneState, ids: list[str], vis, near, carried,
+             targets) -> StateColumns:
+    """The states as columns: each state's visible and near objects (the (state, box) pairs in view,
+    ordered by state then id) with the held object and what it holds, which count as seen; the
+    visible types; the last state's action "End"."""
+    n = len(ep.low_actions) + 1
+    names = list(ids)
+    code = {i: j for j, i in enumerate(names)}
+    cs, co = [], []  # (state, object) of what is carried
+    for k, held in enumerate(carried):
+        for i in held:
+            if i not in code:
+                code[i] = len(names)
+                names.append(i)
+            cs.append(k)
+            co.append(code[i])
+    rank = np.empty(len(names), np.int64)
+    rank[sorted(range(len(names)), key=names.__getitem__)] = np.arange(len(names))
+    of_type = [scene.objs[i].type for i in names]
+    types = sorted(set(of_type))
+    t_code = {t: j for j, t in enumerate(types)}
+    t_rank = np.array([t_code[t] for t in of_type], np.int64).reshape(-1)
+    carried_s, carried_o = np.array(cs, np.int64), np.array(co, np.int64)
+    out = []
+    for s_idx, o_idx in (vis, near):
+        s_all, o_all = np.concatenate([s_idx, carried_s]), np.concatenate([o_idx, carried_o])
+        order = np.lexsort((rank[o_all], s_all))
+        out.append((s_all[order], o_all[order]))
+    (vs, vo), (ns, no) = out
+    # a state's types, sorted and unique: its (state, type) keys sorted, each once
+    keys = np.sort(vs * max(len(types), 1) + t_rank[vo])
+    keys = keys[np.concatenate([[True], keys[1:] != keys[:-1]])] if len(keys) else keys
+    lows = ep.low_actions
+    high = np.array([la.high_idx for la in lows] + [lows[-1].high_idx], np.int32)
+    return StateColumns(
+        ep.episode_id, ep.split, poses, high, [la.action for la in lows] + ["End"], names, types,
+        (vo, np.bincount(vs, minlength=n)),
+        (keys % max(len(types), 1), np.bincount(keys // max(len(types), 1), minlength=n)),
+        (no, np.bincount(ns, minlength=n)), *targets,
+    )
 
 
-def _target_pixels(tk, tc, ta, eye, cam, n):
-    """Per state: the target centre's pixel and the target's frame-clipped pixel box (or None)."""
-    targets: list[tuple[float, float] | None] = [None] * n
-    boxes: list[tuple[float, ...] | None] = [None] * n
+def _target_pixels(tk, tc, ta, eye, cam, n) -> tuple[np.ndarray, np.ndarray]:
+    """Per state: the target centre's pixel (n, 2) and the target's frame-clipped pixel box (n, 4),
+    NaN where a state has none (or it is behind the camera, or misses the frame)."""
+    uv, bb = np.full((n, 2), np.nan), np.full((n, 4), np.nan)
     if not tk:
-        return targets, boxes
+        return uv, bb
     k = np.array(tk)
     centres = np.array(tc)
-    uv = camera.project_at(centres, eye[k], cam[k]).round(2).tolist()
-    bb = camera.project_boxes(centres, np.array(ta), eye[k], cam[k]).round(2).tolist()
-    for i, s in enumerate(tk):
-        if all(math.isfinite(v) for v in uv[i]):
-            targets[s] = tuple(uv[i])
-        b = bb[i]
-        if all(math.isfinite(v) for v in b) and b[2] > b[0] and b[3] > b[1]:
-            boxes[s] = tuple(b)
-    return targets, boxes
-
-
-def _per_state(s_idx: np.ndarray, o_idx: np.ndarray, ids: list[str], n: int) -> list[tuple[str, ...]]:
-    """Pairs (ordered by state, then id) → one sorted tuple of ids per state."""
-    bounds = np.searchsorted(s_idx, np.arange(n + 1)).tolist()
-    names = [ids[i] for i in o_idx.tolist()]
-    return [tuple(names[bounds[k] : bounds[k + 1]]) for k in range(n)]
+    at = camera.project_at(centres, eye[k], cam[k]).round(2)
+    box = camera.project_boxes(centres, np.array(ta), eye[k], cam[k]).round(2)
+    ok = np.isfinite(at).all(axis=1)
+    fits = np.isfinite(box).all(axis=1) & (box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])
+    uv[k[ok]], bb[k[fits]] = at[ok], box[fits]  # a low action is its own state: k has no repeats
+    return uv, bb
 
 
 def scene_instances(scene: SceneState) -> tuple[str, ...]:

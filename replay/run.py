@@ -34,7 +34,7 @@ from qagen.sources.replay_tables import scenes_path, states_path
 from . import backends
 from .base import BackendUnavailable, SceneLayout
 from .objects import REPLAY_MODEL_VERSION
-from .tables import SCENES_SCHEMA, STATES_SCHEMA, scene_row, scenes_table, states_table
+from .tables import SCENES_SCHEMA, STATES_SCHEMA, StateColumns, scene_row, scenes_table, states_table
 from .worker import close_worker_backend, init_worker, replay_chunk
 
 REPLAY_VERSION = "1"
@@ -81,7 +81,10 @@ def _resumed(part: Path, header: dict[str, Any]) -> tuple[str, Any] | None:
     status, payload = d.get("result") or (None, None)
     if status == "ok":
         types, cols, extra = payload
-        return "ok", (types, cols, extra)
+        try:
+            return "ok", (types, StateColumns.from_json(cols), extra)
+        except (KeyError, TypeError, ValueError):  # a part of an older layout: replayed again
+            return None
     return ("quarantined", payload) if status == "quarantined" else None
 
 
@@ -220,7 +223,7 @@ def _resume(out: Path, split: str, backend: str, todo: list[tuple], todo_meta: l
         elif got[0] == "ok":
             types, cols, extra = got[1]
             resumed.append(cols)
-            done[i] = ("ok", (types, len(cols["state_idx"]), extra))
+            done[i] = ("ok", (types, len(cols), extra))
         else:
             done[i] = got
     return done, states_table(resumed)

@@ -58,6 +58,14 @@ from .objects import (
 # How far outside its box a container still holds an object (object poses sit on shelves, a
 # little proud of the pivot-based box we assume).
 _CONTAIN_MARGIN = 0.05
+_CONTAIN_REACH = np.array([_CONTAIN_MARGIN, 0.02, _CONTAIN_MARGIN])
+
+
+def _within(d: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(objects, boxes) squared distances of offsets ``d`` (boxes, objects, 3) within ``half`` of
+    their box's centre on every axis, inf where outside."""
+    inside = np.all(np.abs(d) <= half, axis=2)
+    return np.where(inside, np.einsum("bmk,bmk->bm", d, d), np.inf).T
 
 
 @dataclass
@@ -111,7 +119,9 @@ class SceneState:
         self.objs: dict[str, _Obj] = {}
         self.open: set[str] = set()
         self.held: str | None = None
-        self._sorted: list[_Obj] | None = None  # objs by id (objects are added, never removed)
+        self._made: tuple[list[_Obj], np.ndarray, dict[str, int]] | None = None  # see view()
+        self._centres: np.ndarray | None = None  # every object's box centre, in order of creation (a
+        # put moves them: _move_tree lets them go)
         for p in ep.object_poses:
             oid = thor_object_id(p.object_type, p.x, p.y, p.z)
             if oid not in self.objs:
@@ -158,26 +168,30 @@ class SceneState:
         fitted = interiors()
         p = np.stack([o.pivot for o in movable])
         dist = np.full((len(movable), len(boxes)), np.inf)
-        for j, b in enumerate(boxes):
-            if not b.movable and b.type in fitted:  # in the container's frame, against its interior
-                lo, hi = fitted[b.type]
-                d = (p - b.pivot) @ b.rot - (lo + hi) / 2
-                inside = np.all(np.abs(d) <= (hi - lo) / 2, axis=1)
-            else:  # its volume, widened a little (poses sit on shelves a little proud of the box)
-                d = p - (b.pivot + b.vol_offset)
-                reach = b.vol_half + np.array([_CONTAIN_MARGIN, 0.02, _CONTAIN_MARGIN])
-                inside = np.all(np.abs(d) <= reach, axis=1)
-            dist[:, j] = np.where(inside, np.einsum("mk,mk->m", d, d), np.inf)
+        framed = [j for j, b in enumerate(boxes) if not b.movable and b.type in fitted]
+        if framed:  # in the container's frame, against its interior
+            lo, hi = (np.stack(x) for x in zip(*(fitted[boxes[j].type] for j in framed), strict=True))
+            turned = np.matmul(p[None] - np.stack([boxes[j].pivot for j in framed])[:, None],
+                               np.stack([boxes[j].rot for j in framed]))
+            dist[:, framed] = _within(turned - ((lo + hi) / 2)[:, None], ((hi - lo) / 2)[:, None])
+        rest = [j for j in range(len(boxes)) if j not in framed]
+        if rest:  # its volume, widened a little (poses sit on shelves a little proud of the box)
+            centres = np.stack([boxes[j].pivot + boxes[j].vol_offset for j in rest])
+            reach = np.stack([boxes[j].vol_half + _CONTAIN_REACH for j in rest])
+            dist[:, rest] = _within(p[None] - centres[:, None], reach[:, None])
         ids = np.array([o.oid for o in movable])
         dist[ids[:, None] == np.array([b.oid for b in boxes])[None, :]] = np.inf  # a Box is not in itself
         # Interiors may overlap (a cabinet above a fridge, a microwave built into a cabinet): a
         # trusted type's interior holds exactly what the expert took out of one (precision 1.00,
         # README, "Fidelity"), so it wins over an untrusted one; among the same kind, the nearest.
         trusted = np.array([b.type in TRUSTED_CONTAINERS for b in boxes])
-        for m in np.flatnonzero(np.isfinite(dist).any(axis=1)):
-            held = np.isfinite(dist[m]) & trusted
-            row = np.where(held, dist[m], np.inf) if held.any() else dist[m]
-            o, box = movable[m], boxes[int(np.argmin(row))]
+        inside = np.flatnonzero(np.isfinite(dist).any(axis=1))
+        near = dist[inside]
+        near_trusted = np.where(trusted[None, :], near, np.inf)
+        some_trusted = np.isfinite(near_trusted).any(axis=1)
+        pick = np.where(some_trusted, near_trusted.argmin(axis=1), near.argmin(axis=1))
+        for m, j in zip(inside.tolist(), pick.tolist(), strict=True):
+            o, box = movable[m], boxes[j]
             o.container = o.parent = box.oid
             box.children.append(o.oid)
 
@@ -245,14 +259,32 @@ class SceneState:
             todo.extend(self.objs[oid].children)
         return out
 
-    def snapshot(self, trusted_only: bool = False) -> list[_Obj]:
-        """Objects that can be seen now (not hidden, not carried), sorted by id; with
-        ``trusted_only`` only trusted containers hide (the objects that may be near)."""
-        carried = set(self.carried())
-        if self._sorted is None or len(self._sorted) != len(self.objs):  # slicing adds objects
-            self._sorted = sorted(self.objs.values(), key=lambda o: o.oid)
-        return [o for o in self._sorted
-                if o.exists and o.oid not in carried and not self.hidden(o, trusted_only)]
+    def view(self) -> tuple[list[_Obj], np.ndarray, np.ndarray, np.ndarray]:
+        """Now, as arrays over every object in order of creation (objects are added, never removed):
+        the objects; those that can be near (not gone, not carried, not inside a closed trusted
+        container) as their numbers in id order; which of those are hidden (inside any closed
+        container: never seen); every object's box centre."""
+        if self._made is None or len(self._made[0]) != len(self.objs):  # slicing adds objects
+            made = list(self.objs.values())
+            by_id = np.array(sorted(range(len(made)), key=lambda i: made[i].oid), np.int64)
+            self._made = made, by_id, {o.oid: i for i, o in enumerate(made)}
+            self._centres = None
+        made, by_id, number = self._made
+        if self._centres is None:
+            self._centres = np.array([o.centre for o in made]).reshape(-1, 3)
+        out = np.zeros(len(made), bool)  # not near: gone, carried, or inside a closed trusted container
+        hidden = np.zeros(len(made), bool)
+        for i, o in enumerate(made):
+            if o.container is None and o.exists:  # most objects
+                continue
+            if not o.exists:
+                out[i] = True
+            elif self.hidden(o):
+                hidden[i] = True
+                out[i] = self.hidden(o, trusted_only=True)
+        out[[number[i] for i in self.carried()]] = True
+        live = by_id[~out[by_id]]
+        return made, live, hidden[live], self._centres
 
     def get(self, oid: str, k: int) -> _Obj:
         o = self.objs.get(oid)
@@ -273,6 +305,7 @@ class SceneState:
         o.parent = o.container = None
 
     def _move_tree(self, o: _Obj, delta: np.ndarray) -> None:
+        self._centres = None
         o.move_to(o.pivot + delta)
         for c in o.children:
             self._move_tree(self.objs[c], delta)

@@ -56,7 +56,10 @@ def replay_item(item: tuple) -> tuple[str, Any]:
     result = _replay_one(episode_json, scene)
     if len(item) > 2 and item[2] is not None:
         path, header = item[2]
-        write_bytes(path, orjson.dumps({**header, "result": result}))
+        status, payload = result
+        if status == "ok":  # the columns as JSON
+            payload = (payload[0], payload[1].to_json(), payload[2])
+        write_bytes(path, orjson.dumps({**header, "result": (status, payload)}))
     return result
 
 
@@ -70,7 +73,7 @@ def replay_chunk(items: list[tuple]) -> tuple[list[tuple[str, Any]], pa.Table]:
         if status == "ok":
             types, cols, extra = payload
             parts.append(cols)
-            payload = (types, len(cols["state_idx"]), extra)
+            payload = (types, len(cols), extra)
         results.append((status, payload))
     return results, states_table(parts)
 
