@@ -56,7 +56,6 @@ SCENES_SCHEMA = pa.schema(
 )
 
 
-_LISTS = ("visible_object_ids", "visible_types", "near_objects")
 _POSE = ("x", "y", "z", "rotation", "horizon")
 
 
