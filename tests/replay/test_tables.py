@@ -111,3 +111,19 @@ def test_the_geometry_columns_keep_the_rules_on_real_episodes(alfred, tmp_path):
                 assert la.object_id in rep.states[la.idx + 1].visible_object_ids
                 held += 1
     assert held >= 40
+
+
+def test_a_part_of_the_older_layout_is_replayed_again_not_misread(tmp_path):
+    from replay.run import _resumed
+
+    header = {"replay_version": "1", "backend": "thor", "input_sha256": "abc"}
+    rows = [StateRow(0, 0, "End", 0.0, 0.9, 0.0, 0.0, 30.0, (_IDS[0],), ("Apple",))]
+    cols = StateColumns.of_rows("ep", "valid_seen", rows)
+    part = tmp_path / "ep.json"
+    part.write_bytes(orjson.dumps({**header, "result": ["ok", [["Apple"], cols.to_json(), {}]]}))
+    status, (types, got, extra) = _resumed(part, header)
+    assert (status, types, extra) == ("ok", ["Apple"], {}) and got.rows() == tuple(rows)
+    older = {"episode_id": ["ep"], "split": ["valid_seen"], "state_idx": [0], "visible_object_ids": [_IDS[0]],
+             "visible_object_ids_n": [1]}  # a state's lists as flat values and counts
+    part.write_bytes(orjson.dumps({**header, "result": ["ok", [["Apple"], older, {}]]}))
+    assert _resumed(part, header) is None
