@@ -28,8 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.bench_stages import export_ref  # noqa: E402
-
-CHUNK = 64  # the replay's own chunk size (replay.run.CHUNK)
+from replay.run import CHUNK  # noqa: E402  (the replay's own chunk size)
 
 
 def load_package(name: str, folder: Path) -> ModuleType:
